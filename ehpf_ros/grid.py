@@ -1,0 +1,117 @@
+"""
+Occupancy grids: world <-> cell conversion, rasterised walls, inflation by the robot radius.
+
+Layout, written once: ``free[row, col]`` is a boolean array; row grows with y and col with x.
+Cell ``(row, col)`` covers ``origin + [col, col + 1) * resolution`` in x and the same with
+``row`` in y, so its centre is ``origin + (col + 0.5, row + 0.5) * resolution``. Cells are
+addressed as integer arrays of shape (..., 2) holding (row, col); points as float arrays of
+shape (..., 2) holding (x, y) in metres.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, replace
+
+import numpy as np
+from scipy import ndimage
+
+from ehpf_ros.world import World, point_segment_distance
+
+DEFAULT_RESOLUTION = 0.05  # [m/cell], the global planner's default
+
+
+@dataclass(frozen=True)
+class Grid:
+    """A rectangular occupancy grid: resolution [m/cell], origin [m] and a boolean free mask."""
+
+    resolution: float  # [m/cell]
+    origin: tuple[float, float]  # x, y [m] of the lower-left corner of cell (0, 0)
+    free: np.ndarray  # bool, shape (rows, cols)
+
+    @classmethod
+    def covering(cls, bounds: tuple[float, float, float, float], resolution: float) -> Grid:
+        """Return an all-free grid whose cells cover the rectangle xmin, ymin, xmax, ymax."""
+        xmin, ymin, xmax, ymax = bounds
+        cols = int(np.ceil((xmax - xmin) / resolution - 1e-9))
+        rows = int(np.ceil((ymax - ymin) / resolution - 1e-9))
+        return cls(resolution, (float(xmin), float(ymin)), np.ones((rows, cols), dtype=bool))
+
+    @property
+    def shape(self) -> tuple[int, int]:
+        """Return (rows, cols)."""
+        return self.free.shape
+
+    def with_free(self, free: np.ndarray) -> Grid:
+        """Return the same geometry with another free mask."""
+        if free.shape != self.free.shape:
+            raise ValueError(f'free mask of shape {free.shape} for a grid of {self.free.shape}')
+        return replace(self, free=np.asarray(free, dtype=bool))
+
+    def cell_of(self, points: np.ndarray) -> np.ndarray:
+        """Return the (row, col) cell of each (x, y) point; points outside get outside indices."""
+        p = np.asarray(points, dtype=float)
+        col = np.floor((p[..., 0] - self.origin[0]) / self.resolution).astype(int)
+        row = np.floor((p[..., 1] - self.origin[1]) / self.resolution).astype(int)
+        return np.stack([row, col], axis=-1)
+
+    def centre_of(self, cells: np.ndarray) -> np.ndarray:
+        """Return the (x, y) centre [m] of each (row, col) cell; fractional cells interpolate."""
+        c = np.asarray(cells, dtype=float)
+        x = self.origin[0] + (c[..., 1] + 0.5) * self.resolution
+        y = self.origin[1] + (c[..., 0] + 0.5) * self.resolution
+        return np.stack([x, y], axis=-1)
+
+    def centres(self) -> np.ndarray:
+        """Return the (rows, cols, 2) array of every cell centre [m]."""
+        rows, cols = np.indices(self.shape)
+        return self.centre_of(np.stack([rows, cols], axis=-1))
+
+    def contains(self, cells: np.ndarray) -> np.ndarray:
+        """Return whether each (row, col) cell lies inside the grid."""
+        c = np.asarray(cells)
+        return ((c[..., 0] >= 0) & (c[..., 0] < self.shape[0])
+                & (c[..., 1] >= 0) & (c[..., 1] < self.shape[1]))
+
+    def is_free(self, points: np.ndarray) -> np.ndarray:
+        """Return whether each (x, y) point falls in a free cell (outside the grid is not free)."""
+        cells = self.cell_of(points)
+        inside = self.contains(cells)
+        result = np.zeros(inside.shape, dtype=bool)
+        result[inside] = self.free[cells[inside][:, 0], cells[inside][:, 1]]
+        return result
+
+
+def rasterise_segments(grid: Grid, segments: np.ndarray, half_width_m: float) -> Grid:
+    """
+    Mark occupied every cell whose centre lies within ``half_width_m`` of a segment.
+
+    With ``half_width_m`` = wall thickness / 2 this draws the walls; with wall thickness / 2 plus
+    the robot radius it gives the configuration space of the disk robot directly and exactly.
+    """
+    segments = np.asarray(segments, dtype=float).reshape(-1, 4)
+    centres = grid.centres().reshape(-1, 2)
+    if len(segments) == 0:
+        return grid
+    near = point_segment_distance(centres, segments).min(axis=1) <= half_width_m
+    return grid.with_free(grid.free & ~near.reshape(grid.shape))
+
+
+def inflate(grid: Grid, radius_m: float) -> Grid:
+    """
+    Return the grid with every occupied cell grown by a disk of ``radius_m`` (C-space).
+
+    A cell stays free only if its centre is farther than ``radius_m`` from every occupied cell
+    centre. Cells beyond the grid border count as free here; close the border explicitly.
+    """
+    if not (~grid.free).any():
+        return grid
+    distance_cells = ndimage.distance_transform_edt(grid.free)
+    return grid.with_free(distance_cells * grid.resolution > radius_m)
+
+
+def world_grid(world: World, resolution: float = DEFAULT_RESOLUTION,
+               inflate_by_robot: bool = True) -> Grid:
+    """Rasterise a whole world: walls and bounds, optionally grown by the robot radius."""
+    grid = Grid.covering(world.bounds, resolution)
+    half_width = world.wall_thickness_m / 2 + (world.robot_radius_m if inflate_by_robot else 0.0)
+    return rasterise_segments(grid, world.segments(include_bounds=True), half_width)

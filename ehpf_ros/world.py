@@ -1,0 +1,236 @@
+"""
+World files: load a YAML world by name or path, validate it, and hold it immutably.
+
+A world file (``config/worlds/*.yaml``) gives, in metres and degrees::
+
+    name: two_walls
+    bounds: [xmin, ymin, xmax, ymax]     # outer walls lie on the border
+    wall_thickness: 0.1
+    walls: [[x1, y1, x2, y2], ...]       # interior wall centre lines
+    robot: {radius: 0.2}
+    start: [x, y, yaw_deg]
+    goal: [x, y]
+    sensor: {range: 1.5, fov_deg: 360, beams: 360}
+    rooms: [{name: kitchen, rect: [xmin, ymin, xmax, ymax]}]   # optional, for reports
+
+In the :class:`World` every angle is in radians (REP 103).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import yaml
+
+PACKAGE = 'ehpf_ros'
+WORLD_SUFFIX = '.yaml'
+REQUIRED_KEYS = ('name', 'bounds', 'wall_thickness', 'walls', 'robot', 'start', 'goal', 'sensor')
+OPTIONAL_KEYS = ('rooms',)
+
+
+class WorldError(ValueError):
+    """A world file that cannot be found or is invalid; the message names file, key, problem."""
+
+
+@dataclass(frozen=True)
+class Sensor:
+    """A planar range sensor centred on the robot, its field of view centred on the heading."""
+
+    range_m: float
+    fov_rad: float
+    beams: int
+
+    @property
+    def full_circle(self) -> bool:
+        """Whether the field of view is the whole circle."""
+        return math.isclose(self.fov_rad, 2.0 * math.pi)
+
+
+@dataclass(frozen=True)
+class Room:
+    """A named axis-aligned area of a world, used for labels in reports."""
+
+    name: str
+    rect: tuple[float, float, float, float]  # xmin, ymin, xmax, ymax [m]
+
+
+@dataclass(frozen=True)
+class World:
+    """A validated world: bounds, walls, the disk robot, start, goal and sensor."""
+
+    name: str
+    bounds: tuple[float, float, float, float]  # xmin, ymin, xmax, ymax [m]
+    wall_thickness_m: float
+    walls: tuple[tuple[float, float, float, float], ...]  # interior centre lines [m]
+    robot_radius_m: float
+    start: tuple[float, float, float]  # x [m], y [m], yaw [rad]
+    goal: tuple[float, float]  # x [m], y [m]
+    sensor: Sensor
+    rooms: tuple[Room, ...] = ()
+    source: str = ''  # the file it was loaded from
+
+    def bound_segments(self) -> np.ndarray:
+        """Return the four outer walls as an (4, 4) array of x1, y1, x2, y2 [m]."""
+        x0, y0, x1, y1 = self.bounds
+        return np.array([[x0, y0, x1, y0], [x1, y0, x1, y1],
+                         [x1, y1, x0, y1], [x0, y1, x0, y0]], dtype=float)
+
+    def segments(self, include_bounds: bool = True) -> np.ndarray:
+        """Return every wall centre line as an (N, 4) array of x1, y1, x2, y2 [m]."""
+        inner = np.array(self.walls, dtype=float).reshape(-1, 4)
+        return np.vstack([inner, self.bound_segments()]) if include_bounds else inner
+
+    def clearance(self, points: np.ndarray) -> np.ndarray:
+        """Return the distance [m] from each point to the nearest wall surface."""
+        return point_segment_distance(np.asarray(points, float).reshape(-1, 2),
+                                      self.segments()).min(axis=1) - self.wall_thickness_m / 2
+
+
+def point_segment_distance(points: np.ndarray, segments: np.ndarray) -> np.ndarray:
+    """Return the (P, S) Euclidean distances from P points to S segments x1, y1, x2, y2."""
+    p = np.asarray(points, float)[:, None, :]
+    a = np.asarray(segments, float)[None, :, :2]
+    b = np.asarray(segments, float)[None, :, 2:]
+    ab = b - a
+    length2 = np.maximum(np.sum(ab * ab, axis=-1), np.finfo(float).tiny)
+    t = np.clip(np.sum((p - a) * ab, axis=-1) / length2, 0.0, 1.0)
+    return np.linalg.norm(p - (a + t[..., None] * ab), axis=-1)
+
+
+def worlds_dir() -> Path:
+    """Return the folder of the shipped worlds: installed share folder, else source tree."""
+    try:
+        from ament_index_python.packages import get_package_share_directory
+        installed = Path(get_package_share_directory(PACKAGE)) / 'config' / 'worlds'
+        if installed.is_dir():
+            return installed
+    except (ImportError, LookupError, OSError):
+        # No ament index (a venv), or this package is not in it: use the source tree.
+        pass
+    return Path(__file__).resolve().parent.parent / 'config' / 'worlds'
+
+
+def available_worlds() -> list[str]:
+    """Return the names of the shipped worlds."""
+    return sorted(p.stem for p in worlds_dir().glob('*' + WORLD_SUFFIX))
+
+
+def resolve_world_path(name_or_path: str | Path) -> Path:
+    """Return the file of a world given by name (shipped world) or by path."""
+    candidate = Path(name_or_path).expanduser()
+    if candidate.is_file():
+        return candidate
+    shipped = worlds_dir() / (str(name_or_path) + WORLD_SUFFIX)
+    if shipped.is_file():
+        return shipped
+    raise WorldError(f"world '{name_or_path}': no such file, and not one of the shipped worlds "
+                     f"{available_worlds()} in {worlds_dir()}")
+
+
+def load_world(name_or_path: str | Path) -> World:
+    """Load and validate a world by name (under config/worlds/) or by path."""
+    path = resolve_world_path(name_or_path)
+    try:
+        data = yaml.safe_load(path.read_text())
+    except (OSError, yaml.YAMLError) as error:
+        raise WorldError(f'{path}: cannot read YAML: {error}') from error
+    return parse_world(data, source=str(path))
+
+
+def parse_world(data: Any, source: str = '<memory>') -> World:
+    """Validate the mapping of a world file and build the :class:`World`."""
+    check = _Checker(source)
+    if not isinstance(data, dict):
+        raise WorldError(f'{source}: a world file must be a mapping, got {type(data).__name__}')
+    missing = [k for k in REQUIRED_KEYS if k not in data]
+    if missing:
+        raise WorldError(f"{source}: missing key(s) {missing}")
+    unknown = sorted(set(data) - set(REQUIRED_KEYS) - set(OPTIONAL_KEYS))
+    if unknown:
+        raise WorldError(f'{source}: unknown key(s) {unknown}')
+
+    name = data['name']
+    if not isinstance(name, str) or not name:
+        check.fail('name', 'must be a non-empty string')
+    xmin, ymin, xmax, ymax = check.numbers('bounds', data['bounds'], 4)
+    if not (xmax > xmin and ymax > ymin):
+        check.fail('bounds', f'need xmin < xmax and ymin < ymax, got {data["bounds"]}')
+    thickness = check.positive('wall_thickness', data['wall_thickness'])
+    if not isinstance(data['walls'], list):
+        check.fail('walls', 'must be a list of [x1, y1, x2, y2]')
+    walls = []
+    for i, wall in enumerate(data['walls']):
+        x1, y1, x2, y2 = check.numbers(f'walls[{i}]', wall, 4)
+        if math.hypot(x2 - x1, y2 - y1) <= 0.0:
+            check.fail(f'walls[{i}]', 'has zero length')
+        walls.append((x1, y1, x2, y2))
+    robot = check.mapping('robot', data['robot'], ('radius',))
+    radius = check.positive('robot.radius', robot['radius'])
+    sx, sy, syaw_deg = check.numbers('start', data['start'], 3)
+    gx, gy = check.numbers('goal', data['goal'], 2)
+    sensor = check.mapping('sensor', data['sensor'], ('range', 'fov_deg', 'beams'))
+    sensor_range = check.positive('sensor.range', sensor['range'])
+    fov_deg = check.positive('sensor.fov_deg', sensor['fov_deg'])
+    if fov_deg > 360.0:
+        check.fail('sensor.fov_deg', f'must be at most 360, got {fov_deg}')
+    beams = sensor['beams']
+    if isinstance(beams, bool) or not isinstance(beams, int) or beams < 2:
+        check.fail('sensor.beams', f'must be an integer of at least 2, got {beams!r}')
+    rooms = []
+    for i, room in enumerate(data.get('rooms') or []):
+        room = check.mapping(f'rooms[{i}]', room, ('name', 'rect'))
+        rooms.append(Room(str(room['name']), check.numbers(f'rooms[{i}].rect', room['rect'], 4)))
+
+    world = World(name=name, bounds=(xmin, ymin, xmax, ymax), wall_thickness_m=thickness,
+                  walls=tuple(walls), robot_radius_m=radius,
+                  start=(sx, sy, math.radians(syaw_deg)), goal=(gx, gy),
+                  sensor=Sensor(sensor_range, math.radians(fov_deg), beams),
+                  rooms=tuple(rooms), source=source)
+    for key, (x, y) in (('start', (sx, sy)), ('goal', (gx, gy))):
+        if not (xmin < x < xmax and ymin < y < ymax):
+            check.fail(key, f'({x}, {y}) lies outside the bounds {world.bounds}')
+        clearance = float(world.clearance(np.array([x, y]))[0])
+        if clearance < radius:
+            check.fail(key, f'({x}, {y}) is {clearance:.3f} m from a wall surface, closer '
+                       f'than the robot radius {radius} m')
+    return world
+
+
+class _Checker:
+    """Type and range checks that raise :class:`WorldError` naming the file and the key."""
+
+    def __init__(self, source: str):
+        self.source = source
+
+    def fail(self, key: str, problem: str):
+        raise WorldError(f"{self.source}: key '{key}' {problem}")
+
+    def number(self, key: str, value: Any) -> float:
+        if isinstance(value, bool) or not isinstance(value, (int, float)):
+            self.fail(key, f'must be a number, got {value!r}')
+        if not math.isfinite(value):
+            self.fail(key, f'must be finite, got {value!r}')
+        return float(value)
+
+    def numbers(self, key: str, value: Any, count: int) -> tuple[float, ...]:
+        if not isinstance(value, (list, tuple)) or len(value) != count:
+            self.fail(key, f'must be a list of {count} numbers, got {value!r}')
+        return tuple(self.number(key, v) for v in value)
+
+    def positive(self, key: str, value: Any) -> float:
+        number = self.number(key, value)
+        if number <= 0.0:
+            self.fail(key, f'must be positive, got {number}')
+        return number
+
+    def mapping(self, key: str, value: Any, required: tuple[str, ...]) -> dict:
+        if not isinstance(value, dict):
+            self.fail(key, f'must be a mapping with {list(required)}, got {value!r}')
+        missing = [k for k in required if k not in value]
+        if missing:
+            self.fail(key, f'is missing {missing}')
+        return value

@@ -1,0 +1,69 @@
+"""
+Shared test set-up: a private DDS domain per run, discovery on this machine, ROS fixtures.
+
+The environment is set at import time, before any test imports rclpy, so that every node a
+test creates (and every process it starts) joins this run's own ``ROS_DOMAIN_ID`` and never
+talks to another machine or another test run.
+"""
+
+import os
+import random
+import tempfile
+import time
+
+import pytest
+
+# Valid Fast DDS domain ids on Linux are 0..101 and 215..232; 1..100 leaves 0 (the default) to
+# whatever a developer runs by hand. The process id keeps parallel runs apart.
+_DOMAIN_ID = os.environ.get('EHPF_TEST_DOMAIN_ID') or str(
+    1 + (os.getpid() + random.SystemRandom().randrange(100)) % 100)
+os.environ['ROS_DOMAIN_ID'] = _DOMAIN_ID
+os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
+os.environ.setdefault('ROS_LOG_DIR', tempfile.mkdtemp(prefix='ehpf_ros_test_log_'))
+os.environ.setdefault('MPLBACKEND', 'Agg')
+
+
+def pytest_report_header(config):
+    """Say which DDS domain this run uses, so that a stray message can be traced."""
+    return f'ROS_DOMAIN_ID={_DOMAIN_ID} ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST'
+
+
+@pytest.fixture
+def ros_context():
+    """Give a test its own initialised rclpy Context, shut down afterwards."""
+    import rclpy
+    from rclpy.context import Context
+
+    context = Context()
+    rclpy.init(context=context)
+    try:
+        yield context
+    finally:
+        rclpy.try_shutdown(context=context)
+
+
+@pytest.fixture
+def ros_namespace(request):
+    """Give a test a topic namespace of its own, e.g. ``/test_smoke_3f2a``."""
+    name = ''.join(c if c.isalnum() else '_' for c in request.node.name)[:40]
+    return f'/{name}_{random.SystemRandom().randrange(16 ** 6):06x}'
+
+
+def spin_until(executor, predicate, timeout_s, step_s=0.05):
+    """
+    Spin ``executor`` until ``predicate()`` is true or ``timeout_s`` wall seconds pass.
+
+    Returns the last value of the predicate, so that the caller asserts on it.
+    """
+    deadline = time.monotonic() + timeout_s
+    while not predicate():
+        if time.monotonic() > deadline:
+            return predicate()
+        executor.spin_once(timeout_sec=step_s)
+    return True
+
+
+@pytest.fixture(name='spin_until')
+def spin_until_fixture():
+    """Give tests :func:`spin_until`."""
+    return spin_until

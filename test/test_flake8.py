@@ -1,0 +1,12 @@
+"""flake8 over the package, as `ros2 pkg create` ships it (ament_flake8: 99 columns)."""
+
+import pytest
+from ament_flake8.main import main_with_errors
+
+
+@pytest.mark.flake8
+@pytest.mark.linter
+def test_flake8():
+    """Find no flake8 error in the package, its tests, benchmarks and launch files."""
+    rc, errors = main_with_errors(argv=[])
+    assert rc == 0, f'Found {len(errors)} code style errors / warnings:\n' + '\n'.join(errors)
