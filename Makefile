@@ -11,30 +11,21 @@ OUT      ?= out
 SEED     ?= 0
 ATTEMPTS ?= 3
 PYTEST_ARGS ?=
+# pip warns about every local index folder a machine lacks; keep real messages only.
+QUIET_PIP := 2>&1 | { grep -v "^WARNING: Location '" || true; }
 
 .PHONY: setup test demo bench lint clean
 
 # The venv is rebuilt only when one of these files changed since the last set-up.
 $(STAMP): requirements.txt setup.py setup.cfg package.xml
 	@if [ ! -x $(PY) ]; then
-	  interp=""
-	  for cand in python3 python3.12 python3.11; do
-	    if command -v $$cand >/dev/null 2>&1 && \
-	       $$cand -c 'import sys; sys.exit(sys.version_info[:2] not in ((3, 11), (3, 12)))'; then
-	      interp=$$(command -v $$cand); break
-	    fi
-	  done
-	  if [ -z "$$interp" ]; then
-	    echo "make setup: the ROS 2 Jazzy wheels need CPython 3.11 or 3.12, and neither" \
-	         "python3, python3.12 nor python3.11 on PATH is one. Install one and retry." >&2
-	    exit 1
-	  fi
+	  interp=$$(tools/find-python)
 	  echo "make setup: creating $(VENV) with $$interp ($$($$interp --version))"
 	  $$interp -m venv $(VENV)
 	fi
-	$(PY) -m pip install --quiet --disable-pip-version-check --upgrade pip
-	$(PY) -m pip install --quiet --disable-pip-version-check -r requirements.txt
-	$(PY) -m pip install --quiet --disable-pip-version-check --no-deps -e .
+	$(PY) -m pip install --quiet --disable-pip-version-check --upgrade pip $(QUIET_PIP)
+	$(PY) -m pip install --quiet --disable-pip-version-check -r requirements.txt $(QUIET_PIP)
+	$(PY) -m pip install --quiet --disable-pip-version-check --no-deps -e . $(QUIET_PIP)
 	touch $(STAMP)
 	echo "make setup: $(VENV) is ready; console scripts are in $(VENV)/bin/"
 

@@ -1,0 +1,183 @@
+"""World files: the shipped worlds load, and each kind of invalid file is refused clearly."""
+
+import copy
+import math
+
+import numpy as np
+import pytest
+import yaml
+
+from ehpf_ros.world import available_worlds, load_world, parse_world, WorldError
+
+TWO_WALLS = {
+    'name': 'two_walls', 'bounds': [0.0, 0.0, 10.0, 9.5], 'wall_thickness': 0.1,
+    'walls': [[8.00, 4.77, 5.54, 7.67], [2.95, 0.76, 0.75, 3.36]], 'robot': {'radius': 0.2},
+    'start': [8.75, 7.9, 42.0], 'goal': [1.01, 1.35],
+    'sensor': {'range': 1.5, 'fov_deg': 360, 'beams': 360},
+}
+
+
+def test_two_walls_is_the_papers_scenario():
+    """two_walls gives the paper's numbers, with the yaw in radians."""
+    world = load_world('two_walls')
+    assert world.start == pytest.approx((8.75, 7.9, math.radians(42.0)))
+    assert world.goal == pytest.approx((1.01, 1.35))
+    lengths = [math.hypot(x2 - x1, y2 - y1) for x1, y1, x2, y2 in world.walls]
+    assert lengths == pytest.approx([3.8, 3.4], abs=0.01)
+    assert world.sensor.range_m == 1.5 and world.sensor.beams == 360
+    assert world.sensor.full_circle
+    assert world.segments().shape == (6, 4)
+
+
+def test_house_is_the_second_scenario():
+    """The house has five or more rooms in about 12 m x 8 m, a 3 m semicircle sensor."""
+    world = load_world('house')
+    assert len(world.rooms) >= 5
+    names = {room.name for room in world.rooms}
+    assert {'room_1', 'kitchen'} <= names
+    xmin, ymin, xmax, ymax = world.bounds
+    assert (xmax - xmin, ymax - ymin) == pytest.approx((12.0, 8.0))
+    assert world.sensor.range_m == 3.0
+    assert world.sensor.fov_rad == pytest.approx(math.pi)
+    assert not world.sensor.full_circle
+
+    def room_of(x, y):
+        return [r.name for r in world.rooms
+                if r.rect[0] <= x <= r.rect[2] and r.rect[1] <= y <= r.rect[3]]
+    assert room_of(*world.start[:2]) == ['room_1']
+    assert room_of(*world.goal) == ['kitchen']
+
+
+def test_every_shipped_world_loads_by_name_and_by_path():
+    """Each file under config/worlds loads by its name and by its path to the same world."""
+    names = available_worlds()
+    assert {'two_walls', 'house'} <= set(names)
+    for name in names:
+        by_name = load_world(name)
+        assert load_world(by_name.source) == by_name
+
+
+def test_world_is_immutable():
+    """A loaded world cannot be changed by accident."""
+    world = load_world('two_walls')
+    with pytest.raises(AttributeError):
+        world.goal = (0.0, 0.0)
+
+
+def test_clearance_is_distance_to_wall_surface():
+    """Clearance is measured to the wall's surface: centre-line distance minus half thickness."""
+    world = load_world('two_walls')
+    assert world.clearance(np.array([5.0, 0.5]))[0] == pytest.approx(0.45)
+
+
+def _refused(data, *fragments):
+    with pytest.raises(WorldError) as error:
+        parse_world(data, source='bad.yaml')
+    message = str(error.value)
+    assert 'bad.yaml' in message
+    for fragment in fragments:
+        assert fragment in message, message
+    return message
+
+
+def _with(path, value):
+    data = copy.deepcopy(TWO_WALLS)
+    *parents, last = path
+    target = data
+    for key in parents:
+        target = target[key]
+    if value is _DELETE:
+        del target[last]
+    else:
+        target[last] = value
+    return data
+
+
+_DELETE = object()
+
+
+def test_valid_mapping_parses():
+    """The reference mapping itself is valid, so each refusal below is due to its one change."""
+    assert parse_world(copy.deepcopy(TWO_WALLS)).name == 'two_walls'
+
+
+@pytest.mark.parametrize('key', ['name', 'bounds', 'walls', 'robot', 'start', 'goal', 'sensor'])
+def test_missing_key_is_refused(key):
+    """Each required key, when missing, is named in the error."""
+    _refused(_with([key], _DELETE), 'missing', key)
+
+
+@pytest.mark.parametrize('path, value, fragments', [
+    (['bounds'], [0.0, 0.0, 10.0], ('bounds', '4 numbers')),
+    (['bounds'], 'big', ('bounds',)),
+    (['wall_thickness'], 'thin', ('wall_thickness', 'number')),
+    (['start'], [8.75, 'x', 0.0], ('start', 'number')),
+    (['sensor', 'beams'], 3.5, ('sensor.beams', 'integer')),
+    (['robot', 'radius'], True, ('robot.radius', 'number')),
+])
+def test_mistyped_key_is_refused(path, value, fragments):
+    """A value of the wrong type names its key."""
+    _refused(_with(path, value), *fragments)
+
+
+@pytest.mark.parametrize('value', [math.nan, math.inf, -math.inf])
+def test_non_finite_number_is_refused(value):
+    """Refuse NaN and infinities."""
+    _refused(_with(['goal'], [value, 1.0]), 'goal', 'finite')
+
+
+def test_zero_length_wall_is_refused():
+    """A wall whose ends coincide is refused, naming its index."""
+    _refused(_with(['walls'], [[1.0, 1.0, 1.0, 1.0]]), 'walls[0]', 'zero length')
+
+
+@pytest.mark.parametrize('key', ['start', 'goal'])
+def test_point_outside_bounds_is_refused(key):
+    """Start or goal outside the bounds is refused."""
+    _refused(_with([key], [11.0, 1.0] + ([0.0] if key == 'start' else [])), key, 'outside')
+
+
+def test_start_too_close_to_wall_is_refused():
+    """A start closer to a wall surface than the robot radius is refused."""
+    _refused(_with(['start'], [5.54, 7.75, 0.0]), 'start', 'closer than the robot radius')
+
+
+def test_goal_too_close_to_border_is_refused():
+    """The outer walls count: a goal 0.1 m from the border is refused."""
+    _refused(_with(['goal'], [0.1, 5.0]), 'goal', 'closer than the robot radius')
+
+
+@pytest.mark.parametrize('path, value', [
+    (['robot', 'radius'], 0.0), (['robot', 'radius'], -0.2),
+    (['sensor', 'range'], 0.0), (['sensor', 'range'], -1.5),
+])
+def test_non_positive_radius_or_range_is_refused(path, value):
+    """A radius or range of zero or less is refused."""
+    _refused(_with(path, value), '.'.join(path), 'positive')
+
+
+def test_unknown_world_name_lists_the_shipped_ones():
+    """An unknown name says what exists."""
+    with pytest.raises(WorldError) as error:
+        load_world('no_such_world')
+    assert 'two_walls' in str(error.value)
+
+
+def test_broken_yaml_names_the_file(tmp_path):
+    """A file that is not YAML names the file."""
+    path = tmp_path / 'broken.yaml'
+    path.write_text('name: [unclosed\n')
+    with pytest.raises(WorldError) as error:
+        load_world(path)
+    assert str(path) in str(error.value)
+
+
+def test_unknown_key_is_refused(tmp_path):
+    """A misspelt key is not silently ignored."""
+    data = copy.deepcopy(TWO_WALLS)
+    data['wals'] = []
+    path = tmp_path / 'typo.yaml'
+    path.write_text(yaml.safe_dump(data))
+    with pytest.raises(WorldError) as error:
+        load_world(path)
+    assert 'wals' in str(error.value)
