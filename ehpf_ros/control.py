@@ -96,8 +96,9 @@ def track(pose, path: np.ndarray, progress: int, clearance_m: float,
     xy = np.array([x, y])
     index, foot, remaining = project_onto_path(xy, path, progress)
     to_end = float(np.linalg.norm(path[-1] - xy))
-    if to_end <= config.stop_distance_m or (index >= len(path) - 2 and remaining <= 1e-9
-                                             and to_end <= 2 * config.stop_distance_m):
+    at_last_vertex = index >= len(path) - 2 and remaining <= 1e-9
+    if to_end <= config.stop_distance_m or (at_last_vertex
+                                            and to_end <= 2 * config.stop_distance_m):
         return Command(0.0, 0.0, index, 0.0, True)
     target = lookahead_point(path, index, foot, config.lookahead_m)
     if np.linalg.norm(target - xy) < 1e-9:

@@ -29,12 +29,11 @@ def _drive(path, pose, clearance=1.0, config=ControllerConfig(), steps=2000):
 
 
 def _distance_to_polyline(points, path):
-    out = []
-    for p in points:
-        out.append(min(np.linalg.norm(p - (a + np.clip(np.dot(p - a, b - a) / np.dot(b - a, b - a),
-                                                           0, 1) * (b - a)))
-                       for a, b in zip(path[:-1], path[1:])))
-    return np.array(out)
+    def to_segment(p, a, b):
+        t = np.clip(np.dot(p - a, b - a) / np.dot(b - a, b - a), 0.0, 1.0)
+        return np.linalg.norm(p - (a + t * (b - a)))
+    return np.array([min(to_segment(p, a, b) for a, b in zip(path[:-1], path[1:]))
+                     for p in points])
 
 
 def test_wrap_angle_range():
