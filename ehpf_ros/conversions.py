@@ -1,0 +1,173 @@
+"""
+Every conversion between numpy / core types and ROS messages, in one place.
+
+Each message field is read or written here and nowhere else. Units follow REP 103 (metres,
+radians, seconds); a planar pose is ``(x, y, yaw)``, a body-frame velocity ``(vx, vy, w)``.
+Times are simulated seconds, turned into ``builtin_interfaces/Time`` stamps here.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from builtin_interfaces.msg import Time
+from geometry_msgs.msg import Point, Quaternion, TransformStamped, Twist
+from nav_msgs.msg import Odometry
+from rosgraph_msgs.msg import Clock
+from sensor_msgs.msg import LaserScan
+from std_msgs.msg import UInt32
+from visualization_msgs.msg import Marker, MarkerArray
+
+NANOSECONDS_PER_SECOND = 1_000_000_000
+
+
+def stamp_from_seconds(seconds: float) -> Time:
+    """Return the stamp of a time in seconds (rounded to the nanosecond)."""
+    nanoseconds = round(seconds * NANOSECONDS_PER_SECOND)
+    sec, nanosec = divmod(nanoseconds, NANOSECONDS_PER_SECOND)
+    return Time(sec=sec, nanosec=nanosec)
+
+
+def seconds_from_stamp(stamp: Time) -> float:
+    """Return a stamp as seconds."""
+    return stamp.sec + stamp.nanosec / NANOSECONDS_PER_SECOND
+
+
+def clock_message(seconds: float) -> Clock:
+    """Return the /clock message of a simulated time [s]."""
+    return Clock(clock=stamp_from_seconds(seconds))
+
+
+def quaternion_from_yaw(yaw: float) -> Quaternion:
+    """Return the quaternion of a rotation by yaw [rad] about z."""
+    return Quaternion(x=0.0, y=0.0, z=math.sin(yaw / 2.0), w=math.cos(yaw / 2.0))
+
+
+def yaw_from_quaternion(q: Quaternion) -> float:
+    """Return the yaw [rad] about z of a quaternion (the planar part of the rotation)."""
+    return math.atan2(2.0 * (q.w * q.z + q.x * q.y), 1.0 - 2.0 * (q.y * q.y + q.z * q.z))
+
+
+def laser_scan_message(ranges: np.ndarray, stamp_s: float, frame_id: str, angle_min: float,
+                       angle_increment: float, range_min: float, range_max: float,
+                       scan_time: float = 0.0) -> LaserScan:
+    """
+    Return a LaserScan of ``ranges`` [m], beam i at ``angle_min + i * angle_increment``.
+
+    +inf means no return within range and NaN an invalid reading (REP 117); they pass as they
+    are. All beams are taken at the same instant (``time_increment`` 0).
+    """
+    ranges = np.asarray(ranges, dtype=np.float32)
+    msg = LaserScan()
+    msg.header.stamp = stamp_from_seconds(stamp_s)
+    msg.header.frame_id = frame_id
+    msg.angle_min = float(angle_min)
+    msg.angle_increment = float(angle_increment)
+    msg.angle_max = float(angle_min + (len(ranges) - 1) * angle_increment)
+    msg.time_increment = 0.0
+    msg.scan_time = float(scan_time)
+    msg.range_min = float(range_min)
+    msg.range_max = float(range_max)
+    msg.ranges = ranges
+    return msg
+
+
+def ranges_from_scan(msg: LaserScan) -> np.ndarray:
+    """Return the ranges [m] of a LaserScan as a float64 array (inf and NaN kept)."""
+    return np.asarray(msg.ranges, dtype=float)
+
+
+def scan_angles(msg: LaserScan) -> np.ndarray:
+    """Return the beam angles [rad] of a LaserScan in its own frame."""
+    return msg.angle_min + msg.angle_increment * np.arange(len(msg.ranges))
+
+
+def odometry_message(pose: np.ndarray, velocity: np.ndarray, stamp_s: float,
+                     frame_id: str = 'odom', child_frame_id: str = 'base_link') -> Odometry:
+    """Return the Odometry of a pose (x, y, yaw) in frame_id and a body velocity (vx, vy, w)."""
+    x, y, yaw = (float(v) for v in pose)
+    vx, vy, w = (float(v) for v in velocity)
+    msg = Odometry()
+    msg.header.stamp = stamp_from_seconds(stamp_s)
+    msg.header.frame_id = frame_id
+    msg.child_frame_id = child_frame_id
+    msg.pose.pose.position.x, msg.pose.pose.position.y = x, y
+    msg.pose.pose.orientation = quaternion_from_yaw(yaw)
+    msg.twist.twist.linear.x, msg.twist.twist.linear.y = vx, vy
+    msg.twist.twist.angular.z = w
+    return msg
+
+
+def pose_from_odometry(msg: Odometry) -> np.ndarray:
+    """Return the planar pose (x, y, yaw) of an Odometry message."""
+    p = msg.pose.pose
+    return np.array([p.position.x, p.position.y, yaw_from_quaternion(p.orientation)])
+
+
+def velocity_from_odometry(msg: Odometry) -> np.ndarray:
+    """Return the body-frame velocity (vx, vy, w) of an Odometry message."""
+    t = msg.twist.twist
+    return np.array([t.linear.x, t.linear.y, t.angular.z])
+
+
+def transform_message(pose: np.ndarray, stamp_s: float, frame_id: str = 'odom',
+                      child_frame_id: str = 'base_link') -> TransformStamped:
+    """Return the transform frame_id -> child_frame_id of a planar pose (x, y, yaw)."""
+    x, y, yaw = (float(v) for v in pose)
+    msg = TransformStamped()
+    msg.header.stamp = stamp_from_seconds(stamp_s)
+    msg.header.frame_id = frame_id
+    msg.child_frame_id = child_frame_id
+    msg.transform.translation.x, msg.transform.translation.y = x, y
+    msg.transform.rotation = quaternion_from_yaw(yaw)
+    return msg
+
+
+def twist_message(vx: float, w: float, vy: float = 0.0) -> Twist:
+    """Return the Twist of a body velocity: forward vx [m/s], turn w [rad/s], sideways vy."""
+    msg = Twist()
+    msg.linear.x, msg.linear.y, msg.angular.z = float(vx), float(vy), float(w)
+    return msg
+
+
+def velocity_from_twist(msg: Twist) -> tuple[float, float, float]:
+    """Return (vx, vy, w) of a Twist; the other three fields do not apply to a planar robot."""
+    return msg.linear.x, msg.linear.y, msg.angular.z
+
+
+def twist_is_finite(msg: Twist) -> bool:
+    """Tell whether all six fields of a Twist are finite numbers."""
+    return all(math.isfinite(v) for v in (msg.linear.x, msg.linear.y, msg.linear.z,
+                                          msg.angular.x, msg.angular.y, msg.angular.z))
+
+
+def count_message(count: int) -> UInt32:
+    """Return a UInt32 of a count."""
+    return UInt32(data=int(count))
+
+
+def wall_markers(segments: np.ndarray, thickness_m: float, stamp_s: float,
+                 frame_id: str = 'odom', namespace: str = 'walls') -> MarkerArray:
+    """Return a MarkerArray with one LINE_LIST marker drawing wall centre lines (N, 4) [m]."""
+    marker = Marker()
+    marker.header.stamp = stamp_from_seconds(stamp_s)
+    marker.header.frame_id = frame_id
+    marker.ns = namespace
+    marker.id = 0
+    marker.type = Marker.LINE_LIST
+    marker.action = Marker.ADD
+    marker.pose.orientation.w = 1.0
+    marker.scale.x = float(thickness_m)  # line width [m]
+    marker.color.r = marker.color.g = marker.color.b = 0.3
+    marker.color.a = 1.0
+    marker.points = [Point(x=float(x), y=float(y), z=0.0)
+                     for x1, y1, x2, y2 in np.asarray(segments, float).reshape(-1, 4)
+                     for x, y in ((x1, y1), (x2, y2))]
+    return MarkerArray(markers=[marker])
+
+
+def segments_from_markers(msg: MarkerArray) -> np.ndarray:
+    """Return the (N, 4) segments x1, y1, x2, y2 drawn by the LINE_LIST markers of an array."""
+    points = [(p.x, p.y) for m in msg.markers if m.type == Marker.LINE_LIST for p in m.points]
+    return np.array(points, dtype=float).reshape(-1, 4)

@@ -1,0 +1,354 @@
+"""
+The simulated robot world: a pymunk space of wall capsules and a disk robot, and its lidar.
+
+Walls are pymunk segment shapes, that is capsules: the centre line of the world file widened by
+half the wall thickness on every side, with round ends (the same model as
+:meth:`ehpf_ros.world.World.clearance`). The outer bounds are four more such walls. The robot is
+a dynamic disk that is driven by setting its velocity before every step; the contact solver
+stops it at a wall and lets it slide along, so that it never passes through one.
+
+States and units (REP 103): a pose is ``(x [m], y [m], yaw [rad])`` in the world frame, which
+is also the ``odom`` frame; a velocity is ``(vx [m/s], vy [m/s], w [rad/s])`` in the robot's
+own frame (x forward, y to the left). Simulated time is ``steps * dt``, so that a run is a pure
+function of the command sequence and never of the wall clock.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from enum import IntEnum
+
+import numpy as np
+import pymunk
+
+from ehpf_ros.world import Sensor, World
+
+ROBOT_MASS_KG = 1.0  # [kg]; walls are static, so the mass only scales internal impulses
+COLLISION_SLOP_M = 0.0005  # [m] overlap pymunk tolerates; its default (0.1) is half a robot
+MAX_TRAVEL_PER_SUBSTEP_M = 0.002  # [m] a pymunk step moves the robot at most this far, which
+#                                  bounds how deep it can enter a wall before the solver acts
+RANGE_MIN_M = 0.02  # [m] nearest range the lidar reports
+
+
+class CollisionType(IntEnum):
+    """pymunk collision types of the two kinds of shapes."""
+
+    ROBOT = 1
+    WALL = 2
+
+
+ROBOT_CATEGORY = 0b1  # pymunk ShapeFilter category of the robot; rays ignore it
+RAY_FILTER = pymunk.ShapeFilter(mask=pymunk.ShapeFilter.ALL_MASKS() ^ ROBOT_CATEGORY)
+
+
+@dataclass(frozen=True)
+class DriveLimits:
+    """Speed and acceleration limits of the drive; ``holonomic`` lets it move sideways too."""
+
+    max_linear_speed_mps: float = 0.5  # norm of (vx, vy) [m/s]
+    max_angular_speed_radps: float = 2.0  # |w| [rad/s]
+    max_linear_accel_mps2: float = 2.0  # norm of the change of (vx, vy) [m/s^2]
+    max_angular_accel_radps2: float = 6.0  # [rad/s^2]
+    holonomic: bool = False
+
+
+def limit_velocity(current: tuple[float, float, float], command: tuple[float, float, float],
+                   limits: DriveLimits, dt: float) -> tuple[float, float, float]:
+    """
+    Return the body velocity (vx, vy, w) after one step of dt towards the command.
+
+    The command is first clipped to the speed limits (vy dropped unless holonomic), then the
+    change from ``current`` is clipped to what the accelerations allow in dt. Plain floats:
+    this runs once a physics step, where numpy's per-call cost would dominate.
+    """
+    vx, vy, w = command
+    if not limits.holonomic:
+        vy = 0.0
+    vx, vy = _clip_norm(vx, vy, limits.max_linear_speed_mps)
+    w = min(max(w, -limits.max_angular_speed_radps), limits.max_angular_speed_radps)
+    dvx, dvy = _clip_norm(vx - current[0], vy - current[1], limits.max_linear_accel_mps2 * dt)
+    max_dw = limits.max_angular_accel_radps2 * dt
+    dw = min(max(w - current[2], -max_dw), max_dw)
+    return current[0] + dvx, current[1] + dvy, current[2] + dw
+
+
+def _clip_norm(x: float, y: float, limit: float) -> tuple[float, float]:
+    norm = math.hypot(x, y)
+    return (x * limit / norm, y * limit / norm) if norm > limit else (x, y)
+
+
+class PhysicsWorld:
+    """
+    A pymunk space built from a :class:`World`: static wall capsules, the disk robot, contacts.
+
+    ``contacts`` counts, in the current attempt, the times the robot began to touch a wall
+    after touching none (touching two walls at a corner is one contact). :meth:`reset` starts a
+    new attempt.
+    """
+
+    def __init__(self, world: World, dt: float, limits: DriveLimits = DriveLimits()):
+        if not dt > 0.0:
+            raise ValueError(f'physics time step must be positive, got {dt}')
+        self.world = world
+        self.dt = dt  # [s]
+        self.limits = limits
+        self.steps = 0
+        self.attempt = 1
+        self.attempt_start_s = 0.0
+        self.contacts = 0
+        self.segments = world.segments(include_bounds=True)  # (N, 4) centre lines [m]
+        self.half_thickness_m = world.wall_thickness_m / 2.0
+        self._command = (0.0, 0.0, 0.0)  # (vx, vy, w) asked for, body frame
+        self._drive = (0.0, 0.0, 0.0)  # (vx, vy, w) the drive delivers, body frame
+        self._substep_s = dt  # [s] length of the last pymunk step
+        self._touching: set[pymunk.Shape] = set()
+
+        self.space = pymunk.Space()
+        self.space.collision_slop = COLLISION_SLOP_M
+        for x1, y1, x2, y2 in self.segments:
+            wall = pymunk.Segment(self.space.static_body, (x1, y1), (x2, y2),
+                                  self.half_thickness_m)
+            wall.friction, wall.elasticity = 0.0, 0.0
+            wall.collision_type = CollisionType.WALL
+            self.space.add(wall)
+        radius = world.robot_radius_m
+        self.body = pymunk.Body(ROBOT_MASS_KG, pymunk.moment_for_circle(ROBOT_MASS_KG, 0, radius))
+        self.robot = pymunk.Circle(self.body, radius)
+        self.robot.friction, self.robot.elasticity = 0.0, 0.0
+        self.robot.collision_type = CollisionType.ROBOT
+        self.robot.filter = pymunk.ShapeFilter(categories=ROBOT_CATEGORY)
+        self.body.velocity_func = self._drive_body
+        self.space.add(self.body, self.robot)
+        self.space.on_collision(CollisionType.ROBOT, CollisionType.WALL,
+                                begin=self._on_touch, separate=self._on_release)
+        self._place_at_start()
+
+    @property
+    def time_s(self) -> float:
+        """Return the simulated time [s] since construction (:meth:`reset` keeps it)."""
+        return self.steps * self.dt
+
+    @property
+    def pose(self) -> np.ndarray:
+        """Return the true planar pose in the world frame: x, y, yaw wrapped to [-pi, pi)."""
+        x, y = self.body.position
+        return np.array([x, y, wrap_angle(self.body.angle)])
+
+    @property
+    def velocity(self) -> np.ndarray:
+        """Return the body-frame vx, vy, w after the last step, contacts included."""
+        # Velocities are set at the heading of mid-step (see _drive_body): undo that turn.
+        heading = self.body.angle + 0.5 * self.body.angular_velocity * self._substep_s
+        c, s = math.cos(heading), math.sin(heading)
+        vx, vy = self.body.velocity
+        return np.array([c * vx + s * vy, -s * vx + c * vy, self.body.angular_velocity])
+
+    @property
+    def command(self) -> np.ndarray:
+        """Return the body-frame velocity (vx, vy, w) currently asked for."""
+        return np.array(self._command)
+
+    @property
+    def touching(self) -> bool:
+        """Tell whether the robot touches a wall now."""
+        return bool(self._touching)
+
+    def set_command(self, vx: float, w: float, vy: float = 0.0):
+        """Ask for a body-frame velocity; the drive limits apply when stepping."""
+        self._command = (float(vx), float(vy), float(w))
+
+    def stop(self):
+        """Ask for zero velocity (the drive decelerates within its limits)."""
+        self._command = (0.0, 0.0, 0.0)
+
+    def step(self, count: int = 1):
+        """Advance ``count`` physics steps of dt under the current command."""
+        for _ in range(count):
+            self._drive = limit_velocity(self._drive, self._command, self.limits, self.dt)
+            substeps = max(1, math.ceil(
+                math.hypot(self._drive[0], self._drive[1]) * self.dt / MAX_TRAVEL_PER_SUBSTEP_M))
+            self._substep_s = self.dt / substeps
+            for _ in range(substeps):
+                self.space.step(self._substep_s)
+            self.steps += 1
+
+    def _drive_body(self, body: pymunk.Body, gravity, damping: float, dt: float):
+        # pymunk moves a body with the velocity the solver left it in the step before, so the
+        # drive sets the velocity here, ahead of the contact solver: a wall can then take
+        # away the part that would push into it, and the robot slides instead of entering.
+        vx, vy, w = self._drive
+        # The heading at mid-step makes the straight move the chord of the true arc.
+        mid = body.angle + 0.5 * w * dt
+        c, s = math.cos(mid), math.sin(mid)
+        body.velocity = (c * vx - s * vy, s * vx + c * vy)
+        body.angular_velocity = w
+
+    def reset(self) -> int:
+        """Put the robot back at the start, at rest, start a new attempt; return its number."""
+        self._command = (0.0, 0.0, 0.0)
+        self._drive = (0.0, 0.0, 0.0)
+        self._place_at_start()
+        self.contacts = 0
+        self.attempt += 1
+        self.attempt_start_s = self.time_s
+        return self.attempt
+
+    def _place_at_start(self):
+        x, y, yaw = self.world.start
+        self.body.position = (x, y)
+        self.body.angle = yaw
+        self.body.velocity = (0.0, 0.0)
+        self.body.angular_velocity = 0.0
+        self.space.reindex_shapes_for_body(self.body)
+
+    def _on_touch(self, arbiter: pymunk.Arbiter, space: pymunk.Space, data):
+        if not self._touching:
+            self.contacts += 1
+        self._touching.add(arbiter.shapes[1])
+
+    def _on_release(self, arbiter: pymunk.Arbiter, space: pymunk.Space, data):
+        self._touching.discard(arbiter.shapes[1])
+
+
+def wrap_angle(angle: float) -> float:
+    """Return the angle [rad] wrapped to [-pi, pi)."""
+    return (angle + math.pi) % (2.0 * math.pi) - math.pi
+
+
+def beam_angles(sensor: Sensor) -> np.ndarray:
+    """
+    Return the beam angles [rad] relative to the heading, in increasing order.
+
+    A full circle spreads the beams over [-pi, pi) at 2 pi / beams; a smaller field of view
+    spans [-fov/2, fov/2] with both ends included (181 beams over 180 deg: one per degree).
+    """
+    if sensor.full_circle:
+        return -math.pi + 2.0 * math.pi * np.arange(sensor.beams) / sensor.beams
+    return np.linspace(-sensor.fov_rad / 2.0, sensor.fov_rad / 2.0, sensor.beams)
+
+
+def beam_increment(sensor: Sensor) -> float:
+    """Return the angle [rad] between neighbouring beams."""
+    if sensor.full_circle:
+        return 2.0 * math.pi / sensor.beams
+    return sensor.fov_rad / (sensor.beams - 1)
+
+
+@dataclass(frozen=True)
+class WallGeometry:
+    """Wall capsules as the ray caster needs them: two sides and two round ends each."""
+
+    side_starts: np.ndarray  # (2N, 2) start of each straight side [m]
+    side_edges: np.ndarray  # (2N, 2) side vector, start to end [m]
+    side_boxes: np.ndarray  # (2N, 4) xmin, ymin, xmax, ymax of each side [m]
+    cap_centres: np.ndarray  # (2N, 2) centre of each round end [m]
+    radius_m: float  # half the wall thickness [m]
+
+    @classmethod
+    def of(cls, segments: np.ndarray, half_thickness_m: float) -> WallGeometry:
+        """Build it from (N, 4) centre lines x1, y1, x2, y2 and half the thickness."""
+        segments = np.asarray(segments, float).reshape(-1, 4)
+        a, b = segments[:, :2], segments[:, 2:]
+        edge = b - a
+        unit = edge / np.linalg.norm(edge, axis=1, keepdims=True)
+        offset = half_thickness_m * np.column_stack([-unit[:, 1], unit[:, 0]])
+        starts = np.vstack([a + offset, a - offset])
+        ends = np.vstack([b + offset, b - offset])
+        return cls(side_starts=starts, side_edges=ends - starts,
+                   side_boxes=np.hstack([np.minimum(starts, ends), np.maximum(starts, ends)]),
+                   cap_centres=np.vstack([a, b]), radius_m=half_thickness_m)
+
+
+def cast_rays(origin: np.ndarray, angles: np.ndarray, walls: WallGeometry,
+              max_range_m: float) -> np.ndarray:
+    """
+    Return the distance [m] along each world-frame ray angle to the first wall, +inf if none.
+
+    Vectorised over rays x wall parts; parts whose bounding box lies out of range are skipped.
+    The origin must lie outside every wall (the robot's centre always does); a distance beyond
+    ``max_range_m`` reads +inf (REP 117).
+    """
+    ox, oy = float(origin[0]), float(origin[1])
+    dx, dy = np.cos(angles)[:, None], np.sin(angles)[:, None]  # (R, 1)
+    nearest = np.full(len(angles), np.inf)
+    near_side = _boxes_overlap(walls.side_boxes, ox, oy, max_range_m)
+    near_cap = np.all(np.abs(walls.cap_centres - (ox, oy)) <= max_range_m + walls.radius_m,
+                      axis=1)
+    with np.errstate(divide='ignore', invalid='ignore'):
+        # Straight sides: o + t d = p + s e with t >= 0 and 0 <= s <= 1 (NaN for parallels
+        # fails every comparison, and a ray along a side meets the round end first).
+        px = walls.side_starts[near_side, 0] - ox
+        py = walls.side_starts[near_side, 1] - oy
+        ex, ey = walls.side_edges[near_side, 0], walls.side_edges[near_side, 1]
+        denominator = dx * ey - dy * ex
+        t = (px * ey - py * ex) / denominator
+        s = (px * dy - py * dx) / denominator
+        hit = (t >= 0.0) & (s >= 0.0) & (s <= 1.0)
+        if hit.size:
+            nearest = np.minimum(nearest, np.where(hit, t, np.inf).min(axis=1))
+        # Round ends: the nearer root of |o + t d - c| = r.
+        wx = walls.cap_centres[near_cap, 0] - ox
+        wy = walls.cap_centres[near_cap, 1] - oy
+        along = wx * dx + wy * dy
+        t = along - np.sqrt(along * along - (wx * wx + wy * wy - walls.radius_m ** 2))
+        if t.size:
+            nearest = np.minimum(nearest, np.where(t >= 0.0, t, np.inf).min(axis=1))
+    return np.where(nearest <= max_range_m, nearest, np.inf)
+
+
+def _boxes_overlap(boxes: np.ndarray, x: float, y: float, half_size: float) -> np.ndarray:
+    return ((boxes[:, 0] <= x + half_size) & (boxes[:, 2] >= x - half_size)
+            & (boxes[:, 1] <= y + half_size) & (boxes[:, 3] >= y - half_size))
+
+
+def cast_rays_pymunk(space: pymunk.Space, origin: np.ndarray, angles: np.ndarray,
+                     max_range_m: float) -> np.ndarray:
+    """Return the same distances as :func:`cast_rays` with one pymunk segment query a ray."""
+    x, y = float(origin[0]), float(origin[1])
+    ranges = np.full(len(angles), np.inf)
+    for i, angle in enumerate(angles):
+        end = (x + max_range_m * math.cos(angle), y + max_range_m * math.sin(angle))
+        hit = space.segment_query_first((x, y), end, 0.0, RAY_FILTER)
+        if hit is not None:
+            ranges[i] = hit.alpha * max_range_m
+    return ranges
+
+
+class Lidar:
+    """
+    A planar lidar at the robot's centre: the world's range, field of view and beam count.
+
+    ``noise_std_m`` adds seeded Gaussian noise to every return (clipped to the range limits);
+    ``dropout_probability`` turns a beam into NaN (an invalid reading, REP 117). Both may be
+    changed between scans; the random stream depends only on ``seed`` and the scan count.
+    """
+
+    def __init__(self, sensor: Sensor, walls: WallGeometry, noise_std_m: float = 0.0,
+                 dropout_probability: float = 0.0, seed: int = 0,
+                 range_min_m: float = RANGE_MIN_M):
+        self.sensor = sensor
+        self.walls = walls
+        self.noise_std_m = noise_std_m
+        self.dropout_probability = dropout_probability
+        self.range_min_m = range_min_m
+        self.angles = beam_angles(sensor)  # relative to the heading [rad]
+        self._rng = np.random.default_rng(seed)
+
+    @property
+    def range_max_m(self) -> float:
+        """Return the largest range [m] a return can have."""
+        return self.sensor.range_m
+
+    def scan(self, pose: np.ndarray) -> np.ndarray:
+        """Return the ranges [m] seen from pose (x, y, yaw), beam order as :attr:`angles`."""
+        ranges = cast_rays(pose[:2], pose[2] + self.angles, self.walls, self.sensor.range_m)
+        # Draw both every scan, so that the stream does not depend on the settings.
+        noise = self._rng.standard_normal(ranges.shape)
+        dropped = self._rng.random(ranges.shape) < self.dropout_probability
+        if self.noise_std_m > 0.0:
+            hit = np.isfinite(ranges)
+            ranges[hit] = np.clip(ranges[hit] + self.noise_std_m * noise[hit],
+                                  self.range_min_m, self.sensor.range_m)
+        ranges[dropped] = np.nan
+        return ranges

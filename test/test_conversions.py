@@ -1,0 +1,91 @@
+"""Tests of ehpf_ros.conversions: every field written is read back, REP 103 / 117 kept."""
+
+import math
+
+import numpy as np
+import pytest
+from geometry_msgs.msg import Twist
+from visualization_msgs.msg import Marker
+
+from ehpf_ros import conversions as conv
+
+
+@pytest.mark.parametrize('seconds, sec, nanosec', [
+    (0.0, 0, 0), (41.2, 41, 200_000_000), (1.999_999_999_6, 2, 0), (0.1 * 3, 0, 300_000_000)])
+def test_stamps_round_to_the_nanosecond_and_read_back(seconds, sec, nanosec):
+    """A time in seconds becomes sec + nanosec (carrying into sec) and reads back."""
+    stamp = conv.stamp_from_seconds(seconds)
+    assert (stamp.sec, stamp.nanosec) == (sec, nanosec)
+    assert conv.seconds_from_stamp(stamp) == pytest.approx(seconds, abs=1e-9)
+    assert conv.clock_message(seconds).clock == stamp
+
+
+@pytest.mark.parametrize('yaw', [0.0, 0.7, -2.9, math.pi - 1e-9])
+def test_yaw_survives_the_quaternion(yaw):
+    """A rotation about z is a unit quaternion that gives the yaw back."""
+    q = conv.quaternion_from_yaw(yaw)
+    assert q.x == 0.0 and q.y == 0.0
+    assert math.hypot(q.z, q.w) == pytest.approx(1.0)
+    assert conv.yaw_from_quaternion(q) == pytest.approx(yaw)
+
+
+def test_laser_scan_keeps_inf_nan_and_the_angles():
+    """Ranges pass as float32 with inf and NaN; angle_max is the last beam's angle."""
+    ranges = np.array([1.0, np.inf, 0.5, np.nan])
+    msg = conv.laser_scan_message(ranges, 2.5, 'base_scan', -math.pi, math.pi / 2, 0.02, 1.5,
+                                  scan_time=0.1)
+    assert msg.header.frame_id == 'base_scan'
+    assert conv.seconds_from_stamp(msg.header.stamp) == pytest.approx(2.5)
+    assert msg.angle_max == pytest.approx(math.pi / 2)
+    assert (msg.range_min, msg.range_max, msg.time_increment) == pytest.approx((0.02, 1.5, 0.0))
+    assert msg.scan_time == pytest.approx(0.1)
+    back = conv.ranges_from_scan(msg)
+    assert back[0] == 1.0 and back[2] == 0.5
+    assert np.isposinf(back[1]) and np.isnan(back[3])
+    np.testing.assert_allclose(conv.scan_angles(msg), [-math.pi, -math.pi / 2, 0, math.pi / 2],
+                               atol=1e-6)
+
+
+def test_odometry_round_trip():
+    """Pose, body velocity, frames and stamp of an Odometry read back."""
+    msg = conv.odometry_message(np.array([1.5, -2.0, 0.4]), np.array([0.3, 0.05, -0.2]), 7.01)
+    assert (msg.header.frame_id, msg.child_frame_id) == ('odom', 'base_link')
+    assert conv.seconds_from_stamp(msg.header.stamp) == pytest.approx(7.01)
+    np.testing.assert_allclose(conv.pose_from_odometry(msg), [1.5, -2.0, 0.4])
+    np.testing.assert_allclose(conv.velocity_from_odometry(msg), [0.3, 0.05, -0.2])
+
+
+def test_transform_of_a_pose():
+    """The odom -> base_link transform carries the pose."""
+    msg = conv.transform_message(np.array([1.0, 2.0, -0.5]), 3.0)
+    assert (msg.header.frame_id, msg.child_frame_id) == ('odom', 'base_link')
+    assert (msg.transform.translation.x, msg.transform.translation.y) == (1.0, 2.0)
+    assert conv.yaw_from_quaternion(msg.transform.rotation) == pytest.approx(-0.5)
+
+
+def test_twist_round_trip_and_finiteness():
+    """A twist of (vx, w, vy) reads back as (vx, vy, w); any NaN or inf field makes it unfit."""
+    msg = conv.twist_message(0.4, -0.3, vy=0.1)
+    assert conv.velocity_from_twist(msg) == pytest.approx((0.4, 0.1, -0.3))
+    assert conv.twist_is_finite(msg)
+    for field, value in (('x', math.nan), ('z', math.inf)):
+        bad = Twist()
+        setattr(bad.linear if field == 'x' else bad.angular, field, value)
+        assert not conv.twist_is_finite(bad)
+
+
+def test_wall_markers_draw_every_segment():
+    """One LINE_LIST marker, two points a wall, its width the wall thickness; reads back."""
+    segments = np.array([[0.0, 0.0, 1.0, 0.0], [1.0, 0.0, 1.0, 2.0], [3.0, 3.0, 4.0, 5.0]])
+    msg = conv.wall_markers(segments, 0.1, 0.0)
+    assert len(msg.markers) == 1
+    marker = msg.markers[0]
+    assert marker.type == Marker.LINE_LIST and marker.header.frame_id == 'odom'
+    assert marker.scale.x == pytest.approx(0.1) and len(marker.points) == 6
+    assert marker.color.a == 1.0 and marker.pose.orientation.w == 1.0
+    np.testing.assert_array_equal(conv.segments_from_markers(msg), segments)
+
+
+def test_count_message():
+    """A count becomes a UInt32."""
+    assert conv.count_message(3).data == 3

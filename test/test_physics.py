@@ -1,0 +1,329 @@
+"""Tests of ehpf_ros.physics: the lidar against analytic distances, the drive, the contacts."""
+
+import math
+
+import numpy as np
+import pytest
+
+from ehpf_ros.physics import (
+    beam_angles, beam_increment, cast_rays, cast_rays_pymunk, DriveLimits, Lidar,
+    limit_velocity, PhysicsWorld, WallGeometry, wrap_angle)
+from ehpf_ros.world import load_world, parse_world, Sensor
+
+HALF = 0.05  # half the wall thickness of the test worlds [m]
+DT = 0.01  # [s]
+FAST = DriveLimits(max_linear_speed_mps=2.0, max_angular_speed_radps=4.0,
+                   max_linear_accel_mps2=1e6, max_angular_accel_radps2=1e6)
+
+
+def box_world(width=6.0, height=4.0, walls=(), start=(1.0, 1.0, 0.0), sensor_range=10.0,
+              fov_deg=360, beams=360, thickness=2 * HALF):
+    """Return a world of bounds [0, width] x [0, height]; start is x, y, yaw [rad]."""
+    return parse_world({
+        'name': 'box', 'bounds': [0.0, 0.0, width, height], 'wall_thickness': thickness,
+        'walls': [list(w) for w in walls], 'robot': {'radius': 0.2},
+        'start': [start[0], start[1], math.degrees(start[2])], 'goal': [width - 1.0, height - 1.0],
+        'sensor': {'range': sensor_range, 'fov_deg': fov_deg, 'beams': beams}})
+
+
+def distance_to_box_inside(origin, angles, inner):
+    """Return the analytic distance from inside the rectangle inner (xmin, ymin, xmax, ymax)."""
+    dx, dy = np.cos(angles), np.sin(angles)
+    with np.errstate(divide='ignore'):
+        tx = np.where(dx > 0, (inner[2] - origin[0]) / dx, (inner[0] - origin[0]) / dx)
+        ty = np.where(dy > 0, (inner[3] - origin[1]) / dy, (inner[1] - origin[1]) / dy)
+    return np.minimum(np.abs(tx), np.abs(ty))
+
+
+def lidar_of(world, **kwargs):
+    """Return a Lidar on a world's walls."""
+    walls = WallGeometry.of(world.segments(), world.wall_thickness_m / 2)
+    return Lidar(world.sensor, walls, **kwargs)
+
+
+@pytest.mark.parametrize('pose', [(1.0, 1.0, 0.0), (3.3, 2.1, 0.7), (5.5, 0.4, -2.9)])
+def test_every_beam_reads_the_analytic_distance_inside_a_box(pose):
+    """Inside a box every beam hits the inner face of the bounds at the analytic distance."""
+    world = box_world()
+    ranges = lidar_of(world).scan(np.array(pose))
+    expected = distance_to_box_inside(pose, pose[2] + beam_angles(world.sensor),
+                                      (HALF, HALF, 6.0 - HALF, 4.0 - HALF))
+    assert ranges.shape == (360,)
+    assert np.all(np.isfinite(ranges))
+    assert np.max(np.abs(ranges - expected)) < 1e-3
+
+
+def test_beams_beyond_range_read_inf_and_the_rest_the_distance():
+    """Near one wall only the beams that reach it within range return; the others are +inf."""
+    world = box_world(width=20.0, height=20.0, start=(10.0, 1.0, 0.3), sensor_range=1.5)
+    pose = np.array([10.0, 1.0, 0.3])
+    ranges = lidar_of(world).scan(pose)
+    expected = distance_to_box_inside(pose, pose[2] + beam_angles(world.sensor),
+                                      (HALF, HALF, 20.0 - HALF, 20.0 - HALF))
+    reachable = expected <= 1.5
+    assert 0 < reachable.sum() < 360
+    assert np.all(np.isposinf(ranges[~reachable]))
+    assert np.max(np.abs(ranges[reachable] - expected[reachable])) < 1e-3
+
+
+def test_open_space_reads_inf_on_every_beam():
+    """In the middle of a large room with a short range nothing returns."""
+    world = box_world(width=20.0, height=20.0, start=(10.0, 10.0, 0.0), sensor_range=1.5)
+    assert np.all(np.isposinf(lidar_of(world).scan(np.array([10.0, 10.0, 1.0]))))
+
+
+def test_side_and_round_end_of_an_interior_wall():
+    """A beam meets the flat side at x - h, and a beam aimed at an end meets its cap at d - h."""
+    world = box_world(walls=[(3.0, 1.0, 3.0, 3.0)], start=(1.0, 2.0, 0.0))
+    walls = WallGeometry.of(world.segments(), HALF)
+    side = cast_rays(np.array([1.0, 2.0]), np.array([0.0]), walls, 10.0)
+    assert side[0] == pytest.approx(2.0 - HALF, abs=1e-9)
+    origin = np.array([1.0, 3.5])
+    to_end = np.array([math.atan2(3.0 - 3.5, 3.0 - 1.0)])
+    cap = cast_rays(origin, to_end, walls, 10.0)
+    assert cap[0] == pytest.approx(math.hypot(2.0, 0.5) - HALF, abs=1e-9)
+
+
+def test_ray_from_inside_a_walls_band_meets_its_round_end():
+    """
+    From a doorway, in line with the wall, a ray along it meets the round end at the analytic t.
+
+    (pymunk's segment query misses the end from there: one reason the product casts with
+    numpy.)
+    """
+    world = box_world(walls=[(1.0, 2.0, 3.0, 2.0)], start=(3.5, 1.0, 0.0))
+    walls = WallGeometry.of(world.segments(), HALF)
+    ranges = cast_rays(np.array([3.09, 1.96]), np.array([math.pi]), walls, 10.0)
+    assert ranges[0] == pytest.approx(0.09 - math.sqrt(HALF ** 2 - 0.04 ** 2), abs=1e-9)
+
+
+def test_pymunk_queries_agree_with_the_numpy_caster_away_from_wall_bands():
+    """Both ray casters give the same ranges where the origin is not in line with a wall."""
+    world = load_world('house')
+    physics = PhysicsWorld(world, DT)
+    walls = WallGeometry.of(physics.segments, physics.half_thickness_m)
+    angles = beam_angles(world.sensor)
+    rng = np.random.default_rng(4)
+    segments = physics.segments
+    edges = segments[:, 2:] - segments[:, :2]
+    normals = np.column_stack([-edges[:, 1], edges[:, 0]]) / np.hypot(*edges.T)[:, None]
+    compared = 0
+    while compared < 30:
+        origin = rng.uniform((0.3, 0.3), (11.7, 7.7))
+        line_distance = np.abs(np.sum((origin - segments[:, :2]) * normals, axis=1))
+        if world.clearance(origin)[0] < 0.05 or line_distance.min() < 2 * HALF:
+            continue
+        yaw = rng.uniform(-math.pi, math.pi)
+        numpy_ranges = cast_rays(origin, yaw + angles, walls, 3.0)
+        pymunk_ranges = cast_rays_pymunk(physics.space, origin, yaw + angles, 3.0)
+        np.testing.assert_array_equal(np.isinf(numpy_ranges), np.isinf(pymunk_ranges))
+        hit = np.isfinite(numpy_ranges)
+        assert np.max(np.abs(numpy_ranges[hit] - pymunk_ranges[hit]), initial=0.0) < 1e-9
+        compared += 1
+
+
+def test_full_circle_beams_spread_over_minus_pi_to_pi():
+    """360 beams over a circle: from -pi in steps of 1 degree, pi itself excluded."""
+    sensor = Sensor(1.5, 2 * math.pi, 360)
+    angles = beam_angles(sensor)
+    assert angles[0] == pytest.approx(-math.pi)
+    assert angles[-1] == pytest.approx(math.pi - math.radians(1))
+    np.testing.assert_allclose(np.diff(angles), beam_increment(sensor))
+    assert beam_increment(sensor) == pytest.approx(math.radians(1))
+
+
+def test_semicircle_covers_exactly_the_forward_half():
+    """181 beams over 180 deg run from -pi/2 to pi/2 inclusive, and see only what is ahead."""
+    world = box_world(start=(1.0, 2.0, 0.0), fov_deg=180, beams=181)
+    angles = beam_angles(world.sensor)
+    assert len(angles) == 181
+    assert angles[0] == pytest.approx(-math.pi / 2) and angles[-1] == pytest.approx(math.pi / 2)
+    np.testing.assert_allclose(np.diff(angles), math.radians(1))
+    assert beam_increment(world.sensor) == pytest.approx(math.radians(1))
+    # Heading +x at 1 m from the west wall: nothing reads the 0.95 m to the wall behind.
+    pose = np.array([1.0, 2.0, 0.0])
+    ranges = lidar_of(world).scan(pose)
+    expected = distance_to_box_inside(pose, angles, (HALF, HALF, 6.0 - HALF, 4.0 - HALF))
+    assert np.max(np.abs(ranges - expected)) < 1e-3
+    assert ranges[90] == pytest.approx(5.0 - HALF, abs=1e-3)
+    assert ranges.min() == pytest.approx(2.0 - HALF, abs=1e-3)  # the side walls, at +-90 deg
+
+
+def test_noise_and_dropout_are_seeded_and_have_the_asked_statistics():
+    """Noise has the asked spread, dropout the asked rate (NaN), and one seed one stream."""
+    world = box_world(width=20.0, height=20.0, start=(10.0, 10.0, 0.0), sensor_range=15.0,
+                      beams=3600)
+    pose = np.array([10.0, 10.0, 0.0])
+    clean = lidar_of(world).scan(pose)
+    noisy = lidar_of(world, noise_std_m=0.02, dropout_probability=0.1, seed=7)
+    first = noisy.scan(pose)
+    again = lidar_of(world, noise_std_m=0.02, dropout_probability=0.1, seed=7).scan(pose)
+    np.testing.assert_array_equal(first, again)
+    dropped = np.isnan(first)
+    assert dropped.mean() == pytest.approx(0.1, abs=0.02)
+    hit = ~dropped & np.isfinite(clean)
+    assert hit.sum() > 2000
+    assert np.std(first[hit] - clean[hit]) == pytest.approx(0.02, rel=0.1)
+    assert not np.array_equal(noisy.scan(pose), first)  # the stream moves on
+
+
+def test_noise_keeps_inf_and_stays_within_the_range_limits():
+    """Noise never turns a no-return into a return, nor pushes a return past range_max."""
+    world = box_world(width=20.0, height=20.0, start=(10.0, 1.0, 0.0), sensor_range=1.5)
+    lidar = lidar_of(world, noise_std_m=0.5, seed=1)
+    clean = lidar_of(world).scan(np.array([10.0, 1.0, 0.0]))
+    ranges = lidar.scan(np.array([10.0, 1.0, 0.0]))
+    np.testing.assert_array_equal(np.isinf(ranges), np.isinf(clean))
+    finite = ranges[np.isfinite(ranges)]
+    assert finite.min() >= lidar.range_min_m and finite.max() <= 1.5
+
+
+def test_limit_velocity_clips_speed_then_acceleration():
+    """The command is clipped to the speeds, then the change to what the accelerations allow."""
+    limits = DriveLimits(max_linear_speed_mps=0.5, max_angular_speed_radps=1.0,
+                         max_linear_accel_mps2=1.0, max_angular_accel_radps2=2.0)
+    assert limit_velocity((0.0, 0.0, 0.0), (3.0, 0.0, -5.0), limits, 0.1) == pytest.approx(
+        (0.1, 0.0, -0.2))
+    assert limit_velocity((0.45, 0.0, -0.9), (3.0, 0.0, -5.0), limits, 0.1) == pytest.approx(
+        (0.5, 0.0, -1.0))
+    assert limit_velocity((0.0, 0.0, 0.0), (0.0, 1.0, 0.0), limits, 0.1)[1] == 0.0
+    holonomic = DriveLimits(max_linear_speed_mps=0.5, holonomic=True,
+                            max_linear_accel_mps2=100.0)
+    assert limit_velocity((0.0, 0.0, 0.0), (3.0, 4.0, 0.0), holonomic, 0.1) == pytest.approx(
+        (0.3, 0.4, 0.0))
+
+
+def test_constant_twist_follows_the_unicycle_arc_within_one_percent():
+    """At v = 0.4 m/s, w = 0.3 rad/s for 6 s from (5, 5, 0.5) ends on the analytic arc."""
+    world = box_world(width=12.0, height=12.0, start=(5.0, 5.0, 0.5))
+    physics = PhysicsWorld(world, DT, FAST)
+    physics.set_command(0.4, 0.3)
+    physics.step(600)
+    v, w, t, yaw0 = 0.4, 0.3, 6.0, 0.5
+    expected = np.array([5.0 + v / w * (math.sin(yaw0 + w * t) - math.sin(yaw0)),
+                         5.0 - v / w * (math.cos(yaw0 + w * t) - math.cos(yaw0)),
+                         wrap_angle(yaw0 + w * t)])
+    assert physics.time_s == pytest.approx(6.0)
+    travelled = v * t
+    assert np.hypot(*(physics.pose[:2] - expected[:2])) < 0.01 * travelled
+    assert abs(wrap_angle(physics.pose[2] - expected[2])) < 0.01 * w * t
+    assert physics.velocity == pytest.approx((0.4, 0.0, 0.3), abs=1e-9)
+    assert physics.contacts == 0
+
+
+def test_straight_drive_ramps_up_at_the_acceleration_limit():
+    """From rest at a = 1 m/s^2 to 0.5 m/s, 4 s cover 0.5 * 4 - 0.5^2 / 2 m within 1 %."""
+    world = box_world(width=12.0, height=4.0, start=(1.0, 2.0, 0.0))
+    physics = PhysicsWorld(world, DT, DriveLimits(max_linear_speed_mps=0.5,
+                                                  max_linear_accel_mps2=1.0))
+    physics.set_command(5.0, 0.0)
+    physics.step(400)
+    assert physics.pose[0] - 1.0 == pytest.approx(2.0 - 0.125, rel=0.01)
+    assert physics.pose[1] == pytest.approx(2.0, abs=1e-9)
+
+
+def test_sideways_command_moves_only_a_holonomic_robot():
+    """linear.y moves the robot sideways when holonomic and is ignored otherwise."""
+    world = box_world(width=12.0, height=12.0, start=(5.0, 5.0, math.pi / 2))
+    for holonomic, expected_dx in ((True, -0.5), (False, 0.0)):
+        limits = DriveLimits(max_linear_accel_mps2=1e6, holonomic=holonomic)
+        physics = PhysicsWorld(world, DT, limits)
+        physics.set_command(0.0, 0.0, vy=0.5)
+        physics.step(100)
+        assert physics.pose[0] - 5.0 == pytest.approx(expected_dx, abs=0.005)
+        assert physics.pose[1] == pytest.approx(5.0, abs=1e-6)
+
+
+def test_driving_into_a_wall_counts_one_contact_and_never_enters_it():
+    """Pushed into the east wall for 4 s the robot stops at its surface; one contact counts."""
+    world = box_world(start=(4.0, 2.0, 0.0))
+    physics = PhysicsWorld(world, DT, DriveLimits(max_linear_speed_mps=1.0))
+    physics.set_command(1.0, 0.0)
+    clearance = []
+    for _ in range(400):
+        physics.step()
+        clearance.append(world.clearance(physics.pose[:2])[0])
+    assert physics.contacts == 1 and physics.touching
+    assert min(clearance) > world.robot_radius_m - 0.002
+    assert physics.pose[0] == pytest.approx(6.0 - HALF - world.robot_radius_m, abs=0.002)
+    assert physics.velocity[0] == pytest.approx(0.0, abs=1e-3)
+
+
+def test_a_glancing_wall_is_slid_along_and_each_new_touch_counts():
+    """Heading 30 deg into the north wall the robot slides east; backing off and back is two."""
+    world = box_world(width=12.0, start=(2.0, 3.0, math.radians(30)))
+    physics = PhysicsWorld(world, DT, FAST)
+    physics.set_command(0.5, 0.0)
+    physics.step(400)
+    assert physics.contacts == 1
+    assert physics.pose[1] == pytest.approx(4.0 - HALF - 0.2, abs=0.002)
+    # Sliding: the wall takes away the normal part, 0.433 m/s east remains (in body axes).
+    along = 0.5 * math.cos(math.radians(30))
+    assert physics.velocity[:2] == pytest.approx(
+        (along * math.cos(math.radians(30)), -along * math.sin(math.radians(30))), abs=1e-3)
+    physics.set_command(-0.5, 0.0)
+    physics.step(100)
+    assert not physics.touching
+    physics.set_command(0.5, 0.0)
+    physics.step(200)
+    assert physics.contacts == 2
+
+
+def test_a_corner_touching_two_walls_is_one_contact():
+    """Driven into a corner the robot touches two walls at once: that is one contact."""
+    world = box_world(start=(4.5, 2.5, math.radians(45)))
+    physics = PhysicsWorld(world, DT, FAST)
+    physics.set_command(0.5, 0.0)
+    physics.step(800)
+    assert physics.pose[:2] == pytest.approx((6.0 - 0.25, 4.0 - 0.25), abs=0.003)
+    assert physics.contacts == 1
+
+
+def test_a_fast_robot_at_a_coarse_step_does_not_cross_a_thin_wall():
+    """2 m/s at 20 Hz (0.1 m a step) against a 1 cm wall: substeps keep the robot out."""
+    world = box_world(walls=[(3.0, 0.0, 3.0, 4.0)], start=(1.0, 2.0, 0.0), thickness=0.01)
+    physics = PhysicsWorld(world, 0.05, FAST)
+    physics.set_command(2.0, 0.0)
+    physics.step(60)
+    assert physics.pose[0] == pytest.approx(3.0 - 0.005 - 0.2, abs=0.002)
+    assert physics.contacts == 1
+
+
+def test_reset_starts_a_new_attempt_at_rest_at_the_start():
+    """After a collision, reset: start pose, zero velocity and command, no contacts, attempt 2."""
+    world = box_world(start=(4.0, 2.0, 0.0))
+    physics = PhysicsWorld(world, DT)
+    physics.set_command(1.0, 0.5)
+    physics.step(500)
+    assert physics.contacts >= 1
+    assert physics.reset() == 2
+    assert physics.pose == pytest.approx((4.0, 2.0, 0.0))
+    assert physics.contacts == 0 and physics.attempt == 2
+    assert physics.attempt_start_s == pytest.approx(5.0)
+    assert not np.any(physics.command)
+    physics.step(10)
+    assert physics.pose == pytest.approx((4.0, 2.0, 0.0))
+    assert physics.velocity == pytest.approx((0.0, 0.0, 0.0))
+    assert physics.contacts == 0 and not physics.touching
+    assert physics.time_s == pytest.approx(5.1)
+
+
+def test_same_commands_give_bit_identical_runs():
+    """The physics is a pure function of the command sequence."""
+    world = load_world('two_walls')
+    poses = []
+    for _ in range(2):
+        physics = PhysicsWorld(world, DT)
+        trace = []
+        for k in range(300):
+            physics.set_command(0.5, math.sin(k / 20.0))
+            physics.step()
+            trace.append(physics.pose)
+        poses.append(np.array(trace))
+    np.testing.assert_array_equal(poses[0], poses[1])
+
+
+def test_invalid_time_step_is_refused():
+    """A non-positive dt is an error, not a frozen world."""
+    with pytest.raises(ValueError, match='positive'):
+        PhysicsWorld(load_world('two_walls'), 0.0)
