@@ -13,9 +13,11 @@ cells beside them unknown rather than free.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
+from scipy import ndimage
+from scipy.spatial import cKDTree
 
 from ehpf_ros.grid import Grid
 
@@ -141,3 +143,228 @@ def sweep(grid: Grid, origin_xy, angles_world: np.ndarray, ranges: np.ndarray,
         window[origin_cell[0] - lo[0], origin_cell[1] - lo[1]] = True
     free[lo[0]:hi[0], lo[1]:hi[1]] = window
     return Swept(free, hits)
+
+
+WALL_MARGIN_M = 0.03  # [m] kept between the robot's disk and a sensed wall, beyond its radius
+GRID_PADDING_CELLS = 2  # unknown cells kept around the sensed disc, so its rim is a boundary
+LINE_SAMPLES_PER_CELL = 3  # samples per cell when testing a straight line against a grid
+
+
+@dataclass(frozen=True)
+class FrontierArc:
+    """
+    A free arc of the frontier: a run of consecutive beams with no return within the range.
+
+    ``points`` are the usable positions along it: world points at the problem's usable radius,
+    in beam order, kept only where they are free C-space cells reachable from the robot.
+    ``beams`` is the first and last beam index of the run in the scan's own order (inclusive;
+    ``last < first`` when the run wraps through the end of a full-circle scan).
+    ``obstacle_ends`` are the hit points of the beams just outside the run, the r_obst of eq. 6:
+    none for a full free circle or where the run ends at the edge of the field of view or at an
+    invalid beam.
+    """
+
+    points: np.ndarray  # float (P, 2) world x, y [m]
+    beams: tuple[int, int]
+    obstacle_ends: np.ndarray  # float (K, 2) world x, y [m], K in 0, 1, 2
+
+
+@dataclass(frozen=True)
+class LocalProblem:
+    """
+    The local problem of one scan: where the robot may go and where the frontier lies.
+
+    ``grid.free`` is the free configuration space of the disk robot: swept, farther than
+    ``clearance_m`` (robot radius + wall margin) from every hit and from every cell the scan
+    did not sweep. ``reachable`` is the part 4-connected to the robot's cell (the field core's
+    stencil). All masks have the grid's (rows, cols) shape.
+    """
+
+    pose: tuple[float, float, float]  # x [m], y [m], yaw [rad] of the robot at the scan
+    grid: Grid
+    sensed: np.ndarray  # bool: cells the beams swept
+    obstacles: np.ndarray  # bool: cells within clearance_m of a hit
+    reachable: np.ndarray  # bool: free cells 4-connected to robot_cell
+    hits: np.ndarray  # float (H, 2) world x, y [m] of the returns
+    arcs: tuple[FrontierArc, ...]
+    robot_cell: tuple[int, int]  # row, col
+    sensor_range_m: float
+    clearance_m: float  # robot radius + wall margin [m]
+    usable_radius_m: float  # radius [m] of the frontier positions, inside the free C-space
+    robot_freed: bool = False  # the robot was within clearance of a wall; a channel was freed
+
+    @property
+    def robot_xy(self) -> np.ndarray:
+        """Return the robot position (x, y) [m]."""
+        return np.array(self.pose[:2], dtype=float)
+
+    def frontier_points(self) -> tuple[np.ndarray, np.ndarray]:
+        """Return every arc's points stacked (P, 2) and the index of the arc of each point."""
+        if not self.arcs:
+            return np.zeros((0, 2)), np.zeros(0, dtype=int)
+        points = np.vstack([arc.points for arc in self.arcs])
+        owner = np.concatenate([np.full(len(arc.points), i) for i, arc in enumerate(self.arcs)])
+        return points, owner
+
+    def is_reachable(self, points: np.ndarray) -> np.ndarray:
+        """Return whether each (x, y) point lies in a reachable free cell."""
+        cells = self.grid.cell_of(points)
+        inside = self.grid.contains(cells)
+        result = np.zeros(inside.shape, dtype=bool)
+        result[inside] = self.reachable[cells[inside][..., 0], cells[inside][..., 1]]
+        return result
+
+    def line_is_reachable(self, a, b) -> bool:
+        """Return whether the straight line from ``a`` to ``b`` stays in reachable cells."""
+        return bool(self.is_reachable(line_samples(a, b, self.grid.resolution)).all())
+
+
+def line_samples(a, b, resolution: float) -> np.ndarray:
+    """Return points along the segment a-b, ``LINE_SAMPLES_PER_CELL`` per cell, both ends."""
+    a = np.asarray(a, dtype=float)
+    b = np.asarray(b, dtype=float)
+    count = max(2, int(np.ceil(np.linalg.norm(b - a) / resolution * LINE_SAMPLES_PER_CELL)) + 1)
+    return a + np.linspace(0.0, 1.0, count)[:, None] * (b - a)
+
+
+def local_grid(centre_xy, radius_m: float, resolution: float) -> Grid:
+    """Return an all-unknown grid covering the disc, its cells aligned with the world lattice."""
+    pad = radius_m + GRID_PADDING_CELLS * resolution
+    lo = np.floor((np.asarray(centre_xy, float) - pad) / resolution) * resolution
+    hi = np.ceil((np.asarray(centre_xy, float) + pad) / resolution) * resolution
+    grid = Grid.covering((lo[0], lo[1], hi[0], hi[1]), resolution)
+    return grid.with_free(np.zeros(grid.shape, dtype=bool))
+
+
+def near_points(grid: Grid, points: np.ndarray, radius_m: float, among: np.ndarray) -> np.ndarray:
+    """Return which cells of the mask ``among`` lie (centre) within ``radius_m`` of a point."""
+    near = np.zeros(grid.shape, dtype=bool)
+    if len(points) == 0 or not among.any():
+        return near
+    cells = np.argwhere(among)
+    distance, _ = cKDTree(points).query(grid.centre_of(cells), distance_upper_bound=radius_m)
+    close = distance <= radius_m
+    near[cells[close, 0], cells[close, 1]] = True
+    return near
+
+
+def distance_to_unswept(grid: Grid, sensed: np.ndarray) -> np.ndarray:
+    """Return, per cell, the distance [m] from its centre to the edge of the unswept cells."""
+    if not sensed.any():
+        return np.zeros(grid.shape)
+    # The EDT measures centre to centre; the unswept cell's own edge is half a cell nearer.
+    return ndimage.distance_transform_edt(sensed) * grid.resolution - grid.resolution / 2
+
+
+def free_channel(free: np.ndarray, sensed: np.ndarray, robot_cell) -> np.ndarray:
+    """
+    Return ``free`` plus a straight channel of swept cells from the robot to the nearest free one.
+
+    Used when the robot is itself within clearance of a wall (it brushed one): the field then
+    still has a connected domain and the robot moves away from the wall first.
+    """
+    free = free.copy()
+    candidates = np.argwhere(free)
+    if len(candidates) == 0:
+        free[robot_cell] = True
+        return free
+    nearest = candidates[np.argmin(np.sum((candidates - np.asarray(robot_cell)) ** 2, axis=1))]
+    count = int(np.abs(nearest - np.asarray(robot_cell)).max()) * LINE_SAMPLES_PER_CELL + 1
+    cells = np.rint(np.linspace(robot_cell, nearest, count)).astype(int)
+    keep = sensed[cells[:, 0], cells[:, 1]]
+    free[cells[keep, 0], cells[keep, 1]] = True
+    free[robot_cell] = True
+    return free
+
+
+def beam_runs(no_return: np.ndarray, wraps: bool) -> list[tuple[int, int]]:
+    """
+    Return the (first, last) indices (inclusive) of the runs of True in angular beam order.
+
+    With ``wraps`` (a full circle) a run may pass from the last beam to the first, and then
+    ``last < first``; a scan with every beam True is one run ``(0, n - 1)``.
+    """
+    n = len(no_return)
+    if no_return.all():
+        return [(0, n - 1)]
+    flags = no_return.astype(np.int8)
+    edges = np.diff(np.concatenate([[0], flags, [0]]))
+    starts = list(np.flatnonzero(edges == 1))
+    stops = list(np.flatnonzero(edges == -1) - 1)
+    if wraps and len(starts) > 1 and starts[0] == 0 and stops[-1] == n - 1:
+        starts[0] = starts.pop()
+        stops.pop()
+    return [(int(a), int(b)) for a, b in zip(starts, stops)]
+
+
+def build_local_problem(pose, angles_body: np.ndarray, ranges: np.ndarray,
+                        sensor_range_m: float, fov_rad: float, robot_radius_m: float,
+                        resolution: float = 0.05, wall_margin_m: float = WALL_MARGIN_M,
+                        range_min_m: float = 0.0) -> LocalProblem:
+    """
+    Build the local problem of one scan taken at ``pose`` (x, y, yaw).
+
+    ``ranges`` may be raw: they are cleaned here (:func:`clean_ranges`). Raises
+    :class:`ScanError` for a scan with no beams or with lengths that disagree, and for a scan
+    in which no beam is valid (all NaN); an all-inf scan is a fully free disc.
+    ``fov_rad`` decides whether runs of free beams may wrap through the end of the scan.
+    """
+    angles_body, raw = check_scan(angles_body, ranges)
+    ranges = clean_ranges(raw, range_min_m, sensor_range_m)
+    if np.isnan(ranges).all():
+        raise ScanError(f'no valid beam among the {len(ranges)} of the scan (all NaN)')
+    x, y, yaw = (float(v) for v in pose)
+    if not np.all(np.isfinite([x, y, yaw])):
+        raise ScanError(f'the pose {pose} is not finite')
+    angles_world = angles_body + yaw
+    grid = local_grid((x, y), sensor_range_m, resolution)
+    swept = sweep(grid, (x, y), angles_world, ranges, sensor_range_m)
+    clearance = robot_radius_m + wall_margin_m
+    obstacles = near_points(grid, swept.hits, clearance, among=swept.free)
+    free = swept.free & ~obstacles & (distance_to_unswept(grid, swept.free) >= clearance)
+    robot_cell = tuple(int(v) for v in grid.cell_of(np.array([x, y])))
+    robot_freed = not free[robot_cell]
+    if robot_freed:
+        free = free_channel(free, swept.free, robot_cell)
+    labels, _ = ndimage.label(free)
+    reachable = labels == labels[robot_cell]
+    grid = grid.with_free(free)
+    usable_radius = sensor_range_m - clearance - resolution
+    problem = LocalProblem(
+        pose=(x, y, yaw), grid=grid, sensed=swept.free, obstacles=obstacles,
+        reachable=reachable, hits=swept.hits, arcs=(), robot_cell=robot_cell,
+        sensor_range_m=float(sensor_range_m), clearance_m=clearance,
+        usable_radius_m=usable_radius, robot_freed=robot_freed)
+    arcs = frontier_arcs(problem, angles_world, ranges, full_circle=fov_rad >= FULL_CIRCLE_RAD)
+    return replace(problem, arcs=tuple(arcs))
+
+
+FULL_CIRCLE_RAD = 2.0 * np.pi * (1.0 - 1e-6)  # a field of view this wide wraps around
+
+
+def frontier_arcs(problem: LocalProblem, angles_world: np.ndarray, ranges: np.ndarray,
+                  full_circle: bool) -> list[FrontierArc]:
+    """Return the free arcs of the frontier that have at least one usable position."""
+    order = np.argsort(np.mod(angles_world - angles_world[0], 2.0 * np.pi), kind='stable')
+    a = angles_world[order]
+    r = ranges[order]
+    with np.errstate(invalid='ignore'):  # inf * cos(pi / 2) = NaN: only finite ones are read
+        hit_xy = np.stack([problem.pose[0] + r * np.cos(a), problem.pose[1] + r * np.sin(a)], -1)
+    n = len(r)
+    arcs = []
+    for first, last in beam_runs(np.isposinf(r), wraps=full_circle):
+        run = np.arange(first, last + 1 if last >= first else last + 1 + n) % n
+        angles = np.unwrap(a[run])
+        if len(run) == n:
+            ends = np.zeros((0, 2))
+        else:
+            neighbours = [(first - 1) % n, (last + 1) % n] if full_circle else \
+                [i for i in (first - 1, last + 1) if 0 <= i < n]
+            ends = hit_xy[[i for i in neighbours if np.isfinite(r[i])]]
+        points = problem.robot_xy + problem.usable_radius_m * np.stack(
+            [np.cos(angles), np.sin(angles)], axis=-1)
+        points = points[problem.is_reachable(points)]
+        if len(points):
+            arcs.append(FrontierArc(points=points, beams=(int(order[first]), int(order[last])),
+                                    obstacle_ends=ends.reshape(-1, 2)))
+    return arcs
