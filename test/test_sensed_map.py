@@ -1,0 +1,152 @@
+"""The sensed map: scans integrate into unknown / free / occupied cells; C-space masks; storage."""
+
+import json
+import math
+
+import numpy as np
+import pytest
+
+from ehpf_ros.physics import beam_angles, cast_rays, WallGeometry
+from ehpf_ros.sensed_map import CellState, SensedMap
+from ehpf_ros.world import parse_world, point_segment_distance
+
+RESOLUTION = 0.05  # [m/cell]
+
+
+def make_world(walls, bounds=(0.0, 0.0, 6.0, 6.0), start=(1.0, 1.0, 0.0), goal=(5.0, 5.0)):
+    """Build a small test world with the given interior walls."""
+    return parse_world({
+        'name': 'test', 'bounds': list(bounds), 'wall_thickness': 0.1,
+        'walls': [list(w) for w in walls], 'robot': {'radius': 0.2},
+        'start': list(start), 'goal': list(goal),
+        'sensor': {'range': 1.5, 'fov_deg': 360, 'beams': 360}})
+
+
+def scan(world, sensed, xy):
+    """Ray-cast the world's lidar analytically from ``xy`` into the map; return the hits."""
+    walls = WallGeometry.of(world.segments(include_bounds=True), world.wall_thickness_m / 2)
+    angles = beam_angles(world.sensor)
+    ranges = cast_rays(np.asarray(xy, float), angles, walls, world.sensor.range_m)
+    changed = sensed.add_scan(xy, angles, ranges, world.sensor.range_m)
+    hit = np.isfinite(ranges)
+    hits = np.column_stack([xy[0] + ranges[hit] * np.cos(angles[hit]),
+                            xy[1] + ranges[hit] * np.sin(angles[hit])])
+    return changed, hits
+
+
+def test_scan_in_open_space_frees_the_disc_and_marks_nothing_occupied():
+    world = make_world([])
+    sensed = SensedMap.for_world(world, RESOLUTION)
+    changed, hits = scan(world, sensed, (3.0, 3.0))
+    assert len(hits) == 0
+    counts = sensed.counts()
+    disc_cells = math.pi * 1.5 ** 2 / RESOLUTION ** 2
+    assert counts['occupied'] == 0
+    assert changed == counts['free']
+    assert abs(counts['free'] - disc_cells) / disc_cells < 0.03
+    centres = sensed.grid.centres()
+    radius = np.linalg.norm(centres - (3.0, 3.0), axis=-1)
+    assert not np.any(sensed.free & (radius > 1.5))
+    assert np.all(sensed.free[radius < 1.4])
+
+
+def test_scan_marks_hits_occupied_and_leaves_space_behind_a_wall_unknown():
+    world = make_world([(4.0, 1.0, 4.0, 5.0)])
+    sensed = SensedMap.for_world(world, RESOLUTION)
+    _, hits = scan(world, sensed, (3.0, 3.0))
+    assert len(hits) > 50
+    hit_cells = np.unique(sensed.grid.cell_of(hits), axis=0)
+    assert np.all(sensed.state[hit_cells[:, 0], hit_cells[:, 1]] == CellState.OCCUPIED)
+    assert sensed.counts()['occupied'] == len(hit_cells)
+    # The hits lie on the wall's near face; nothing at or behind it is free.
+    assert np.allclose(hits[:, 0], 3.95, atol=1e-9)
+    centres = sensed.grid.centres()
+    assert not np.any(sensed.free & (centres[..., 0] > 3.95))
+    assert np.count_nonzero(sensed.free) > 2000
+
+
+def test_a_second_identical_scan_changes_nothing_and_scan_order_does_not_matter():
+    world = make_world([(4.0, 1.0, 4.0, 5.0), (1.0, 4.5, 3.0, 4.5)])
+    a = SensedMap.for_world(world, RESOLUTION)
+    b = SensedMap.for_world(world, RESOLUTION)
+    first, _ = scan(world, a, (3.0, 3.0))
+    again, _ = scan(world, a, (3.0, 3.0))
+    scan(world, a, (2.0, 3.8))
+    scan(world, b, (2.0, 3.8))
+    scan(world, b, (3.0, 3.0))
+    assert first > 0 and again == 0
+    assert a == b
+
+
+def test_occupied_wins_over_free_when_merging():
+    sensed = SensedMap.covering((0.0, 0.0, 0.15, 0.05), RESOLUTION)
+    other = SensedMap.covering((0.0, 0.0, 0.15, 0.05), RESOLUTION)
+    sensed.state[0] = [CellState.OCCUPIED, CellState.FREE, CellState.UNKNOWN]
+    other.state[0] = [CellState.FREE, CellState.UNKNOWN, CellState.FREE]
+    assert sensed.merge(other) == 1
+    assert sensed.state[0].tolist() == [CellState.OCCUPIED, CellState.FREE, CellState.FREE]
+    with pytest.raises(ValueError, match='cannot merge'):
+        sensed.merge(SensedMap.covering((0.0, 0.0, 0.2, 0.05), RESOLUTION))
+
+
+def test_obstacle_distance_blocked_and_known_free_around_one_occupied_cell():
+    sensed = SensedMap.covering((0.0, 0.0, 3.0, 3.0), RESOLUTION)
+    sensed.state[:] = CellState.FREE
+    sensed.state[30, 30] = CellState.OCCUPIED  # centre (1.525, 1.525)
+    distance = sensed.obstacle_distance()
+    assert distance[30, 40] == pytest.approx(0.5)
+    assert distance[0, 0] == pytest.approx(RESOLUTION / 2)  # the grid's edge counts
+    blocked = sensed.blocked(0.2, 0.1)
+    centres = sensed.grid.centres()
+    near_cell = np.linalg.norm(centres - (1.525, 1.525), axis=-1) <= 0.3 + 1e-9
+    near_edge = np.min(np.stack([centres[..., 0], 3.0 - centres[..., 0],
+                                 centres[..., 1], 3.0 - centres[..., 1]]), axis=0) <= 0.3
+    assert np.array_equal(blocked, near_cell | near_edge)
+    assert np.array_equal(sensed.known_free(0.2, 0.1), ~blocked)
+    sensed.state[10, 10] = CellState.UNKNOWN
+    assert not sensed.known_free(0.2, 0.1)[10, 10]
+    assert sensed.passable(0.2, 0.1, allow_unknown=True)[10, 10]
+    assert sensed.as_grid(0.2, 0.1, allow_unknown=False).free.sum() == (
+        sensed.known_free(0.2, 0.1).sum())
+
+
+def test_distance_at_matches_the_grid_distance_at_cell_centres():
+    world = make_world([(4.0, 1.0, 4.0, 5.0)])
+    sensed = SensedMap.for_world(world, RESOLUTION)
+    scan(world, sensed, (3.0, 3.0))
+    cells = np.array([[60, 60], [20, 70], [100, 30], [3, 3]])
+    centres = sensed.grid.centre_of(cells)
+    assert np.allclose(sensed.distance_at(centres),
+                       sensed.obstacle_distance()[cells[:, 0], cells[:, 1]])
+    # The wall face seen is x = 3.95 near y = 3; occupied cell centres lie within a cell of it.
+    beside = sensed.grid.centre_of(np.array([[60, c] for c in range(62, 78)] + [[50, 70]]))
+    face = point_segment_distance(beside, np.array([[3.95, 1.0, 3.95, 5.0]])).min(axis=1)
+    assert np.all(np.abs(sensed.distance_at(beside) - face) < RESOLUTION)
+
+
+def test_serialisation_round_trip_through_json_and_bad_data_is_refused():
+    world = make_world([(4.0, 1.0, 4.0, 5.0)])
+    sensed = SensedMap.for_world(world, RESOLUTION)
+    scan(world, sensed, (3.0, 3.0))
+    data = json.loads(json.dumps(sensed.to_dict()))
+    back = SensedMap.from_dict(data)
+    assert back == sensed and back is not sensed
+    assert back.counts() == sensed.counts()
+    assert len(data['state']) < sensed.state.size / 10  # compressed
+    for key, value, message in (('state', 'not base64!', 'malformed'),
+                                ('shape', [5, 5], 'holds'),
+                                ('encoding', 'raw', 'encoding'),
+                                ('resolution', -1.0, 'invalid')):
+        with pytest.raises(ValueError, match=message):
+            SensedMap.from_dict({**data, key: value})
+    with pytest.raises(ValueError, match='malformed'):
+        SensedMap.from_dict({k: v for k, v in data.items() if k != 'origin'})
+
+
+def test_copy_is_independent_and_state_at_reads_outside_as_occupied():
+    sensed = SensedMap.covering((0.0, 0.0, 1.0, 1.0), RESOLUTION)
+    twin = sensed.copy()
+    twin.state[2, 3] = CellState.FREE
+    assert sensed.state[2, 3] == CellState.UNKNOWN and sensed != twin
+    values = twin.state_at(np.array([[0.175, 0.125], [-0.1, 0.5], [0.5, 0.5]]))
+    assert values.tolist() == [CellState.FREE, CellState.OCCUPIED, CellState.UNKNOWN]
