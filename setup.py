@@ -36,6 +36,7 @@ setup(
     license='Apache-2.0',
     entry_points={
         'console_scripts': [
+            'simulator = ehpf_ros.nodes.simulator:main',
         ],
     },
 )

@@ -1,0 +1,357 @@
+"""
+The ``simulator`` node: a pymunk world that publishes LaserScan and Odometry and obeys Twist.
+
+Publishes ``scan`` (LaserScan, frame ``base_scan``), ``odom`` (Odometry ``odom`` ->
+``base_link``; the odom frame is the world frame, so the pose is the true world pose),
+``/clock``, ``walls`` (MarkerArray, latched) and ``collisions`` (UInt32, contacts in this
+attempt); subscribes ``cmd_vel`` (Twist); serves ``~/reset`` (Trigger). Every stamp is simulated
+time, which starts at 0.
+
+Simulated time advances in physics steps of ``1 / physics_rate_hz``; at every scan instant the
+node publishes /clock, odom, collisions and then the scan, all with the same stamp. Without
+``lockstep`` simulated time follows the wall clock times ``real_time_factor``. With ``lockstep``
+it stops after each scan until a ``cmd_vel`` arrives (at most ``lockstep_timeout_s`` wall
+seconds), so that a run is a pure function of the commands and not of the machine's load;
+``real_time_factor`` then only caps the speed.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import sys
+import time
+
+from geometry_msgs.msg import Twist
+from nav_msgs.msg import Odometry
+import rclpy
+from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
+from rclpy.exceptions import InvalidParameterValueException
+from rclpy.executors import ExternalShutdownException
+from rclpy.node import Node
+from rclpy.qos import (DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy,
+                       qos_profile_sensor_data)
+from rosgraph_msgs.msg import Clock
+from sensor_msgs.msg import LaserScan
+from std_msgs.msg import UInt32
+from std_srvs.srv import Trigger
+from visualization_msgs.msg import MarkerArray
+
+from ehpf_ros import conversions
+from ehpf_ros.physics import beam_increment, DriveLimits, Lidar, PhysicsWorld, WallGeometry
+from ehpf_ros.world import load_world, WorldError
+
+SCAN_FRAME = 'base_scan'
+ODOM_FRAME = 'odom'
+BASE_FRAME = 'base_link'
+MAX_LAG_WALL_S = 0.25  # [s] wall time of simulation the node catches up on after a stall
+MAX_TICK_S = 0.01  # [s] longest wall period of the stepping timer
+MIN_TICK_S = 0.001  # [s] shortest wall period of the stepping timer
+WARN_EVERY_S = 5.0  # [s] throttle of repeated warnings
+LATCHED = QoSProfile(depth=1, history=HistoryPolicy.KEEP_LAST,
+                     reliability=ReliabilityPolicy.RELIABLE,
+                     durability=DurabilityPolicy.TRANSIENT_LOCAL)
+
+
+@dataclasses.dataclass(frozen=True)
+class Setting:
+    """A parameter: typed default, unit-bearing description, range; ``live`` if settable."""
+
+    default: object
+    description: str
+    low: float | None = None
+    high: float | None = None
+    live: bool = False
+
+    def descriptor(self) -> ParameterDescriptor:
+        """Return its ParameterDescriptor (read-only unless live, with its range)."""
+        descriptor = ParameterDescriptor(description=self.description, read_only=not self.live)
+        if isinstance(self.default, bool) or self.low is None:
+            return descriptor
+        if isinstance(self.default, int):
+            descriptor.integer_range = [IntegerRange(from_value=int(self.low),
+                                                     to_value=int(self.high), step=1)]
+        else:
+            descriptor.floating_point_range = [FloatingPointRange(
+                from_value=float(self.low), to_value=float(self.high), step=0.0)]
+        return descriptor
+
+
+SETTINGS = {
+    'world': Setting('two_walls', 'world: a name under config/worlds/ or a path to a YAML file'),
+    'physics_rate_hz': Setting(100.0, 'physics steps per simulated second [Hz]', 20.0, 1000.0),
+    'scan_rate_hz': Setting(10.0, 'scans per simulated second [Hz]', 0.5, 100.0),
+    # Above the scan rate, a consumer that takes one message a topic per executor wait (as
+    # rclpy does) while it answers every scan falls behind on odom and loses some.
+    'odom_rate_hz': Setting(10.0, 'odometry and /clock messages per simulated second [Hz], '
+                            'always also at every scan', 1.0, 1000.0),
+    'real_time_factor': Setting(1.0, 'simulated seconds per wall second (an upper bound in '
+                                'lockstep)', 0.01, 1000.0, live=True),
+    'range_noise_std_m': Setting(0.0, 'standard deviation of the Gaussian range noise [m]',
+                                 0.0, 1.0, live=True),
+    'dropout_probability': Setting(0.0, 'probability that a beam reads NaN', 0.0, 1.0,
+                                   live=True),
+    'max_linear_speed_mps': Setting(0.5, 'largest linear speed of the robot [m/s]', 0.0, 2.0,
+                                    live=True),
+    'max_angular_speed_radps': Setting(2.0, 'largest turn rate of the robot [rad/s]', 0.0, 10.0,
+                                       live=True),
+    'max_linear_accel_mps2': Setting(2.0, 'largest linear acceleration [m/s^2]', 0.01, 100.0,
+                                     live=True),
+    'max_angular_accel_radps2': Setting(6.0, 'largest angular acceleration [rad/s^2]', 0.01,
+                                        1000.0, live=True),
+    'holonomic': Setting(False, 'obey Twist.linear.y too (sideways motion)', live=True),
+    'cmd_timeout_s': Setting(0.5, 'simulated seconds without cmd_vel after which the robot '
+                             'stops [s]', 0.01, 3600.0, live=True),
+    'seed': Setting(0, 'seed of the range noise and dropout', 0, 2 ** 31 - 1),
+    'lockstep': Setting(False, 'after each scan, hold simulated time until a cmd_vel arrives'),
+    'lockstep_timeout_s': Setting(5.0, 'wall seconds a lockstep scan waits for its cmd_vel '
+                                  'before going on with a warning [s]', 0.1, 3600.0, live=True),
+}
+
+
+class Simulator(Node):
+    """The simulator node; keyword arguments (context, namespace, overrides) go to Node."""
+
+    def __init__(self, **kwargs):
+        super().__init__('simulator', **kwargs)
+        for name, setting in SETTINGS.items():
+            self.declare_parameter(name, setting.default, setting.descriptor())
+        self._read_parameters()
+        self.world = load_world(self.world_name)
+
+        self.physics = PhysicsWorld(self.world, 1.0 / self.physics_rate_hz, self._drive_limits())
+        self.lidar = Lidar(self.world.sensor,
+                           WallGeometry.of(self.physics.segments, self.physics.half_thickness_m),
+                           noise_std_m=self.range_noise_std_m,
+                           dropout_probability=self.dropout_probability, seed=self.seed)
+        self.steps_per_scan = max(1, round(self.physics_rate_hz / self.scan_rate_hz))
+        self.steps_per_odom = max(1, round(self.physics_rate_hz / self.odom_rate_hz))
+        self.scan_period_s = self.steps_per_scan * self.physics.dt
+        if not math.isclose(self.scan_period_s * self.scan_rate_hz, 1.0, rel_tol=1e-9):
+            self.get_logger().warning(
+                f'scan_rate_hz {self.scan_rate_hz} does not divide physics_rate_hz '
+                f'{self.physics_rate_hz}: scanning every {self.steps_per_scan} steps '
+                f'({1.0 / self.scan_period_s:.4g} Hz)')
+        self.rejected_commands = 0  # Twists with NaN or inf fields, ignored
+        self.scans_published = 0
+        self._last_command_s: float | None = None  # sim time of the last cmd_vel
+        self._awaiting_answer = False  # lockstep: a scan is out, no cmd_vel yet
+        self._discard_answer = False  # lockstep: that scan was taken before a reset
+        self._scan_wall_s = 0.0  # [s] monotonic wall time the last scan went out
+        self._started = False
+        self._credit_s = 0.0  # [s] simulated time the pacing allows ahead
+        self._last_pace_wall_s = time.monotonic()
+
+        self.scan_pub = self.create_publisher(LaserScan, 'scan', qos_profile_sensor_data)
+        self.odom_pub = self.create_publisher(Odometry, 'odom', 10)
+        self.clock_pub = self.create_publisher(Clock, '/clock', 10)
+        self.walls_pub = self.create_publisher(MarkerArray, 'walls', LATCHED)
+        self.collisions_pub = self.create_publisher(UInt32, 'collisions', LATCHED)
+        self.cmd_sub = self.create_subscription(Twist, 'cmd_vel', self._on_cmd_vel, 10)
+        self.reset_srv = self.create_service(Trigger, '~/reset', self._on_reset)
+        self.tf_broadcaster = self._make_tf_broadcaster()
+        self.walls_pub.publish(conversions.wall_markers(
+            self.physics.segments, self.world.wall_thickness_m, 0.0, ODOM_FRAME))
+        self.add_post_set_parameters_callback(self._on_parameters_set)
+        self._timer = self.create_timer(self._tick_period_s(), self._advance)
+        mode = 'lockstep' if self.lockstep else f'{self.real_time_factor:g} x real time'
+        self.get_logger().info(
+            f"world '{self.world.name}' ({self.world.source}), {mode}, physics "
+            f'{self.physics_rate_hz:g} Hz, scan {1.0 / self.scan_period_s:g} Hz, '
+            f'{self.world.sensor.beams} beams')
+
+    # --- parameters ---------------------------------------------------------------------
+
+    def _read_parameters(self):
+        value = {name: self.get_parameter(name).value for name in SETTINGS}
+        self.world_name = value['world']
+        self.physics_rate_hz = value['physics_rate_hz']
+        self.scan_rate_hz = value['scan_rate_hz']
+        self.odom_rate_hz = value['odom_rate_hz']
+        self.seed = value['seed']
+        self.lockstep = value['lockstep']
+        self._read_live_parameters(value)
+
+    def _read_live_parameters(self, value: dict):
+        self.real_time_factor = value['real_time_factor']
+        self.range_noise_std_m = value['range_noise_std_m']
+        self.dropout_probability = value['dropout_probability']
+        self.max_linear_speed_mps = value['max_linear_speed_mps']
+        self.max_angular_speed_radps = value['max_angular_speed_radps']
+        self.max_linear_accel_mps2 = value['max_linear_accel_mps2']
+        self.max_angular_accel_radps2 = value['max_angular_accel_radps2']
+        self.holonomic = value['holonomic']
+        self.cmd_timeout_s = value['cmd_timeout_s']
+        self.lockstep_timeout_s = value['lockstep_timeout_s']
+
+    def _drive_limits(self) -> DriveLimits:
+        return DriveLimits(max_linear_speed_mps=self.max_linear_speed_mps,
+                           max_angular_speed_radps=self.max_angular_speed_radps,
+                           max_linear_accel_mps2=self.max_linear_accel_mps2,
+                           max_angular_accel_radps2=self.max_angular_accel_radps2,
+                           holonomic=self.holonomic)
+
+    def _on_parameters_set(self, parameters):
+        # rclpy has already refused values outside the declared ranges (naming the parameter,
+        # its limits and the value) and every change to a read-only (start-up) parameter.
+        factor = self.real_time_factor
+        self._read_live_parameters({name: self.get_parameter(name).value
+                                    for name in SETTINGS if SETTINGS[name].live})
+        self.physics.limits = self._drive_limits()
+        self.lidar.noise_std_m = self.range_noise_std_m
+        self.lidar.dropout_probability = self.dropout_probability
+        if self.real_time_factor != factor:
+            self._timer.cancel()
+            self.destroy_timer(self._timer)
+            self._timer = self.create_timer(self._tick_period_s(), self._advance)
+
+    def _tick_period_s(self) -> float:
+        return min(MAX_TICK_S, max(MIN_TICK_S, self.physics.dt / self.real_time_factor))
+
+    # --- time ---------------------------------------------------------------------------
+
+    def _advance(self):
+        """Step the physics as far as the pacing and the lockstep allow, publishing on the way."""
+        now = time.monotonic()
+        elapsed, self._last_pace_wall_s = now - self._last_pace_wall_s, now
+        if not self._started:
+            if self.lockstep and not self._consumer_present():
+                return
+            self._started = True
+            self._publish_instant(scan=True)
+            return
+        if self._awaiting_answer:
+            if now - self._scan_wall_s < self.lockstep_timeout_s:
+                return
+            self.get_logger().warning(
+                f'lockstep: no cmd_vel answered the scan of sim time '
+                f'{self.physics.time_s:.3f} s within {self.lockstep_timeout_s:g} s; going on',
+                throttle_duration_sec=WARN_EVERY_S)
+            self._awaiting_answer = False
+            return
+        self._credit_s += elapsed * self.real_time_factor
+        most = max(self.scan_period_s, MAX_LAG_WALL_S * self.real_time_factor)
+        if self._credit_s > most:
+            if not self.lockstep:
+                self.get_logger().warning(
+                    f'cannot keep up with real_time_factor {self.real_time_factor:g}',
+                    throttle_duration_sec=WARN_EVERY_S)
+            self._credit_s = most
+        # Steps until the next scan at most, then back to the executor so that consumers of
+        # the scan run before the simulation goes on.
+        while self._credit_s >= self.physics.dt * (1.0 - 1e-9):
+            self._credit_s -= self.physics.dt
+            self._step()
+            if self.physics.steps % self.steps_per_scan == 0:
+                self._publish_instant(scan=True)
+                return
+            if self.physics.steps % self.steps_per_odom == 0:
+                self._publish_instant(scan=False)
+
+    def _consumer_present(self) -> bool:
+        present = (self.scan_pub.get_subscription_count() > 0
+                   and self.cmd_sub.get_publisher_count() > 0)
+        if not present:
+            self.get_logger().info('lockstep: waiting for a scan subscriber and a cmd_vel '
+                                   'publisher', once=True)
+        return present
+
+    def _step(self):
+        if (self._last_command_s is not None
+                and self.physics.time_s - self._last_command_s >= self.cmd_timeout_s):
+            self.get_logger().warning(
+                f'no cmd_vel for {self.cmd_timeout_s:g} s (sim time): stopping the robot',
+                throttle_duration_sec=WARN_EVERY_S)
+            self.physics.stop()
+            self._last_command_s = None
+        self.physics.step()
+
+    def _publish_instant(self, scan: bool):
+        """Publish /clock and odom (and, at a scan instant, collisions then scan) stamped now."""
+        stamp_s = self.physics.time_s
+        pose = self.physics.pose
+        self.clock_pub.publish(conversions.clock_message(stamp_s))
+        self.odom_pub.publish(conversions.odometry_message(
+            pose, self.physics.velocity, stamp_s, ODOM_FRAME, BASE_FRAME))
+        if self.tf_broadcaster is not None:
+            self.tf_broadcaster.sendTransform(
+                conversions.transform_message(pose, stamp_s, ODOM_FRAME, BASE_FRAME))
+        if not scan:
+            return
+        self.collisions_pub.publish(conversions.count_message(self.physics.contacts))
+        self.scan_pub.publish(conversions.laser_scan_message(
+            self.lidar.scan(pose), stamp_s, SCAN_FRAME, float(self.lidar.angles[0]),
+            beam_increment(self.world.sensor), self.lidar.range_min_m, self.lidar.range_max_m,
+            scan_time=self.scan_period_s))
+        self.scans_published += 1
+        if self.lockstep:
+            self._awaiting_answer = True
+            self._scan_wall_s = time.monotonic()
+
+    # --- inputs -------------------------------------------------------------------------
+
+    def _on_cmd_vel(self, msg: Twist):
+        answered = self._awaiting_answer
+        self._awaiting_answer = False
+        if self._discard_answer and answered:
+            # It answers a scan taken before the reset: the new attempt starts at rest.
+            self._discard_answer = False
+        elif not conversions.twist_is_finite(msg):
+            self.rejected_commands += 1
+            self.get_logger().warning(
+                f'ignoring a cmd_vel with NaN or infinite fields ({self.rejected_commands} so '
+                'far); stopping the robot', throttle_duration_sec=WARN_EVERY_S)
+            self.physics.stop()
+            self._last_command_s = None
+        else:
+            vx, vy, w = conversions.velocity_from_twist(msg)
+            self.physics.set_command(vx, w, vy)
+            self._last_command_s = self.physics.time_s
+        if answered:
+            self._advance()
+
+    def _on_reset(self, request: Trigger.Request, response: Trigger.Response):
+        attempt = self.physics.reset()
+        self._last_command_s = None
+        # In lockstep the scan that is out still gets its answer before time goes on (and
+        # nothing is published in between), so every later scan shows the reset robot.
+        self._discard_answer = self._awaiting_answer
+        response.success = True
+        response.message = f'attempt {attempt} started at sim time {self.physics.time_s:.3f} s'
+        self.get_logger().info(response.message)
+        return response
+
+    # --- tf -----------------------------------------------------------------------------
+
+    def _make_tf_broadcaster(self):
+        try:
+            from tf2_ros import TransformBroadcaster
+        except ImportError:
+            self.get_logger().info(
+                f'tf2_ros cannot be imported here: not broadcasting {ODOM_FRAME} -> '
+                f'{BASE_FRAME} (odom carries the same pose)')
+            return None
+        return TransformBroadcaster(self)
+
+
+def main(args=None) -> int:
+    """Run the simulator node; return 1 when the world or a parameter is invalid."""
+    rclpy.init(args=args)
+    node = None
+    try:
+        node = Simulator()
+        rclpy.spin(node)
+    except (WorldError, InvalidParameterValueException) as error:
+        rclpy.logging.get_logger('simulator').fatal(f'cannot start: {error}')
+        return 1
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    finally:
+        if node is not None:
+            node.destroy_node()
+        rclpy.try_shutdown()
+    return 0
+
+
+if __name__ == '__main__':
+    sys.exit(main())
