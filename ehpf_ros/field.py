@@ -1,0 +1,560 @@
+"""
+The harmonic boundary value problem on a grid: assemble, solve, descend.
+
+The unknowns are the free cells that are neither source (V = 1) nor sink (V = 0). Each satisfies
+the 5-point discrete Laplace equation ``sum over neighbours (V_n - V_c) = 0``:
+
+* **Neumann** (the paper's eq. 2, the default): a neighbour that is an obstacle or lies beyond the
+  grid border is simply dropped (no flux through that face), so the operator is the graph
+  Laplacian of the free cells.
+* **Dirichlet**: obstacle cells and the ghost cells beyond the border are held at V = 1, so every
+  free cell keeps all four neighbours (the classical HPF of Connolly; compare the paper's Fig. 1).
+
+After the Dirichlet cells are eliminated the matrix is symmetric positive definite (a graph
+Laplacian plus a non-negative diagonal) and an M-matrix, which is why the direct solve below is
+accurate even where V is tiny: the LDL^T factors of an M-matrix and a non-negative right-hand side
+make forward and back substitution sums of non-negative terms, with no cancellation.
+
+Solver choice, measured on the 2-core machines (bench/field_bench.py prints the table):
+
+* SuperLU (``splu``) costs 12-25 ms on an 80x80 cluttered grid whatever the ordering (COLAMD,
+  MMD_AT_PLUS_A in symmetric mode, geometric nested dissection with NATURAL); pyamg's smoothed
+  aggregation with CG costs ~40 ms and gives only normwise accuracy; CHOLMOD through cholespy
+  ~20 ms (analysis each call); a LAPACK band Cholesky ~20 ms.
+* QDLDL (``qdldl`` wheel, a sparse LDL^T with AMD ordering) costs ~9 ms for a fresh factorisation,
+  and ~3-4 ms when the symbolic analysis is reused. Reuse is made possible for every grid of one
+  shape by factorising the *whole* rectangle with a fixed 5-point pattern: cells that are not
+  unknowns become decoupled identity rows and missing couplings are stored zeros, so only the
+  numbers change between scans. That is the path for local grids (up to ``REUSE_MAX_CELLS``).
+  For big grids (the global planner) the fixed pattern wastes work on obstacle cells and a fresh
+  factorisation of the reduced matrix is cheaper, so that is used there.
+* Without qdldl (e.g. a colcon workspace that has only Debian's python3-scipy) the module falls
+  back to SuperLU in symmetric mode with MMD_AT_PLUS_A (the best SuperLU ordering measured) and
+  says so once in the log.
+"""
+
+from __future__ import annotations
+
+import enum
+import logging
+import math
+import threading
+import time
+from collections import OrderedDict, deque
+from dataclasses import dataclass
+
+import numpy as np
+import scipy.sparse as sp
+import scipy.sparse.linalg as spla
+from scipy import ndimage
+
+from ehpf_ros.grid import Grid
+
+try:
+    import qdldl
+except ImportError:  # pragma: no cover - depends on the installation
+    qdldl = None
+
+LOG = logging.getLogger(__name__)
+
+REUSE_MAX_CELLS = 128 * 128  # grids up to this many cells reuse a per-shape symbolic factorisation
+CACHE_SHAPES = 4  # how many grid shapes keep a factorisation object
+STEP_CELLS = 0.5  # length of one continuous descent step [cells]
+SEGMENT_SAMPLES_PER_CELL = 10  # samples per cell length when checking that a segment stays free
+REL_TOL = 16 * np.finfo(float).eps  # relative difference below which two potentials tie
+SNAP_CELLS = 1e-9  # fractional cell coordinates this close to an integer are snapped to it
+FOUR_NEIGHBOURS = ((0, 1), (1, 0), (0, -1), (-1, 0))
+EIGHT_NEIGHBOURS = FOUR_NEIGHBOURS + ((1, 1), (1, -1), (-1, 1), (-1, -1))
+
+
+class ObstacleCondition(enum.Enum):
+    """Boundary condition on obstacle faces and the grid border."""
+
+    NEUMANN = 'neumann'  # no flux: dV/dn = 0
+    DIRICHLET = 'dirichlet'  # held at V = 1
+
+
+@dataclass(frozen=True)
+class HarmonicField:
+    """
+    A solved harmonic potential on a grid.
+
+    ``potential`` is float (rows, cols): 1 on sources, 0 on sinks, harmonic in between; NaN on
+    non-free cells and on free cells not connected to any sink, which ``unreachable`` (bool) marks.
+    """
+
+    grid: Grid  # geometry and free mask that was solved on
+    potential: np.ndarray  # float (rows, cols)
+    unreachable: np.ndarray  # bool (rows, cols): free cells not connected to any sink
+    solve_ms: float  # wall time of solve_field [ms]
+    sources: np.ndarray | None = None  # bool (rows, cols): free cells held at V = 1
+    sinks: np.ndarray | None = None  # bool (rows, cols): free cells held at V = 0
+    obstacles: ObstacleCondition = ObstacleCondition.NEUMANN
+
+    @property
+    def valid(self) -> np.ndarray:
+        """Return the bool (rows, cols) mask of cells that have a value (free and reachable)."""
+        return np.isfinite(self.potential)
+
+    def sink_mask(self) -> np.ndarray:
+        """Return the sink cells (cells at exactly V = 0 if the sinks were not recorded)."""
+        if self.sinks is not None:
+            return self.sinks
+        return self.potential == 0.0
+
+
+# --------------------------------------------------------------------------------------------
+# Assembly and solve
+
+
+def solve_field(grid: Grid, sources: np.ndarray, sinks: np.ndarray,
+                obstacles: ObstacleCondition = ObstacleCondition.NEUMANN) -> HarmonicField:
+    """
+    Solve the discrete Laplace equation on the free cells of ``grid``.
+
+    ``sources`` and ``sinks`` are bool masks of ``grid.shape`` (cells held at V = 1 and V = 0);
+    only their free cells count. Raises ValueError when no free cell is a sink or a cell is both.
+    """
+    started = time.perf_counter()
+    obstacles = ObstacleCondition(obstacles)
+    free = np.asarray(grid.free, dtype=bool)
+    sources = _mask(sources, free.shape, 'sources')
+    sinks = _mask(sinks, free.shape, 'sinks')
+    both = sources & sinks
+    if both.any():
+        raise ValueError(f'{int(both.sum())} cell(s) are both source and sink, e.g. (row, col) '
+                         f'{tuple(int(i) for i in np.argwhere(both)[0])}')
+    sources = sources & free
+    sinks = sinks & free
+    if not sinks.any():
+        raise ValueError('no sink cell among the free cells: the field would be undetermined '
+                         f'({int(free.sum())} free cells of {free.size})')
+
+    reachable = _connected_to(free, sinks)
+    unknown = reachable & ~sources & ~sinks
+    diagonal, right, up, rhs = _equations(free, unknown, sources, obstacles)
+    values = _solve(free.shape, unknown, diagonal, right, up, rhs)
+
+    potential = np.full(free.shape, np.nan)
+    potential[reachable] = np.clip(values[reachable], 0.0, 1.0)
+    potential[sources & reachable] = 1.0
+    potential[sinks] = 0.0
+    solve_ms = (time.perf_counter() - started) * 1e3
+    return HarmonicField(grid, potential, free & ~reachable, solve_ms,
+                         sources=sources, sinks=sinks, obstacles=obstacles)
+
+
+def _mask(mask: np.ndarray, shape: tuple[int, int], name: str) -> np.ndarray:
+    mask = np.asarray(mask, dtype=bool)
+    if mask.shape != shape:
+        raise ValueError(f'{name} mask of shape {mask.shape} for a grid of {shape}')
+    return mask
+
+
+def _connected_to(free: np.ndarray, seeds: np.ndarray) -> np.ndarray:
+    """Return the free cells 4-connected (through free cells) to a seed cell."""
+    labels, _ = ndimage.label(free)  # the default structure is 4-connectivity
+    seed_labels = np.unique(labels[seeds])
+    return np.isin(labels, seed_labels[seed_labels > 0])
+
+
+def _equations(free, unknown, sources, obstacles):
+    """
+    Return the full-grid equations: diagonal, couplings to the right/up neighbour, rhs.
+
+    Rows of cells that are not unknowns are identity rows whose rhs is their held value (1 on
+    sources, 0 elsewhere); couplings are -1 between two unknowns and 0 otherwise.
+    """
+    horizontal = free[:, :-1] & free[:, 1:]  # face between (r, c) and (r, c + 1) is open
+    vertical = free[:-1, :] & free[1:, :]  # face between (r, c) and (r + 1, c) is open
+    source = sources.astype(float)
+    free_neighbours = np.zeros(free.shape)
+    held_at_one = np.zeros(free.shape)  # neighbours held at V = 1 (sources)
+    for face, near, far in ((horizontal, np.s_[:, :-1], np.s_[:, 1:]),
+                            (vertical, np.s_[:-1, :], np.s_[1:, :])):
+        free_neighbours[near] += face
+        free_neighbours[far] += face
+        held_at_one[near] += face * source[far]
+        held_at_one[far] += face * source[near]
+    if obstacles is ObstacleCondition.DIRICHLET:
+        # Obstacle neighbours and ghost cells beyond the border are held at V = 1 as well.
+        held_at_one += 4.0 - free_neighbours
+        free_neighbours = np.full(free.shape, 4.0)
+    diagonal = np.where(unknown, free_neighbours, 1.0)
+    rhs = np.where(unknown, held_at_one, source)
+    right = -(horizontal & unknown[:, :-1] & unknown[:, 1:]).astype(float)
+    up = -(vertical & unknown[:-1, :] & unknown[1:, :]).astype(float)
+    return diagonal, right, up, rhs
+
+
+class _FullGridPattern:
+    """
+    The upper-triangular CSC pattern of the 5-point operator on a whole rows x cols grid.
+
+    Cells are numbered in geometric nested-dissection order (separators last): qdldl's AMD then
+    finds an ordering with ~10% less fill and ~25% less factorisation time than from row-major
+    numbering, on which AMD's tie-breaking is poor (measured on 80x80).
+    """
+
+    def __init__(self, shape: tuple[int, int]):
+        rows, cols = shape
+        self.size = rows * cols
+        self.order = nested_dissection_order(rows, cols)  # matrix index -> row-major cell
+        rank = np.empty(self.size, dtype=np.int64)
+        rank[self.order] = np.arange(self.size)  # row-major cell -> matrix index
+        index = rank.reshape(shape)
+        first = np.concatenate([index.ravel(), index[:, :-1].ravel(), index[:-1, :].ravel()])
+        second = np.concatenate([index.ravel(), index[:, 1:].ravel(), index[1:, :].ravel()])
+        row_of_entry, col_of_entry = np.minimum(first, second), np.maximum(first, second)
+        order = np.lexsort((row_of_entry, col_of_entry))  # CSC: by column, then row
+        self.indices = row_of_entry[order]
+        self.indptr = np.searchsorted(col_of_entry[order], np.arange(self.size + 1))
+        self.slot = np.empty(len(order), dtype=np.int64)
+        self.slot[order] = np.arange(len(order))  # entry k (diagonal, right, up) -> CSC slot
+        self.lock = threading.Lock()
+        self.solver = None  # qdldl.Solver, factorised once, then only updated
+
+    def matrix(self, diagonal, right, up) -> sp.csc_matrix:
+        """Return the upper-triangular matrix with these values in the fixed pattern."""
+        data = np.empty(len(self.slot))
+        data[self.slot] = np.concatenate([diagonal.ravel(), right.ravel(), up.ravel()])
+        return sp.csc_matrix((data, self.indices, self.indptr), shape=(self.size, self.size))
+
+    def solve(self, diagonal, right, up, rhs) -> np.ndarray:
+        """Factorise (reusing the symbolic analysis) and solve; return (rows, cols) values."""
+        upper = self.matrix(diagonal, right, up)
+        with self.lock:
+            if self.solver is None:
+                self.solver = qdldl.Solver(upper, upper=True)
+            else:
+                self.solver.update(upper, upper=True)
+            permuted = self.solver.solve(rhs.ravel()[self.order])
+        values = np.empty(self.size)
+        values[self.order] = permuted
+        return values.reshape(rhs.shape)
+
+
+def nested_dissection_order(rows: int, cols: int, leaf: int = 4) -> np.ndarray:
+    """Return the row-major cell indices of a rows x cols grid in nested-dissection order."""
+    index = np.arange(rows * cols).reshape(rows, cols)
+    parts = []
+
+    def dissect(r0, r1, c0, c1):
+        if r1 <= r0 or c1 <= c0:
+            return
+        if (r1 - r0) * (c1 - c0) <= leaf * leaf or min(r1 - r0, c1 - c0) <= 2:
+            parts.append(index[r0:r1, c0:c1].ravel())
+        elif c1 - c0 >= r1 - r0:
+            middle = (c0 + c1) // 2
+            dissect(r0, r1, c0, middle)
+            dissect(r0, r1, middle + 1, c1)
+            parts.append(index[r0:r1, middle])
+        else:
+            middle = (r0 + r1) // 2
+            dissect(r0, middle, c0, c1)
+            dissect(middle + 1, r1, c0, c1)
+            parts.append(index[middle, c0:c1])
+
+    dissect(0, rows, 0, cols)
+    return np.concatenate(parts)
+
+
+_PATTERNS: OrderedDict[tuple[int, int], _FullGridPattern] = OrderedDict()
+_PATTERNS_LOCK = threading.Lock()
+_FALLBACK_SAID = False
+
+
+def _pattern(shape: tuple[int, int]) -> _FullGridPattern:
+    with _PATTERNS_LOCK:
+        pattern = _PATTERNS.pop(shape, None) or _FullGridPattern(shape)
+        _PATTERNS[shape] = pattern
+        while len(_PATTERNS) > CACHE_SHAPES:
+            _PATTERNS.popitem(last=False)
+        return pattern
+
+
+def _solve(shape, unknown, diagonal, right, up, rhs) -> np.ndarray:
+    """Solve the full-grid equations; return the (rows, cols) values."""
+    if not unknown.any():
+        return rhs.copy()
+    if qdldl is None:
+        return _solve_superlu(shape, unknown, diagonal, right, up, rhs)
+    if unknown.size <= REUSE_MAX_CELLS:
+        return _pattern(shape).solve(diagonal, right, up, rhs)
+    upper, b, where = _reduced(shape, unknown, diagonal, right, up, rhs)
+    values = rhs.copy()
+    values[where] = qdldl.Solver(upper, upper=True).solve(b)
+    return values
+
+
+def _reduced(shape, unknown, diagonal, right, up, rhs):
+    """Return the upper-triangular CSC matrix and rhs restricted to the unknowns."""
+    number = np.full(shape, -1, dtype=np.int64)
+    number[unknown] = np.arange(int(unknown.sum()))
+    n = int(unknown.sum())
+    rows, cols, data = [number[unknown]], [number[unknown]], [diagonal[unknown]]
+    for coupling, near, far in ((right, np.s_[:, :-1], np.s_[:, 1:]),
+                                (up, np.s_[:-1, :], np.s_[1:, :])):
+        linked = coupling != 0.0
+        rows.append(number[near][linked])
+        cols.append(number[far][linked])
+        data.append(coupling[linked])
+    upper = sp.csc_matrix((np.concatenate(data), (np.concatenate(rows), np.concatenate(cols))),
+                          shape=(n, n))
+    return upper, rhs[unknown], unknown
+
+
+def _solve_superlu(shape, unknown, diagonal, right, up, rhs) -> np.ndarray:
+    global _FALLBACK_SAID
+    if not _FALLBACK_SAID:
+        LOG.warning('qdldl is not installed: harmonic fields are solved with SuperLU, '
+                    'about 3x slower (pip install qdldl for the fast path)')
+        _FALLBACK_SAID = True
+    upper, b, where = _reduced(shape, unknown, diagonal, right, up, rhs)
+    full = (upper + sp.triu(upper, k=1).T).tocsc()
+    lu = spla.splu(full, permc_spec='MMD_AT_PLUS_A', diag_pivot_thresh=0.0,
+                   options={'SymmetricMode': True})
+    values = rhs.copy()
+    values[where] = lu.solve(b)
+    return values
+
+
+# --------------------------------------------------------------------------------------------
+# Sampling
+
+
+def potential_at(field: HarmonicField, points: np.ndarray) -> np.ndarray:
+    """
+    Return V at (x, y) points [m] as the descent sees it.
+
+    Bilinear between the four surrounding cell centres where all four have a value, else the value
+    of the containing cell; NaN outside valued cells. Equals the cell value at a cell centre.
+    """
+    pts = np.asarray(points, dtype=float).reshape(-1, 2)
+    out = np.array([_sample(field, float(x), float(y))[0] for x, y in pts])
+    return out.reshape(np.asarray(points).shape[:-1])
+
+
+def _fraction(value: float) -> tuple[int, float]:
+    whole = math.floor(value)
+    frac = value - whole
+    if frac < SNAP_CELLS:
+        return whole, 0.0
+    if frac > 1.0 - SNAP_CELLS:
+        return whole + 1, 0.0
+    return whole, frac
+
+
+def _sample(field: HarmonicField, x: float, y: float):
+    """Return (V, gradient (gx, gy) [1/m] or None) at one point."""
+    res = field.grid.resolution
+    v = field.potential
+    rows, cols = v.shape
+    fx = (x - field.grid.origin[0]) / res - 0.5
+    fy = (y - field.grid.origin[1]) / res - 0.5
+    c0, tx = _fraction(fx)
+    r0, ty = _fraction(fy)
+    if 0 <= r0 and 0 <= c0 and r0 + (ty > 0) < rows and c0 + (tx > 0) < cols:
+        r1, c1 = min(r0 + 1, rows - 1), min(c0 + 1, cols - 1)
+        v00, v01, v10, v11 = v[r0, c0], v[r0, c1], v[r1, c0], v[r1, c1]
+        if math.isfinite(v00 + v01 + v10 + v11):
+            value = ((1 - ty) * ((1 - tx) * v00 + tx * v01)
+                     + ty * ((1 - tx) * v10 + tx * v11))
+            gx = ((1 - ty) * (v01 - v00) + ty * (v11 - v10)) / res
+            gy = ((1 - tx) * (v10 - v00) + tx * (v11 - v01)) / res
+            return value, (gx, gy)
+    col = math.floor(fx + 0.5)
+    row = math.floor(fy + 0.5)
+    if 0 <= row < rows and 0 <= col < cols:
+        return float(v[row, col]), None
+    return math.nan, None
+
+
+# --------------------------------------------------------------------------------------------
+# Descent
+
+
+def descend(field: HarmonicField, start_xy, max_steps: int | None = None) -> np.ndarray:
+    """
+    Return the (N, 2) polyline [m] from ``start_xy`` down the field to a sink cell centre.
+
+    Steps of half a cell follow the normalised negative gradient of the bilinear interpolant;
+    where such a step would leave the valued (free, reachable) cells or not lower V, the path
+    moves to the neighbouring cell centre of steepest descent instead (the discrete maximum
+    principle: a free cell connected to a sink has a lower neighbour unless it lies on a
+    plateau). On plateaus, where V ties exactly or to rounding (dead ends under Neumann
+    conditions have exactly constant V), a breadth-first search leads to the nearest cell that is
+    lower, so V never rises (beyond rounding) along the path and falls strictly off plateaus.
+
+    ``max_steps`` caps the number of steps (the path may then stop short of the sink); by default
+    the cap is generous enough that only a defect could reach it, and reaching it raises
+    RuntimeError. Raises ValueError if the start is not in a free cell connected to a sink.
+    """
+    walker = _Walker(field)
+    x, y = (float(v) for v in np.asarray(start_xy, dtype=float).reshape(2))
+    cell = walker.cell_of(x, y)
+    if not walker.is_valid(cell):
+        inside = field.grid.contains(np.array(cell))
+        why = ('outside the grid' if not inside else
+               'not free' if not field.grid.free[cell] else 'not connected to any sink')
+        raise ValueError(f'descend: start ({x:.3f}, {y:.3f}) m is in cell {cell}, {why}')
+    limit = max_steps if max_steps is not None else 20 * int(walker.valid.sum()) + 100
+    path = [(x, y)]
+    value = _sample(field, x, y)[0]
+    while len(path) - 1 < limit:
+        p = path[-1]
+        cell = walker.cell_of(*p)
+        if walker.sinks[cell]:
+            centre = walker.centre_of(cell)
+            if math.dist(centre, p) > 1e-12:
+                path.append(centre)
+            return np.array(path)
+        step = walker.gradient_step(p, value) or walker.neighbour_step(p, cell, value)
+        if step is not None:
+            path.append(step[0])
+            value = step[1]
+            continue
+        path.extend(walker.plateau_exit(p, cell, value))
+        value = _sample(field, *path[-1])[0]
+    if max_steps is None:
+        raise RuntimeError(f'descend: no sink after {limit} steps from {tuple(start_xy)}')
+    return np.array(path[:limit + 1])
+
+
+class _Walker:
+    """The moves of one descent over a field, in scalar geometry; see :func:`descend`."""
+
+    def __init__(self, field: HarmonicField):
+        self.field = field
+        self.valid = field.valid
+        self.sinks = field.sink_mask()
+        self.res = field.grid.resolution
+        self.origin = (float(field.grid.origin[0]), float(field.grid.origin[1]))
+        self.rows, self.cols = self.valid.shape
+
+    def tie(self, value: float) -> float:
+        return REL_TOL * abs(value)
+
+    def cell_of(self, x: float, y: float) -> tuple[int, int]:
+        return (math.floor((y - self.origin[1]) / self.res),
+                math.floor((x - self.origin[0]) / self.res))
+
+    def centre_of(self, cell) -> tuple[float, float]:
+        return (self.origin[0] + (cell[1] + 0.5) * self.res,
+                self.origin[1] + (cell[0] + 0.5) * self.res)
+
+    def is_valid(self, cell) -> bool:
+        return (0 <= cell[0] < self.rows and 0 <= cell[1] < self.cols
+                and bool(self.valid[cell]))
+
+    def gradient_step(self, p, value: float):
+        """Return (point, V) one normalised gradient step down, or None."""
+        _, gradient = _sample(self.field, *p)
+        if gradient is None:
+            return None
+        norm = math.hypot(*gradient)
+        if not norm > 0.0 or not math.isfinite(norm):
+            return None
+        scale = STEP_CELLS * self.res / norm
+        q = (p[0] - scale * gradient[0], p[1] - scale * gradient[1])
+        v_q = _sample(self.field, *q)[0]
+        if not v_q < value - self.tie(value) or not self.segment_clear(p, q):
+            return None
+        return q, v_q
+
+    def neighbour_step(self, p, cell, value: float):
+        """Return (centre, V) of the steepest strictly lower cell around ``cell``, or None."""
+        best, best_slope = None, 0.0
+        for dr, dc in ((0, 0),) + EIGHT_NEIGHBOURS:
+            other = (cell[0] + dr, cell[1] + dc)
+            if not self.is_valid(other):
+                continue
+            v_other = float(self.field.potential[other])
+            if not v_other < value:  # strictly lower; centres are finitely many, so no stall
+                continue
+            centre = self.centre_of(other)
+            distance = math.dist(centre, p)
+            if distance == 0.0:
+                continue
+            slope = (value - v_other) / distance
+            if slope > best_slope and self.segment_clear(p, centre):
+                best, best_slope = (centre, v_other), slope
+        return best
+
+    def plateau_exit(self, p, cell, value: float) -> list[tuple[float, float]]:
+        """
+        Return cell centres from near ``p`` to the nearest cell lower than ``value`` or a sink.
+
+        The route starts at the lowest cell centre around ``p`` (so that V does not rise beyond
+        rounding), then runs through cells that tie with ``value`` (a plateau); should rounding
+        have left no exit from it, through any valued cells, so that the descent terminates.
+        """
+        v = np.nan_to_num(self.field.potential, nan=np.inf)
+        first, first_value = cell, float(v[cell])
+        for dr, dc in EIGHT_NEIGHBOURS:
+            other = (cell[0] + dr, cell[1] + dc)
+            if (self.is_valid(other) and v[other] < first_value
+                    and self.segment_clear(p, self.centre_of(other))):
+                first, first_value = other, float(v[other])
+        target = self.sinks | (v < value)
+        flat = v <= value + self.tie(value)
+        route = _breadth_first(first, target, flat) or _breadth_first(first, target, self.valid)
+        if route is None:  # pragma: no cover - the start's component always holds a sink
+            raise RuntimeError(f'descend: no way to a sink from cell {first}')
+        centres = [self.centre_of(c) for c in route]
+        return centres[1:] if math.dist(centres[0], p) <= 1e-12 else centres
+
+    def segment_clear(self, p, q) -> bool:
+        """
+        Whether the segment p-q stays in valued cells.
+
+        An exact grid traversal (Amanatides and Woo); passing through a cell corner needs both
+        cells beside the corner, so the path never cuts the corner of an obstacle.
+        """
+        ux, uy = (p[0] - self.origin[0]) / self.res, (p[1] - self.origin[1]) / self.res
+        dx, dy = (q[0] - p[0]) / self.res, (q[1] - p[1]) / self.res
+        row, col = math.floor(uy), math.floor(ux)
+        end = self.cell_of(*q)
+        if not (self.is_valid((row, col)) and self.is_valid(end)):
+            return False
+        step_c, step_r = (1 if dx > 0 else -1), (1 if dy > 0 else -1)
+        t_x = ((col + (dx > 0)) - ux) / dx if dx != 0.0 else math.inf
+        t_y = ((row + (dy > 0)) - uy) / dy if dy != 0.0 else math.inf
+        dt_x = abs(1.0 / dx) if dx != 0.0 else math.inf
+        dt_y = abs(1.0 / dy) if dy != 0.0 else math.inf
+        for _ in range(abs(end[0] - row) + abs(end[1] - col) + 2):
+            if (row, col) == end or min(t_x, t_y) > 1.0:
+                return True
+            if abs(t_x - t_y) <= 1e-12:  # through a corner
+                if not (self.is_valid((row, col + step_c)) and self.is_valid((row + step_r, col))):
+                    return False
+                row, col, t_x, t_y = row + step_r, col + step_c, t_x + dt_x, t_y + dt_y
+            elif t_x < t_y:
+                col, t_x = col + step_c, t_x + dt_x
+            else:
+                row, t_y = row + step_r, t_y + dt_y
+            if not self.is_valid((row, col)):
+                return False
+        return (row, col) == end
+
+
+def _breadth_first(start, target: np.ndarray, passable: np.ndarray):
+    """Return the 4-connected cell route from start to the nearest target cell, or None."""
+    rows, cols = passable.shape
+    parent = {start: None}
+    queue = deque([start])
+    while queue:
+        cell = queue.popleft()
+        if target[cell] and cell != start:
+            route = []
+            while cell is not None:
+                route.append(cell)
+                cell = parent[cell]
+            return route[::-1]
+        for dr, dc in FOUR_NEIGHBOURS:
+            other = (cell[0] + dr, cell[1] + dc)
+            if (0 <= other[0] < rows and 0 <= other[1] < cols and other not in parent
+                    and (passable[other] or target[other])):
+                parent[other] = cell
+                queue.append(other)
+    return None
