@@ -55,6 +55,8 @@ class SensedMap:
         if state.size and int(state.max()) > CellState.OCCUPIED:
             raise ValueError(f'state holds {int(state.max())}, not a CellState')
         self.state = state.astype(np.uint8, copy=True)
+        # Derived from the occupied cells; kept while ``state`` (public) shows the same ones.
+        self._cached_occupied: np.ndarray | None = None
         self._distance_cache: np.ndarray | None = None
         self._tree_cache: cKDTree | None = None
 
@@ -101,12 +103,15 @@ class SensedMap:
         merged = np.maximum(self.state, update)
         changed = int(np.count_nonzero(merged != self.state))
         if changed:
-            occupied_before = self.state == CellState.OCCUPIED
             self.state = merged
-            if np.any((merged == CellState.OCCUPIED) & ~occupied_before):
-                self._distance_cache = None
-                self._tree_cache = None
         return changed
+
+    def _check_cache(self):
+        occupied = self.occupied
+        if self._cached_occupied is None or not np.array_equal(occupied, self._cached_occupied):
+            self._cached_occupied = occupied
+            self._distance_cache = None
+            self._tree_cache = None
 
     # --- masks ------------------------------------------------------------------------------
 
@@ -127,6 +132,7 @@ class SensedMap:
 
     def obstacle_distance(self) -> np.ndarray:
         """Return the (rows, cols) distance [m] of every cell centre to the nearest obstacle."""
+        self._check_cache()
         if self._distance_cache is None:
             res = self.grid.resolution
             rows, cols = self.grid.shape
@@ -148,6 +154,7 @@ class SensedMap:
         ymax = ymin + rows * self.grid.resolution
         edge = np.minimum(np.minimum(p[:, 0] - xmin, xmax - p[:, 0]),
                           np.minimum(p[:, 1] - ymin, ymax - p[:, 1]))
+        self._check_cache()
         if self._tree_cache is None and self.occupied.any():
             self._tree_cache = cKDTree(self.grid.centre_of(np.argwhere(self.occupied)))
         if self._tree_cache is None:

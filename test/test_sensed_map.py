@@ -105,6 +105,11 @@ def test_obstacle_distance_blocked_and_known_free_around_one_occupied_cell():
     assert np.array_equal(sensed.known_free(0.2, 0.1), ~blocked)
     sensed.state[10, 10] = CellState.UNKNOWN
     assert not sensed.known_free(0.2, 0.1)[10, 10]
+    sensed.state[30, 50] = CellState.OCCUPIED  # written directly: the distances follow
+    assert distance[30, 40] == pytest.approx(0.5)
+    assert sensed.obstacle_distance()[30, 40] == pytest.approx(0.5)
+    assert sensed.obstacle_distance()[30, 45] == pytest.approx(0.25)
+    assert sensed.distance_at(np.array([[2.275, 1.525]]))[0] == pytest.approx(0.25)
     assert sensed.passable(0.2, 0.1, allow_unknown=True)[10, 10]
     assert sensed.as_grid(0.2, 0.1, allow_unknown=False).free.sum() == (
         sensed.known_free(0.2, 0.1).sum())

@@ -1,0 +1,665 @@
+"""
+The optimiser's route evolution: from the attempts so far and the sensed map to the next route.
+
+Issue 6, item 1, after the paper's section 2.2.1: remove the repeated and back-and-forth moves
+of an attempt, take straight moves wherever the map allows, smooth the curves, then let a DEAP
+genetic algorithm move the via points (and change their number) to minimise
+
+    cost = length + safety_weight * sum_v 1 / |r_v - r_obst|  (+ unknown_cost_per_m * unknown m)
+
+where the middle term is the safety term of the paper's eq. 6 summed over the via points r_v
+(r_obst the nearest sensed obstacle) and the last one is charged only in EXPLORE mode.
+
+Modes (:class:`Mode`):
+
+- CONSERVATIVE, the paper's: a route stays inside sensed free space, and is never longer than
+  the previous attempt's driven path (it is seeded with that path's shortcut, the length is a
+  constraint, and the best route so far survives every generation).
+- EXPLORE, the default, beyond the paper: a route may cross unknown space at a price per metre,
+  so that it can try the other side of a wall that an earlier attempt went round the long way.
+  It is seeded as well with the cheapest path on the cost grid (free 1 per metre, unknown
+  1 + unknown_cost_per_m, blocked impassable; Dijkstra on the 8-connected grid), string-pulled.
+
+Every route is planned on the sensed map inflated by robot radius + ``hard_margin_m`` (hard)
+and priced extra within radius + ``margin_m`` (soft, so that only a gap too narrow for that is
+passed closer); it never crosses a sensed obstacle: :func:`route_is_safe` is checked on each
+route returned, and when no route passes, :class:`NoSafeRouteError` is raised. Points are
+(x, y) [m] in the world frame; routes are (M, 2) arrays of via points from start to goal, both
+included.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import math
+import random
+import threading
+from dataclasses import dataclass
+from enum import Enum
+from typing import Iterator, Sequence
+
+import numpy as np
+from deap import base, creator, tools
+from scipy.sparse import csr_matrix
+from scipy.sparse.csgraph import dijkstra
+
+from ehpf_ros.sensed_map import SensedMap
+
+MIN_CLEARANCE_M = 0.05  # [m] robot edge to sensed obstacle that every returned route keeps
+INFEASIBLE_COST = 1.0e3  # added to the cost of a route that crosses a forbidden cell
+INFEASIBLE_COST_PER_M = 1.0e2  # [1/m] and this per metre of it, so the GA can climb out
+LENGTH_CAP_SLACK_M = 1e-9  # [m] float slack on CONSERVATIVE's "never longer" constraint
+ENDPOINT_ESCAPE_M = 0.15  # [m] around start and goal only contact is forbidden (to leave a wall)
+CUMULATIVE_SLACK = 1e-9  # relative slack when a shortcut is compared with the path it replaces
+
+
+class Mode(Enum):
+    """How a route may use space the scans have not seen."""
+
+    CONSERVATIVE = 'conservative'
+    EXPLORE = 'explore'
+
+    @classmethod
+    def parse(cls, text: str | Mode) -> Mode:
+        """Return the mode named by ``text`` (case-insensitive), or raise ValueError."""
+        if isinstance(text, Mode):
+            return text
+        try:
+            return cls(str(text).strip().lower())
+        except ValueError:
+            raise ValueError(f"mode '{text}': expected one of "
+                             f'{[m.value for m in cls]}') from None
+
+
+class NoSafeRouteError(RuntimeError):
+    """No route from start to goal passes :func:`route_is_safe` on the sensed map."""
+
+
+@dataclass(frozen=True)
+class Attempt:
+    """One attempt as the optimiser saw it: its projected points q_p and its driven path."""
+
+    projected_points: np.ndarray  # (K, 2) x, y [m], in the order they were set
+    driven_path: np.ndarray  # (P, 2) x, y [m], the odometry trace from start to end
+    reached_goal: bool = True
+
+    def __eq__(self, other: object) -> bool:
+        """Return whether both hold the same points and outcome."""
+        if not isinstance(other, Attempt):
+            return NotImplemented
+        return (self.reached_goal == other.reached_goal
+                and np.array_equal(self.projected_points, other.projected_points)
+                and np.array_equal(self.driven_path, other.driven_path))
+
+    __hash__ = None
+
+
+@dataclass(frozen=True)
+class EvolutionSettings:
+    """
+    Settings of the route evolution; the GA defaults follow the paper.
+
+    The paper ran MATLAB's GA toolbox on binary genes with a mutation rate of 0.001 per bit.
+    Here a gene is a real via point coordinate, so each gene is mutated with the probability
+    that one of its ``gene_bits`` bits would flip, ``1 - (1 - 0.001) ** 16`` (about 1.6 %), by
+    a Gaussian step of ``mutation_sigma_m``; every offspring goes through mutation, as in the
+    toolbox. The number of via points changes by insertion and deletion mutations.
+    """
+
+    population: int = 50
+    generations: int = 40
+    crossover_probability: float = 0.7
+    mutation_rate_per_bit: float = 0.001  # the paper's
+    gene_bits: int = 16  # bits per gene that rate applied to
+    mutation_sigma_m: float = 0.05  # [m] Gaussian step of a mutated coordinate
+    insert_probability: float = 0.1  # per offspring: add a via point on a random edge
+    delete_probability: float = 0.1  # per offspring: drop a random via point
+    tournament_size: int = 3
+    elite: int = 2  # best individuals copied unchanged into the next generation
+    max_via_points: int = 40  # interior via points an individual may hold
+    margin_m: float = 0.10  # [m] preferred clearance beyond the robot radius (soft)
+    hard_margin_m: float = 0.06  # [m] clearance beyond the radius no route goes below
+    near_cost_per_m: float = 1.0  # extra cost per metre closer than radius + margin_m
+    safety_weight_m2: float = 0.01  # [m^2] weight of eq. 6's 1 / |r - r_obst| per via point
+    unknown_cost_per_m: float = 0.5  # EXPLORE: extra cost per metre of unknown space crossed
+    loop_tolerance_m: float = 0.15  # [m] a return this close to an earlier point closes a loop
+    resample_step_m: float = 0.10  # [m] spacing the driven paths are resampled to
+    smoothing_cut_m: float = 0.30  # [m] how far from a corner the corner cutting may start
+    smoothing_passes: int = 3
+    attempts_used: int = 3  # most recent attempts seeded from
+
+    @property
+    def gene_mutation_probability(self) -> float:
+        """Return the probability that one coordinate is mutated (the per-bit rate lifted)."""
+        return 1.0 - (1.0 - self.mutation_rate_per_bit) ** self.gene_bits
+
+
+@dataclass(frozen=True)
+class EvolvedRoute:
+    """The route for the next attempt: via points (M, 2) from start to goal, and its figures."""
+
+    via_points: np.ndarray  # (M, 2) x, y [m], start first, goal last
+    length_m: float  # [m]
+    cost: float  # the GA's cost (module docstring), in metres of equivalent length
+    crosses_unknown_m: float  # [m] of the route over cells no scan has seen
+
+    def __eq__(self, other: object) -> bool:
+        """Return whether both routes have the same points and figures."""
+        if not isinstance(other, EvolvedRoute):
+            return NotImplemented
+        return (np.array_equal(self.via_points, other.via_points)
+                and self.length_m == other.length_m and self.cost == other.cost
+                and self.crosses_unknown_m == other.crosses_unknown_m)
+
+    __hash__ = None
+
+
+# DEAP classes, created once per process (creator registers them globally).
+if not hasattr(creator, 'RouteCost'):
+    creator.create('RouteCost', base.Fitness, weights=(-1.0,))
+if not hasattr(creator, 'ViaGenome'):
+    # Interior via points flattened: [x1, y1, x2, y2, ...] [m].
+    creator.create('ViaGenome', list, fitness=creator.RouteCost)
+
+# DEAP draws from the module-level `random`; it is seeded per run under this lock and restored.
+_GLOBAL_RANDOM_LOCK = threading.Lock()
+
+
+@contextlib.contextmanager
+def _seeded_global_random(seed: int) -> Iterator[None]:
+    with _GLOBAL_RANDOM_LOCK:
+        saved = random.getstate()
+        random.seed(seed)
+        try:
+            yield
+        finally:
+            random.setstate(saved)
+
+
+# --- polyline helpers --------------------------------------------------------------------------
+
+def polyline_length(points: np.ndarray) -> float:
+    """Return the length [m] of an (N, 2) polyline."""
+    p = np.asarray(points, dtype=float).reshape(-1, 2)
+    return float(np.linalg.norm(np.diff(p, axis=0), axis=1).sum())
+
+
+def remove_repeats(points: np.ndarray, tolerance_m: float = 1e-9) -> np.ndarray:
+    """Return the polyline without consecutive points closer than ``tolerance_m``."""
+    p = np.asarray(points, dtype=float).reshape(-1, 2)
+    if len(p) < 2:
+        return p.copy()
+    keep = [0]
+    for i in range(1, len(p)):
+        if np.linalg.norm(p[i] - p[keep[-1]]) > tolerance_m:
+            keep.append(i)
+    if keep[-1] != len(p) - 1:
+        keep[-1] = len(p) - 1  # the end point is kept exactly
+    return p[keep]
+
+
+def remove_loops(points: np.ndarray, tolerance_m: float) -> np.ndarray:
+    """
+    Return the polyline with its repeated and back-and-forth moves cut out.
+
+    Walking from the start, whenever the path later comes back within ``tolerance_m`` of the
+    current point, everything in between (a loop, or a move out and back) is dropped and the
+    walk continues from the last such return. First and last point are kept.
+    """
+    p = remove_repeats(points)
+    if len(p) < 3:
+        return p
+    kept = [0]
+    i = 0
+    while i < len(p) - 1:
+        near = np.flatnonzero(np.linalg.norm(p[i + 1:] - p[i], axis=1) <= tolerance_m)
+        if len(near) and near[-1] > 0:
+            i = i + 1 + int(near[-1])  # jump to the last return near p[i]
+            if i == len(p) - 1:
+                kept[-1] = i  # the end point replaces the point it returned to
+                break
+            kept[-1] = i
+            continue
+        i += 1
+        kept.append(i)
+    if kept[0] != 0:
+        kept.insert(0, 0)
+    return p[kept]
+
+
+def resample(points: np.ndarray, step_m: float) -> np.ndarray:
+    """Return the polyline resampled at arc-length spacing of at most ``step_m``, ends kept."""
+    p = remove_repeats(points)
+    if len(p) < 2:
+        return p
+    arc = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(p, axis=0), axis=1))])
+    count = max(2, int(math.ceil(arc[-1] / step_m)) + 1)
+    s = np.linspace(0.0, arc[-1], count)
+    return np.column_stack([np.interp(s, arc, p[:, 0]), np.interp(s, arc, p[:, 1])])
+
+
+def _sample_segments(starts: np.ndarray, ends: np.ndarray, step: float):
+    """
+    Return sample points along segments: (points (S, 2), weight [m] (S,), segment index (S,)).
+
+    Each segment is cut into the fewest equal pieces of at most ``step`` and sampled at the
+    piece mid-points and its two ends (ends weigh 0, so weights sum to the segment length).
+    """
+    starts = np.asarray(starts, dtype=float).reshape(-1, 2)
+    ends = np.asarray(ends, dtype=float).reshape(-1, 2)
+    edge = ends - starts
+    length = np.linalg.norm(edge, axis=1)
+    pieces = np.maximum(1, np.ceil(length / step).astype(int))
+    index = np.repeat(np.arange(len(starts)), pieces)
+    first = np.repeat(np.cumsum(pieces) - pieces, pieces)
+    t = (np.arange(len(index)) - first + 0.5) / pieces[index]
+    middle = starts[index] + t[:, None] * edge[index]
+    weight = (length / pieces)[index]
+    all_points = np.vstack([middle, starts, ends])
+    all_weight = np.concatenate([weight, np.zeros(2 * len(starts))])
+    segment = np.concatenate([index, np.arange(len(starts)), np.arange(len(starts))])
+    return all_points, all_weight, segment
+
+
+# --- the cost of a route on the sensed map ------------------------------------------------------
+
+class RouteCostModel:
+    """
+    Scores routes on one sensed map: forbidden cells, priced cells, obstacle distances.
+
+    A sample point is *forbidden* outside the grid, in a cell within robot radius +
+    ``hard_margin_m`` of a sensed obstacle, and in CONSERVATIVE mode in an unknown cell; a route
+    with a forbidden sample is infeasible. Each metre costs 1, plus ``near_cost_per_m`` within
+    robot radius + ``margin_m`` (the preferred clearance, so that only a gap too narrow for it
+    is passed closer), plus, in EXPLORE mode, ``unknown_cost_per_m`` over unknown cells.
+    Within ``ENDPOINT_ESCAPE_M`` of an endpoint only actual contact is forbidden, so that a
+    robot standing too close to a wall may leave; the endpoint cells are never unknown-forbidden
+    (the robot stands there, or will). Samples lie at most ``resolution / 2`` apart.
+    """
+
+    def __init__(self, sensed_map: SensedMap, robot_radius_m: float, hard_margin_m: float,
+                 mode: Mode, settings: EvolutionSettings,
+                 endpoints: Sequence[np.ndarray] = (), margin_m: float | None = None):
+        self.map = sensed_map
+        self.mode = mode
+        self.settings = settings
+        self.grid = sensed_map.grid
+        self.step = sensed_map.grid.resolution / 2.0
+        unknown = sensed_map.unknown
+        forbidden = sensed_map.blocked(robot_radius_m, hard_margin_m)
+        if endpoints:
+            contact = sensed_map.blocked(robot_radius_m, 0.0)
+            centres = self.grid.centres()
+            escape = ENDPOINT_ESCAPE_M
+            for point in endpoints:
+                point = np.asarray(point, dtype=float).reshape(2)
+                close = np.linalg.norm(centres - point, axis=-1) <= escape
+                forbidden = np.where(close, contact, forbidden)
+        if mode is Mode.CONSERVATIVE:
+            allowed_unknown = np.zeros_like(unknown)
+            for point in endpoints:
+                cell = self.grid.cell_of(np.asarray(point, dtype=float).reshape(2))
+                if self.grid.contains(cell):
+                    allowed_unknown[cell[0], cell[1]] = True
+            forbidden = forbidden | (unknown & ~allowed_unknown)
+        near = sensed_map.blocked(robot_radius_m, hard_margin_m if margin_m is None
+                                  else max(margin_m, hard_margin_m))
+        self.unknown_price = settings.unknown_cost_per_m if mode is Mode.EXPLORE else 0.0
+        self.forbidden = forbidden
+        self.unknown = unknown
+        self.price = 1.0 + self.unknown_price * unknown + settings.near_cost_per_m * near
+
+    def _lookup(self, points: np.ndarray):
+        """Return (forbidden, unknown, price) per sample point; outside is forbidden."""
+        cells = self.grid.cell_of(points)
+        inside = self.grid.contains(cells)
+        rows = np.where(inside, cells[:, 0], 0)
+        cols = np.where(inside, cells[:, 1], 0)
+        return (self.forbidden[rows, cols] | ~inside, self.unknown[rows, cols] & inside,
+                self.price[rows, cols])
+
+    def segment_figures(self, starts: np.ndarray, ends: np.ndarray):
+        """Return per segment: length [m], unknown [m], priced cost, forbidden [m] (or so)."""
+        points, weight, segment = _sample_segments(starts, ends, self.step)
+        forbidden, unknown, price = self._lookup(points)
+        count = len(np.asarray(starts).reshape(-1, 2))
+        length = np.bincount(segment, weights=weight, minlength=count)
+        unknown_m = np.bincount(segment, weights=weight * unknown, minlength=count)
+        priced = np.bincount(segment, weights=weight * price, minlength=count)
+        # End samples weigh nothing, but a forbidden one must still count.
+        forbidden_m = np.bincount(segment, weights=np.maximum(weight, self.step) * forbidden,
+                                  minlength=count)
+        return length, unknown_m, priced, forbidden_m
+
+    def segment_cost(self, starts: np.ndarray, ends: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Return (priced cost, feasible) per segment."""
+        _, _, priced, forbidden_m = self.segment_figures(starts, ends)
+        return priced, forbidden_m == 0.0
+
+    def safety(self, via: np.ndarray) -> float:
+        """Return eq. 6's safety term summed over the interior via points."""
+        if len(via) == 0:
+            return 0.0
+        distance = np.maximum(self.map.distance_at(via), self.grid.resolution / 2.0)
+        return float(self.settings.safety_weight_m2 * np.sum(1.0 / distance))
+
+    def figures(self, route: np.ndarray) -> dict[str, float]:
+        """Return length_m, unknown_m, forbidden_m and cost (penalties included) of a route."""
+        route = np.asarray(route, dtype=float).reshape(-1, 2)
+        length, unknown_m, priced, forbidden_m = (
+            float(v.sum()) for v in self.segment_figures(route[:-1], route[1:]))
+        cost = priced + self.safety(route[1:-1])
+        if forbidden_m > 0.0:
+            cost += INFEASIBLE_COST + INFEASIBLE_COST_PER_M * forbidden_m
+        return {'length_m': length, 'unknown_m': unknown_m, 'forbidden_m': forbidden_m,
+                'cost': cost}
+
+
+# --- deterministic route improvement ------------------------------------------------------------
+
+def shortcut(points: np.ndarray, model: RouteCostModel) -> np.ndarray:
+    """
+    Return the polyline with straight moves wherever the map allows (string pulling).
+
+    From each kept point, jump to the farthest later point whose straight segment is feasible
+    and costs no more than the stretch of polyline it replaces. Edges of the input that are
+    infeasible themselves are kept (and show up as infeasible in the route's figures).
+    """
+    p = np.asarray(points, dtype=float).reshape(-1, 2)
+    if len(p) < 3:
+        return p.copy()
+    edge_cost, _ = model.segment_cost(p[:-1], p[1:])
+    cumulative = np.concatenate([[0.0], np.cumsum(edge_cost)])
+    kept = [0]
+    i = 0
+    while i < len(p) - 1:
+        later = np.arange(i + 1, len(p))
+        cost, feasible = model.segment_cost(np.repeat(p[i:i + 1], len(later), axis=0), p[later])
+        along = cumulative[later] - cumulative[i]
+        good = feasible & (cost <= along * (1.0 + CUMULATIVE_SLACK) + 1e-12)
+        good[0] = True  # the polyline's own edge, feasible or not
+        i = int(later[np.flatnonzero(good)[-1]])
+        kept.append(i)
+    return p[kept]
+
+
+def smooth_corners(points: np.ndarray, model: RouteCostModel, cut_m: float,
+                   passes: int) -> np.ndarray:
+    """
+    Return the polyline with its corners cut where the map allows (Chaikin-style smoothing).
+
+    A corner b between a and c is replaced by the two points at ``min(cut_m, 0.45 |edge|)`` from
+    b along each edge when the cut segment is feasible and the route gets cheaper; by the
+    triangle inequality such a cut only shortens the route.
+    """
+    p = np.asarray(points, dtype=float).reshape(-1, 2)
+    for _ in range(passes):
+        if len(p) < 3:
+            break
+        changed = False
+        out = [p[0]]
+        for k in range(1, len(p) - 1):
+            a, b, c = out[-1], p[k], p[k + 1]
+            d_ab, d_bc = np.linalg.norm(b - a), np.linalg.norm(c - b)
+            if d_ab < 1e-9 or d_bc < 1e-9:
+                out.append(b)
+                continue
+            q = b + (a - b) * min(cut_m, 0.45 * d_ab) / d_ab
+            r = b + (c - b) * min(cut_m, 0.45 * d_bc) / d_bc
+            old, _ = model.segment_cost(np.array([q, b]), np.array([b, r]))
+            new, feasible = model.segment_cost(q[None], r[None])
+            if feasible[0] and new[0] < old.sum() - 1e-12:
+                out.extend([q, r])
+                changed = True
+            else:
+                out.append(b)
+        out.append(p[-1])
+        p = np.array(out)
+        if not changed:
+            break
+    return p
+
+
+def grid_route(model: RouteCostModel, start: np.ndarray, goal: np.ndarray) -> np.ndarray | None:
+    """
+    Return the cheapest 8-connected cell path from start to goal on the cost grid, or None.
+
+    Each move costs its length times the mean price of its two cells (the model's per-metre
+    price: free 1, near an obstacle or unknown more), forbidden cells are impassable; diagonal
+    moves need both side cells passable. The path runs through cell centres, with the exact
+    start and goal at its ends.
+    """
+    grid = model.grid
+    rows, cols = grid.shape
+    passable = ~model.forbidden
+    start_cell = grid.cell_of(np.asarray(start, dtype=float))
+    goal_cell = grid.cell_of(np.asarray(goal, dtype=float))
+    if not (grid.contains(start_cell) and grid.contains(goal_cell)):
+        return None
+    if not (passable[tuple(start_cell)] and passable[tuple(goal_cell)]):
+        return None
+    price = model.price
+    index = np.arange(rows * cols).reshape(rows, cols)
+    sources, targets, weights = [], [], []
+    for dr, dc in ((0, 1), (1, 0), (1, 1), (1, -1)):
+        here = (slice(0, rows - dr), slice(max(0, -dc), cols - max(0, dc)))
+        there = (slice(dr, rows), slice(max(0, dc), cols + min(0, dc)))
+        both = passable[here] & passable[there]
+        if dr and dc:
+            # No corner cutting: the two cells beside a diagonal move must be passable too.
+            side_a = (slice(0, rows - dr), slice(max(0, dc), cols + min(0, dc)))
+            side_b = (slice(dr, rows), slice(max(0, -dc), cols - max(0, dc)))
+            both &= passable[side_a] & passable[side_b]
+        sources.append(index[here][both])
+        targets.append(index[there][both])
+        weights.append(0.5 * math.hypot(dr, dc) * grid.resolution
+                       * (price[here][both] + price[there][both]))
+    graph = csr_matrix((np.concatenate(weights),
+                        (np.concatenate(sources), np.concatenate(targets))),
+                       shape=(rows * cols, rows * cols))
+    source, target = index[tuple(start_cell)], index[tuple(goal_cell)]
+    distance, predecessor = dijkstra(graph, directed=False, indices=source,
+                                     return_predecessors=True, min_only=False)
+    if not np.isfinite(distance[target]):
+        return None
+    order = [target]
+    while order[-1] != source:
+        order.append(int(predecessor[order[-1]]))
+    cells = np.column_stack(np.unravel_index(np.array(order[::-1]), (rows, cols)))
+    path = grid.centre_of(cells)
+    path[0], path[-1] = start, goal
+    return path
+
+
+# --- the safety check -------------------------------------------------------------------------
+
+def route_is_safe(route: np.ndarray, sensed_map: SensedMap, robot_radius: float,
+                  mode: Mode | str, clearance_m: float = MIN_CLEARANCE_M) -> bool:
+    """
+    Return whether a route keeps the robot clear of every sensed obstacle.
+
+    Every sample along the route (at most half a cell apart) must lie in a cell farther than
+    ``robot_radius + clearance_m`` from every occupied cell and from the grid's edge, and in
+    CONSERVATIVE mode in a sensed free cell (the cells of the first and last point excepted
+    when unknown: the robot stands there). Also false for fewer than two points or non-finite
+    ones.
+    """
+    route = np.asarray(route, dtype=float)
+    if route.ndim != 2 or route.shape[1] != 2 or len(route) < 2:
+        return False
+    if not np.all(np.isfinite(route)):
+        return False
+    model = RouteCostModel(sensed_map, robot_radius, clearance_m, Mode.parse(mode),
+                           EvolutionSettings(near_cost_per_m=0.0),
+                           endpoints=(route[0], route[-1]))
+    return bool(model.figures(route)['forbidden_m'] == 0.0)
+
+
+# --- the genetic algorithm --------------------------------------------------------------------
+
+def _genome(via: np.ndarray):
+    return creator.ViaGenome(np.asarray(via, dtype=float).reshape(-1).tolist())
+
+
+def _route_of(genome, start: np.ndarray, goal: np.ndarray) -> np.ndarray:
+    return np.vstack([start, np.asarray(genome, dtype=float).reshape(-1, 2), goal])
+
+
+def _cx_splice(first, second):
+    """Cut both parents at the same fraction of their via points and swap the tails."""
+    n1, n2 = len(first) // 2, len(second) // 2
+    u = random.random()
+    i, j = int(round(u * n1)), int(round(u * n2))
+    head1, tail1 = first[:2 * i], first[2 * i:]
+    head2, tail2 = second[:2 * j], second[2 * j:]
+    first[:] = head1 + tail2
+    second[:] = head2 + tail1
+    return first, second
+
+
+def _mut_insert(genome, start: np.ndarray, goal: np.ndarray, sigma: float, limit: int):
+    """Insert a via point near the middle of a random edge of the route."""
+    if len(genome) // 2 >= limit:
+        return genome,
+    route = _route_of(genome, start, goal)
+    k = random.randrange(len(route) - 1)
+    middle = 0.5 * (route[k] + route[k + 1])
+    point = [middle[0] + random.gauss(0.0, sigma), middle[1] + random.gauss(0.0, sigma)]
+    genome[2 * k:2 * k] = point
+    return genome,
+
+
+def _mut_delete(genome):
+    """Delete a random via point."""
+    if len(genome) >= 2:
+        k = random.randrange(len(genome) // 2)
+        del genome[2 * k:2 * k + 2]
+    return genome,
+
+
+def _evolve_population(seeds: list[np.ndarray], model: RouteCostModel, start: np.ndarray,
+                       goal: np.ndarray, length_cap: float, settings: EvolutionSettings):
+    """Run the GA from the seed routes; return the best genome found."""
+    def evaluate(genome):
+        figures = model.figures(_route_of(genome, start, goal))
+        cost = figures['cost']
+        excess = figures['length_m'] - length_cap
+        if excess > LENGTH_CAP_SLACK_M:
+            cost += INFEASIBLE_COST + INFEASIBLE_COST_PER_M * excess
+        return cost,
+
+    toolbox = base.Toolbox()
+    toolbox.register('evaluate', evaluate)
+    toolbox.register('mate', _cx_splice)
+    toolbox.register('mutate', tools.mutGaussian, mu=0.0, sigma=settings.mutation_sigma_m,
+                     indpb=settings.gene_mutation_probability)
+    toolbox.register('insert', _mut_insert, start=start, goal=goal,
+                     sigma=settings.mutation_sigma_m, limit=settings.max_via_points)
+    toolbox.register('delete', _mut_delete)
+    toolbox.register('select', tools.selTournament, tournsize=settings.tournament_size)
+
+    # The seeds, then jittered copies of them (every coordinate moved) to fill the population.
+    population = [_genome(seed[1:-1]) for seed in seeds]
+    while len(population) < settings.population:
+        parent = toolbox.clone(population[random.randrange(len(seeds))])
+        tools.mutGaussian(parent, mu=0.0, sigma=settings.mutation_sigma_m, indpb=1.0)
+        population.append(parent)
+    population = population[:max(settings.population, len(seeds))]
+    for genome in population:
+        genome.fitness.values = toolbox.evaluate(genome)
+    best = tools.HallOfFame(1)
+    best.update(population)
+
+    elite = min(settings.elite, len(population))
+    for _ in range(settings.generations):
+        chosen = toolbox.select(population, len(population) - elite)
+        offspring = [toolbox.clone(g) for g in chosen]
+        for a, b in zip(offspring[::2], offspring[1::2]):
+            if random.random() < settings.crossover_probability:
+                toolbox.mate(a, b)
+                del a.fitness.values, b.fitness.values
+        for genome in offspring:
+            toolbox.mutate(genome)
+            if random.random() < settings.insert_probability:
+                toolbox.insert(genome)
+            if random.random() < settings.delete_probability:
+                toolbox.delete(genome)
+            del genome.fitness.values
+        for genome in offspring:
+            genome.fitness.values = toolbox.evaluate(genome)
+        population = tools.selBest(population, elite) + offspring
+        best.update(population)
+    return best[0]
+
+
+def _seed_routes(attempts: Sequence[Attempt], model: RouteCostModel, start: np.ndarray,
+                 goal: np.ndarray, settings: EvolutionSettings) -> list[np.ndarray]:
+    """Return the candidate routes: each attempt's loop-free shortcut, and the grid route."""
+    def improve(route):
+        route = shortcut(route, model)
+        route = smooth_corners(route, model, settings.smoothing_cut_m,
+                               settings.smoothing_passes)
+        return shortcut(route, model)
+
+    candidates = []
+    for attempt in list(attempts)[::-1][:settings.attempts_used]:
+        for trace in (attempt.driven_path, attempt.projected_points):
+            trace = np.asarray(trace, dtype=float).reshape(-1, 2)
+            if len(trace) == 0:
+                continue
+            route = np.vstack([start, trace, goal])
+            route = remove_loops(resample(route, settings.resample_step_m),
+                                 settings.loop_tolerance_m)
+            candidates.append(improve(resample(route, settings.resample_step_m)))
+    from_grid = grid_route(model, start, goal)
+    if from_grid is not None:
+        candidates.append(improve(from_grid))
+    if not candidates:
+        candidates.append(np.array([start, goal]))
+    return candidates
+
+
+def _as_route(route: np.ndarray, model: RouteCostModel) -> EvolvedRoute:
+    figures = model.figures(route)
+    return EvolvedRoute(via_points=np.array(route, dtype=float), length_m=figures['length_m'],
+                        cost=figures['cost'], crosses_unknown_m=figures['unknown_m'])
+
+
+def evolve_route(attempts: Sequence[Attempt], sensed_map: SensedMap, start, goal,
+                 robot_radius_m: float, mode: Mode | str = Mode.EXPLORE, seed: int = 0,
+                 settings: EvolutionSettings = EvolutionSettings()) -> EvolvedRoute:
+    """
+    Return the route for the next attempt, evolved from the attempts so far on the sensed map.
+
+    In CONSERVATIVE mode the route is no longer than the last
+    attempt's driven path whenever a feasible route that short exists (the driven path's own
+    shortcut is one when that path lies in sensed free space). Deterministic for a given seed.
+    Raises :class:`NoSafeRouteError` when no route passes :func:`route_is_safe`.
+    """
+    mode = Mode.parse(mode)
+    start = np.asarray(start, dtype=float).reshape(2)
+    goal = np.asarray(goal, dtype=float).reshape(2)
+    length_cap = math.inf
+    if mode is Mode.CONSERVATIVE and attempts:
+        length_cap = polyline_length(np.vstack([start, attempts[-1].driven_path, goal]))
+    model = RouteCostModel(sensed_map, robot_radius_m, settings.hard_margin_m, mode, settings,
+                           endpoints=(start, goal), margin_m=settings.margin_m)
+    seeds = _seed_routes(attempts, model, start, goal, settings)
+    feasible = [s for s in seeds if model.figures(s)['forbidden_m'] == 0.0]
+    if feasible:
+        shortest_seed = min(polyline_length(s) for s in feasible)
+        # Keep CONSERVATIVE's cap when a seed meets it; otherwise the GA would only chase it.
+        cap = length_cap if shortest_seed <= length_cap + LENGTH_CAP_SLACK_M else math.inf
+        with _seeded_global_random(seed):
+            genome = _evolve_population(seeds, model, start, goal, cap, settings)
+        # The GA keeps its best and the seeds are feasible, so the fallbacks only guard.
+        for route in [_route_of(genome, start, goal)] + sorted(
+                feasible, key=lambda s: model.figures(s)['cost']):
+            if (model.figures(route)['forbidden_m'] == 0.0
+                    and route_is_safe(route, sensed_map, robot_radius_m, mode)):
+                return _as_route(route, model)
+    raise NoSafeRouteError(
+        f'no route from ({start[0]:.2f}, {start[1]:.2f}) to ({goal[0]:.2f}, {goal[1]:.2f}) '
+        f'keeps the robot (radius {robot_radius_m} m) clear of the sensed obstacles in '
+        f'{mode.value} mode: {len(feasible)} of {len(seeds)} seed routes feasible at '
+        f'{settings.hard_margin_m} m clearance')

@@ -1,0 +1,258 @@
+"""Route evolution: loops removed, straight moves, the GA, the two modes, never a sensed wall."""
+
+import math
+
+import numpy as np
+import pytest
+
+from ehpf_ros.evolution import (Attempt, EvolutionSettings, evolve_route, Mode,
+                                NoSafeRouteError, polyline_length, remove_loops, resample,
+                                route_is_safe, RouteCostModel, shortcut)
+from ehpf_ros.physics import beam_angles, cast_rays, WallGeometry
+from ehpf_ros.sensed_map import CellState, SensedMap
+from ehpf_ros.shortest_path import min_clearance, NoPathError, shortest_path
+from ehpf_ros.world import load_world, parse_world, point_segment_distance
+
+RADIUS = 0.2  # [m]
+FAST = EvolutionSettings(generations=10)  # property tests: the GA's effect is tested apart
+SCAN_STEP_M = 0.3  # [m] between the scans of a synthetic attempt
+LONG_WAY = np.array([[8.75, 7.9], [7.6, 8.3], [6.4, 8.6], [7.4, 8.2], [8.5, 7.2],
+                     [8.7, 5.6], [8.6, 4.4], [6.5, 2.8], [3.4, 0.45], [2.2, 0.6],
+                     [1.01, 1.35]])  # two_walls attempt 1: a dead end, then the long way
+
+
+def make_world(walls, start=(1.0, 1.0, 0.0), goal=(9.0, 9.0), bounds=(0.0, 0.0, 10.0, 10.0)):
+    """Build a test world with the given interior walls."""
+    return parse_world({
+        'name': 'test', 'bounds': list(bounds), 'wall_thickness': 0.1,
+        'walls': [list(w) for w in walls], 'robot': {'radius': RADIUS},
+        'start': list(start), 'goal': list(goal),
+        'sensor': {'range': 1.5, 'fov_deg': 360, 'beams': 360}})
+
+
+def scan_along(world, sensed, path):
+    """Scan every SCAN_STEP_M along a path with the analytic lidar; return all hit points."""
+    walls = WallGeometry.of(world.segments(include_bounds=True), world.wall_thickness_m / 2)
+    angles = beam_angles(world.sensor)
+    hits = []
+    for xy in resample(path, SCAN_STEP_M):
+        ranges = cast_rays(xy, angles, walls, world.sensor.range_m)
+        sensed.add_scan(xy, angles, ranges, world.sensor.range_m)
+        hit = np.isfinite(ranges)
+        hits.append(xy + ranges[hit, None] * np.column_stack([np.cos(angles[hit]),
+                                                              np.sin(angles[hit])]))
+    return np.vstack(hits)
+
+
+def dense(route, step=0.005):
+    """Return points along a polyline at most ``step`` apart."""
+    return resample(route, step)
+
+
+# --- the deterministic steps ---------------------------------------------------------------
+
+def test_back_and_forth_moves_and_repeats_collapse():
+    out_and_back = np.array([[0, 0], [1, 0], [1, 0], [2, 0], [3, 0], [2, 0], [1, 0], [1, 1],
+                             [1, 2]], dtype=float)
+    assert remove_loops(out_and_back, 0.1).tolist() == [[0, 0], [1, 0], [1, 1], [1, 2]]
+    loop = np.array([[0, 0], [1, 0], [2, 0], [2, 1], [1, 1], [1.02, 0.04], [1, -1], [1, -2]])
+    assert remove_loops(loop, 0.1).tolist() == [[0, 0], [1.02, 0.04], [1, -1], [1, -2]]
+    straight = np.column_stack([np.linspace(0, 5, 11), np.zeros(11)])
+    assert np.array_equal(remove_loops(straight, 0.1), straight)
+
+
+def test_remove_loops_on_a_dense_path_that_circles_once():
+    t = np.linspace(0.0, 2.0 * math.pi, 200)
+    circle = np.column_stack([2.0 + np.cos(t - math.pi / 2) * 0.0 + np.sin(t),
+                              1.0 - np.cos(t)])  # starts and ends at (2, 0)
+    path = np.vstack([np.column_stack([np.linspace(0, 2, 21), np.zeros(21)]), circle,
+                      np.column_stack([np.linspace(2, 4, 21), np.zeros(21)])])
+    cleaned = remove_loops(path, 0.05)
+    assert polyline_length(path) > 4.0 + 2 * math.pi - 0.01
+    assert polyline_length(cleaned) == pytest.approx(4.0, abs=0.02)
+    assert np.abs(cleaned[:, 1]).max() < 0.05
+
+
+def test_shortcut_straightens_a_zigzag_in_free_space_but_not_through_a_wall():
+    sensed = SensedMap.covering((0.0, 0.0, 6.0, 4.0))
+    sensed.state[:] = CellState.FREE
+    model = RouteCostModel(sensed, RADIUS, 0.06, Mode.CONSERVATIVE, EvolutionSettings())
+    zigzag = np.array([[0.5, 2.0], [1.5, 3.0], [2.5, 1.0], [3.5, 3.0], [5.5, 2.0]])
+    assert shortcut(zigzag, model).tolist() == [[0.5, 2.0], [5.5, 2.0]]
+    # A wall across the middle (x = 3, y from 1.2 up): the route must keep the low corner.
+    wall = np.abs(sensed.grid.centres()[..., 0] - 3.0) < 0.03
+    wall &= sensed.grid.centres()[..., 1] > 1.2
+    sensed.state[wall] = CellState.OCCUPIED
+    model = RouteCostModel(sensed, RADIUS, 0.06, Mode.CONSERVATIVE, EvolutionSettings())
+    around = np.array([[0.5, 2.0], [1.5, 1.5], [3.0, 0.7], [4.5, 1.5], [5.5, 2.0]])
+    route = shortcut(around, model)
+    assert 2 < len(route) < len(around)
+    assert polyline_length(route) < polyline_length(around)
+    assert route_is_safe(route, sensed, RADIUS, Mode.CONSERVATIVE)
+
+
+def test_route_is_safe_refuses_sensed_walls_and_in_conservative_mode_unknown_space():
+    sensed = SensedMap.covering((0.0, 0.0, 6.0, 4.0))
+    sensed.state[:, :60] = CellState.FREE  # x < 3 seen, the rest unknown
+    sensed.state[20:60, 40] = CellState.OCCUPIED  # a wall at x = 2.025, y 1 .. 3
+    across = np.array([[1.0, 2.0], [2.8, 2.0]])
+    beside = np.array([[1.0, 0.5], [2.8, 0.5]])
+    into_unknown = np.array([[1.0, 0.5], [4.5, 0.5]])
+    assert not route_is_safe(across, sensed, RADIUS, Mode.EXPLORE)
+    assert route_is_safe(beside, sensed, RADIUS, Mode.CONSERVATIVE)
+    assert route_is_safe(into_unknown, sensed, RADIUS, Mode.EXPLORE)
+    assert not route_is_safe(into_unknown, sensed, RADIUS, Mode.CONSERVATIVE)
+    grazing = np.array([[1.0, 0.5], [2.025 - RADIUS - 0.02, 2.0]])  # edge 2 cm from the wall
+    assert not route_is_safe(grazing, sensed, RADIUS, Mode.EXPLORE)
+    assert not route_is_safe(np.array([[1.0, 0.5]]), sensed, RADIUS, Mode.EXPLORE)
+    assert not route_is_safe(np.array([[1.0, 0.5], [np.nan, 1.0]]), sensed, RADIUS, 'explore')
+
+
+def test_settings_follow_the_paper_and_mode_parses():
+    settings = EvolutionSettings()
+    assert (settings.population, settings.crossover_probability) == (50, 0.7)
+    assert settings.mutation_rate_per_bit == 0.001
+    assert settings.gene_mutation_probability == pytest.approx(1 - 0.999 ** 16)
+    assert Mode.parse(' Explore ') is Mode.EXPLORE and Mode.parse(Mode.CONSERVATIVE) is (
+        Mode.CONSERVATIVE)
+    with pytest.raises(ValueError, match='conservative'):
+        Mode.parse('reckless')
+
+
+# --- the modes -----------------------------------------------------------------------------
+
+def detour_map():
+    """
+    Return a 10 m x 10 m map with a wall at x = 5 from y = 1.5 to near the top.
+
+    Everything is seen except the band y < 2 round the wall's lower end: the known way round is
+    far up, the short way (through the unknown band) is not known.
+    """
+    sensed = SensedMap.covering((0.0, 0.0, 10.0, 10.0))
+    centres = sensed.grid.centres()
+    sensed.state[:] = CellState.FREE
+    sensed.state[centres[..., 1] < 2.0] = CellState.UNKNOWN
+    wall = point_segment_distance(centres.reshape(-1, 2),
+                                  np.array([[5.0, 1.5, 5.0, 8.8]])).reshape(sensed.grid.shape)
+    sensed.state[(wall <= 0.05) & (centres[..., 1] >= 2.0)] = CellState.OCCUPIED
+    return sensed
+
+
+def test_explore_takes_the_short_unknown_side_and_conservative_the_long_known_one():
+    sensed = detour_map()
+    start, goal = (3.0, 3.0), (7.0, 3.0)
+    explore = evolve_route([], sensed, start, goal, RADIUS, Mode.EXPLORE, seed=1, settings=FAST)
+    careful = evolve_route([], sensed, start, goal, RADIUS, Mode.CONSERVATIVE, seed=1,
+                           settings=FAST)
+    assert explore.crosses_unknown_m > 0.5
+    assert explore.via_points[:, 1].min() < 2.0 - RADIUS  # under the wall's sensed end
+    assert explore.length_m < 5.5
+    assert careful.crosses_unknown_m == 0.0
+    assert careful.via_points[:, 1].max() > 8.8  # over the wall's top end
+    assert careful.length_m > 2 * math.hypot(2.0, 6.0)
+    assert route_is_safe(explore.via_points, sensed, RADIUS, Mode.EXPLORE)
+    assert route_is_safe(careful.via_points, sensed, RADIUS, Mode.CONSERVATIVE)
+
+
+def test_conservative_never_longer_than_the_last_attempt_and_ga_keeps_the_best():
+    world = make_world([(5.0, 0.0, 5.0, 6.0), (2.0, 7.5, 8.0, 7.5)], start=(2.0, 2.0, 0.0),
+                       goal=(8.0, 2.0))
+    driven = np.array([[2.0, 2.0], [3.0, 5.0], [3.5, 6.7], [5.0, 6.8], [6.5, 6.7], [7.0, 5.0],
+                       [8.0, 2.0]])
+    sensed = SensedMap.for_world(world)
+    scan_along(world, sensed, driven)
+    attempts = [Attempt(driven[1:-1], resample(driven, 0.05))]
+    previous = polyline_length(driven)
+    zero = evolve_route(attempts, sensed, driven[0], driven[-1], RADIUS, Mode.CONSERVATIVE,
+                        seed=3, settings=EvolutionSettings(generations=0))
+    evolved = evolve_route(attempts, sensed, driven[0], driven[-1], RADIUS, Mode.CONSERVATIVE,
+                           seed=3, settings=EvolutionSettings(generations=30))
+    assert evolved.length_m <= previous
+    assert evolved.cost <= zero.cost
+    assert evolved.length_m < previous - 1.0  # the corners were cut
+    assert evolved.crosses_unknown_m == 0.0
+    assert min_clearance(world, evolved.via_points) > 0.05
+
+
+def test_a_fixed_seed_gives_the_same_route_and_leaves_global_random_alone():
+    import random
+    sensed = detour_map()
+    random.seed(99)
+    before = random.random()
+    random.seed(99)
+    first = evolve_route([], sensed, (3.0, 3.0), (7.0, 3.0), RADIUS, seed=5, settings=FAST)
+    second = evolve_route([], sensed, (3.0, 3.0), (7.0, 3.0), RADIUS, seed=5, settings=FAST)
+    assert random.random() == before
+    assert first == second
+    assert np.array_equal(first.via_points, second.via_points)
+
+
+def test_no_route_in_conservative_mode_on_an_unseen_map_raises():
+    sensed = SensedMap.covering((0.0, 0.0, 5.0, 5.0))
+    with pytest.raises(NoSafeRouteError, match='conservative'):
+        evolve_route([], sensed, (1.0, 1.0), (4.0, 4.0), RADIUS, Mode.CONSERVATIVE,
+                     settings=FAST)
+    route = evolve_route([], sensed, (1.0, 1.0), (4.0, 4.0), RADIUS, Mode.EXPLORE,
+                         settings=FAST)
+    assert route.length_m == pytest.approx(math.hypot(3.0, 3.0), rel=1e-6)
+    assert route.crosses_unknown_m == pytest.approx(route.length_m, abs=0.06)
+
+
+# --- property tests over random sensed maps ---------------------------------------------------
+
+@pytest.mark.parametrize('seed', range(6))
+def test_routes_on_random_sensed_maps_never_cross_a_sensed_obstacle(seed):
+    rng = np.random.default_rng(seed)
+    for _ in range(50):
+        centres = rng.uniform(2.0, 8.0, size=(4, 2))
+        angles = rng.uniform(0.0, math.pi, size=4)
+        half = rng.uniform(0.6, 1.6, size=(4, 1))
+        ends = np.column_stack([np.cos(angles), np.sin(angles)]) * half
+        walls = np.hstack([centres - ends, centres + ends])
+        try:
+            world = make_world(walls.tolist())
+            reference = shortest_path(world, extra_clearance_m=0.15)
+        except (ValueError, NoPathError):
+            continue
+        break
+    # Attempt 1: the reference path with a detour out and back in the middle.
+    path = resample(reference.path, 0.1)
+    middle = len(path) // 2
+    out = path[middle] + rng.normal(0.0, 0.4, size=2)
+    wander = np.vstack([path[:middle], out, path[middle:]])
+    if min_clearance(world, wander) < 0.1:
+        wander = path
+    sensed = SensedMap.for_world(world)
+    hits = scan_along(world, sensed, wander)
+    attempts = [Attempt(wander[::10], wander)]
+    start, goal = wander[0], wander[-1]
+    for mode in (Mode.CONSERVATIVE, Mode.EXPLORE):
+        route = evolve_route(attempts, sensed, start, goal, RADIUS, mode, seed, FAST)
+        points = dense(route.via_points)
+        nearest_hit = np.min(np.linalg.norm(points[:, None, :] - hits[None, ::3, :], axis=-1),
+                             axis=1)
+        assert nearest_hit.min() > RADIUS + 0.01, mode
+        assert route_is_safe(route.via_points, sensed, RADIUS, mode)
+        if mode is Mode.CONSERVATIVE:
+            states = sensed.state_at(points[5:-5])
+            assert np.all(states == CellState.FREE)
+            assert route.crosses_unknown_m == 0.0
+            assert route.length_m <= polyline_length(wander) + 1e-9
+            assert min_clearance(world, route.via_points) > 0.0
+
+
+# --- the paper's world ---------------------------------------------------------------------
+
+def test_two_walls_route_after_a_long_first_attempt_is_near_the_shortest_path():
+    world = load_world('two_walls')
+    sensed = SensedMap.for_world(world)
+    scan_along(world, sensed, LONG_WAY)
+    attempts = [Attempt(LONG_WAY[1:-1], resample(LONG_WAY, 0.05))]
+    reference = shortest_path(world).length_m  # 12.12 m
+    for mode in (Mode.EXPLORE, Mode.CONSERVATIVE):
+        route = evolve_route(attempts, sensed, world.start[:2], world.goal, world.robot_radius_m,
+                             mode, seed=2)
+        assert route.length_m <= 1.03 * reference, mode
+        assert route.length_m < 0.75 * polyline_length(LONG_WAY)
+        assert min_clearance(world, route.via_points) >= 0.05
+        assert route_is_safe(route.via_points, sensed, world.robot_radius_m, mode)
