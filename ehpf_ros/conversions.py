@@ -8,6 +8,7 @@ Times are simulated seconds, turned into ``builtin_interfaces/Time`` stamps here
 
 from __future__ import annotations
 
+import array
 import math
 
 import numpy as np
@@ -69,7 +70,8 @@ def laser_scan_message(ranges: np.ndarray, stamp_s: float, frame_id: str, angle_
     msg.scan_time = float(scan_time)
     msg.range_min = float(range_min)
     msg.range_max = float(range_max)
-    msg.ranges = ranges
+    # An array.array is taken as it is; a numpy array is checked element by element (30x).
+    msg.ranges = array.array('f', ranges.tobytes())
     return msg
 
 

@@ -118,7 +118,6 @@ class PhysicsWorld:
         self.robot.friction, self.robot.elasticity = 0.0, 0.0
         self.robot.collision_type = CollisionType.ROBOT
         self.robot.filter = pymunk.ShapeFilter(categories=ROBOT_CATEGORY)
-        self.body.velocity_func = self._drive_body
         self.space.add(self.body, self.robot)
         self.space.on_collision(CollisionType.ROBOT, CollisionType.WALL,
                                 begin=self._on_touch, separate=self._on_release)
@@ -163,26 +162,48 @@ class PhysicsWorld:
         self._command = (0.0, 0.0, 0.0)
 
     def step(self, count: int = 1):
-        """Advance ``count`` physics steps of dt under the current command."""
+        """
+        Advance ``count`` physics steps of dt under the current command.
+
+        A velocity the drive reaches in one step moves the robot from the next step on (pymunk
+        moves a body before it integrates forces): a lag of one step.
+        """
+        body = self.body
         for _ in range(count):
             self._drive = limit_velocity(self._drive, self._command, self.limits, self.dt)
-            substeps = max(1, math.ceil(
-                math.hypot(self._drive[0], self._drive[1]) * self.dt / MAX_TRAVEL_PER_SUBSTEP_M))
-            self._substep_s = self.dt / substeps
+            vx, vy, w = self._drive
+            substeps = self._substeps(math.hypot(vx, vy) * self.dt)
+            h = self._substep_s = self.dt / substeps
             for _ in range(substeps):
-                self.space.step(self._substep_s)
+                # A pymunk step first moves the body with the velocity the solver left it in,
+                # then integrates forces into the velocity, then solves the contacts. So the
+                # drive is a force that brings the velocity to the command just before the
+                # solver, which can then take away the part that would push into a wall (the
+                # robot slides instead of entering it), and the next step moves with that.
+                # The heading at mid-move makes the straight move the chord of the true arc.
+                omega = body.angular_velocity
+                mid = body.angle + omega * h + 0.5 * w * h
+                c, s = math.cos(mid), math.sin(mid)
+                v0x, v0y = body.velocity
+                body.force = (self._mass_per_step(h) * (c * vx - s * vy - v0x),
+                              self._mass_per_step(h) * (s * vx + c * vy - v0y))
+                body.torque = body.moment * (w - omega) / h
+                self.space.step(h)
             self.steps += 1
 
-    def _drive_body(self, body: pymunk.Body, gravity, damping: float, dt: float):
-        # pymunk moves a body with the velocity the solver left it in the step before, so the
-        # drive sets the velocity here, ahead of the contact solver: a wall can then take
-        # away the part that would push into it, and the robot slides instead of entering.
-        vx, vy, w = self._drive
-        # The heading at mid-step makes the straight move the chord of the true arc.
-        mid = body.angle + 0.5 * w * dt
-        c, s = math.cos(mid), math.sin(mid)
-        body.velocity = (c * vx - s * vy, s * vx + c * vy)
-        body.angular_velocity = w
+    def _substeps(self, travel_m: float) -> int:
+        # Short moves keep the robot from entering a wall deeper than MAX_TRAVEL_PER_SUBSTEP_M
+        # before the solver sees it; they are needed only when a wall is within reach.
+        if travel_m <= MAX_TRAVEL_PER_SUBSTEP_M:
+            return 1
+        reach = self.world.robot_radius_m + travel_m + MAX_TRAVEL_PER_SUBSTEP_M
+        if self.space.point_query_nearest(self.body.position, reach, RAY_FILTER) is None:
+            return 1
+        return math.ceil(travel_m / MAX_TRAVEL_PER_SUBSTEP_M)
+
+    @staticmethod
+    def _mass_per_step(h: float) -> float:
+        return ROBOT_MASS_KG / h
 
     def reset(self) -> int:
         """Put the robot back at the start, at rest, start a new attempt; return its number."""

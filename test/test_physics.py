@@ -225,12 +225,13 @@ def test_straight_drive_ramps_up_at_the_acceleration_limit():
 def test_sideways_command_moves_only_a_holonomic_robot():
     """linear.y moves the robot sideways when holonomic and is ignored otherwise."""
     world = box_world(width=12.0, height=12.0, start=(5.0, 5.0, math.pi / 2))
-    for holonomic, expected_dx in ((True, -0.5), (False, 0.0)):
+    # A command moves the robot from the step after it is given: 0.99 s of 1 s here.
+    for holonomic, expected_dx in ((True, -0.5 * (1.0 - DT)), (False, 0.0)):
         limits = DriveLimits(max_linear_accel_mps2=1e6, holonomic=holonomic)
         physics = PhysicsWorld(world, DT, limits)
         physics.set_command(0.0, 0.0, vy=0.5)
         physics.step(100)
-        assert physics.pose[0] - 5.0 == pytest.approx(expected_dx, abs=0.005)
+        assert physics.pose[0] - 5.0 == pytest.approx(expected_dx, abs=1e-9)
         assert physics.pose[1] == pytest.approx(5.0, abs=1e-6)
 
 
