@@ -308,6 +308,7 @@ class RouteCostModel:
         self.forbidden = forbidden
         self.unknown = unknown
         self.price = 1.0 + self.unknown_price * unknown + settings.near_cost_per_m * near
+        self._distance = sensed_map.distance_function()
 
     def _lookup(self, points: np.ndarray):
         """Return (forbidden, unknown, price) per sample point; outside is forbidden."""
@@ -340,7 +341,7 @@ class RouteCostModel:
         """Return eq. 6's safety term summed over the interior via points."""
         if len(via) == 0:
             return 0.0
-        distance = np.maximum(self.map.distance_at(via), self.grid.resolution / 2.0)
+        distance = np.maximum(self._distance(via), self.grid.resolution / 2.0)
         return float(self.settings.safety_weight_m2 * np.sum(1.0 / distance))
 
     def figures(self, route: np.ndarray) -> dict[str, float]:
@@ -540,13 +541,18 @@ def _mut_delete(genome):
 def _evolve_population(seeds: list[np.ndarray], model: RouteCostModel, start: np.ndarray,
                        goal: np.ndarray, length_cap: float, settings: EvolutionSettings):
     """Run the GA from the seed routes; return the best genome found."""
+    known = {}  # genome -> cost: with mutation this rare, most offspring repeat a parent
+
     def evaluate(genome):
-        figures = model.figures(_route_of(genome, start, goal))
-        cost = figures['cost']
-        excess = figures['length_m'] - length_cap
-        if excess > LENGTH_CAP_SLACK_M:
-            cost += INFEASIBLE_COST + INFEASIBLE_COST_PER_M * excess
-        return cost,
+        key = tuple(genome)
+        if key not in known:
+            figures = model.figures(_route_of(genome, start, goal))
+            cost = figures['cost']
+            excess = figures['length_m'] - length_cap
+            if excess > LENGTH_CAP_SLACK_M:
+                cost += INFEASIBLE_COST + INFEASIBLE_COST_PER_M * excess
+            known[key] = cost
+        return known[key],
 
     toolbox = base.Toolbox()
     toolbox.register('evaluate', evaluate)

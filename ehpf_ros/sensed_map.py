@@ -21,7 +21,7 @@ from __future__ import annotations
 import base64
 import zlib
 from enum import IntEnum
-from typing import Any
+from typing import Any, Callable
 
 import numpy as np
 from scipy import ndimage
@@ -147,19 +147,31 @@ class SensedMap:
 
     def distance_at(self, points: np.ndarray) -> np.ndarray:
         """Return the exact distance [m] of each (x, y) point to the nearest obstacle."""
-        p = np.asarray(points, dtype=float).reshape(-1, 2)
+        return self.distance_function()(points)
+
+    def distance_function(self) -> Callable[[np.ndarray], np.ndarray]:
+        """
+        Return :meth:`distance_at` frozen on the current obstacles, for many calls in a row.
+
+        The function measures from the occupied cell centres (a k-d tree) and from the grid's
+        edge, and does not notice later changes to the map.
+        """
+        self._check_cache()
+        if self._tree_cache is None and self._cached_occupied.any():
+            self._tree_cache = cKDTree(self.grid.centre_of(np.argwhere(self._cached_occupied)))
+        tree = self._tree_cache
         xmin, ymin = self.grid.origin
         rows, cols = self.grid.shape
         xmax = xmin + cols * self.grid.resolution
         ymax = ymin + rows * self.grid.resolution
-        edge = np.minimum(np.minimum(p[:, 0] - xmin, xmax - p[:, 0]),
-                          np.minimum(p[:, 1] - ymin, ymax - p[:, 1]))
-        self._check_cache()
-        if self._tree_cache is None and self.occupied.any():
-            self._tree_cache = cKDTree(self.grid.centre_of(np.argwhere(self.occupied)))
-        if self._tree_cache is None:
-            return edge
-        return np.minimum(edge, self._tree_cache.query(p)[0])
+
+        def distance(points: np.ndarray) -> np.ndarray:
+            p = np.asarray(points, dtype=float).reshape(-1, 2)
+            edge = np.minimum(np.minimum(p[:, 0] - xmin, xmax - p[:, 0]),
+                              np.minimum(p[:, 1] - ymin, ymax - p[:, 1]))
+            return edge if tree is None else np.minimum(edge, tree.query(p)[0])
+
+        return distance
 
     def blocked(self, robot_radius: float, margin: float) -> np.ndarray:
         """Return the cells within ``robot_radius + margin`` [m] of an obstacle (or the edge)."""

@@ -17,7 +17,7 @@ RADIUS = 0.2  # [m]
 FAST = EvolutionSettings(generations=10)  # property tests: the GA's effect is tested apart
 SCAN_STEP_M = 0.3  # [m] between the scans of a synthetic attempt
 LONG_WAY = np.array([[8.75, 7.9], [7.6, 8.3], [6.4, 8.6], [7.4, 8.2], [8.5, 7.2],
-                     [8.7, 5.6], [8.6, 4.4], [6.5, 2.8], [3.4, 0.45], [2.2, 0.6],
+                     [8.7, 5.6], [8.6, 4.4], [6.5, 2.8], [3.4, 0.4], [2.4, 0.4],
                      [1.01, 1.35]])  # two_walls attempt 1: a dead end, then the long way
 
 
