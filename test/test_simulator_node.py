@@ -307,3 +307,10 @@ def test_an_unknown_world_ends_main_with_exit_code_1():
         cwd=ROOT, capture_output=True, text=True, timeout=60)
     assert done.returncode == 1
     assert "world 'nope'" in done.stderr and 'two_walls' in done.stderr
+
+
+def test_started_with_use_sim_time_it_still_makes_time(rig, spin_until):
+    """The stepping timer runs on the steady clock, so use_sim_time cannot stall the clock."""
+    _, probe, executor = rig(use_sim_time=True, real_time_factor=5.0)
+    assert spin_until(executor, lambda: probe.has_scans(5), WAIT_S)
+    np.testing.assert_allclose(probe.scan_times()[:5], [0.0, 0.1, 0.2, 0.3, 0.4], atol=1e-9)

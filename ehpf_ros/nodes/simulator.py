@@ -26,6 +26,7 @@ from geometry_msgs.msg import Twist
 from nav_msgs.msg import Odometry
 import rclpy
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
+from rclpy.clock import Clock as RosClock, ClockType
 from rclpy.exceptions import InvalidParameterValueException
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
@@ -153,7 +154,8 @@ class Simulator(Node):
         self.walls_pub.publish(conversions.wall_markers(
             self.physics.segments, self.world.wall_thickness_m, 0.0, ODOM_FRAME))
         self.add_post_set_parameters_callback(self._on_parameters_set)
-        self._timer = self.create_timer(self._tick_period_s(), self._advance)
+        self._wall_clock = RosClock(clock_type=ClockType.STEADY_TIME)
+        self._timer = self._make_timer()
         mode = 'lockstep' if self.lockstep else f'{self.real_time_factor:g} x real time'
         self.get_logger().info(
             f"world '{self.world.name}' ({self.world.source}), {mode}, physics "
@@ -203,10 +205,13 @@ class Simulator(Node):
         if self.real_time_factor != factor:
             self._timer.cancel()
             self.destroy_timer(self._timer)
-            self._timer = self.create_timer(self._tick_period_s(), self._advance)
+            self._timer = self._make_timer()
 
-    def _tick_period_s(self) -> float:
-        return min(MAX_TICK_S, max(MIN_TICK_S, self.physics.dt / self.real_time_factor))
+    def _make_timer(self):
+        # On the steady clock: this node makes simulated time, so it must not wait for it
+        # even if someone starts it with use_sim_time.
+        period = min(MAX_TICK_S, max(MIN_TICK_S, self.physics.dt / self.real_time_factor))
+        return self.create_timer(period, self._advance, clock=self._wall_clock)
 
     # --- time ---------------------------------------------------------------------------
 
