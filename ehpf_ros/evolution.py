@@ -637,17 +637,18 @@ def evolve_route(attempts: Sequence[Attempt], sensed_map: SensedMap, start, goal
     """
     Return the route for the next attempt, evolved from the attempts so far on the sensed map.
 
-    In CONSERVATIVE mode the route is no longer than the last
-    attempt's driven path whenever a feasible route that short exists (the driven path's own
-    shortcut is one when that path lies in sensed free space). Deterministic for a given seed.
+    In CONSERVATIVE mode the route is no longer than the driven path of the last attempt that
+    reached the goal whenever a feasible route that short exists (that path's own shortcut is
+    one when the path lies in sensed free space). Deterministic for a given seed.
     Raises :class:`NoSafeRouteError` when no route passes :func:`route_is_safe`.
     """
     mode = Mode.parse(mode)
     start = np.asarray(start, dtype=float).reshape(2)
     goal = np.asarray(goal, dtype=float).reshape(2)
     length_cap = math.inf
-    if mode is Mode.CONSERVATIVE and attempts:
-        length_cap = polyline_length(np.vstack([start, attempts[-1].driven_path, goal]))
+    finished = [a for a in attempts if a.reached_goal and len(a.driven_path)]
+    if mode is Mode.CONSERVATIVE and finished:
+        length_cap = polyline_length(np.vstack([start, finished[-1].driven_path, goal]))
     model = RouteCostModel(sensed_map, robot_radius_m, settings.hard_margin_m, mode, settings,
                            endpoints=(start, goal), margin_m=settings.margin_m)
     seeds = _seed_routes(attempts, model, start, goal, settings)

@@ -161,8 +161,9 @@ def test_conservative_never_longer_than_the_last_attempt_and_ga_keeps_the_best()
                        [8.0, 2.0]])
     sensed = SensedMap.for_world(world)
     scan_along(world, sensed, driven)
-    attempts = [Attempt(driven[1:-1], resample(driven, 0.05))]
-    previous = polyline_length(driven)
+    stuck = Attempt(driven[1:2], np.array([[2.0, 2.0], [2.2, 2.5]]), reached_goal=False)
+    attempts = [Attempt(driven[1:-1], resample(driven, 0.05)), stuck]
+    previous = polyline_length(driven)  # the last attempt that reached the goal
     zero = evolve_route(attempts, sensed, driven[0], driven[-1], RADIUS, Mode.CONSERVATIVE,
                         seed=3, settings=EvolutionSettings(generations=0))
     evolved = evolve_route(attempts, sensed, driven[0], driven[-1], RADIUS, Mode.CONSERVATIVE,
