@@ -156,6 +156,8 @@ def main():
         print(f'one scan, {name:9s} ({beams} beams): numpy {numpy_us:7.1f} us   pymunk '
               f'{pymunk_us:7.1f} us   ({pymunk_us / numpy_us:4.1f} x slower; largest '
               f'difference {difference:.3g} m)')
+    print('(a difference above 1e-9 m is pymunk missing a round wall end from an origin in '
+          "line with the wall; numpy's is the analytic one, see test_physics.py)")
 
 
 if __name__ == '__main__':

@@ -325,7 +325,13 @@ def _boxes_overlap(boxes: np.ndarray, x: float, y: float, half_size: float) -> n
 
 def cast_rays_pymunk(space: pymunk.Space, origin: np.ndarray, angles: np.ndarray,
                      max_range_m: float) -> np.ndarray:
-    """Return the same distances as :func:`cast_rays` with one pymunk segment query a ray."""
+    """
+    Return the distances of :func:`cast_rays` with one pymunk segment query a ray.
+
+    Kept for bench/sim_bench.py: it is 6 to 9 times slower, and from an origin in line with a
+    wall, within half its thickness of the line (a robot in a doorway), Chipmunk's query
+    misses that wall's round end. The product casts with :func:`cast_rays`.
+    """
     x, y = float(origin[0]), float(origin[1])
     ranges = np.full(len(angles), np.inf)
     for i, angle in enumerate(angles):
