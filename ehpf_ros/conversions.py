@@ -13,12 +13,16 @@ import math
 
 import numpy as np
 from builtin_interfaces.msg import Time
-from geometry_msgs.msg import Point, Quaternion, TransformStamped, Twist
-from nav_msgs.msg import Odometry
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from geometry_msgs.msg import (Point, Pose, PoseArray, PoseStamped, Quaternion,
+                               TransformStamped, Twist)
+from nav_msgs.msg import OccupancyGrid, Odometry, Path
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import LaserScan
 from std_msgs.msg import UInt32
 from visualization_msgs.msg import Marker, MarkerArray
+
+from ehpf_ros.status import PlannerState, PlannerStatus, STATUS_NAME
 
 NANOSECONDS_PER_SECOND = 1_000_000_000
 
@@ -173,3 +177,128 @@ def segments_from_markers(msg: MarkerArray) -> np.ndarray:
     """Return the (N, 4) segments x1, y1, x2, y2 drawn by the LINE_LIST markers of an array."""
     points = [(p.x, p.y) for m in msg.markers if m.type == Marker.LINE_LIST for p in m.points]
     return np.array(points, dtype=float).reshape(-1, 4)
+
+
+# --- planner and optimiser messages ---------------------------------------------------------
+
+def path_message(points: np.ndarray, stamp_s: float, frame_id: str = 'odom') -> Path:
+    """Return a nav_msgs/Path through (x, y) points, each pose facing the next point."""
+    points = np.asarray(points, dtype=float).reshape(-1, 2)
+    msg = Path()
+    msg.header.stamp = stamp_from_seconds(stamp_s)
+    msg.header.frame_id = frame_id
+    headings = np.zeros(len(points))
+    if len(points) > 1:
+        steps = np.diff(points, axis=0)
+        headings[:-1] = np.arctan2(steps[:, 1], steps[:, 0])
+        headings[-1] = headings[-2]
+    for (x, y), yaw in zip(points.tolist(), headings.tolist()):
+        pose = PoseStamped()
+        pose.header = msg.header
+        pose.pose.position = Point(x=x, y=y, z=0.0)
+        pose.pose.orientation = quaternion_from_yaw(yaw)
+        msg.poses.append(pose)
+    return msg
+
+
+def points_from_path(msg: Path) -> np.ndarray:
+    """Return the (N, 2) positions of a nav_msgs/Path."""
+    return np.array([[p.pose.position.x, p.pose.position.y] for p in msg.poses],
+                    dtype=float).reshape(-1, 2)
+
+
+def pose_array_message(points: np.ndarray, stamp_s: float, frame_id: str = 'odom') -> PoseArray:
+    """Return a geometry_msgs/PoseArray of (x, y) points (identity orientation)."""
+    msg = PoseArray()
+    msg.header.stamp = stamp_from_seconds(stamp_s)
+    msg.header.frame_id = frame_id
+    for x, y in np.asarray(points, dtype=float).reshape(-1, 2).tolist():
+        msg.poses.append(Pose(position=Point(x=x, y=y, z=0.0),
+                              orientation=Quaternion(x=0.0, y=0.0, z=0.0, w=1.0)))
+    return msg
+
+
+def points_from_pose_array(msg: PoseArray) -> np.ndarray:
+    """Return the (N, 2) positions of a geometry_msgs/PoseArray."""
+    return np.array([[p.position.x, p.position.y] for p in msg.poses],
+                    dtype=float).reshape(-1, 2)
+
+
+def goal_from_pose_stamped(msg: PoseStamped) -> np.ndarray:
+    """Return the (x, y) goal of a geometry_msgs/PoseStamped."""
+    return np.array([msg.pose.position.x, msg.pose.position.y], dtype=float)
+
+
+def pose_stamped_message(xy, stamp_s: float, frame_id: str = 'odom') -> PoseStamped:
+    """Return a geometry_msgs/PoseStamped at (x, y) with identity orientation."""
+    msg = PoseStamped()
+    msg.header.stamp = stamp_from_seconds(stamp_s)
+    msg.header.frame_id = frame_id
+    msg.pose.position = Point(x=float(xy[0]), y=float(xy[1]), z=0.0)
+    msg.pose.orientation = Quaternion(x=0.0, y=0.0, z=0.0, w=1.0)
+    return msg
+
+
+def field_grid_message(potential: np.ndarray, resolution: float, origin_xy, stamp_s: float,
+                       frame_id: str = 'odom') -> OccupancyGrid:
+    """
+    Return a potential as a nav_msgs/OccupancyGrid: V in [0, 1] scaled to 0..100, NaN as -1.
+
+    Row-major from the origin cell (row = y), the layout of grid.Grid and of OccupancyGrid.
+    """
+    potential = np.asarray(potential, dtype=float)
+    msg = OccupancyGrid()
+    msg.header.stamp = stamp_from_seconds(stamp_s)
+    msg.header.frame_id = frame_id
+    msg.info.map_load_time = msg.header.stamp
+    msg.info.resolution = float(resolution)
+    msg.info.height, msg.info.width = potential.shape
+    msg.info.origin.position = Point(x=float(origin_xy[0]), y=float(origin_xy[1]), z=0.0)
+    msg.info.origin.orientation = Quaternion(x=0.0, y=0.0, z=0.0, w=1.0)
+    scaled = np.full(potential.shape, -1, dtype=np.int8)
+    known = np.isfinite(potential)
+    scaled[known] = np.rint(np.clip(potential[known], 0.0, 1.0) * 100).astype(np.int8)
+    msg.data = array.array('b', scaled.ravel().tobytes())
+    return msg
+
+
+def potential_from_field_grid(msg: OccupancyGrid) -> np.ndarray:
+    """Return the (rows, cols) potential in [0, 1] of a field grid (NaN where unknown)."""
+    data = np.asarray(msg.data, dtype=float).reshape(msg.info.height, msg.info.width)
+    return np.where(data < 0, np.nan, data / 100.0)
+
+
+def status_message(status: PlannerStatus) -> DiagnosticArray:
+    """Return the planner's status as a DiagnosticArray with one DiagnosticStatus."""
+    msg = DiagnosticArray()
+    msg.header.stamp = stamp_from_seconds(status.stamp_s)
+    entry = DiagnosticStatus(level=bytes([status.state.level]), name=STATUS_NAME,
+                             message=status.message or status.state.value,
+                             hardware_id='ehpf_ros')
+    entry.values = [KeyValue(key=k, value=v) for k, v in (
+        ('state', status.state.value), ('attempt', str(status.attempt)),
+        ('attempts', str(status.attempts)),
+        ('distance_to_goal_m', repr(float(status.distance_to_goal_m))),
+        ('local_fields', str(status.local_fields)),
+        ('path_length_m', repr(float(status.path_length_m))))]
+    msg.status = [entry]
+    return msg
+
+
+def status_from_message(msg: DiagnosticArray) -> PlannerStatus | None:
+    """Return the planner status carried by a DiagnosticArray, or None if it carries none."""
+    for entry in msg.status:
+        if entry.name != STATUS_NAME:
+            continue
+        values = {kv.key: kv.value for kv in entry.values}
+        try:
+            return PlannerStatus(
+                state=PlannerState(values['state']), attempt=int(values['attempt']),
+                stamp_s=seconds_from_stamp(msg.header.stamp), message=entry.message,
+                distance_to_goal_m=float(values.get('distance_to_goal_m', 'nan')),
+                local_fields=int(values.get('local_fields', 0)),
+                path_length_m=float(values.get('path_length_m', 0.0)),
+                attempts=int(values.get('attempts', 1)))
+        except (KeyError, ValueError):
+            return None
+    return None

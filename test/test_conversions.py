@@ -8,6 +8,7 @@ from geometry_msgs.msg import Twist
 from visualization_msgs.msg import Marker
 
 from ehpf_ros import conversions as conv
+from ehpf_ros.status import PlannerState, PlannerStatus
 
 
 @pytest.mark.parametrize('seconds, sec, nanosec', [
@@ -89,3 +90,57 @@ def test_wall_markers_draw_every_segment():
 def test_count_message():
     """A count becomes a UInt32."""
     assert conv.count_message(3).data == 3
+
+
+def test_path_round_trip_and_headings():
+    """A Path keeps its points and each pose faces the next point."""
+    points = np.array([[0.0, 0.0], [1.0, 0.0], [1.0, 2.0]])
+    msg = conv.path_message(points, 2.5)
+    assert msg.header.frame_id == 'odom'
+    assert conv.seconds_from_stamp(msg.header.stamp) == pytest.approx(2.5)
+    np.testing.assert_allclose(conv.points_from_path(msg), points)
+    yaws = [conv.yaw_from_quaternion(p.pose.orientation) for p in msg.poses]
+    assert yaws == pytest.approx([0.0, math.pi / 2, math.pi / 2])
+
+
+def test_empty_path_and_pose_array():
+    """Empty inputs give empty messages and back (N, 2) arrays with N = 0."""
+    assert conv.points_from_path(conv.path_message(np.zeros((0, 2)), 0)).shape \
+        == (0, 2)
+    assert conv.points_from_pose_array(
+        conv.pose_array_message(np.zeros((0, 2)), 0)).shape == (0, 2)
+
+
+def test_pose_array_round_trip():
+    """Projected points survive a PoseArray."""
+    points = np.array([[8.1, 6.4], [7.0, 5.5]])
+    np.testing.assert_allclose(
+        conv.points_from_pose_array(conv.pose_array_message(points, 1.0)), points)
+
+
+def test_field_grid_scales_potential_and_marks_unknown():
+    """V in [0, 1] becomes 0..100, NaN becomes -1, row-major from the origin."""
+    potential = np.array([[np.nan, 0.5, 1.0], [0.0, 0.254, 0.256]])
+    msg = conv.field_grid_message(potential, 0.05, (1.0, 2.0), 3.0)
+    assert (msg.info.height, msg.info.width) == (2, 3)
+    assert list(msg.data) == [-1, 50, 100, 0, 25, 26]
+    assert msg.info.origin.position.x == 1.0 and msg.info.resolution == pytest.approx(0.05)
+    back = conv.potential_from_field_grid(msg)
+    assert np.isnan(back[0, 0]) and back[0, 2] == 1.0
+
+
+def test_status_round_trip():
+    """The planner status survives its DiagnosticArray, with a level that matches the state."""
+    status = PlannerStatus(PlannerState.UNREACHABLE, attempt=2, stamp_s=41.2,
+                           message='no frontier left', distance_to_goal_m=3.5,
+                           local_fields=9, path_length_m=13.9, attempts=3)
+    msg = conv.status_message(status)
+    assert msg.status[0].level == bytes([2])
+    assert conv.status_from_message(msg) == status
+
+
+def test_foreign_diagnostics_are_not_a_status():
+    """A DiagnosticArray from another node is not mistaken for the planner's status."""
+    msg = conv.status_message(PlannerStatus(PlannerState.DRIVING, 1, 0.0, 'driving'))
+    msg.status[0].name = 'some other node'
+    assert conv.status_from_message(msg) is None

@@ -1,0 +1,55 @@
+"""
+The planner's state, as the planner reports it and the optimiser and the experiment read it.
+
+On the wire it is one ``diagnostic_msgs/DiagnosticStatus`` in a ``DiagnosticArray`` on
+``ehpf/status`` (conversions.py); here it is a plain dataclass.
+"""
+
+from __future__ import annotations
+
+import enum
+from dataclasses import dataclass
+
+STATUS_NAME = 'ehpf_ros: planner'  # DiagnosticStatus.name of the planner's status
+
+
+class PlannerState(enum.Enum):
+    """What the planner is doing; the value is what the status message carries."""
+
+    WAITING = 'waiting'  # for odometry, a scan or a goal
+    PLANNING = 'planning'  # posing and solving a local field
+    DRIVING = 'driving'  # tracking the current segment
+    GOAL_REACHED = 'goal_reached'  # the attempt ended at the goal
+    STUCK = 'stuck'  # no progress; trying another frontier
+    UNREACHABLE = 'unreachable'  # no frontier left: the robot stopped, the attempt failed
+    WAITING_FOR_ROUTE = 'waiting_for_route'  # between attempts, for the evolved path
+    FINISHED = 'finished'  # every attempt is done
+    INVALID_INPUT = 'invalid_input'  # a scan, odometry or goal was refused
+
+    @property
+    def ends_attempt(self) -> bool:
+        """Whether this state closes an attempt (the optimiser evolves after it)."""
+        return self in (PlannerState.GOAL_REACHED, PlannerState.UNREACHABLE)
+
+    @property
+    def level(self) -> int:
+        """Return the diagnostic level: 0 OK, 1 WARN, 2 ERROR."""
+        if self in (PlannerState.UNREACHABLE,):
+            return 2
+        if self in (PlannerState.STUCK, PlannerState.INVALID_INPUT):
+            return 1
+        return 0
+
+
+@dataclass(frozen=True)
+class PlannerStatus:
+    """One status report: state, attempt number and the figures of the attempt so far."""
+
+    state: PlannerState
+    attempt: int  # 1-based
+    stamp_s: float  # simulated time of the report [s]
+    message: str = ''
+    distance_to_goal_m: float = float('nan')
+    local_fields: int = 0  # local fields solved in this attempt
+    path_length_m: float = 0.0  # driven so far in this attempt
+    attempts: int = 1  # attempts planned in all
