@@ -153,9 +153,11 @@ def _mask(mask: np.ndarray, shape: tuple[int, int], name: str) -> np.ndarray:
 
 def _connected_to(free: np.ndarray, seeds: np.ndarray) -> np.ndarray:
     """Return the free cells 4-connected (through free cells) to a seed cell."""
-    labels, _ = ndimage.label(free)  # the default structure is 4-connectivity
-    seed_labels = np.unique(labels[seeds])
-    return np.isin(labels, seed_labels[seed_labels > 0])
+    labels, count = ndimage.label(free)  # the default structure is 4-connectivity
+    keep = np.zeros(count + 1, dtype=bool)
+    keep[labels[seeds]] = True
+    keep[0] = False  # label 0 is the non-free cells
+    return keep[labels]
 
 
 def _equations(free, unknown, sources, obstacles):
