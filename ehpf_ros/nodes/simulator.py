@@ -17,7 +17,6 @@ seconds), so that a run is a pure function of the commands and not of the machin
 
 from __future__ import annotations
 
-import dataclasses
 import math
 import sys
 import time
@@ -25,7 +24,6 @@ import time
 from geometry_msgs.msg import Twist
 from nav_msgs.msg import Odometry
 import rclpy
-from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
 from rclpy.clock import Clock as RosClock, ClockType
 from rclpy.exceptions import InvalidParameterValueException
 from rclpy.executors import ExternalShutdownException
@@ -39,6 +37,7 @@ from std_srvs.srv import Trigger
 from visualization_msgs.msg import MarkerArray
 
 from ehpf_ros import conversions
+from ehpf_ros.nodes.parameters import declare_settings, Setting
 from ehpf_ros.physics import beam_increment, DriveLimits, Lidar, PhysicsWorld, WallGeometry
 from ehpf_ros.world import load_world, WorldError
 
@@ -52,30 +51,6 @@ WARN_EVERY_S = 5.0  # [s] throttle of repeated warnings
 LATCHED = QoSProfile(depth=1, history=HistoryPolicy.KEEP_LAST,
                      reliability=ReliabilityPolicy.RELIABLE,
                      durability=DurabilityPolicy.TRANSIENT_LOCAL)
-
-
-@dataclasses.dataclass(frozen=True)
-class Setting:
-    """A parameter: typed default, unit-bearing description, range; ``live`` if settable."""
-
-    default: object
-    description: str
-    low: float | None = None
-    high: float | None = None
-    live: bool = False
-
-    def descriptor(self) -> ParameterDescriptor:
-        """Return its ParameterDescriptor (read-only unless live, with its range)."""
-        descriptor = ParameterDescriptor(description=self.description, read_only=not self.live)
-        if isinstance(self.default, bool) or self.low is None:
-            return descriptor
-        if isinstance(self.default, int):
-            descriptor.integer_range = [IntegerRange(from_value=int(self.low),
-                                                     to_value=int(self.high), step=1)]
-        else:
-            descriptor.floating_point_range = [FloatingPointRange(
-                from_value=float(self.low), to_value=float(self.high), step=0.0)]
-        return descriptor
 
 
 SETTINGS = {
@@ -115,8 +90,7 @@ class Simulator(Node):
 
     def __init__(self, **kwargs):
         super().__init__('simulator', **kwargs)
-        for name, setting in SETTINGS.items():
-            self.declare_parameter(name, setting.default, setting.descriptor())
+        declare_settings(self, SETTINGS)
         self._read_parameters()
         self.world = load_world(self.world_name)
 

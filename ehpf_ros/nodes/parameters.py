@@ -1,0 +1,44 @@
+"""
+Node parameters declared from one table: typed default, description with unit, range.
+
+Every node of the package declares its parameters from a ``{name: Setting}`` table, so that a
+parameter always has a typed default, a ParameterDescriptor with a description and, where it has
+limits, a FloatingPointRange or IntegerRange that rclpy enforces when the parameter is set.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
+
+
+@dataclasses.dataclass(frozen=True)
+class Setting:
+    """A parameter: typed default, unit-bearing description, range; ``live`` if settable."""
+
+    default: object
+    description: str
+    low: float | None = None
+    high: float | None = None
+    live: bool = False
+
+    def descriptor(self) -> ParameterDescriptor:
+        """Return its ParameterDescriptor (read-only unless live, with its range)."""
+        descriptor = ParameterDescriptor(description=self.description, read_only=not self.live)
+        if isinstance(self.default, bool) or self.low is None:
+            return descriptor
+        if isinstance(self.default, int):
+            descriptor.integer_range = [IntegerRange(from_value=int(self.low),
+                                                     to_value=int(self.high), step=1)]
+        else:
+            descriptor.floating_point_range = [FloatingPointRange(
+                from_value=float(self.low), to_value=float(self.high), step=0.0)]
+        return descriptor
+
+
+def declare_settings(node, settings: dict) -> dict:
+    """Declare every setting on ``node`` and return {name: value} as read once at start-up."""
+    for name, setting in settings.items():
+        node.declare_parameter(name, setting.default, setting.descriptor())
+    return {name: node.get_parameter(name).value for name in settings}
