@@ -332,9 +332,33 @@ def potential_at(field: HarmonicField, points: np.ndarray) -> np.ndarray:
     Bilinear between the four surrounding cell centres where all four have a value, else the value
     of the containing cell; NaN outside valued cells. Equals the cell value at a cell centre.
     """
-    pts = np.asarray(points, dtype=float).reshape(-1, 2)
-    out = np.array([_sample(field, float(x), float(y))[0] for x, y in pts])
-    return out.reshape(np.asarray(points).shape[:-1])
+    pts = np.asarray(points, dtype=float)
+    v = field.potential
+    rows, cols = v.shape
+    res = field.grid.resolution
+    fx = (pts[..., 0] - field.grid.origin[0]) / res - 0.5
+    fy = (pts[..., 1] - field.grid.origin[1]) / res - 0.5
+    c0, tx = _fractions(fx)
+    r0, ty = _fractions(fy)
+    quad = (r0 >= 0) & (c0 >= 0) & (r0 + (ty > 0) < rows) & (c0 + (tx > 0) < cols)
+    r0c, c0c = np.clip(r0, 0, rows - 1), np.clip(c0, 0, cols - 1)
+    r1c, c1c = np.clip(r0 + 1, 0, rows - 1), np.clip(c0 + 1, 0, cols - 1)
+    v00, v01, v10, v11 = v[r0c, c0c], v[r0c, c1c], v[r1c, c0c], v[r1c, c1c]
+    quad &= np.isfinite(v00 + v01 + v10 + v11)
+    bilinear = ((1 - ty) * ((1 - tx) * v00 + tx * v01) + ty * ((1 - tx) * v10 + tx * v11))
+    row, col = np.floor(fy + 0.5).astype(int), np.floor(fx + 0.5).astype(int)
+    inside = (row >= 0) & (row < rows) & (col >= 0) & (col < cols)
+    nearest = np.where(inside, v[np.clip(row, 0, rows - 1), np.clip(col, 0, cols - 1)], np.nan)
+    return np.where(quad, bilinear, nearest)
+
+
+def _fractions(values: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Vectorised :func:`_fraction`: integer part and snapped fraction."""
+    whole = np.floor(values)
+    frac = values - whole
+    up = frac > 1.0 - SNAP_CELLS
+    frac = np.where((frac < SNAP_CELLS) | up, 0.0, frac)
+    return (whole + up).astype(int), frac
 
 
 def _fraction(value: float) -> tuple[int, float]:
