@@ -13,7 +13,8 @@ the 5-point discrete Laplace equation ``sum over neighbours (V_n - V_c) = 0``:
 After the Dirichlet cells are eliminated the matrix is symmetric positive definite (a graph
 Laplacian plus a non-negative diagonal) and an M-matrix, which is why the direct solve below is
 accurate even where V is tiny: the LDL^T factors of an M-matrix and a non-negative right-hand side
-make forward and back substitution sums of non-negative terms, with no cancellation.
+make forward and back substitution sums of non-negative terms, with no cancellation (checked in
+test_field.py against the exact discrete solution down to V ~ 1e-32: relative error ~1e-14).
 
 Solver choice, measured on the 2-core machines (bench/field_bench.py prints the table):
 
@@ -25,9 +26,15 @@ Solver choice, measured on the 2-core machines (bench/field_bench.py prints the 
   and ~3-4 ms when the symbolic analysis is reused. Reuse is made possible for every grid of one
   shape by factorising the *whole* rectangle with a fixed 5-point pattern: cells that are not
   unknowns become decoupled identity rows and missing couplings are stored zeros, so only the
-  numbers change between scans. That is the path for local grids (up to ``REUSE_MAX_CELLS``).
+  numbers change between scans. That is the path for local grids (up to ``REUSE_MAX_CELLS``):
+  ~4.5 ms in all on 80x80, 250x faster than tuned red-black SOR. Local grids aligned with the
+  world lattice come in at most four shapes (n or n + 1 cells a side), hence ``CACHE_SHAPES``.
   For big grids (the global planner) the fixed pattern wastes work on obstacle cells and a fresh
-  factorisation of the reduced matrix is cheaper, so that is used there.
+  factorisation of the reduced matrix is as cheap, so that is used there (two_walls at 0.05 m,
+  38 000 cells: 80-120 ms). Cost grows ~x4.5 per 4x cells up to 80x80 and ~x4-8 beyond (the
+  n^1.5 of a 2-D factorisation plus cache effects). AMD's weak spot is a large *open* regular
+  grid (320x320 free: ~0.8 s against ~0.15 s cluttered), where SuperLU with geometric nested
+  dissection would be ~2x faster; no planner grid is like that, so it is not special-cased.
 * Without qdldl (e.g. a colcon workspace that has only Debian's python3-scipy) the module falls
   back to SuperLU in symmetric mode with MMD_AT_PLUS_A (the best SuperLU ordering measured) and
   says so once in the log.
