@@ -1,45 +1,268 @@
 """
-One planning step per scan: local problem -> projected point -> local field -> segment.
+One planning step per scan: local problem -> projected point q_p -> local field -> segment.
 
-Also holds the offline first attempt (:func:`simulate_first_attempt`): analytic scans of a
-world's walls, the robot moved exactly along each segment, no physics and no ROS.
+:func:`plan_step` is what the planner node calls on each scan; :func:`segment_blocked` tells it
+when a newly seen obstacle blocks the segment it is driving, so that it replans early. The
+local boundary value problem is the paper's eq. 3: V = 1 at the robot's cell, V = 0 at q_p's
+cell, homogeneous Neumann on the sensed obstacles and on the frontier (every cell outside the
+free C-space is a wall to the field core).
+
+:func:`simulate_first_attempt` runs the paper's first attempt offline, without physics or
+ROS: analytic scans of the world's walls (:func:`ehpf_ros.physics.cast_rays`), the robot moved
+exactly along each segment to q_p, a new scan there, until the goal.
 """
 
 from __future__ import annotations
 
+import math
+import time
+from dataclasses import dataclass, field as dataclass_field
+from enum import Enum
+
 import numpy as np
 
+from ehpf_ros import field
+from ehpf_ros.local_problem import (build_local_problem, line_samples, LocalProblem,
+                                    WALL_MARGIN_M)
+from ehpf_ros.physics import beam_angles, cast_rays, WallGeometry
+from ehpf_ros.projection import (choose_projected_point, GAConfig, ProjectedPoint,
+                                 ProjectionMethod)
+from ehpf_ros.world import Sensor, World
 
-def wall_outlines(segments: np.ndarray, thickness_m: float) -> np.ndarray:
+RESOLUTION_M = 0.05  # [m/cell] of the local grids
+MAX_SCANS = 80  # scans before an offline attempt gives up
+
+
+class PlanStatus(Enum):
+    """The outcome of one planning step."""
+
+    SEGMENT = 'segment'  # a segment towards q_p (or the goal)
+    NO_FRONTIER = 'no_frontier'  # no free arc left and the goal not in view: stuck or unreachable
+    NO_PATH = 'no_path'  # q_p chosen but the field gave no segment to it
+
+
+@dataclass(frozen=True)
+class PlannerConfig:
     """
-    Return the (4N, 4) edges of the rectangles that the wall centre lines sweep.
+    Parameters of a planning step.
 
-    Each wall of centre line ``segments[i]`` becomes the rectangle ``thickness_m`` wide and
-    ``thickness_m / 2`` longer at both ends: the box around the capsule that
-    :meth:`World.clearance` measures, so a ray never passes closer to a wall than its surface.
+    ``straighten`` replaces stretches of the descended streamline by straight lines wherever
+    those stay in the reachable free C-space (streamlines from a point source curve; the straight
+    chord is shorter and just as safe). ``shadow_frontiers`` adds frontier arcs facing shadows
+    inside the range (:func:`ehpf_ros.local_problem.shadow_arcs`) to the paper's rim arcs.
     """
-    s = np.asarray(segments, dtype=float).reshape(-1, 4)
-    a, b = s[:, :2], s[:, 2:]
-    along = (b - a) / np.linalg.norm(b - a, axis=1, keepdims=True) * (thickness_m / 2)
-    across = np.stack([-along[:, 1], along[:, 0]], axis=1)
-    corners = np.stack([a - along - across, b + along - across,
-                        b + along + across, a - along + across], axis=1)  # (N, 4, 2)
-    edges = np.concatenate([corners, np.roll(corners, -1, axis=1)], axis=2)
-    return edges.reshape(-1, 4)
+
+    resolution_m: float = RESOLUTION_M
+    wall_margin_m: float = WALL_MARGIN_M
+    ga: GAConfig = dataclass_field(default_factory=GAConfig)
+    straighten: bool = True
+    shadow_frontiers: bool = True
+    shadow_clearance_m: float | None = None  # None: local_problem's default
 
 
-def cast_rays(edges: np.ndarray, origin_xy, angles_world: np.ndarray,
-              range_max: float) -> np.ndarray:
-    """Return the range [m] along each ray to the nearest edge, ``inf`` beyond ``range_max``."""
-    o = np.asarray(origin_xy, dtype=float)[:2]
-    d = np.stack([np.cos(angles_world), np.sin(angles_world)], axis=1)[:, None, :]  # (B, 1, 2)
-    p = edges[None, :, :2] - o
-    e = edges[None, :, 2:] - edges[None, :, :2]  # (1, E, 2)
-    denominator = d[..., 0] * e[..., 1] - d[..., 1] * e[..., 0]
-    with np.errstate(divide='ignore', invalid='ignore'):
-        t = (p[..., 0] * e[..., 1] - p[..., 1] * e[..., 0]) / denominator
-        u = (p[..., 0] * d[..., 1] - p[..., 1] * d[..., 0]) / denominator
-    valid = (np.abs(denominator) > 1e-12) & (u >= 0.0) & (u <= 1.0) & (t > 0.0)
-    ranges = np.where(valid, t, np.inf).min(axis=1)
-    ranges[ranges >= range_max] = np.inf
-    return ranges
+@dataclass(frozen=True)
+class StageTimes:
+    """Wall-clock time [ms] of each stage of one planning step."""
+
+    local_problem_ms: float = 0.0
+    projection_ms: float = 0.0  # goal test, line of sight and the GAs
+    field_ms: float = 0.0
+    descent_ms: float = 0.0  # descent and straightening
+
+    @property
+    def total_ms(self) -> float:
+        """Return the sum of the stages [ms]."""
+        return self.local_problem_ms + self.projection_ms + self.field_ms + self.descent_ms
+
+
+@dataclass(frozen=True)
+class LocalPlan:
+    """The result of one planning step; ``segment`` is (N, 2) [m], empty without a segment."""
+
+    status: PlanStatus
+    problem: LocalProblem
+    projected: ProjectedPoint | None
+    field: field.HarmonicField | None
+    segment: np.ndarray
+    times: StageTimes
+
+    @property
+    def goal_in_view(self) -> bool:
+        """Whether this step's segment ends at the goal."""
+        return self.projected is not None and self.projected.method is ProjectionMethod.GOAL
+
+
+def straighten(polyline: np.ndarray, problem: LocalProblem) -> np.ndarray:
+    """
+    Return the polyline with vertices skipped wherever the straight chord stays reachable.
+
+    Greedy from the start: from each kept vertex, jump to the farthest later vertex that a
+    straight reachable line reaches (found by bisection, then checked, so every chord is safe).
+    """
+    points = np.asarray(polyline, dtype=float)
+    if len(points) <= 2:
+        return points
+    kept = [0]
+    while kept[-1] < len(points) - 1:
+        i = kept[-1]
+        lo, hi = i + 1, len(points) - 1  # lo is always reachable: consecutive descent points
+        if problem.line_is_reachable(points[i], points[hi]):
+            lo = hi
+        while hi - lo > 1:
+            mid = (lo + hi) // 2
+            if problem.line_is_reachable(points[i], points[mid]):
+                lo = mid
+            else:
+                hi = mid
+        kept.append(lo)
+    return points[kept]
+
+
+def solve_segment(problem: LocalProblem, target_xy, config: PlannerConfig):
+    """Return (field, segment, field_ms, descent_ms): eq. 3 solved, then descended."""
+    robot = problem.robot_xy
+    target = np.asarray(target_xy, dtype=float)
+    grid = problem.grid.with_free(problem.reachable)
+    target_cell = tuple(int(v) for v in grid.cell_of(target))
+    if target_cell == problem.robot_cell:  # already in q_p's cell: no field to solve
+        return None, np.array([robot, target]), 0.0, 0.0
+    sources = np.zeros(grid.shape, dtype=bool)
+    sinks = np.zeros(grid.shape, dtype=bool)
+    sources[problem.robot_cell] = True
+    sinks[target_cell] = True
+    started = time.perf_counter()
+    harmonic = field.solve_field(grid, sources, sinks, field.ObstacleCondition.NEUMANN)
+    field_ms = (time.perf_counter() - started) * 1e3
+    started = time.perf_counter()
+    descent = np.asarray(field.descend(harmonic, robot), dtype=float).reshape(-1, 2)
+    if len(descent) == 0 or tuple(grid.cell_of(descent[-1])) != target_cell:
+        segment = np.zeros((0, 2))
+    else:
+        # Start exactly at the robot and end exactly at q_p, inside the sink cell.
+        inner = descent[1:-1] if np.allclose(descent[0], robot) else descent[:-1]
+        segment = np.vstack([robot, inner.reshape(-1, 2), target])
+        if config.straighten:
+            segment = straighten(segment, problem)
+    return harmonic, segment, field_ms, (time.perf_counter() - started) * 1e3
+
+
+def plan_step(pose, angles_body: np.ndarray, ranges: np.ndarray, sensor: Sensor,
+              robot_radius_m: float, goal_xy, visited_xy=(),
+              config: PlannerConfig = PlannerConfig(), excluded_arcs=(),
+              range_min_m: float = 0.0) -> LocalPlan:
+    """
+    Plan the next segment from one scan taken at ``pose`` (x, y, yaw).
+
+    Raises :class:`ehpf_ros.local_problem.ScanError` for a malformed scan (no beams, lengths
+    that disagree, no valid beam) or a non-finite pose. ``visited_xy`` are the points already
+    visited this attempt; ``excluded_arcs`` are frontier arcs of this scan not to be chosen.
+    """
+    started = time.perf_counter()
+    problem = build_local_problem(pose, angles_body, ranges, sensor.range_m, sensor.fov_rad,
+                                  robot_radius_m, config.resolution_m, config.wall_margin_m,
+                                  range_min_m, config.shadow_frontiers,
+                                  config.shadow_clearance_m)
+    problem_ms = (time.perf_counter() - started) * 1e3
+    started = time.perf_counter()
+    visited = np.asarray(visited_xy, dtype=float).reshape(-1, 2)
+    projected = choose_projected_point(problem, goal_xy, visited, config.ga, excluded_arcs)
+    projection_ms = (time.perf_counter() - started) * 1e3
+    if projected is None:
+        return LocalPlan(PlanStatus.NO_FRONTIER, problem, None, None, np.zeros((0, 2)),
+                         StageTimes(problem_ms, projection_ms))
+    harmonic, segment, field_ms, descent_ms = solve_segment(problem, projected.xy, config)
+    status = PlanStatus.SEGMENT if len(segment) >= 2 else PlanStatus.NO_PATH
+    return LocalPlan(status, problem, projected, harmonic, segment,
+                     StageTimes(problem_ms, projection_ms, field_ms, descent_ms))
+
+
+def segment_blocked(segment: np.ndarray, problem: LocalProblem) -> bool:
+    """
+    Return whether a newly sensed obstacle blocks the (remaining) segment.
+
+    Blocked when some point of the segment comes closer to a hit of ``problem``'s scan than
+    the robot radius, or than the segment's start already is (a robot brushing a wall may
+    still drive away from it).
+    """
+    points = np.asarray(segment, dtype=float).reshape(-1, 2)
+    if len(points) == 0 or len(problem.hits) == 0:
+        return False
+    samples = np.vstack([line_samples(a, b, problem.grid.resolution)
+                         for a, b in zip(points[:-1], points[1:])]) if len(points) > 1 \
+        else points
+    d = np.linalg.norm(samples[:, None, :] - problem.hits[None, :, :], axis=-1).min(axis=1)
+    limit = min(problem.robot_radius_m, d[0] - problem.grid.resolution / 2)
+    return bool(np.any(d < limit))
+
+
+@dataclass(frozen=True)
+class FirstAttempt:
+    """An offline first attempt: driven path, every q_p, and how many local fields it took."""
+
+    reached: bool
+    path: np.ndarray  # (N, 2) [m]
+    projected: tuple[ProjectedPoint, ...]
+    fields: int  # local fields solved in all
+    fields_before_goal_in_view: int  # local fields solved before a scan saw the goal
+    plans: tuple[LocalPlan, ...]
+
+    @property
+    def length_m(self) -> float:
+        """Return the driven path length [m]."""
+        return float(np.linalg.norm(np.diff(self.path, axis=0), axis=1).sum())
+
+
+def scan_at(world: World, walls: WallGeometry, pose) -> tuple[np.ndarray, np.ndarray]:
+    """Return the body beam angles and the analytic ranges of the world's sensor at ``pose``."""
+    angles = beam_angles(world.sensor)
+    ranges = cast_rays(np.asarray(pose[:2], float), angles + pose[2], walls, world.sensor.range_m)
+    return angles, ranges
+
+
+def simulate_first_attempt(world: World, config: PlannerConfig = PlannerConfig(),
+                           max_scans: int = MAX_SCANS) -> FirstAttempt:
+    """
+    Drive the first attempt offline: scan, plan, move exactly along the segment, repeat.
+
+    The heading after a segment is the direction of its last stretch, so a 180 degree sensor
+    looks where the robot went. When a scan leaves no free arc, the robot turns by its field of
+    view and scans again (once per turn up to a full turn) before it gives up.
+    """
+    walls = WallGeometry.of(world.segments(include_bounds=True), world.wall_thickness_m / 2)
+    pose = tuple(float(v) for v in world.start)
+    path = [np.array(pose[:2])]
+    visited = [np.array(pose[:2])]
+    plans = []
+    turns = 0
+    fields_before = None
+    reached = False
+    for _ in range(max_scans):
+        angles, ranges = scan_at(world, walls, pose)
+        plan = plan_step(pose, angles, ranges, world.sensor, world.robot_radius_m, world.goal,
+                         visited, config)
+        plans.append(plan)
+        if plan.status is not PlanStatus.SEGMENT:
+            turns += 1
+            if turns * world.sensor.fov_rad > 2.0 * math.pi + 1e-9:
+                break
+            pose = (pose[0], pose[1], pose[2] + world.sensor.fov_rad)
+            continue
+        turns = 0
+        if plan.goal_in_view and fields_before is None:
+            fields_before = sum(p.field is not None for p in plans) - 1
+        segment = plan.segment
+        path.extend(segment[1:])
+        heading = segment[-1] - segment[-2]
+        pose = (float(segment[-1, 0]), float(segment[-1, 1]),
+                math.atan2(heading[1], heading[0]))
+        visited.append(segment[-1])
+        if plan.goal_in_view:
+            reached = True
+            break
+    fields = sum(p.field is not None for p in plans)
+    return FirstAttempt(reached=reached, path=np.array(path),
+                        projected=tuple(p.projected for p in plans if p.projected is not None),
+                        fields=fields,
+                        fields_before_goal_in_view=fields if fields_before is None
+                        else fields_before,
+                        plans=tuple(plans))

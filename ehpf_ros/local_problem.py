@@ -14,6 +14,7 @@ cells beside them unknown rather than free.
 from __future__ import annotations
 
 from dataclasses import dataclass, replace
+from enum import Enum
 
 import numpy as np
 from scipy import ndimage
@@ -148,6 +149,16 @@ def sweep(grid: Grid, origin_xy, angles_world: np.ndarray, ranges: np.ndarray,
 WALL_MARGIN_M = 0.03  # [m] kept between the robot's disk and a sensed wall, beyond its radius
 GRID_PADDING_CELLS = 2  # unknown cells kept around the sensed disc, so its rim is a boundary
 LINE_SAMPLES_PER_CELL = 3  # samples per cell when testing a straight line against a grid
+WALL_CELLS = 1.5  # unswept cells within this many cells of a hit are the wall, not unknown
+USABLE_INSET_CELLS = 1.5  # frontier positions lie this far inside the free C-space's rim
+SHADOW_CLEARANCE = 1.0  # of the robot radius: how far free space keeps off shadows (see below)
+
+
+class FrontierKind(Enum):
+    """Which unknown space a frontier arc faces."""
+
+    RIM = 'rim'  # beyond the sensor range: a run of beams with no return (the paper's arcs)
+    SHADOW = 'shadow'  # inside the range, behind an obstacle's edge (see shadow_arcs)
 
 
 @dataclass(frozen=True)
@@ -165,8 +176,9 @@ class FrontierArc:
     """
 
     points: np.ndarray  # float (P, 2) world x, y [m]
-    beams: tuple[int, int]
+    beams: tuple[int, int]  # (-1, -1) for a shadow arc
     obstacle_ends: np.ndarray  # float (K, 2) world x, y [m], K in 0, 1, 2
+    kind: FrontierKind = FrontierKind.RIM
 
 
 @dataclass(frozen=True)
@@ -174,21 +186,24 @@ class LocalProblem:
     """
     The local problem of one scan: where the robot may go and where the frontier lies.
 
-    ``grid.free`` is the free configuration space of the disk robot: swept, farther than
-    ``clearance_m`` (robot radius + wall margin) from every hit and from every cell the scan
-    did not sweep. ``reachable`` is the part 4-connected to the robot's cell (the field core's
-    stencil). All masks have the grid's (rows, cols) shape.
+    ``grid.free`` is the free configuration space of the disk robot: swept cells farther than
+    ``clearance_m`` (robot radius + wall margin) from every hit and from the unknown beyond the
+    range or behind the field of view, and at least the shadow clearance (by default the robot
+    radius) from the shadows that walls cast inside the range. ``reachable`` is the part
+    4-connected to the robot's cell (the field core's stencil). All masks have the grid's
+    (rows, cols) shape.
     """
 
     pose: tuple[float, float, float]  # x [m], y [m], yaw [rad] of the robot at the scan
     grid: Grid
-    sensed: np.ndarray  # bool: cells the beams swept
+    sensed: np.ndarray  # bool: cells the beams swept, and the robot's own disk
     obstacles: np.ndarray  # bool: cells within clearance_m of a hit
     reachable: np.ndarray  # bool: free cells 4-connected to robot_cell
     hits: np.ndarray  # float (H, 2) world x, y [m] of the returns
     arcs: tuple[FrontierArc, ...]
     robot_cell: tuple[int, int]  # row, col
     sensor_range_m: float
+    robot_radius_m: float
     clearance_m: float  # robot radius + wall margin [m]
     usable_radius_m: float  # radius [m] of the frontier positions, inside the free C-space
     robot_freed: bool = False  # the robot was within clearance of a wall; a channel was freed
@@ -248,12 +263,17 @@ def near_points(grid: Grid, points: np.ndarray, radius_m: float, among: np.ndarr
     return near
 
 
-def distance_to_unswept(grid: Grid, sensed: np.ndarray) -> np.ndarray:
-    """Return, per cell, the distance [m] from its centre to the edge of the unswept cells."""
+def distance_to_unswept(grid: Grid, sensed: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """
+    Return, per cell, the distance [m] to the edge of the unswept cells and the nearest one.
+
+    The second array (2, rows, cols) holds the row and col of each cell's nearest unswept cell.
+    """
     if not sensed.any():
-        return np.zeros(grid.shape)
+        return np.zeros(grid.shape), np.indices(grid.shape)
+    distance, nearest = ndimage.distance_transform_edt(sensed, return_indices=True)
     # The EDT measures centre to centre; the unswept cell's own edge is half a cell nearer.
-    return ndimage.distance_transform_edt(sensed) * grid.resolution - grid.resolution / 2
+    return distance * grid.resolution - grid.resolution / 2, nearest
 
 
 def free_channel(free: np.ndarray, sensed: np.ndarray, robot_cell) -> np.ndarray:
@@ -300,7 +320,9 @@ def beam_runs(no_return: np.ndarray, wraps: bool) -> list[tuple[int, int]]:
 def build_local_problem(pose, angles_body: np.ndarray, ranges: np.ndarray,
                         sensor_range_m: float, fov_rad: float, robot_radius_m: float,
                         resolution: float = 0.05, wall_margin_m: float = WALL_MARGIN_M,
-                        range_min_m: float = 0.0) -> LocalProblem:
+                        range_min_m: float = 0.0,
+                        shadow_frontiers: bool = True,
+                        shadow_clearance_m: float | None = None) -> LocalProblem:
     """
     Build the local problem of one scan taken at ``pose`` (x, y, yaw).
 
@@ -308,6 +330,15 @@ def build_local_problem(pose, angles_body: np.ndarray, ranges: np.ndarray,
     :class:`ScanError` for a scan with no beams or with lengths that disagree, and for a scan
     in which no beam is valid (all NaN); an all-inf scan is a fully free disc.
     ``fov_rad`` decides whether runs of free beams may wrap through the end of the scan.
+    ``shadow_frontiers`` adds the :data:`FrontierKind.SHADOW` arcs (see :func:`shadow_arcs`).
+
+    Unknown space is of two kinds. Beyond the range and behind the field of view it could hold
+    anything right at its edge, so free space keeps the full clearance from it. A shadow inside
+    the range begins at the wall that casts it, whose hits already keep the robot clear, so
+    free space keeps only ``shadow_clearance_m`` (default: the robot radius, without the wall
+    margin) from it: with the full clearance the passage beside a wall's end, which the robot
+    sees only past that end, closes whenever the robot is not in it already. (The node rescans
+    on the way and :func:`ehpf_ros.local_planner.segment_blocked` catches what appears.)
     """
     angles_body, raw = check_scan(angles_body, ranges)
     ranges = clean_ranges(raw, range_min_m, sensor_range_m)
@@ -320,22 +351,46 @@ def build_local_problem(pose, angles_body: np.ndarray, ranges: np.ndarray,
     grid = local_grid((x, y), sensor_range_m, resolution)
     swept = sweep(grid, (x, y), angles_world, ranges, sensor_range_m)
     clearance = robot_radius_m + wall_margin_m
-    obstacles = near_points(grid, swept.hits, clearance, among=swept.free)
-    free = swept.free & ~obstacles & (distance_to_unswept(grid, swept.free) >= clearance)
+    # The robot's own disk is free space: it stands there. Unknown space right next to it
+    # (behind a 180 degree sensor) does not shrink the free space either, or the robot could
+    # never leave the diameter edge it stands on; farther out, unknown space counts as walls.
+    centres = grid.centres()
+    from_robot = np.hypot(centres[..., 0] - x, centres[..., 1] - y)
+    sensed = swept.free | (from_robot <= robot_radius_m)
+    obstacles = near_points(grid, swept.hits, clearance, among=sensed)
+    # Unswept cells right at a hit are the wall itself, which the exact hit distance above
+    # already keeps the robot clear of; only the rest of the unknown shrinks the free space
+    # (else the half cell the grid loses there closes gaps that the disk fits through).
+    wall = near_points(grid, swept.hits, WALL_CELLS * resolution, among=~sensed)
+    unknown = ~sensed & ~wall & (from_robot > robot_radius_m + clearance)
+    shadow = unknown & (from_robot < sensor_range_m - resolution)
+    if fov_rad < FULL_CIRCLE_RAD:
+        bearing = np.arctan2(centres[..., 1] - y, centres[..., 0] - x) - yaw
+        bearing = np.mod(bearing + np.pi, 2.0 * np.pi) - np.pi
+        shadow &= np.abs(bearing) < fov_rad / 2.0
+    beyond_distance, _ = distance_to_unswept(grid, ~(unknown & ~shadow))
+    shadow_distance, nearest_shadow = distance_to_unswept(grid, ~shadow)
+    if shadow_clearance_m is None:
+        shadow_clearance_m = SHADOW_CLEARANCE * robot_radius_m
+    free = (sensed & ~obstacles & (beyond_distance >= clearance)
+            & (shadow_distance >= shadow_clearance_m))
     robot_cell = tuple(int(v) for v in grid.cell_of(np.array([x, y])))
     robot_freed = not free[robot_cell]
     if robot_freed:
-        free = free_channel(free, swept.free, robot_cell)
+        free = free_channel(free, sensed, robot_cell)
     labels, _ = ndimage.label(free)
     reachable = labels == labels[robot_cell]
     grid = grid.with_free(free)
-    usable_radius = sensor_range_m - clearance - resolution
+    usable_radius = sensor_range_m - clearance - USABLE_INSET_CELLS * resolution
     problem = LocalProblem(
-        pose=(x, y, yaw), grid=grid, sensed=swept.free, obstacles=obstacles,
+        pose=(x, y, yaw), grid=grid, sensed=sensed, obstacles=obstacles,
         reachable=reachable, hits=swept.hits, arcs=(), robot_cell=robot_cell,
-        sensor_range_m=float(sensor_range_m), clearance_m=clearance,
+        sensor_range_m=float(sensor_range_m), robot_radius_m=float(robot_radius_m),
+        clearance_m=clearance,
         usable_radius_m=usable_radius, robot_freed=robot_freed)
     arcs = frontier_arcs(problem, angles_world, ranges, full_circle=fov_rad >= FULL_CIRCLE_RAD)
+    if shadow_frontiers:
+        arcs += shadow_arcs(problem, shadow_distance, nearest_shadow, shadow_clearance_m)
     return replace(problem, arcs=tuple(arcs))
 
 
@@ -368,3 +423,64 @@ def frontier_arcs(problem: LocalProblem, angles_world: np.ndarray, ranges: np.nd
             arcs.append(FrontierArc(points=points, beams=(int(order[first]), int(order[last])),
                                     obstacle_ends=ends.reshape(-1, 2)))
     return arcs
+
+
+SHADOW_MIN_CELLS = 3  # smaller shadow frontiers are noise between sparse beams
+SHADOW_HIT_GAP_CELLS = 2  # a shadow frontier cell is this much farther than clearance from hits
+SHADOW_MIN_RADIUS = 0.4  # of the usable radius: nearer shadows give too short a step
+
+
+def shadow_arcs(problem: LocalProblem, shadow_distance: np.ndarray, nearest_shadow: np.ndarray,
+                shadow_clearance_m: float) -> list[FrontierArc]:
+    """
+    Return the frontier arcs that face a shadow: unknown space inside the range.
+
+    The paper's free arcs lie on the rim of the sensed disc, so a gap whose far side a wall
+    closes within the range (a door seen at an angle, the passage between a wall's end and the
+    outer wall) offers no frontier until the robot stands in it. A shadow arc is a connected
+    set of reachable cells on the edge of the free C-space that faces shadow (within a cell and
+    a half of ``shadow_clearance_m`` from it), clearly farther than the clearance from every
+    hit (so not merely the inflated face of a wall), and facing shadow cells that are
+    themselves farther than the clearance from every hit. Its obstacle end is the hit nearest
+    to it, the edge that casts the shadow. ``shadow_distance`` and ``nearest_shadow`` are
+    :func:`distance_to_unswept` of the shadow cells.
+    """
+    grid = problem.grid
+    res = grid.resolution
+    offset = grid.centres() - problem.robot_xy
+    radius = np.hypot(offset[..., 0], offset[..., 1])
+    near_edge = problem.reachable & (shadow_distance < shadow_clearance_m + 1.5 * res)
+    near_edge &= (radius >= SHADOW_MIN_RADIUS * problem.usable_radius_m)
+    unknown_xy = grid.centre_of(np.moveaxis(nearest_shadow, 0, -1))
+    if not near_edge.any() or len(problem.hits) == 0:
+        return []
+    cells = np.argwhere(near_edge)
+    gap = problem.clearance_m + SHADOW_HIT_GAP_CELLS * res
+    hit_tree = cKDTree(problem.hits)
+    d, _ = hit_tree.query(grid.centre_of(cells))
+    # The unknown cell faced must itself lie away from the hits: the slivers that the wedges
+    # leave unswept along a wall seen at a grazing angle are wall, not shadow.
+    d_unknown, _ = hit_tree.query(unknown_xy[cells[:, 0], cells[:, 1]])
+    keep = (d > gap) & (d_unknown > problem.clearance_m)
+    frontier = np.zeros(grid.shape, dtype=bool)
+    frontier[cells[keep, 0], cells[keep, 1]] = True
+    labels, count = ndimage.label(frontier, structure=np.ones((3, 3)))
+    arcs = []
+    for label in range(1, count + 1):
+        members = np.argwhere(labels == label)
+        if len(members) < SHADOW_MIN_CELLS:
+            continue
+        points = order_by_bearing(grid.centre_of(members), problem.robot_xy)
+        member_d, member_hit = hit_tree.query(points)
+        ends = problem.hits[member_hit[np.argmin(member_d)]][None, :]
+        arcs.append(FrontierArc(points=points, beams=(-1, -1), obstacle_ends=ends,
+                                kind=FrontierKind.SHADOW))
+    return arcs
+
+
+def order_by_bearing(points: np.ndarray, centre) -> np.ndarray:
+    """Return the points sorted by bearing around ``centre``, starting after the widest gap."""
+    angles = np.arctan2(points[:, 1] - centre[1], points[:, 0] - centre[0])
+    order = np.argsort(angles)
+    gaps = np.mod(np.diff(np.append(angles[order], angles[order[0]])), 2.0 * np.pi)
+    return points[np.roll(order, -(int(np.argmax(gaps)) + 1))]

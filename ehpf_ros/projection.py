@@ -55,7 +55,11 @@ class GAConfig:
     ``mutation`` is the per-bit flip probability. A GA stops after ``generations``, or earlier
     once the best fitness has not improved for ``stall_generations`` (as Matlab's StallGenLimit).
     ``obstacle_weight`` [m^2] scales the paper's 1/|r - r_obst| term of eq. 6 (1 in the paper);
-    ``visited_weight`` [m] and ``visited_radius_m`` shape :func:`visited_penalty`.
+    ``visited_weight`` [m] and ``visited_radius_m`` shape :func:`visited_penalty`; the radius
+    defaults to the problem's usable radius (one step), so the whole way back is penalised.
+    ``exhaustive`` takes the exact minimum of each fitness table instead of running the GA: the
+    tables hold only 50 positions per arc, so this gives the GA's answer at a fraction of its
+    cost; the paper's GA stays the default.
     """
 
     population: int = 50
@@ -65,9 +69,10 @@ class GAConfig:
     seed: int = 0
     positions_per_arc: int = 50
     stall_generations: int = 4
-    obstacle_weight: float = 1.0  # [m^2]
-    visited_weight: float = 1.0  # [m]
-    visited_radius_m: float = 0.75  # [m]
+    obstacle_weight: float = 0.1  # [m^2]
+    visited_weight: float = 3.0  # [m]
+    visited_radius_m: float | None = None  # [m]; None: the usable radius of the problem
+    exhaustive: bool = False
 
 
 @dataclass(frozen=True)
@@ -133,11 +138,14 @@ def ga_minimise(table: np.ndarray, config: GAConfig, stream: int) -> int:
     Return the index of the position that a DEAP GA finds best in a table of fitness values.
 
     Individuals are bit strings decoding to an index into ``table``. ``stream`` separates the
-    random streams of different GAs of one planning step, so that each is reproducible.
+    random streams of different GAs of one planning step, so that each is reproducible. With
+    ``config.exhaustive`` the exact minimum is returned without a GA.
     """
     n = len(table)
     if n == 1:
         return 0
+    if config.exhaustive:
+        return int(np.argmin(table))
     bits = max(2, math.ceil(math.log2(n)))
     scale = n / 2 ** bits
     values = table.tolist()
@@ -195,15 +203,21 @@ def quadrant_of(robot_xy, points: np.ndarray) -> np.ndarray:
     return np.minimum((angle // QUADRANT_RAD).astype(int), 3)
 
 
-def line_of_sight_point(problem: LocalProblem, goal_xy, usable_arcs) -> ProjectedPoint | None:
-    """Return where the free line of sight towards the goal meets the frontier, if it does."""
+def line_of_sight_point(problem: LocalProblem, goal_xy, usable_arcs,
+                        penalty) -> ProjectedPoint | None:
+    """
+    Return where the free line of sight towards the goal meets the frontier, if it does.
+
+    Not where that point was visited before (``penalty`` of it positive): the line of sight
+    would lead the robot back into a pocket it has left, the oscillation the penalty prevents.
+    """
     robot = problem.robot_xy
     towards = np.asarray(goal_xy, float) - robot
     distance = float(np.linalg.norm(towards))
     if distance <= problem.usable_radius_m or not usable_arcs:
         return None
     q = robot + towards / distance * problem.usable_radius_m
-    if not problem.line_is_reachable(robot, q):
+    if penalty(q[None, :])[0] > 0.0 or not problem.line_is_reachable(robot, q):
         return None
     # q must lie on a free arc, not merely be free: then the beams saw nothing beyond it.
     tolerance = 2.0 * problem.grid.resolution
@@ -231,14 +245,19 @@ def choose_projected_point(problem: LocalProblem, goal_xy, visited_xy, config: G
         return ProjectedPoint((float(goal[0]), float(goal[1])), ProjectionMethod.GOAL, None,
                               float(np.linalg.norm(goal - robot)))
     usable = [i for i in range(len(problem.arcs)) if i not in set(excluded_arcs)]
-    sight = line_of_sight_point(problem, goal, usable)
+    radius = config.visited_radius_m or problem.usable_radius_m
+    # Where the robot stands now is not "already visited": only earlier points count.
+    visited_xy = np.asarray(visited_xy, dtype=float).reshape(-1, 2)
+    visited_xy = visited_xy[np.linalg.norm(visited_xy - robot, axis=1) > problem.grid.resolution]
+
+    def penalty(points):
+        return visited_penalty(points, visited_xy, config.visited_weight, radius)
+
+    sight = line_of_sight_point(problem, goal, usable, penalty)
     if sight is not None:
         return sight
     if not usable:
         return None
-
-    def penalty(points):
-        return visited_penalty(points, visited_xy, config.visited_weight, config.visited_radius_m)
 
     positions = [arc_positions(problem.arcs[i].points, config.positions_per_arc) for i in usable]
     owner = np.concatenate([np.full(len(p), i) for i, p in zip(usable, positions)])

@@ -4,12 +4,22 @@ import numpy as np
 import pytest
 
 from ehpf_ros.grid import Grid
-from ehpf_ros.local_planner import cast_rays, wall_outlines
-from ehpf_ros.local_problem import clean_ranges, ScanError, sweep
+from ehpf_ros.local_problem import (build_local_problem, clean_ranges, FrontierKind, ScanError,
+                                    sweep)
+from ehpf_ros.physics import cast_rays, WallGeometry
 
 DEGREE = np.pi / 180.0
 FULL_CIRCLE = np.arange(360) * DEGREE  # 360 beams, 1 degree apart
 RANGE = 1.5  # [m]
+RADIUS = 0.2  # [m] robot
+HALF_CIRCLE = np.linspace(-90.0, 90.0, 181) * DEGREE  # 181 beams, a 180 degree sensor
+THICKNESS = 0.1  # [m] walls
+
+
+def scan(walls, origin=(0.0, 0.0), angles=FULL_CIRCLE, yaw=0.0, range_m=RANGE):
+    """Return analytic ranges of the beams (body angles, heading ``yaw``) against wall lines."""
+    geometry = WallGeometry.of(np.asarray(walls, float).reshape(-1, 4), THICKNESS / 2)
+    return cast_rays(np.asarray(origin, float), np.asarray(angles) + yaw, geometry, range_m)
 
 
 def square_grid(half_width_m=2.0, resolution=0.05):
@@ -59,8 +69,7 @@ def test_nan_beams_sweep_nothing():
 def test_cells_behind_a_hit_are_not_swept():
     """A wall across the beams: nothing at or behind it is free, the space in front is."""
     grid = square_grid()
-    edges = wall_outlines(np.array([[1.0, -2.0, 1.0, 2.0]]), 0.1)  # surface at x = 0.95
-    ranges = cast_rays(edges, (0.0, 0.0), FULL_CIRCLE, RANGE)
+    ranges = scan([[1.0, -2.0, 1.0, 2.0]])  # surface at x = 0.95
     swept = sweep(grid, (0.0, 0.0), FULL_CIRCLE, ranges, RANGE)
     c = grid.centres()
     assert not (swept.free & (c[..., 0] > 0.95)).any()
@@ -73,14 +82,14 @@ def test_cells_behind_a_hit_are_not_swept():
 def test_a_wall_seen_end_on_leaves_the_cells_beside_it_unswept():
     """Only the thin end face returns; the cells along the wall's flanks stay unknown."""
     grid = square_grid()
-    edges = wall_outlines(np.array([[0.5, 0.0, 1.3, 0.0]]), 0.1)  # end face at x = 0.45
-    ranges = cast_rays(edges, (0.0, 0.0), FULL_CIRCLE, RANGE)
-    assert np.isfinite(ranges).sum() == 13  # beams -6 .. +6 degrees hit the end face
+    ranges = scan([[0.5, 0.0, 1.3, 0.0]])  # round end face reaching to x = 0.45
+    assert np.isfinite(ranges).sum() == 11  # beams -5 .. +5 degrees hit the round end
     swept = sweep(grid, (0.0, 0.0), FULL_CIRCLE, ranges, RANGE)
     c = grid.centres()
-    # Cells touching the flanks past the first 0.2 m, where the passing beams diverge from them.
-    beside = (c[..., 0] > 0.65) & (c[..., 0] < 1.3) & (np.abs(c[..., 1]) < 0.1)
-    assert beside.sum() == 52
+    # Cells touching the flanks from 0.35 m past the end face on, where the beams that graze
+    # the round end have diverged from the wall.
+    beside = (c[..., 0] > 0.8) & (c[..., 0] < 1.3) & (np.abs(c[..., 1]) < 0.1)
+    assert beside.sum() == 40
     assert not swept.free[beside].any()
     # Farther out sideways the beams that passed the wall did sweep.
     clear = (c[..., 0] > 0.5) & (c[..., 0] < 1.3) & (np.abs(c[..., 1]) > 0.2) \
@@ -110,3 +119,99 @@ def test_malformed_scans_raise_scan_error():
         sweep(grid, (0.0, 0.0), np.array([]), np.array([]), RANGE)
     with pytest.raises(ScanError):
         sweep(grid, (0.0, 0.0), FULL_CIRCLE, np.full(359, np.inf), RANGE)
+
+
+def problem_of(walls, pose=(0.0, 0.0, 0.0), angles=FULL_CIRCLE, fov=2.0 * np.pi, **kwargs):
+    """Return the local problem of an analytic scan at ``pose`` among ``walls``."""
+    ranges = scan(walls, pose[:2], angles, pose[2]) if len(walls) else np.full(len(angles),
+                                                                               np.inf)
+    return build_local_problem(pose, angles, ranges, RANGE, fov, RADIUS, **kwargs)
+
+
+def test_open_disc_is_one_rim_arc_without_obstacle_ends():
+    """All beams free: one arc over every beam, its positions on the usable circle, no ends."""
+    problem = problem_of([])
+    assert len(problem.arcs) == 1
+    arc = problem.arcs[0]
+    assert arc.kind is FrontierKind.RIM and arc.obstacle_ends.shape == (0, 2)
+    assert len(arc.points) == 360
+    radii = np.linalg.norm(arc.points, axis=1)
+    assert np.allclose(radii, problem.usable_radius_m)
+    assert problem.usable_radius_m == pytest.approx(RANGE - RADIUS - 0.03 - 1.5 * 0.05)
+    # Free space is the disc shrunk so that the disk fits: no free cell centre beyond it.
+    centres = problem.grid.centres()[problem.grid.free]
+    assert np.linalg.norm(centres, axis=1).max() <= RANGE - problem.clearance_m + 1e-9
+    assert problem.grid.free[problem.robot_cell] and not problem.robot_freed
+    assert problem.reachable.sum() == problem.grid.free.sum()
+
+
+def test_free_cells_keep_the_clearance_from_every_hit():
+    """A wall across the view: every free cell centre lies beyond radius + margin of the hits."""
+    problem = problem_of([[0.8, -1.0, 0.8, 0.6]])
+    centres = problem.grid.centres()[problem.grid.free]
+    d = np.linalg.norm(centres[:, None, :] - problem.hits[None, :, :], axis=-1).min(axis=1)
+    assert d.min() > problem.clearance_m
+    assert not (problem.grid.free & problem.obstacles).any()
+    rims = [arc for arc in problem.arcs if arc.kind is FrontierKind.RIM]
+    assert len(rims) == 1
+    # The free run is bounded on both sides by returns from the wall's ends.
+    ends = rims[0].obstacle_ends
+    assert ends.shape == (2, 2)
+    assert np.allclose(ends[:, 0], 0.75, atol=0.06)
+    assert sorted(np.linalg.norm(ends, axis=1)) == pytest.approx([1.0, 1.25], abs=0.05)
+
+
+def test_half_disc_sensor_has_no_free_space_behind_it():
+    """A 180 degree sensor: free space and frontier lie ahead; the diameter is no frontier."""
+    problem = problem_of([], pose=(2.0, 1.0, np.pi / 2), angles=HALF_CIRCLE, fov=np.pi)
+    centres = problem.grid.centres()[problem.grid.free]
+    behind = centres[:, 1] - 1.0  # the robot looks along +y
+    assert behind.min() >= -RADIUS - 1e-9  # only its own disk lies behind the diameter
+    assert len(problem.arcs) == 1
+    arc = problem.arcs[0]
+    assert arc.obstacle_ends.shape == (0, 2)  # the run ends at the field of view, not a wall
+    assert arc.beams == (0, 180)
+    assert (arc.points[:, 1] - 1.0).min() > -0.05
+
+
+def test_a_robot_brushing_a_wall_gets_a_channel_out():
+    """Within the clearance of a wall the robot cell is freed and joined to the free space."""
+    problem = problem_of([[0.3, -2.0, 0.3, 2.0]])  # surface 0.25 m from the centre
+    assert problem.robot_freed
+    assert problem.grid.free[problem.robot_cell]
+    assert problem.reachable.sum() > 500
+    assert len(problem.arcs) >= 1
+
+
+def test_a_shadow_arc_faces_the_space_behind_a_wall_end():
+    """Past the end of a wall the unknown shadow inside the range gets a frontier arc."""
+    wall = [[0.6, -0.3, 0.6, -3.0]]  # its top end right of the robot, the shadow behind it
+    problem = problem_of(wall)
+    shadows = [arc for arc in problem.arcs if arc.kind is FrontierKind.SHADOW]
+    assert len(shadows) == 1
+    arc = shadows[0]
+    assert arc.beams == (-1, -1)
+    assert np.linalg.norm(arc.obstacle_ends[0] - (0.6, -0.25)) < 0.1  # the wall's end
+    assert problem.is_reachable(arc.points).all()
+    assert (arc.points[:, 0] > 0.6).all()  # beyond the wall's line, beside the shadow
+    assert not [a for a in problem_of(wall, shadow_frontiers=False).arcs
+                if a.kind is FrontierKind.SHADOW]
+
+
+def test_bad_scans_raise_scan_error():
+    """All-NaN scans, wrong lengths, empty scans and NaN poses raise ScanError; all-inf is fine."""
+    with pytest.raises(ScanError, match='all NaN'):
+        build_local_problem((0, 0, 0), FULL_CIRCLE, np.full(360, np.nan), RANGE, 2 * np.pi,
+                            RADIUS)
+    with pytest.raises(ScanError, match='359 ranges for 360'):
+        build_local_problem((0, 0, 0), FULL_CIRCLE, np.ones(359), RANGE, 2 * np.pi, RADIUS)
+    with pytest.raises(ScanError, match='no beams'):
+        build_local_problem((0, 0, 0), [], [], RANGE, 2 * np.pi, RADIUS)
+    with pytest.raises(ScanError, match='not finite'):
+        build_local_problem((np.nan, 0, 0), FULL_CIRCLE, np.ones(360), RANGE, 2 * np.pi, RADIUS)
+    with pytest.raises(ScanError, match='all NaN'):  # negative readings are invalid too
+        build_local_problem((0, 0, 0), FULL_CIRCLE, np.full(360, -1.0), RANGE, 2 * np.pi,
+                            RADIUS)
+    open_disc = build_local_problem((0, 0, 0), FULL_CIRCLE, np.full(360, np.inf), RANGE,
+                                    2 * np.pi, RADIUS)
+    assert len(open_disc.arcs) == 1
