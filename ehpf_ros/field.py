@@ -97,6 +97,9 @@ class HarmonicField:
     sources: np.ndarray | None = None  # bool (rows, cols): free cells held at V = 1
     sinks: np.ndarray | None = None  # bool (rows, cols): free cells held at V = 0
     obstacles: ObstacleCondition = ObstacleCondition.NEUMANN
+    # ln V without loss near V = 1 (there from the complementary solve 1 - V): what descend()
+    # follows; -inf where V = 0, NaN where no value. None: descend follows ``potential``.
+    log_potential: np.ndarray | None = None
 
     @property
     def valid(self) -> np.ndarray:
@@ -115,12 +118,18 @@ class HarmonicField:
 
 
 def solve_field(grid: Grid, sources: np.ndarray, sinks: np.ndarray,
-                obstacles: ObstacleCondition = ObstacleCondition.NEUMANN) -> HarmonicField:
+                obstacles: ObstacleCondition = ObstacleCondition.NEUMANN,
+                log_space: bool | None = None) -> HarmonicField:
     """
     Solve the discrete Laplace equation on the free cells of ``grid``.
 
     ``sources`` and ``sinks`` are bool masks of ``grid.shape`` (cells held at V = 1 and V = 0);
     only their free cells count. Raises ValueError when no free cell is a sink or a cell is both.
+
+    ``log_space`` also solves for W = 1 - V (one more triangular solve, ~0.6 ms on 80x80) and
+    gives the field ``log_potential``, which descend then follows: it orders cells where V rounds
+    to 1, as it does far from the sink between Dirichlet walls. The default (None) does so for
+    Dirichlet obstacles only: under Neumann conditions V ties near 1 only behind a source.
     """
     started = time.perf_counter()
     obstacles = ObstacleCondition(obstacles)
@@ -139,16 +148,36 @@ def solve_field(grid: Grid, sources: np.ndarray, sinks: np.ndarray,
 
     reachable = _connected_to(free, sinks)
     unknown = reachable & ~sources & ~sinks
-    diagonal, right, up, rhs = _equations(free, unknown, sources, obstacles)
-    values = _solve(free.shape, unknown, diagonal, right, up, rhs)
+    if log_space is None:
+        log_space = obstacles is ObstacleCondition.DIRICHLET
+    diagonal, right, up, rhs = _equations(free, unknown, sources, sinks, obstacles)
+    if not log_space:
+        rhs = rhs[:1]
+    solution = _solve(free.shape, unknown, diagonal, right, up, rhs)
 
     potential = np.full(free.shape, np.nan)
-    potential[reachable] = np.clip(values[reachable], 0.0, 1.0)
+    potential[reachable] = np.clip(solution[0][reachable], 0.0, 1.0)
     potential[sources & reachable] = 1.0
     potential[sinks] = 0.0
     solve_ms = (time.perf_counter() - started) * 1e3
     return HarmonicField(grid, potential, free & ~reachable, solve_ms,
-                         sources=sources, sinks=sinks, obstacles=obstacles)
+                         sources=sources, sinks=sinks, obstacles=obstacles,
+                         log_potential=_log_potential(potential, solution[1]) if log_space
+                         else None)
+
+
+def _log_potential(potential: np.ndarray, complement: np.ndarray) -> np.ndarray:
+    """
+    Return ln V, taken from W = 1 - V (solved for itself) where V > 1/2.
+
+    Where V is within rounding of 1 (far from the sinks under Dirichlet walls, or behind a
+    source) V itself has ties, but W is small and exact, and ln V = log1p(-W) keeps its order.
+    """
+    with np.errstate(divide='ignore', invalid='ignore'):
+        log_v = np.log(potential)  # NaN stays NaN, 0 gives -inf
+    high = potential > 0.5
+    log_v[high] = np.log1p(-np.clip(complement[high], 0.0, 1.0))
+    return log_v
 
 
 def _mask(mask: np.ndarray, shape: tuple[int, int], name: str) -> np.ndarray:
@@ -167,30 +196,36 @@ def _connected_to(free: np.ndarray, seeds: np.ndarray) -> np.ndarray:
     return keep[labels]
 
 
-def _equations(free, unknown, sources, obstacles):
+def _equations(free, unknown, sources, sinks, obstacles):
     """
     Return the full-grid equations: diagonal, couplings to the right/up neighbour, rhs.
 
     Rows of cells that are not unknowns are identity rows whose rhs is their held value (1 on
-    sources, 0 elsewhere); couplings are -1 between two unknowns and 0 otherwise.
+    sources, 0 elsewhere); couplings are -1 between two unknowns and 0 otherwise. ``rhs`` is
+    (2, rows, cols): for V, and for its complement W = 1 - V (sinks at 1, the rest held at 0).
     """
     horizontal = free[:, :-1] & free[:, 1:]  # face between (r, c) and (r, c + 1) is open
     vertical = free[:-1, :] & free[1:, :]  # face between (r, c) and (r + 1, c) is open
     source = sources.astype(float)
+    sink = sinks.astype(float)
     free_neighbours = np.zeros(free.shape)
     held_at_one = np.zeros(free.shape)  # neighbours held at V = 1 (sources)
+    sink_neighbours = np.zeros(free.shape)  # neighbours held at W = 1 (sinks)
     for face, near, far in ((horizontal, np.s_[:, :-1], np.s_[:, 1:]),
                             (vertical, np.s_[:-1, :], np.s_[1:, :])):
         free_neighbours[near] += face
         free_neighbours[far] += face
         held_at_one[near] += face * source[far]
         held_at_one[far] += face * source[near]
+        sink_neighbours[near] += face * sink[far]
+        sink_neighbours[far] += face * sink[near]
     if obstacles is ObstacleCondition.DIRICHLET:
         # Obstacle neighbours and ghost cells beyond the border are held at V = 1 as well.
         held_at_one += 4.0 - free_neighbours
         free_neighbours = np.full(free.shape, 4.0)
     diagonal = np.where(unknown, free_neighbours, 1.0)
-    rhs = np.where(unknown, held_at_one, source)
+    rhs = np.stack([np.where(unknown, held_at_one, source),
+                    np.where(unknown, sink_neighbours, sink)])
     right = -(horizontal & unknown[:, :-1] & unknown[:, 1:]).astype(float)
     up = -(vertical & unknown[:-1, :] & unknown[1:, :]).astype(float)
     return diagonal, right, up, rhs
@@ -230,16 +265,17 @@ class _FullGridPattern:
         return sp.csc_matrix((data, self.indices, self.indptr), shape=(self.size, self.size))
 
     def solve(self, diagonal, right, up, rhs) -> np.ndarray:
-        """Factorise (reusing the symbolic analysis) and solve; return (rows, cols) values."""
+        """Factorise (reusing the symbolic analysis), solve each rhs; return their values."""
         upper = self.matrix(diagonal, right, up)
+        flat = rhs.reshape(len(rhs), -1)
+        values = np.empty_like(flat)
         with self.lock:
             if self.solver is None:
                 self.solver = qdldl.Solver(upper, upper=True)
             else:
                 self.solver.update(upper, upper=True)
-            permuted = self.solver.solve(rhs.ravel()[self.order])
-        values = np.empty(self.size)
-        values[self.order] = permuted
+            for k, b in enumerate(flat):
+                values[k, self.order] = self.solver.solve(b[self.order])
         return values.reshape(rhs.shape)
 
 
@@ -283,7 +319,7 @@ def _pattern(shape: tuple[int, int]) -> _FullGridPattern:
 
 
 def _solve(shape, unknown, diagonal, right, up, rhs) -> np.ndarray:
-    """Solve the full-grid equations; return the (rows, cols) values."""
+    """Solve the full-grid equations for each rhs (k, rows, cols); return (k, rows, cols)."""
     if not unknown.any():
         return rhs.copy()
     if qdldl is None:
@@ -291,8 +327,10 @@ def _solve(shape, unknown, diagonal, right, up, rhs) -> np.ndarray:
     if unknown.size <= REUSE_MAX_CELLS:
         return _pattern(shape).solve(diagonal, right, up, rhs)
     upper, b, where = _reduced(shape, unknown, diagonal, right, up, rhs)
+    solver = qdldl.Solver(upper, upper=True)
     values = rhs.copy()
-    values[where] = qdldl.Solver(upper, upper=True).solve(b)
+    for k in range(len(rhs)):
+        values[k][where] = solver.solve(b[:, k])
     return values
 
 
@@ -310,7 +348,7 @@ def _reduced(shape, unknown, diagonal, right, up, rhs):
         data.append(coupling[linked])
     upper = sp.csc_matrix((np.concatenate(data), (np.concatenate(rows), np.concatenate(cols))),
                           shape=(n, n))
-    return upper, rhs[unknown], unknown
+    return upper, rhs[:, unknown].T.copy(), unknown
 
 
 def _solve_superlu(shape, unknown, diagonal, right, up, rhs) -> np.ndarray:
@@ -324,7 +362,9 @@ def _solve_superlu(shape, unknown, diagonal, right, up, rhs) -> np.ndarray:
     lu = spla.splu(full, permc_spec='MMD_AT_PLUS_A', diag_pivot_thresh=0.0,
                    options={'SymmetricMode': True})
     values = rhs.copy()
-    values[where] = lu.solve(b)
+    solution = lu.solve(b)
+    for k in range(len(rhs)):
+        values[k][where] = solution[:, k]
     return values
 
 
@@ -332,15 +372,16 @@ def _solve_superlu(shape, unknown, diagonal, right, up, rhs) -> np.ndarray:
 # Sampling
 
 
-def potential_at(field: HarmonicField, points: np.ndarray) -> np.ndarray:
+def potential_at(field: HarmonicField, points: np.ndarray, log: bool = False) -> np.ndarray:
     """
-    Return V at (x, y) points [m] as the descent sees it.
+    Return V (``log``: the ln V that descend follows) at (x, y) points [m].
 
-    Bilinear between the four surrounding cell centres where all four have a value, else the value
-    of the containing cell; NaN outside valued cells. Equals the cell value at a cell centre.
+    Bilinear between the four surrounding cell centres where all four have a finite value, else
+    the value of the containing cell; NaN outside valued cells. Equals the cell value at a cell
+    centre. ``descend`` lowers the ``log`` value strictly at every step off plateaus.
     """
     pts = np.asarray(points, dtype=float)
-    v = field.potential
+    v = _descent_values(field) if log else field.potential
     rows, cols = v.shape
     res = field.grid.resolution
     fx = (pts[..., 0] - field.grid.origin[0]) / res - 0.5
@@ -352,7 +393,8 @@ def potential_at(field: HarmonicField, points: np.ndarray) -> np.ndarray:
     r1c, c1c = np.clip(r0 + 1, 0, rows - 1), np.clip(c0 + 1, 0, cols - 1)
     v00, v01, v10, v11 = v[r0c, c0c], v[r0c, c1c], v[r1c, c0c], v[r1c, c1c]
     quad &= np.isfinite(v00 + v01 + v10 + v11)
-    bilinear = ((1 - ty) * ((1 - tx) * v00 + tx * v01) + ty * ((1 - tx) * v10 + tx * v11))
+    with np.errstate(invalid='ignore'):  # -inf * 0 at sinks; those quads are not used
+        bilinear = ((1 - ty) * ((1 - tx) * v00 + tx * v01) + ty * ((1 - tx) * v10 + tx * v11))
     row, col = np.floor(fy + 0.5).astype(int), np.floor(fx + 0.5).astype(int)
     inside = (row >= 0) & (row < rows) & (col >= 0) & (col < cols)
     nearest = np.where(inside, v[np.clip(row, 0, rows - 1), np.clip(col, 0, cols - 1)], np.nan)
@@ -378,13 +420,16 @@ def _fraction(value: float) -> tuple[int, float]:
     return whole, frac
 
 
-def _sample(field: HarmonicField, x: float, y: float):
-    """Return (V, gradient (gx, gy) [1/m] or None) at one point."""
-    res = field.grid.resolution
-    v = field.potential
+def _descent_values(field: HarmonicField) -> np.ndarray:
+    return field.potential if field.log_potential is None else field.log_potential
+
+
+def _sample(v: np.ndarray, grid: Grid, x: float, y: float):
+    """Return (value, gradient (gx, gy) [1/m] or None) of the cell values ``v`` at one point."""
+    res = grid.resolution
     rows, cols = v.shape
-    fx = (x - field.grid.origin[0]) / res - 0.5
-    fy = (y - field.grid.origin[1]) / res - 0.5
+    fx = (x - grid.origin[0]) / res - 0.5
+    fy = (y - grid.origin[1]) / res - 0.5
     c0, tx = _fraction(fx)
     r0, ty = _fraction(fy)
     if 0 <= r0 and 0 <= c0 and r0 + (ty > 0) < rows and c0 + (tx > 0) < cols:
@@ -411,6 +456,9 @@ def descend(field: HarmonicField, start_xy, max_steps: int | None = None) -> np.
     """
     Return the (N, 2) polyline [m] from ``start_xy`` down the field to a sink cell centre.
 
+    The descent follows ``field.log_potential`` where the field has it (same order as V, without
+    V's ties near 1), else ``field.potential``; below, "V" is that value.
+
     Steps of half a cell follow the normalised negative gradient of the bilinear interpolant;
     where such a step would leave the valued (free, reachable) cells or not lower V, the path
     moves to the neighbouring cell centre of steepest descent instead (the discrete maximum
@@ -433,7 +481,7 @@ def descend(field: HarmonicField, start_xy, max_steps: int | None = None) -> np.
         raise ValueError(f'descend: start ({x:.3f}, {y:.3f}) m is in cell {cell}, {why}')
     limit = max_steps if max_steps is not None else 20 * int(walker.valid.sum()) + 100
     path = [(x, y)]
-    value = _sample(field, x, y)[0]
+    value = walker.sample(x, y)[0]
     while len(path) - 1 < limit:
         p = path[-1]
         cell = walker.cell_of(*p)
@@ -448,7 +496,7 @@ def descend(field: HarmonicField, start_xy, max_steps: int | None = None) -> np.
             value = step[1]
             continue
         path.extend(walker.plateau_exit(p, cell, value))
-        value = _sample(field, *path[-1])[0]
+        value = walker.sample(*path[-1])[0]
     if max_steps is None:
         raise RuntimeError(f'descend: no sink after {limit} steps from {tuple(start_xy)}')
     return np.array(path[:limit + 1])
@@ -459,6 +507,7 @@ class _Walker:
 
     def __init__(self, field: HarmonicField):
         self.field = field
+        self.key = _descent_values(field)  # what the descent lowers: ln V, else V
         self.valid = field.valid
         self.sinks = field.sink_mask()
         self.res = field.grid.resolution
@@ -466,7 +515,10 @@ class _Walker:
         self.rows, self.cols = self.valid.shape
 
     def tie(self, value: float) -> float:
-        return REL_TOL * abs(value)
+        return REL_TOL * abs(value) if math.isfinite(value) else 0.0
+
+    def sample(self, x: float, y: float):
+        return _sample(self.key, self.field.grid, x, y)
 
     def cell_of(self, x: float, y: float) -> tuple[int, int]:
         return (math.floor((y - self.origin[1]) / self.res),
@@ -482,7 +534,7 @@ class _Walker:
 
     def gradient_step(self, p, value: float):
         """Return (point, V) one normalised gradient step down, or None."""
-        _, gradient = _sample(self.field, *p)
+        _, gradient = self.sample(*p)
         if gradient is None:
             return None
         norm = math.hypot(*gradient)
@@ -490,7 +542,7 @@ class _Walker:
             return None
         scale = STEP_CELLS * self.res / norm
         q = (p[0] - scale * gradient[0], p[1] - scale * gradient[1])
-        v_q = _sample(self.field, *q)[0]
+        v_q = self.sample(*q)[0]
         if not v_q < value - self.tie(value) or not self.segment_clear(p, q):
             return None
         return q, v_q
@@ -502,7 +554,7 @@ class _Walker:
             other = (cell[0] + dr, cell[1] + dc)
             if not self.is_valid(other):
                 continue
-            v_other = float(self.field.potential[other])
+            v_other = float(self.key[other])
             if not v_other < value:  # strictly lower; centres are finitely many, so no stall
                 continue
             centre = self.centre_of(other)
@@ -522,7 +574,7 @@ class _Walker:
         rounding), then runs through cells that tie with ``value`` (a plateau); should rounding
         have left no exit from it, through any valued cells, so that the descent terminates.
         """
-        v = np.nan_to_num(self.field.potential, nan=np.inf)
+        v = np.where(self.valid, self.key, np.inf)
         first, first_value = cell, float(v[cell])
         for dr, dc in EIGHT_NEIGHBOURS:
             other = (cell[0] + dr, cell[1] + dc)

@@ -146,31 +146,39 @@ def check_descent(f, start_cell):
     t = np.linspace(0.0, 1.0, 41)[:, None, None]
     dense = (path[:-1][None] + t * (path[1:] - path[:-1])[None]).reshape(-1, 2)
     assert grid.is_free(dense).all() and np.isfinite(potential_at(f, dense)).all()
-    # V never rises beyond rounding, and falls strictly except on plateaus (cells with no
-    # 4-neighbour lower than themselves by more than rounding).
-    v = potential_at(f, path)
-    rise = np.diff(v)
-    assert np.all(rise <= 64 * np.finfo(float).eps * v[:-1] + 1e-300)
-    values = neighbour_values(f.potential, grid.free, ObstacleCondition.NEUMANN)
+    # ln V (what the descent follows: the order of V, without V's ties near 1) never rises
+    # beyond rounding, and falls strictly except on plateaus (cells with no 4-neighbour lower
+    # than themselves by more than rounding). V itself never rises beyond rounding either.
+    key = potential_at(f, path, log=True)
+    with np.errstate(invalid='ignore'):
+        rise = np.nan_to_num(np.diff(key), nan=0.0)  # -inf to -inf at a zero plateau
+    slack = 64 * np.finfo(float).eps * np.abs(np.nan_to_num(key[:-1], neginf=0.0))
+    assert np.all(rise <= slack)
+    assert np.all(np.diff(potential_at(f, path)) <= 1e-12)
+    followed = f.potential if f.log_potential is None else f.log_potential
+    values = neighbour_values(followed, grid.free, ObstacleCondition.NEUMANN)
     lowest = np.min(np.nan_to_num(values, nan=np.inf), axis=0)
     for k in np.flatnonzero(rise >= 0):
         cell = tuple(grid.cell_of(path[k]))
-        assert lowest[cell] >= f.potential[cell] * (1 - 1e-9), (start_cell, k)
+        own = followed[cell]
+        assert lowest[cell] >= own - 1e-9 * abs(own), (start_cell, k)
     return path
 
 
-def test_descent_reaches_the_sink_from_every_cell_of_a_maze():
+@pytest.mark.parametrize('log_space', [False, True])
+def test_descent_reaches_the_sink_from_every_cell_of_a_maze(log_space):
     free = perfect_maze(10, seed=3)
     sources = np.zeros_like(free)
     sinks = np.zeros_like(free)
     sources[1, 1] = True
     sinks[-2, -2] = True
-    f = solve_field(Grid(RES, (0.0, 0.0), free), sources, sinks)
+    f = solve_field(Grid(RES, (0.0, 0.0), free), sources, sinks, log_space=log_space)
     assert not f.unreachable.any()
+    assert (f.log_potential is None) != log_space
     plateau_steps = 0
     for cell in np.argwhere(f.valid):
         path = check_descent(f, tuple(cell))
-        plateau_steps += int(np.sum(np.diff(potential_at(f, path)) >= 0))
+        plateau_steps += int(np.sum(np.diff(potential_at(f, path, log=True)) >= 0))
     assert plateau_steps > 0  # dead ends of a perfect maze are exact plateaus under Neumann
 
 
@@ -286,3 +294,21 @@ def test_max_steps_cuts_the_path():
     short = descend(f, grid.centre_of(np.array([2, 3])), max_steps=5)
     assert len(full) > 6 and len(short) == 6
     assert np.allclose(short, full[:6])
+
+
+def test_log_potential_orders_cells_where_v_rounds_to_one():
+    # Dirichlet walls and a sink at one end of a long corridor: 1 - V decays exponentially, V
+    # rounds to exactly 1 over most of the corridor, ln V (from the complementary solve) does not.
+    free = np.zeros((7, 202), dtype=bool)
+    free[1:6, 1:201] = True
+    sources = np.zeros_like(free)
+    sinks = np.zeros_like(free)
+    sinks[3, 1] = True
+    f = solve_field(Grid(RES, (0.0, 0.0), free), sources, sinks, ObstacleCondition.DIRICHLET)
+    assert np.sum(f.potential == 1.0) > 300
+    centre_row = f.log_potential[3, 1:201]
+    assert np.all(np.diff(centre_row) > 0.0) and centre_row[-1] < 0.0
+    assert np.allclose(np.exp(f.log_potential[f.valid]), f.potential[f.valid], rtol=0, atol=1e-15)
+    path = check_descent(f, (3, 199))
+    assert np.all(np.diff(potential_at(f, path, log=True)) < 0.0)  # no plateau step at all
+    assert len(path) < 1.2 * 198 / 0.5
