@@ -37,6 +37,7 @@ setup(
     entry_points={
         'console_scripts': [
             'simulator = ehpf_ros.nodes.simulator:main',
+            'optimiser = ehpf_ros.nodes.optimiser:main',
         ],
     },
 )

@@ -39,6 +39,11 @@ def seconds_from_stamp(stamp: Time) -> float:
     return stamp.sec + stamp.nanosec / NANOSECONDS_PER_SECOND
 
 
+def nanoseconds_from_stamp(stamp: Time) -> int:
+    """Return a stamp as integer nanoseconds: an exact key to match messages of one instant."""
+    return stamp.sec * NANOSECONDS_PER_SECOND + stamp.nanosec
+
+
 def clock_message(seconds: float) -> Clock:
     """Return the /clock message of a simulated time [s]."""
     return Clock(clock=stamp_from_seconds(seconds))

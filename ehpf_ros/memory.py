@@ -249,3 +249,8 @@ def _fsync_folder(folder: Path):
         pass
     finally:
         os.close(descriptor)
+
+
+def move_aside(path: str | Path, reason: str) -> Path:
+    """Rename a file to ``<name>.<reason>-<UTC timestamp>`` beside it; return the new path."""
+    return _move_aside(Path(path), reason)

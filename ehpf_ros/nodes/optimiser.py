@@ -1,0 +1,422 @@
+"""
+The ``optimiser`` node: remembers every attempt and evolves the route for the next one.
+
+Subscribes ``odom`` then ``scan`` (matched by stamp, to build the sensed map),
+``ehpf/projected_points`` (PoseArray), ``ehpf/path`` (Path) and ``ehpf/status``
+(DiagnosticArray); publishes ``ehpf/evolved_path`` (Path, transient local, depth 1). From the
+world file it takes only what the robot knows before it moves: start, goal, bounds and its own
+radius, never the walls. On a status that ends attempt k (once per k) it waits for the path and
+projected points of that instant (stamp >= the status stamp, at most ``attempt_data_timeout_s``
+wall seconds), records the attempt, evolves a route (:func:`ehpf_ros.evolution.evolve_route`),
+publishes it stamped with the status stamp and saves the memory file atomically. The memory
+(attempts, the attempt in progress, the map, the last route) is also saved every
+``save_every_scans`` scans and when the node is destroyed, so that a restart loses little; on
+start-up the node loads it and republishes the last route at once for a late planner.
+
+The memory's ``status`` text records the last attempt end handled, as ``<state> attempt <k> at
+<stamp> s``: a status for attempt k or earlier at that stamp or later repeats it; one with an
+earlier stamp or a lower attempt number means a new run (the whole system restarted), whose
+attempts are added to the same memory.
+"""
+
+from __future__ import annotations
+
+import os
+import re
+import sys
+import time
+from collections import OrderedDict
+from pathlib import Path as FilePath
+
+from diagnostic_msgs.msg import DiagnosticArray
+from geometry_msgs.msg import PoseArray
+from nav_msgs.msg import Odometry, Path
+import numpy as np
+import rclpy
+from rclpy.clock import Clock as RosClock, ClockType
+from rclpy.exceptions import InvalidParameterValueException
+from rclpy.executors import ExternalShutdownException
+from rclpy.node import Node
+from rclpy.qos import (DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy)
+from sensor_msgs.msg import LaserScan
+
+from ehpf_ros import conversions
+from ehpf_ros.evolution import (Attempt, evolve_route, EvolutionSettings, EvolvedRoute, Mode,
+                                NoSafeRouteError, route_is_safe)
+from ehpf_ros.memory import load_memory, Memory, move_aside, save_memory
+from ehpf_ros.nodes.parameters import declare_settings, Setting
+from ehpf_ros.sensed_map import SensedMap
+from ehpf_ros.status import PlannerState, PlannerStatus
+from ehpf_ros.world import load_world
+
+ODOM_FRAME = 'odom'
+DEFAULT_MEMORY_FILE = '~/.ros/ehpf_ros/optimiser_{world}_{mode}.json'
+SCAN_QUEUE_DEPTH = 50  # scans (and odoms) queued per subscription, so that none is lost
+ODOMS_KEPT = 200  # recent odometry poses kept for scans that arrive after them
+SCANS_WAITING = 50  # scans kept while their odometry has not arrived
+WARN_EVERY_S = 5.0  # [s] throttle of repeated warnings
+NANOSECONDS_PER_SECOND = 1_000_000_000
+LATCHED = QoSProfile(depth=1, history=HistoryPolicy.KEEP_LAST,
+                     reliability=ReliabilityPolicy.RELIABLE,
+                     durability=DurabilityPolicy.TRANSIENT_LOCAL)
+# Sensor QoS (best effort, volatile) with a deeper queue: the optimiser integrates every scan.
+SENSOR_STREAM = QoSProfile(depth=SCAN_QUEUE_DEPTH, history=HistoryPolicy.KEEP_LAST,
+                           reliability=ReliabilityPolicy.BEST_EFFORT,
+                           durability=DurabilityPolicy.VOLATILE)
+STATUS_RECORD = re.compile(r'^(?P<state>\w+) attempt (?P<attempt>\d+) at '
+                           r'(?P<sec>\d+)\.(?P<nanosec>\d{9}) s$')
+
+_DEFAULTS = EvolutionSettings()
+SETTINGS = {
+    'world': Setting('two_walls', 'world: a name under config/worlds/ or a path to a YAML file '
+                     '(only start, goal, bounds and robot radius are read)'),
+    'mode': Setting('explore', "route evolution mode: 'explore' (may cross unknown space at "
+                    "a price) or 'conservative' (sensed free space only, the paper's)"),
+    'memory_file': Setting('', 'path of the memory file; empty means '
+                           f'{DEFAULT_MEMORY_FILE} (~ is expanded)'),
+    'seed': Setting(0, 'seed of the genetic algorithm (attempt k evolves with seed + k)',
+                    0, 2 ** 31 - 1),
+    'ga_generations': Setting(_DEFAULTS.generations, 'generations of the genetic algorithm',
+                              1, 100000),
+    'ga_population': Setting(_DEFAULTS.population, 'routes in the population', 2, 100000),
+    'ga_crossover': Setting(_DEFAULTS.crossover_probability,
+                            'crossover probability per pair of routes', 0.0, 1.0),
+    'ga_mutation': Setting(_DEFAULTS.mutation_rate_per_bit,
+                           'mutation rate per bit of a 16-bit gene (the paper: 0.001)',
+                           0.0, 1.0),
+    'ga_mutation_sigma_m': Setting(_DEFAULTS.mutation_sigma_m,
+                                   'Gaussian step of a mutated via point coordinate [m]',
+                                   0.001, 1.0),
+    'ga_max_via_points': Setting(_DEFAULTS.max_via_points,
+                                 'most interior via points of a route', 1, 1000),
+    'margin_m': Setting(_DEFAULTS.margin_m, 'preferred clearance beyond the robot radius; '
+                        'closer costs extra [m]', 0.0, 2.0),
+    'hard_margin_m': Setting(_DEFAULTS.hard_margin_m, 'clearance beyond the robot radius no '
+                             'route goes below [m] (at least the 0.05 m every published route '
+                             'is checked against)', 0.05, 2.0),
+    'unknown_cost_per_m': Setting(_DEFAULTS.unknown_cost_per_m, "explore: extra cost per metre "
+                                  "of unknown space crossed [1/m * m]", 0.0, 1000.0),
+    'safety_weight_m2': Setting(_DEFAULTS.safety_weight_m2, "weight of eq. 6's 1 / |r - "
+                                'r_obst| per via point [m^2]', 0.0, 100.0),
+    'attempts_used': Setting(_DEFAULTS.attempts_used, 'most recent attempts the evolution is '
+                             'seeded from', 1, 1000),
+    'map_resolution_m': Setting(0.05, 'cell size of the sensed map [m]', 0.01, 1.0),
+    'save_every_scans': Setting(20, 'save the memory file after this many integrated scans',
+                                1, 1000000),
+    'attempt_data_timeout_s': Setting(2.0, 'wall seconds to wait, after an attempt-ending '
+                                      'status, for the path and projected points of its '
+                                      'stamp before evolving with what has arrived [s]',
+                                      0.0, 3600.0),
+}
+
+
+def default_memory_file(world_name: str, mode: Mode) -> FilePath:
+    """Return the default memory file of a world and mode, ~ expanded."""
+    return FilePath(os.path.expanduser(
+        DEFAULT_MEMORY_FILE.format(world=world_name, mode=mode.value)))
+
+
+def status_record(status: PlannerStatus, stamp_ns: int) -> str:
+    """Return the memory's status text of a handled attempt end (the module docstring)."""
+    sec, nanosec = divmod(stamp_ns, NANOSECONDS_PER_SECOND)
+    return f'{status.state.value} attempt {status.attempt} at {sec}.{nanosec:09d} s'
+
+
+def parse_status_record(text: str) -> tuple[int, int] | None:
+    """Return (attempt, stamp [ns]) of a :func:`status_record` text, None for other text."""
+    match = STATUS_RECORD.match(text)
+    if match is None:
+        return None
+    return (int(match['attempt']),
+            int(match['sec']) * NANOSECONDS_PER_SECOND + int(match['nanosec']))
+
+
+class Optimiser(Node):
+    """The optimiser node; keyword arguments (context, namespace, overrides) go to Node."""
+
+    def __init__(self, **kwargs):
+        super().__init__('optimiser', **kwargs)
+        value = declare_settings(self, SETTINGS)
+        try:
+            self.mode = Mode.parse(value['mode'])
+        except ValueError as error:
+            raise ValueError(f'parameter mode: {error}') from None
+        self.world = load_world(value['world'])
+        self.seed = value['seed']
+        self.save_every_scans = value['save_every_scans']
+        self.attempt_data_timeout_s = value['attempt_data_timeout_s']
+        self.settings = EvolutionSettings(
+            population=value['ga_population'], generations=value['ga_generations'],
+            crossover_probability=value['ga_crossover'],
+            mutation_rate_per_bit=value['ga_mutation'],
+            mutation_sigma_m=value['ga_mutation_sigma_m'],
+            max_via_points=value['ga_max_via_points'], margin_m=value['margin_m'],
+            hard_margin_m=value['hard_margin_m'],
+            unknown_cost_per_m=value['unknown_cost_per_m'],
+            safety_weight_m2=value['safety_weight_m2'], attempts_used=value['attempts_used'])
+        self.start_xy = np.asarray(self.world.start[:2], dtype=float)
+        self.goal_xy = np.asarray(self.world.goal, dtype=float)
+        self.robot_radius_m = self.world.robot_radius_m
+        self.memory_path = (FilePath(os.path.expanduser(value['memory_file']))
+                            if value['memory_file']
+                            else default_memory_file(self.world.name, self.mode))
+        self.memory = self._load_memory(SensedMap.for_world(self.world,
+                                                            value['map_resolution_m']))
+        # The last attempt end handled: (attempt, stamp [ns]), None before the first.
+        self._last_end = parse_status_record(self.memory.status)
+
+        self.scans_integrated = 0  # by this node instance
+        self.routes_published = 0
+        self._odom_poses: OrderedDict[int, np.ndarray] = OrderedDict()  # stamp [ns] -> pose
+        self._scans_waiting: OrderedDict[int, LaserScan] = OrderedDict()  # for their odom
+        self._path: tuple[int, np.ndarray] | None = None  # latest (stamp [ns], points)
+        self._points: tuple[int, np.ndarray] | None = None
+        self._pending: tuple[PlannerStatus, int] | None = None  # attempt end being waited on
+        self._pending_timer = None
+        self._dirty = False  # memory changed since the last save
+        self._wall_clock = RosClock(clock_type=ClockType.STEADY_TIME)
+
+        self.route_pub = self.create_publisher(Path, 'ehpf/evolved_path', LATCHED)
+        # odom first: the odometry of a scan's instant is published just before the scan.
+        self.create_subscription(Odometry, 'odom', self._on_odom, SENSOR_STREAM)
+        self.create_subscription(LaserScan, 'scan', self._on_scan, SENSOR_STREAM)
+        self.create_subscription(PoseArray, 'ehpf/projected_points', self._on_points, 10)
+        self.create_subscription(Path, 'ehpf/path', self._on_path, 10)
+        self.create_subscription(DiagnosticArray, 'ehpf/status', self._on_status, 10)
+
+        if self.memory.last_route is not None:
+            stamp_ns = self._last_end[1] if self._last_end is not None else 0
+            self._publish(self.memory.last_route, stamp_ns)
+            self.get_logger().info(
+                f'republished the last evolved route from memory ({len(self.memory.attempts)} '
+                f'attempts, {self.memory.last_route.length_m:.2f} m)')
+        self.get_logger().info(
+            f"world '{self.world.name}', mode '{self.mode.value}', memory {self.memory_path}, "
+            f'{self.settings.population} x {self.settings.generations} GA, seed {self.seed}')
+
+    # --- memory ---------------------------------------------------------------------------
+
+    def _load_memory(self, empty_map: SensedMap) -> Memory:
+        """Load the memory file; a corrupt, foreign or mis-sized one is moved aside, loudly."""
+        loaded = load_memory(self.memory_path, self.world.name, self.mode)
+        self.memory_load = loaded
+        memory = loaded.memory
+        if loaded.moved_to is not None:
+            self.get_logger().error(loaded.message)
+        else:
+            self.get_logger().info(loaded.message)
+        if memory is not None and not memory.sensed_map.same_geometry(empty_map):
+            grid = memory.sensed_map.grid
+            moved = move_aside(self.memory_path, 'foreign')
+            message = (f'memory file {self.memory_path} holds a map of {grid.shape} cells of '
+                       f'{grid.resolution} m from {tuple(grid.origin)}, not '
+                       f'{empty_map.grid.shape} of {empty_map.grid.resolution} m from '
+                       f'{tuple(empty_map.grid.origin)}; moved it to {moved} and starting '
+                       'afresh')
+            self.memory_load = loaded._replace(memory=None, message=message, moved_to=moved)
+            self.get_logger().error(message)
+            memory = None
+        if memory is None:
+            memory = Memory(world_name=self.world.name, mode=self.mode, sensed_map=empty_map)
+        return memory
+
+    def save(self):
+        """Write the memory file atomically now."""
+        save_memory(self.memory, self.memory_path)
+        self._dirty = False
+
+    def destroy_node(self):
+        """Save what has not been saved, then destroy the node."""
+        if self._dirty:
+            try:
+                self.save()
+            except OSError as error:
+                self.get_logger().error(f'could not save {self.memory_path}: {error}')
+        super().destroy_node()
+
+    # --- the sensed map -------------------------------------------------------------------
+
+    def _on_odom(self, msg: Odometry):
+        stamp_ns = conversions.nanoseconds_from_stamp(msg.header.stamp)
+        pose = conversions.pose_from_odometry(msg)
+        self._odom_poses[stamp_ns] = pose
+        while len(self._odom_poses) > ODOMS_KEPT:
+            self._odom_poses.popitem(last=False)
+        scan = self._scans_waiting.pop(stamp_ns, None)
+        if scan is not None:
+            self._integrate(scan, pose)
+
+    def _on_scan(self, msg: LaserScan):
+        stamp_ns = conversions.nanoseconds_from_stamp(msg.header.stamp)
+        pose = self._odom_poses.get(stamp_ns)
+        if pose is not None:
+            self._integrate(msg, pose)
+            return
+        self._scans_waiting[stamp_ns] = msg
+        if len(self._scans_waiting) > SCANS_WAITING:
+            dropped, _ = self._scans_waiting.popitem(last=False)
+            self.get_logger().warning(
+                f'no odometry arrived for the scan of {dropped / NANOSECONDS_PER_SECOND:.3f} s:'
+                ' leaving it out of the map', throttle_duration_sec=WARN_EVERY_S)
+
+    def _integrate(self, msg: LaserScan, pose: np.ndarray):
+        """Add one scan taken at pose (x, y, yaw) to the map; save every save_every_scans."""
+        angles = pose[2] + conversions.scan_angles(msg)
+        self.memory.sensed_map.add_scan(pose[:2], angles, conversions.ranges_from_scan(msg),
+                                        msg.range_max)
+        self.scans_integrated += 1
+        self._dirty = True
+        if self.scans_integrated % self.save_every_scans == 0:
+            self.save()
+
+    # --- the attempt ----------------------------------------------------------------------
+
+    def _after_last_end(self, stamp_ns: int) -> bool:
+        return self._last_end is None or stamp_ns > self._last_end[1]
+
+    def _on_path(self, msg: Path):
+        stamp_ns = conversions.nanoseconds_from_stamp(msg.header.stamp)
+        self._path = (stamp_ns, conversions.points_from_path(msg))
+        self._note_current(stamp_ns)
+
+    def _on_points(self, msg: PoseArray):
+        stamp_ns = conversions.nanoseconds_from_stamp(msg.header.stamp)
+        self._points = (stamp_ns, conversions.points_from_pose_array(msg))
+        self._note_current(stamp_ns)
+
+    def _note_current(self, stamp_ns: int):
+        """Keep the attempt in progress in the memory; finish a pending attempt end."""
+        if self._pending is not None:
+            self._finish_if_ready()
+        elif self._after_last_end(stamp_ns):
+            self.memory.current = self._attempt_so_far(reached_goal=False)
+            self._dirty = True
+
+    def _attempt_so_far(self, reached_goal: bool) -> Attempt:
+        """Return the attempt from the latest path and projected points (memory's if none)."""
+        current = self.memory.current
+        path = (self._path[1] if self._path is not None
+                else current.driven_path if current is not None else np.zeros((0, 2)))
+        points = (self._points[1] if self._points is not None
+                  else current.projected_points if current is not None else np.zeros((0, 2)))
+        return Attempt(projected_points=points, driven_path=path, reached_goal=reached_goal)
+
+    def _on_status(self, msg: DiagnosticArray):
+        status = conversions.status_from_message(msg)
+        if status is None:
+            return
+        stamp_ns = conversions.nanoseconds_from_stamp(msg.header.stamp)
+        if self._last_end is not None and (status.attempt < self._last_end[0]
+                                           or stamp_ns < self._last_end[1]):
+            self.get_logger().info(
+                f'attempt {status.attempt} at {status.stamp_s:.3f} s comes before the last '
+                f'attempt end handled (attempt {self._last_end[0]} at '
+                f'{self._last_end[1] / NANOSECONDS_PER_SECOND:.3f} s): a new run; its attempts '
+                'add to the memory')
+            self._last_end = None
+            # What came later than this status belongs to the run before.
+            if self._path is not None and self._path[0] > stamp_ns:
+                self._path = None
+            if self._points is not None and self._points[0] > stamp_ns:
+                self._points = None
+        if not status.state.ends_attempt:
+            return
+        if self._last_end is not None and status.attempt <= self._last_end[0]:
+            return  # this attempt's end was handled already
+        if self._pending is not None:
+            if self._pending[0].attempt == status.attempt:
+                return
+            self._finish(timed_out=True)
+        self._pending = (status, stamp_ns)
+        self._finish_if_ready()
+        if self._pending is not None:
+            self._pending_timer = self.create_timer(
+                max(self.attempt_data_timeout_s, 1e-3), self._on_pending_timeout,
+                clock=self._wall_clock)
+
+    def _on_pending_timeout(self):
+        if self._pending is not None:
+            self._finish(timed_out=True)
+
+    def _finish_if_ready(self):
+        _, stamp_ns = self._pending
+        if all(latest is not None and latest[0] >= stamp_ns
+               for latest in (self._path, self._points)):
+            self._finish(timed_out=False)
+
+    def _finish(self, timed_out: bool):
+        """Record the pending attempt, evolve the next route, publish it and save."""
+        status, stamp_ns = self._pending
+        self._pending = None
+        if self._pending_timer is not None:
+            self._pending_timer.cancel()
+            self.destroy_timer(self._pending_timer)
+            self._pending_timer = None
+        if timed_out:
+            self.get_logger().warning(
+                f'the path or projected points of attempt {status.attempt} at '
+                f'{status.stamp_s:.3f} s did not arrive within {self.attempt_data_timeout_s:g} '
+                's: recording the latest ones received')
+        attempt = self._attempt_so_far(status.state is PlannerState.GOAL_REACHED)
+        self.memory.attempts.append(attempt)
+        self.memory.current = None
+        self.memory.status = status_record(status, stamp_ns)
+        self._last_end = (status.attempt, stamp_ns)
+        self._path = self._points = None
+        self._dirty = True
+        try:
+            self._evolve(status, stamp_ns)
+        finally:
+            self.save()
+
+    def _evolve(self, status: PlannerStatus, stamp_ns: int):
+        began = time.perf_counter()
+        try:
+            route = evolve_route(self.memory.attempts, self.memory.sensed_map, self.start_xy,
+                                 self.goal_xy, self.robot_radius_m, self.mode,
+                                 self.seed + status.attempt, self.settings)
+        except NoSafeRouteError as error:
+            self.get_logger().error(f'attempt {status.attempt} ({status.state.value}): {error};'
+                                    ' publishing no new route')
+            return
+        elapsed_ms = (time.perf_counter() - began) * 1e3
+        if not route_is_safe(route.via_points, self.memory.sensed_map, self.robot_radius_m,
+                             self.mode):
+            self.get_logger().error(f'attempt {status.attempt}: the evolved route fails the '
+                                    'safety check on the sensed map; publishing no new route')
+            return
+        self.memory.last_route = route
+        self._publish(route, stamp_ns)
+        self.get_logger().info(
+            f'attempt {status.attempt} ({status.state.value}): evolved a route of '
+            f'{route.length_m:.2f} m, {len(route.via_points)} via points, '
+            f'{route.crosses_unknown_m:.2f} m unknown, in {elapsed_ms:.0f} ms')
+
+    def _publish(self, route: EvolvedRoute, stamp_ns: int):
+        self.route_pub.publish(conversions.path_message(
+            route.via_points, stamp_ns / NANOSECONDS_PER_SECOND, ODOM_FRAME))
+        self.routes_published += 1
+
+
+def main(args=None) -> int:
+    """Run the optimiser node; return 1 when the world, the mode or a parameter is invalid."""
+    rclpy.init(args=args)
+    node = None
+    try:
+        try:
+            node = Optimiser()
+        except (ValueError, InvalidParameterValueException) as error:
+            rclpy.logging.get_logger('optimiser').fatal(f'cannot start: {error}')
+            return 1
+        rclpy.spin(node)
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    finally:
+        if node is not None:
+            node.destroy_node()
+        rclpy.try_shutdown()
+    return 0
+
+
+if __name__ == '__main__':
+    sys.exit(main())

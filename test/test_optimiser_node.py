@@ -1,0 +1,332 @@
+"""Launch-free tests of the optimiser node on a private context, fed by a planner stand-in."""
+
+import json
+import subprocess
+import sys
+from pathlib import Path as FilePath
+
+from diagnostic_msgs.msg import DiagnosticArray
+from geometry_msgs.msg import PoseArray
+from nav_msgs.msg import Odometry, Path
+import numpy as np
+import pytest
+from rcl_interfaces.msg import Log
+from rclpy.exceptions import InvalidParameterValueException
+from rclpy.executors import SingleThreadedExecutor
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+from rclpy.qos import (DurabilityPolicy, HistoryPolicy, QoSProfile, qos_profile_sensor_data,
+                       ReliabilityPolicy)
+from rclpy.serialization import deserialize_message, serialize_message
+from sensor_msgs.msg import LaserScan
+
+from ehpf_ros import conversions as conv
+from ehpf_ros.evolution import polyline_length, resample, route_is_safe
+from ehpf_ros.memory import load_memory
+from ehpf_ros.nodes.optimiser import LATCHED, Optimiser
+from ehpf_ros.physics import beam_increment, Lidar, WallGeometry
+from ehpf_ros.sensed_map import SensedMap
+from ehpf_ros.status import PlannerState, PlannerStatus
+from ehpf_ros.world import load_world
+
+pytestmark = pytest.mark.ros
+
+ROOT = FilePath(__file__).resolve().parent.parent
+WAIT_S = 20.0  # [s] generous bound of every wait
+SCAN_PERIOD_S = 0.1  # [s] simulated time between synthetic scans
+SCAN_STEP_M = 0.25  # [m] travelled between synthetic scans
+WORLD = load_world('two_walls')
+START, GOAL = np.array(WORLD.start[:2]), np.array(WORLD.goal)
+FAST_GA = {'ga_generations': 15}  # the GA's own effect is tested in test_evolution.py
+# Attempt 1: towards the gap above wall 1, back from that dead end, then the long way round.
+LONG_WAY = np.array([[8.75, 7.9], [7.6, 8.3], [6.4, 8.6], [7.4, 8.2], [8.5, 7.2],
+                     [8.7, 5.6], [8.6, 4.4], [6.5, 2.8], [3.4, 0.4], [2.4, 0.4],
+                     [1.01, 1.35]])
+# Attempt 2: round the lower end of wall 1, between the walls, round the upper end of wall 2.
+BETWEEN = np.array([[8.75, 7.9], [8.45, 4.45], [1.2, 3.95], [0.42, 3.5], [0.45, 3.0],
+                    [1.01, 1.35]])
+
+
+def wire(msg):
+    """Return a message as a subscriber receives it (float32 fields rounded)."""
+    return deserialize_message(serialize_message(msg), type(msg))
+
+
+class Drive:
+    """A synthetic attempt: poses every SCAN_STEP_M facing the way ahead, their scans."""
+
+    lidar = Lidar(WORLD.sensor, WallGeometry.of(WORLD.segments(include_bounds=True),
+                                                WORLD.wall_thickness_m / 2))
+
+    def __init__(self, path, first_stamp_s):
+        points = resample(path, SCAN_STEP_M)
+        heading = np.arctan2(*np.diff(points, axis=0)[:, ::-1].T)
+        self.path = np.asarray(path, dtype=float)
+        self.poses = np.column_stack([points, np.append(heading, heading[-1])])
+        self.stamps = first_stamp_s + SCAN_PERIOD_S * np.arange(len(points))
+        self.end_s = float(self.stamps[-1])
+
+    def messages(self, index):
+        """Return (odom, scan) of pose ``index``, the odom of the same stamp first."""
+        pose, stamp = self.poses[index], float(self.stamps[index])
+        odom = conv.odometry_message(pose, np.zeros(3), stamp)
+        scan = conv.laser_scan_message(
+            self.lidar.scan(pose), stamp, 'base_scan', float(self.lidar.angles[0]),
+            beam_increment(WORLD.sensor), self.lidar.range_min_m, self.lidar.range_max_m)
+        return odom, scan
+
+
+class PlannerStandIn(Node):
+    """Publishes what the planner and the simulator would; records the evolved paths."""
+
+    def __init__(self, context, namespace):
+        super().__init__('planner_stand_in', context=context, namespace=namespace)
+        self.odom_pub = self.create_publisher(Odometry, 'odom', 10)
+        self.scan_pub = self.create_publisher(LaserScan, 'scan', qos_profile_sensor_data)
+        self.path_pub = self.create_publisher(Path, 'ehpf/path', 10)
+        self.points_pub = self.create_publisher(PoseArray, 'ehpf/projected_points', 10)
+        self.status_pub = self.create_publisher(DiagnosticArray, 'ehpf/status', 10)
+        self.routes = []
+        self.create_subscription(Path, 'ehpf/evolved_path', self.routes.append, LATCHED)
+        self.scans_sent = []  # the (odom, scan) pairs as the optimiser receives them
+
+    def connected(self):
+        """Tell whether an optimiser listens on every topic this node publishes."""
+        return all(pub.get_subscription_count() > 0 for pub in (
+            self.odom_pub, self.scan_pub, self.path_pub, self.points_pub, self.status_pub))
+
+    def status(self, state, attempt, stamp_s):
+        """Publish a planner status."""
+        self.status_pub.publish(conv.status_message(PlannerStatus(state, attempt, stamp_s,
+                                                                  attempts=3)))
+
+    def attempt_data(self, path, points, stamp_s):
+        """Publish the driven path (resampled at 5 cm) and the projected points."""
+        self.path_pub.publish(conv.path_message(resample(path, 0.05), stamp_s))
+        self.points_pub.publish(conv.pose_array_message(points, stamp_s))
+
+
+@pytest.fixture
+def rig(ros_context, ros_namespace, tmp_path, spin_until):
+    """Build optimisers and stand-ins on one executor; tear all down (in reverse)."""
+    executor = SingleThreadedExecutor(context=ros_context)
+    nodes = []
+
+    class Rig:
+        memory_file = tmp_path / 'memory.json'
+
+        def add(self, node):
+            nodes.append(node)
+            executor.add_node(node)
+            return node
+
+        def optimiser(self, namespace=ros_namespace, memory_file=None, **overrides):
+            parameters = {'memory_file': str(memory_file or self.memory_file), **FAST_GA,
+                          **overrides}
+            return self.add(Optimiser(context=ros_context, namespace=namespace,
+                                      parameter_overrides=[Parameter(k, value=v)
+                                                           for k, v in parameters.items()]))
+
+        def stand_in(self, namespace=ros_namespace):
+            return self.add(PlannerStandIn(ros_context, namespace))
+
+        def remove(self, node):
+            executor.remove_node(node)
+            nodes.remove(node)
+            node.destroy_node()
+
+        def spin(self, predicate, timeout_s=WAIT_S):
+            return spin_until(executor, predicate, timeout_s)
+
+        def scans(self, optimiser, planner, drive, indices):
+            """Send the scans of ``indices``, each answered before the next (as lockstep)."""
+            assert self.spin(planner.connected)
+            for index in indices:
+                odom, scan = drive.messages(index)
+                count = optimiser.scans_integrated
+                if index % 7 == 3:  # now and then the scan overtakes its odometry
+                    planner.scan_pub.publish(scan)
+                    self.spin(lambda: False, 0.02)
+                    assert optimiser.scans_integrated == count
+                    planner.odom_pub.publish(odom)
+                else:
+                    planner.odom_pub.publish(odom)
+                    planner.scan_pub.publish(scan)
+                assert self.spin(lambda: optimiser.scans_integrated > count)
+                planner.scans_sent.append((wire(odom), wire(scan)))
+
+        def attempt(self, optimiser, planner, drive, number, indices=None):
+            """Drive an attempt, publish its end and return the evolved path that follows."""
+            indices = range(len(drive.poses)) if indices is None else indices
+            self.scans(optimiser, planner, drive, indices)
+            if indices[-1] != len(drive.poses) - 1:
+                return None
+            routes = len(planner.routes)
+            # The status first: the optimiser waits for the path and points of its stamp.
+            planner.status(PlannerState.GOAL_REACHED, number, drive.end_s)
+            self.spin(lambda: False, 0.3)
+            assert len(planner.routes) == routes
+            planner.attempt_data(drive.path, drive.path[1:-1], drive.end_s)
+            assert self.spin(lambda: len(planner.routes) > routes)
+            return planner.routes[-1]
+
+    yield Rig()
+    executor.shutdown()
+    for node in reversed(nodes):
+        node.destroy_node()
+
+
+def expected_map(planner):
+    """Return the map the scans sent make, built here from the messages as received."""
+    sensed = SensedMap.for_world(WORLD)
+    for odom, scan in planner.scans_sent:
+        pose = conv.pose_from_odometry(odom)
+        sensed.add_scan(pose[:2], pose[2] + conv.scan_angles(scan), conv.ranges_from_scan(scan),
+                        scan.range_max)
+    return sensed
+
+
+@pytest.mark.parametrize('mode', ['explore', 'conservative'])
+def test_an_attempt_end_brings_a_shorter_safe_route_stamped_with_the_status(rig, mode):
+    """The scans build the map; the route runs start to goal, safely, shorter than attempt 1."""
+    optimiser, planner = rig.optimiser(mode=mode), rig.stand_in()
+    drive = Drive(LONG_WAY, 0.0)
+    half = len(drive.poses) // 2
+    rig.scans(optimiser, planner, drive, range(half))
+    planner.attempt_data(drive.path[:4], drive.path[1:3], float(drive.stamps[half - 1]))
+    route_msg = rig.attempt(optimiser, planner, drive, 1, range(half, len(drive.poses)))
+
+    sensed = expected_map(planner)
+    assert optimiser.memory.sensed_map == sensed
+    assert sensed.counts()['occupied'] > 500
+    route = conv.points_from_path(route_msg)
+    assert route_msg.header.stamp == conv.stamp_from_seconds(drive.end_s)
+    assert route_msg.header.frame_id == 'odom'
+    np.testing.assert_allclose(route[0], START, atol=1e-12)
+    np.testing.assert_allclose(route[-1], GOAL, atol=1e-12)
+    assert route_is_safe(route, sensed, WORLD.robot_radius_m, mode)
+    assert polyline_length(route) < 0.8 * polyline_length(LONG_WAY)
+    assert len(planner.routes) == 1
+
+    saved = load_memory(rig.memory_file, 'two_walls', mode).memory
+    assert saved.sensed_map == sensed
+    assert len(saved.attempts) == 1 and saved.current is None
+    np.testing.assert_array_equal(saved.attempts[0].driven_path, resample(LONG_WAY, 0.05))
+    np.testing.assert_array_equal(saved.attempts[0].projected_points, LONG_WAY[1:-1])
+    np.testing.assert_array_equal(saved.last_route.via_points, route)
+
+    # The same status again (the planner repeats itself) evolves nothing new.
+    planner.status(PlannerState.GOAL_REACHED, 1, drive.end_s + SCAN_PERIOD_S)
+    rig.spin(lambda: False, 0.3)
+    assert len(planner.routes) == 1 and len(optimiser.memory.attempts) == 1
+
+
+def test_a_late_subscriber_still_gets_the_route(rig, ros_context, ros_namespace):
+    """The evolved path is transient local: a node created after it was sent receives it."""
+    optimiser, planner = rig.optimiser(), rig.stand_in()
+    drive = Drive(LONG_WAY, 0.0)
+    sent = rig.attempt(optimiser, planner, drive, 1)
+    late = rig.add(Node('late_planner', context=ros_context, namespace=ros_namespace))
+    received = []
+    late.create_subscription(Path, 'ehpf/evolved_path', received.append, LATCHED)
+    assert rig.spin(lambda: received)
+    assert len(received) == 1
+    assert received[0].header.stamp == sent.header.stamp
+    np.testing.assert_array_equal(conv.points_from_path(received[0]),
+                                  conv.points_from_path(sent))
+
+
+def test_a_restart_mid_run_evolves_the_same_route(rig, ros_namespace, tmp_path):
+    """Destroyed in the middle of attempt 2 and rebuilt, it ends with the uninterrupted route."""
+    first, second = Drive(LONG_WAY, 0.0), Drive(BETWEEN, 60.0)
+
+    whole_ns = f'{ros_namespace}_whole'
+    optimiser, planner = rig.optimiser(whole_ns, tmp_path / 'whole.json'), rig.stand_in(whole_ns)
+    whole = [rig.attempt(optimiser, planner, first, 1),
+             rig.attempt(optimiser, planner, second, 2)]
+
+    optimiser = rig.optimiser(save_every_scans=10)
+    planner = rig.stand_in()
+    assert rig.attempt(optimiser, planner, first, 1).header == whole[0].header
+    # Stop after a periodic save (every 10 scans counted since start-up), path half sent.
+    split = 20 - len(first.poses) % 10
+    rig.scans(optimiser, planner, second, range(split))
+    assert optimiser.scans_integrated % 10 == 0
+    planner.attempt_data(second.path[:3], second.path[1:2], float(second.stamps[split - 1]))
+    assert rig.spin(lambda: optimiser.memory.current is not None
+                    and len(optimiser.memory.current.driven_path)
+                    and len(optimiser.memory.current.projected_points))
+    on_disk = load_memory(rig.memory_file, 'two_walls', 'explore').memory
+    assert on_disk.sensed_map == optimiser.memory.sensed_map  # the periodic save
+    rig.remove(optimiser)
+    saved = load_memory(rig.memory_file, 'two_walls', 'explore').memory
+    np.testing.assert_array_equal(saved.current.driven_path, resample(second.path[:3], 0.05))
+
+    routes = len(planner.routes)
+    restarted = rig.optimiser(save_every_scans=10)
+    # It republishes the last route at once, with the stamp of the status it answered.
+    assert rig.spin(lambda: len(planner.routes) > routes)
+    assert planner.routes[-1].header == whole[0].header
+    np.testing.assert_array_equal(conv.points_from_path(planner.routes[-1]),
+                                  conv.points_from_path(whole[0]))
+    assert restarted.memory.sensed_map == saved.sensed_map
+    resumed = rig.attempt(restarted, planner, second, 2, range(split, len(second.poses)))
+
+    assert resumed.header == whole[1].header
+    np.testing.assert_array_equal(conv.points_from_path(resumed),
+                                  conv.points_from_path(whole[1]))
+    assert restarted.memory.sensed_map == expected_map(planner)
+    assert len(restarted.memory.attempts) == 2
+
+
+def test_a_corrupt_memory_file_is_moved_aside_and_reported(rig, ros_context, ros_namespace):
+    """The bad file is renamed (content intact), the log names it, and the node works."""
+    rig.memory_file.write_text('{"format": "ehpf_ros.optimiser_memory", "version": 1, ')
+    logs = []
+    listener = rig.add(Node('log_listener', context=ros_context, namespace=ros_namespace))
+    listener.create_subscription(Log, '/rosout', logs.append, QoSProfile(
+        depth=100, history=HistoryPolicy.KEEP_LAST, reliability=ReliabilityPolicy.RELIABLE,
+        durability=DurabilityPolicy.TRANSIENT_LOCAL))
+    optimiser, planner = rig.optimiser(), rig.stand_in()
+
+    moved = sorted(rig.memory_file.parent.glob('memory.json.corrupt-*'))
+    assert len(moved) == 1 and optimiser.memory_load.moved_to == moved[0]
+    assert moved[0].read_text().startswith('{"format": "ehpf_ros.optimiser_memory"')
+    assert not rig.memory_file.exists()
+
+    def reported():
+        return [m for m in logs if str(moved[0]) in m.msg]
+    assert rig.spin(reported)
+    assert reported()[0].level == Log.ERROR and 'corrupt' in reported()[0].msg
+
+    # A short attempt at the start: explore mode crosses the unknown to the goal.
+    drive = Drive(np.array([START, START + [-0.5, -0.3]]), 0.0)
+    route = conv.points_from_path(rig.attempt(optimiser, planner, drive, 1))
+    np.testing.assert_allclose([route[0], route[-1]], [START, GOAL], atol=1e-12)
+    assert json.loads(rig.memory_file.read_text())['attempts'][0]['reached_goal'] is True
+
+
+def test_an_out_of_range_parameter_fails_the_construction(ros_context, ros_namespace,
+                                                          tmp_path):
+    """A crossover probability above 1 is refused by its declared range."""
+    with pytest.raises(InvalidParameterValueException, match='ga_crossover'):
+        Optimiser(context=ros_context, namespace=ros_namespace, parameter_overrides=[
+            Parameter('ga_crossover', value=1.5),
+            Parameter('memory_file', value=str(tmp_path / 'm.json'))])
+
+
+@pytest.mark.parametrize('parameter, says', [
+    ('mode:=fast', ["mode 'fast'", 'conservative', 'explore']),
+    ('world:=nope', ["world 'nope'", 'two_walls'])])
+def test_an_invalid_mode_or_world_ends_main_with_exit_code_1(parameter, says, tmp_path):
+    """`python -m ehpf_ros.nodes.optimiser -p mode:=fast` says why, exits 1, writes nothing."""
+    memory_file = tmp_path / 'memory.json'
+    done = subprocess.run(
+        [sys.executable, '-m', 'ehpf_ros.nodes.optimiser', '--ros-args', '-p', parameter,
+         '-p', f'memory_file:={memory_file}'],
+        cwd=ROOT, capture_output=True, text=True, timeout=60)
+    assert done.returncode == 1
+    assert 'cannot start' in done.stderr
+    for text in says:
+        assert text in done.stderr
+    assert not list(tmp_path.iterdir())
