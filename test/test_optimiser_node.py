@@ -21,8 +21,8 @@ from rclpy.serialization import deserialize_message, serialize_message
 from sensor_msgs.msg import LaserScan
 
 from ehpf_ros import conversions as conv
-from ehpf_ros.evolution import polyline_length, resample, route_is_safe
-from ehpf_ros.memory import load_memory
+from ehpf_ros.evolution import Mode, polyline_length, resample, route_is_safe
+from ehpf_ros.memory import load_memory, Memory, save_memory
 from ehpf_ros.nodes.optimiser import LATCHED, Optimiser
 from ehpf_ros.physics import beam_increment, Lidar, WallGeometry
 from ehpf_ros.sensed_map import SensedMap
@@ -304,6 +304,34 @@ def test_a_corrupt_memory_file_is_moved_aside_and_reported(rig, ros_context, ros
     route = conv.points_from_path(rig.attempt(optimiser, planner, drive, 1))
     np.testing.assert_allclose([route[0], route[-1]], [START, GOAL], atol=1e-12)
     assert json.loads(rig.memory_file.read_text())['attempts'][0]['reached_goal'] is True
+
+
+def test_a_memory_file_of_another_map_geometry_is_moved_aside(rig):
+    """A memory whose map has another resolution is foreign: renamed, never overwritten."""
+    save_memory(Memory('two_walls', Mode.EXPLORE, SensedMap.for_world(WORLD, 0.1)),
+                rig.memory_file)
+    optimiser = rig.optimiser()
+    moved = sorted(rig.memory_file.parent.glob('memory.json.foreign-*'))
+    assert len(moved) == 1 and optimiser.memory_load.moved_to == moved[0]
+    message = optimiser.memory_load.message
+    assert '(95, 100) cells of 0.1 m' in message and str(moved[0]) in message
+    assert load_memory(moved[0]).memory.sensed_map.grid.resolution == 0.1
+    assert optimiser.memory.sensed_map.grid.resolution == 0.05
+    assert optimiser.memory.attempts == [] and not rig.memory_file.exists()
+
+
+def test_a_new_run_adds_its_attempts_to_the_memory(rig):
+    """When sim time starts again (the whole system restarted), attempt 1 counts anew."""
+    optimiser, planner = rig.optimiser(), rig.stand_in()
+    short = np.array([START, START + [-0.5, -0.3]])
+    rig.attempt(optimiser, planner, Drive(short, 50.0), 1)
+    planner.status(PlannerState.WAITING, 1, 0.0)
+    rig.attempt(optimiser, planner, Drive(short[::-1], 0.0), 1)
+    assert len(planner.routes) == 2 and len(optimiser.memory.attempts) == 2
+    assert planner.routes[-1].header.stamp == conv.stamp_from_seconds(
+        Drive(short[::-1], 0.0).end_s)
+    np.testing.assert_array_equal(optimiser.memory.attempts[1].driven_path,
+                                  resample(short[::-1], 0.05))
 
 
 def test_an_out_of_range_parameter_fails_the_construction(ros_context, ros_namespace,
