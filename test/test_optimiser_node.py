@@ -334,6 +334,20 @@ def test_a_new_run_adds_its_attempts_to_the_memory(rig):
                                   resample(short[::-1], 0.05))
 
 
+def test_without_the_attempt_data_it_evolves_after_the_timeout(rig):
+    """Path and points never come: after attempt_data_timeout_s it evolves from the map."""
+    optimiser, planner = rig.optimiser(attempt_data_timeout_s=0.5), rig.stand_in()
+    drive = Drive(np.array([START, START + [-0.5, -0.3]]), 0.0)
+    rig.scans(optimiser, planner, drive, range(len(drive.poses)))
+    planner.status(PlannerState.UNREACHABLE, 1, drive.end_s)
+    rig.spin(lambda: False, 0.3)
+    assert planner.routes == []
+    assert rig.spin(lambda: planner.routes, 5.0)
+    assert planner.routes[0].header.stamp == conv.stamp_from_seconds(drive.end_s)
+    attempt = optimiser.memory.attempts[0]
+    assert not attempt.reached_goal and len(attempt.driven_path) == 0
+
+
 def test_an_out_of_range_parameter_fails_the_construction(ros_context, ros_namespace,
                                                           tmp_path):
     """A crossover probability above 1 is refused by its declared range."""
