@@ -134,6 +134,10 @@ def solve_segment(problem: LocalProblem, target_xy, config: PlannerConfig):
     harmonic = field.solve_field(grid, sources, sinks, field.ObstacleCondition.NEUMANN)
     field_ms = (time.perf_counter() - started) * 1e3
     started = time.perf_counter()
+    if config.straighten and problem.line_is_reachable(robot, target):
+        # Straightening would replace any descent by this chord: skip the descent.
+        return harmonic, np.array([robot, target]), field_ms, \
+            (time.perf_counter() - started) * 1e3
     descent = np.asarray(field.descend(harmonic, robot), dtype=float).reshape(-1, 2)
     if len(descent) == 0 or tuple(grid.cell_of(descent[-1])) != target_cell:
         segment = np.zeros((0, 2))

@@ -252,14 +252,32 @@ def local_grid(centre_xy, radius_m: float, resolution: float) -> Grid:
 
 
 def near_points(grid: Grid, points: np.ndarray, radius_m: float, among: np.ndarray) -> np.ndarray:
-    """Return which cells of the mask ``among`` lie (centre) within ``radius_m`` of a point."""
+    """
+    Return which cells of the mask ``among`` lie (centre) within ``radius_m`` of a point.
+
+    Exact, and cheap: a distance transform of the cells holding points settles every cell
+    whose answer half a cell diagonal cannot change; only the band in between asks a k-d tree.
+    """
     near = np.zeros(grid.shape, dtype=bool)
     if len(points) == 0 or not among.any():
         return near
-    cells = np.argwhere(among)
-    distance, _ = cKDTree(points).query(grid.centre_of(cells), distance_upper_bound=radius_m)
-    close = distance <= radius_m
-    near[cells[close, 0], cells[close, 1]] = True
+    cells = grid.cell_of(points)
+    inside = grid.contains(cells)
+    if not inside.all():  # points off the grid: no transform to lean on
+        band = among
+    else:
+        holding = np.ones(grid.shape, dtype=bool)
+        holding[cells[:, 0], cells[:, 1]] = False
+        centre_distance = ndimage.distance_transform_edt(holding) * grid.resolution
+        slack = grid.resolution * np.sqrt(0.5)  # a point lies this close to its cell's centre
+        near = among & (centre_distance + slack <= radius_m)
+        band = among & ~near & (centre_distance - slack <= radius_m)
+    candidates = np.argwhere(band)
+    if len(candidates):
+        distance, _ = cKDTree(points).query(grid.centre_of(candidates),
+                                            distance_upper_bound=radius_m)
+        close = candidates[distance <= radius_m]
+        near[close[:, 0], close[:, 1]] = True
     return near
 
 
