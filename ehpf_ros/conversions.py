@@ -307,3 +307,16 @@ def status_from_message(msg: DiagnosticArray) -> PlannerStatus | None:
         except (KeyError, ValueError):
             return None
     return None
+
+
+# --- experiment recorder --------------------------------------------------------------------
+
+def count_from_message(msg: UInt32) -> int:
+    """Return the count carried by a UInt32."""
+    return int(msg.data)
+
+
+def field_grid_geometry(msg: OccupancyGrid) -> tuple[float, tuple[float, float]]:
+    """Return the resolution [m/cell] and the (x, y) origin [m] of cell (0, 0) of a grid."""
+    return float(msg.info.resolution), (float(msg.info.origin.position.x),
+                                        float(msg.info.origin.position.y))
