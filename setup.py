@@ -37,6 +37,7 @@ setup(
     entry_points={
         'console_scripts': [
             'simulator = ehpf_ros.nodes.simulator:main',
+            'experiment = ehpf_ros.experiment:main',
             'optimiser = ehpf_ros.nodes.optimiser:main',
         ],
     },

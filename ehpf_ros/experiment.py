@@ -1,0 +1,299 @@
+"""
+The ``experiment`` command: the paper's experiment through the real nodes, then its report.
+
+``experiment --world NAME_OR_PATH --attempts N --out DIR [--seed S] [--mode explore|conservative]
+[--max-attempt-sim-s T] [--max-attempt-wall-s W] [--quiet]``
+
+One process, one private rclpy Context, one SingleThreadedExecutor: the simulator (lockstep, so
+that the run is a pure function of the seeds and not of the machine's load), the planner, the
+optimiser (its memory file in DIR, removed at the start so that every run starts from scratch)
+and the recorder, all in a namespace of their own (``/clock`` too is remapped into it). It spins
+until every attempt has ended, an attempt ends unreachable, or an attempt exceeds its simulated
+or wall-time bound; then it adds the global harmonic field path and the shortest path for the
+disk, writes DIR/results.json and DIR/report.png, prints the table and exits 0 if and only if
+every attempt reached the goal.
+"""
+
+from __future__ import annotations
+
+import argparse
+from dataclasses import dataclass, field
+import json
+import os
+from pathlib import Path
+import secrets
+import sys
+import time
+
+from ehpf_ros.recording import (AttemptEnd, AttemptOutcome, assemble_results, EndReason,
+                                failure_message)
+from ehpf_ros.report import draw_report, format_table, validate_results
+from ehpf_ros.status import PlannerState
+from ehpf_ros.world import load_world, World, WorldError
+
+MODES = ('explore', 'conservative')
+MEMORY_FILE = 'optimiser_memory.json'  # in the output folder
+RESULTS_FILE = 'results.json'
+REPORT_FILE = 'report.png'
+DEFAULT_MAX_ATTEMPT_SIM_S = 400.0  # [s] simulated time an attempt may take
+DEFAULT_MAX_ATTEMPT_WALL_S = 300.0  # [s] wall time an attempt may take (a stalled system)
+REAL_TIME_FACTOR = 1000.0  # the simulator's cap; lockstep makes the planner the pace
+LOCKSTEP_TIMEOUT_S = 60.0  # [s] wall time a scan waits for its answer (evolution included)
+SPIN_STEP_S = 0.05  # [s] longest wait of one executor turn
+DRAIN_S = 0.3  # [s] wall time spun after the end, for the messages stamped with it
+PROGRESS_EVERY_S = 2.0  # [s] wall time between progress lines
+EXIT_OK, EXIT_FAILED, EXIT_USAGE = 0, 1, 2
+
+
+@dataclass(frozen=True)
+class ExperimentConfig:
+    """What to run: the world, how many attempts, where to write, seed, mode and bounds."""
+
+    world: str
+    attempts: int
+    out_dir: Path
+    seed: int = 0
+    mode: str = 'explore'
+    max_attempt_sim_s: float = DEFAULT_MAX_ATTEMPT_SIM_S
+    max_attempt_wall_s: float = DEFAULT_MAX_ATTEMPT_WALL_S
+    quiet: bool = False
+
+
+@dataclass
+class ExperimentRun:
+    """The outcome of a run: its results dict, the attempts' ends, the message, wall time."""
+
+    results: dict
+    outcomes: list[AttemptOutcome]
+    message: str  # empty when every attempt reached the goal
+    wall_time_s: float
+    files: dict = field(default_factory=dict)  # 'results', 'report' -> Path
+
+    @property
+    def succeeded(self) -> bool:
+        """Whether every planned attempt reached the goal."""
+        return not self.message
+
+
+class Supervisor:
+    """Follows the planner's status during the run: attempt ends, bounds, progress lines."""
+
+    def __init__(self, config: ExperimentConfig, world: World, recorder, start_wall_s: float):
+        self.config = config
+        self.world = world
+        self.recorder = recorder
+        self.start_wall_s = start_wall_s
+        self.ends: list[AttemptEnd] = []
+        self.cut_short: AttemptOutcome | None = None
+        self.finished = False
+        self._seen = 0  # statuses looked at
+        self._attempt_wall_s = start_wall_s  # [s] wall time the running attempt started
+        self._next_progress_s = start_wall_s + PROGRESS_EVERY_S
+
+    @property
+    def running_attempt(self) -> int:
+        """Return the 1-based number of the attempt now running."""
+        return len(self.ends) + 1
+
+    def attempt_start_s(self) -> float:
+        """Return the stamp [s] at which the running attempt started."""
+        return self.ends[-1].stamp_s if self.ends else 0.0
+
+    def done(self) -> bool:
+        """Take in the new statuses and tell whether the run is over."""
+        statuses = self.recorder.recording.statuses
+        while self._seen < len(statuses):
+            status, wall_s = statuses[self._seen]
+            self._seen += 1
+            if status.state.ends_attempt and status.attempt == self.running_attempt:
+                self.ends.append(AttemptEnd(status.attempt, status.stamp_s, status.state,
+                                            status.local_fields, status.message, wall_s))
+                self._attempt_wall_s = wall_s
+            self.finished |= status.state is PlannerState.FINISHED
+        now = time.monotonic()
+        if not self.config.quiet and now >= self._next_progress_s:
+            self._next_progress_s = now + PROGRESS_EVERY_S
+            print(self.progress_line(now), file=sys.stderr, flush=True)
+        if self.finished or len(self.ends) >= self.config.attempts:
+            return True
+        if self.ends and self.ends[-1].state is PlannerState.UNREACHABLE:
+            return True
+        sim_s = self.recorder.last_odom_s - self.attempt_start_s()
+        if sim_s > self.config.max_attempt_sim_s:
+            self.cut_short = AttemptOutcome(self.running_attempt, False, EndReason.SIM_TIMEOUT,
+                                            f'{self.config.max_attempt_sim_s:g} s simulated')
+            return True
+        if now - self._attempt_wall_s > self.config.max_attempt_wall_s:
+            self.cut_short = AttemptOutcome(self.running_attempt, False, EndReason.WALL_TIMEOUT,
+                                            f'{self.config.max_attempt_wall_s:g} s wall time')
+            return True
+        return False
+
+    def progress_line(self, now: float) -> str:
+        """Return one line: attempt, state, distance to goal, simulated and wall time."""
+        statuses = self.recorder.recording.statuses
+        status = statuses[-1][0] if statuses else None
+        state = status.state.value if status else 'starting'
+        distance = (f'{status.distance_to_goal_m:5.2f} m' if status is not None
+                    and status.distance_to_goal_m == status.distance_to_goal_m else '   ? m')
+        sim_s = max(0.0, self.recorder.last_odom_s)
+        attempt = min(self.running_attempt, self.config.attempts)
+        return (f'experiment {self.world.name}: attempt {attempt}/{self.config.attempts} '
+                f'{state:<17} to goal {distance}  sim {sim_s:7.1f} s  '
+                f'wall {now - self.start_wall_s:6.1f} s')
+
+    def outcomes(self) -> tuple[list[AttemptOutcome], list[float]]:
+        """Return the outcome of every attempt that ran, and the stamps [s] they ended at."""
+        outcomes = [AttemptOutcome(e.attempt, e.state is PlannerState.GOAL_REACHED,
+                                   EndReason.GOAL if e.state is PlannerState.GOAL_REACHED
+                                   else EndReason.UNREACHABLE,
+                                   '' if e.state is PlannerState.GOAL_REACHED else e.message)
+                    for e in self.ends[:self.config.attempts]]
+        end_stamps = [e.stamp_s for e in self.ends[:self.config.attempts]]
+        if self.cut_short is not None:
+            outcomes.append(self.cut_short)
+            end_stamps.append(self.recorder.last_odom_s)
+        return outcomes, end_stamps
+
+
+def _parameters(values: dict) -> list:
+    """Return rclpy parameter overrides of a name -> value dict."""
+    from rclpy.parameter import Parameter
+    return [Parameter(name, value=value) for name, value in values.items()]
+
+
+def run_experiment(config: ExperimentConfig) -> ExperimentRun:
+    """
+    Run the nodes on the world, write results.json and report.png, return the outcome.
+
+    The caller chooses the DDS domain (ROS_DOMAIN_ID) before calling; raises WorldError for a
+    world that cannot be loaded.
+    """
+    world = load_world(config.world)
+    world_param = world.source or config.world
+    out_dir = Path(config.out_dir)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    memory_file = out_dir / MEMORY_FILE
+    memory_file.unlink(missing_ok=True)
+
+    import rclpy
+    from rclpy.context import Context
+    from rclpy.executors import SingleThreadedExecutor
+
+    from ehpf_ros.nodes.optimiser import Optimiser
+    from ehpf_ros.nodes.planner import Planner
+    from ehpf_ros.nodes.recorder import Recorder
+    from ehpf_ros.nodes.simulator import Simulator
+
+    namespace = f'/experiment_{os.getpid()}_{secrets.token_hex(3)}'
+    context = Context()
+    # /clock is absolute: into the namespace with it, so two runs on one domain stay apart.
+    rclpy.init(args=['--ros-args', '-r', f'/clock:={namespace}/clock'], context=context)
+    start_wall_s = time.monotonic()
+    nodes = []
+    executor = SingleThreadedExecutor(context=context)
+    try:
+        common = {'context': context, 'namespace': namespace}
+        recorder = Recorder(**common)
+        nodes.append(recorder)
+        nodes.append(Optimiser(**common, parameter_overrides=_parameters({
+            'world': world_param, 'mode': config.mode, 'seed': config.seed,
+            'memory_file': str(memory_file), 'use_sim_time': True})))
+        nodes.append(Planner(**common, parameter_overrides=_parameters({
+            'world': world_param, 'attempts': config.attempts, 'lockstep': True,
+            'seed': config.seed, 'use_sim_time': True})))
+        nodes.append(Simulator(**common, parameter_overrides=_parameters({
+            'world': world_param, 'lockstep': True, 'real_time_factor': REAL_TIME_FACTOR,
+            'lockstep_timeout_s': LOCKSTEP_TIMEOUT_S, 'seed': config.seed})))
+        for node in nodes:
+            executor.add_node(node)
+        supervisor = Supervisor(config, world, recorder, start_wall_s)
+        while not supervisor.done():
+            executor.spin_once(timeout_sec=SPIN_STEP_S)
+        drain_until = time.monotonic() + DRAIN_S
+        while time.monotonic() < drain_until:
+            executor.spin_once(timeout_sec=SPIN_STEP_S)
+        stop_wall_s = time.monotonic()
+    finally:
+        executor.shutdown()
+        for node in nodes:
+            node.destroy_node()
+        rclpy.try_shutdown(context=context)
+
+    outcomes, end_stamps = supervisor.outcomes()
+    results = assemble_results(recorder.recording, world, outcomes, end_stamps, config.seed,
+                               config.mode, start_wall_s, stop_wall_s)
+    message = failure_message(outcomes, config.attempts)
+    results['attempts_planned'] = config.attempts
+    results['wall_time_s'] = round(time.monotonic() - start_wall_s, 3)
+    files = {'results': out_dir / RESULTS_FILE, 'report': out_dir / REPORT_FILE}
+    problems = validate_results(results)
+    if problems:
+        message = '\n'.join([message] * bool(message) + ['results do not match the schema:']
+                            + problems)
+    files['results'].write_text(json.dumps(results, allow_nan=False) + '\n')
+    draw_report(results, world, files['report'])
+    wall_time_s = time.monotonic() - start_wall_s
+    return ExperimentRun(results, outcomes, message, wall_time_s, files)
+
+
+def parse_arguments(argv: list[str]) -> ExperimentConfig:
+    """Return the configuration of a command line (without the ROS arguments)."""
+    parser = argparse.ArgumentParser(
+        prog='experiment', description='Run the EHPF simulator, planner and optimiser for N '
+        'attempts on a world, compare with the global harmonic field path and the shortest '
+        'path, and write results.json and report.png.')
+    parser.add_argument('--world', required=True,
+                        help='a world name under config/worlds/ or a path to a world YAML file')
+    parser.add_argument('--attempts', type=int, default=3, help='attempts to run (default 3)')
+    parser.add_argument('--out', required=True, type=Path, help='output folder')
+    parser.add_argument('--seed', type=int, default=0, help='seed of every node (default 0)')
+    parser.add_argument('--mode', choices=MODES, default='explore',
+                        help="the optimiser's mode (default explore)")
+    parser.add_argument('--max-attempt-sim-s', type=float, default=DEFAULT_MAX_ATTEMPT_SIM_S,
+                        help='simulated seconds after which an attempt counts as failed '
+                        f'(default {DEFAULT_MAX_ATTEMPT_SIM_S:g})')
+    parser.add_argument('--max-attempt-wall-s', type=float, default=DEFAULT_MAX_ATTEMPT_WALL_S,
+                        help='wall seconds after which an attempt counts as failed '
+                        f'(default {DEFAULT_MAX_ATTEMPT_WALL_S:g})')
+    parser.add_argument('--quiet', action='store_true', help='no progress lines')
+    args = parser.parse_args(argv)
+    if args.attempts < 1:
+        parser.error('--attempts must be at least 1')
+    if not (args.max_attempt_sim_s > 0 and args.max_attempt_wall_s > 0):
+        parser.error('the bounds must be positive')
+    return ExperimentConfig(world=args.world, attempts=args.attempts, out_dir=args.out,
+                            seed=args.seed, mode=args.mode,
+                            max_attempt_sim_s=args.max_attempt_sim_s,
+                            max_attempt_wall_s=args.max_attempt_wall_s, quiet=args.quiet)
+
+
+def isolate_dds():
+    """Pick a random DDS domain in 1..100 and discovery on this machine, unless already set."""
+    if 'ROS_DOMAIN_ID' not in os.environ:
+        os.environ['ROS_DOMAIN_ID'] = str(1 + secrets.randbelow(100))
+    os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
+
+
+def main(argv=None) -> int:
+    """Run the experiment command; return 0 iff every attempt reached the goal."""
+    from rclpy.utilities import remove_ros_args
+    argv = sys.argv[1:] if argv is None else list(argv)
+    config = parse_arguments(remove_ros_args(['experiment'] + argv)[1:])
+    isolate_dds()
+    try:
+        run = run_experiment(config)
+    except WorldError as error:
+        print(f'experiment: cannot load the world: {error}', file=sys.stderr)
+        return EXIT_USAGE
+    print(format_table(run.results))
+    print(f'experiment: {run.wall_time_s:.1f} s wall time; results in {run.files["results"]}, '
+          f'figure in {run.files["report"]}')
+    if not run.succeeded:
+        print(f'experiment: FAILED on {run.results["world"]}:\n{run.message}', file=sys.stderr)
+        return EXIT_FAILED
+    return EXIT_OK
+
+
+if __name__ == '__main__':
+    sys.exit(main())
