@@ -38,6 +38,10 @@ REPORT_FILE = 'report.png'
 DEFAULT_MAX_ATTEMPT_SIM_S = 400.0  # [s] simulated time an attempt may take
 DEFAULT_MAX_ATTEMPT_WALL_S = 300.0  # [s] wall time an attempt may take (a stalled system)
 REAL_TIME_FACTOR = 1000.0  # the simulator's cap; lockstep makes the planner the pace
+# One odom per scan: 20 poses per metre at the 0.5 m/s top speed (results.json wants 10), and
+# the recorder pairs each collision count with the odom of its instant.
+SCAN_RATE_HZ = 10.0  # [Hz]
+ODOM_RATE_HZ = SCAN_RATE_HZ  # [Hz]
 LOCKSTEP_TIMEOUT_S = 60.0  # [s] wall time a scan waits for its answer (evolution included)
 SPIN_STEP_S = 0.05  # [s] longest wait of one executor turn
 DRAIN_S = 0.3  # [s] wall time spun after the end, for the messages stamped with it
@@ -204,7 +208,8 @@ def run_experiment(config: ExperimentConfig) -> ExperimentRun:
             'seed': config.seed, 'use_sim_time': True})))
         nodes.append(Simulator(**common, parameter_overrides=_parameters({
             'world': world_param, 'lockstep': True, 'real_time_factor': REAL_TIME_FACTOR,
-            'lockstep_timeout_s': LOCKSTEP_TIMEOUT_S, 'seed': config.seed})))
+            'lockstep_timeout_s': LOCKSTEP_TIMEOUT_S, 'seed': config.seed,
+            'scan_rate_hz': SCAN_RATE_HZ, 'odom_rate_hz': ODOM_RATE_HZ})))
         for node in nodes:
             executor.add_node(node)
         supervisor = Supervisor(config, world, recorder, start_wall_s)
