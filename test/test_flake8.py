@@ -6,7 +6,7 @@ import pytest
 from ament_flake8.main import main_with_errors
 
 ROOT = Path(__file__).resolve().parent.parent
-CHECKED = [str(ROOT / p) for p in ('ehpf_ros', 'test', 'bench', 'launch', 'setup.py')
+CHECKED = [str(ROOT / p) for p in ('ehpf_ros', 'test', 'bench', 'launch', 'tools', 'setup.py')
            if (ROOT / p).exists()]
 
 
