@@ -220,18 +220,21 @@ class Optimiser(Node):
             memory = Memory(world_name=self.world.name, mode=self.mode, sensed_map=empty_map)
         return memory
 
-    def save(self):
-        """Write the memory file atomically now."""
-        save_memory(self.memory, self.memory_path)
+    def save(self) -> bool:
+        """Write the memory file atomically now; log an error and return False if it fails."""
+        try:
+            save_memory(self.memory, self.memory_path)
+        except OSError as error:
+            self.get_logger().error(f'could not save the memory file {self.memory_path}: '
+                                    f'{error}', throttle_duration_sec=WARN_EVERY_S)
+            return False
         self._dirty = False
+        return True
 
     def destroy_node(self):
         """Save what has not been saved, then destroy the node."""
         if self._dirty:
-            try:
-                self.save()
-            except OSError as error:
-                self.get_logger().error(f'could not save {self.memory_path}: {error}')
+            self.save()
         super().destroy_node()
 
     # --- the sensed map -------------------------------------------------------------------
