@@ -94,8 +94,8 @@ SETTINGS = {
     'hard_margin_m': Setting(_DEFAULTS.hard_margin_m, 'clearance beyond the robot radius no '
                              'route goes below [m] (at least the 0.05 m every published route '
                              'is checked against)', 0.05, 2.0),
-    'unknown_cost_per_m': Setting(_DEFAULTS.unknown_cost_per_m, "explore: extra cost per metre "
-                                  "of unknown space crossed [1/m * m]", 0.0, 1000.0),
+    'unknown_cost_per_m': Setting(_DEFAULTS.unknown_cost_per_m, 'explore: extra cost per metre '
+                                  'of unknown space crossed [m of length per m]', 0.0, 1000.0),
     'safety_weight_m2': Setting(_DEFAULTS.safety_weight_m2, "weight of eq. 6's 1 / |r - "
                                 'r_obst| per via point [m^2]', 0.0, 100.0),
     'attempts_used': Setting(_DEFAULTS.attempts_used, 'most recent attempts the evolution is '
