@@ -39,6 +39,7 @@ setup(
             'simulator = ehpf_ros.nodes.simulator:main',
             'experiment = ehpf_ros.experiment:main',
             'optimiser = ehpf_ros.nodes.optimiser:main',
+            'planner = ehpf_ros.nodes.planner:main',
         ],
     },
 )

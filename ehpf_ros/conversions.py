@@ -320,3 +320,17 @@ def field_grid_geometry(msg: OccupancyGrid) -> tuple[float, tuple[float, float]]
     """Return the resolution [m/cell] and the (x, y) origin [m] of cell (0, 0) of a grid."""
     return float(msg.info.resolution), (float(msg.info.origin.position.x),
                                         float(msg.info.origin.position.y))
+
+
+def declared_scan_angles(msg: LaserScan) -> np.ndarray:
+    """
+    Return the beam angles [rad] that a LaserScan declares by angle_min, angle_max, increment.
+
+    Unlike :func:`scan_angles` they do not follow the number of ranges, so that a scan whose
+    ranges disagree with its angles can be told apart (empty for a zero or non-finite increment).
+    """
+    limits = (msg.angle_min, msg.angle_max, msg.angle_increment)
+    if not all(math.isfinite(v) for v in limits) or msg.angle_increment == 0.0:
+        return np.zeros(0)
+    count = int(round((msg.angle_max - msg.angle_min) / msg.angle_increment)) + 1
+    return msg.angle_min + msg.angle_increment * np.arange(max(count, 0))

@@ -1,0 +1,669 @@
+"""
+The planner's state machine without ROS: one scan in, one velocity command and the outputs out.
+
+The ``planner`` node (ehpf_ros/nodes/planner.py) only converts messages and publishes; every
+decision is taken here, so that tests can drive a :class:`Navigator` with the physics world and
+its lidar directly. Feed it each scan with the pose of the same instant
+(:meth:`Navigator.step`); it answers with exactly one command (zero when it stops, waits or
+refuses the input), the statuses to publish, the local fields it solved and log lines.
+
+What it knows of the world is what a robot would: its own radius, its sensor, the goal, the
+outer bounds of the workspace (to refuse goals outside them). Never the walls: those it sees.
+
+Per attempt (the paper's section 2.2, issue 5 item 4):
+
+- on the first scan, on reaching q_p, when a newly seen obstacle blocks the rest of the segment
+  (:func:`ehpf_ros.local_planner.segment_blocked`), or after ``progress_timeout_s`` simulated
+  seconds without progress along it (STUCK: the frontiers near that q_p are excluded), it builds
+  the local problem of the scan, chooses q_p and solves the local field (eq. 3) for the segment;
+- between plans it tracks the segment by pure pursuit (:mod:`ehpf_ros.control`);
+- it stops at the goal (GOAL_REACHED) and when no frontier is left (UNREACHABLE).
+
+From attempt 2 on it may follow a route (the optimiser's evolved via points, issue 6 item 3):
+each local field then leads to the farthest via point in view whose stretch of route the scan
+shows reachable; when a newly seen obstacle blocks the route ahead, it replans the route from
+where it stands on the map its own scans have built (:class:`ehpf_ros.sensed_map.SensedMap`,
+:func:`ehpf_ros.evolution.grid_route` string-pulled and smoothed), and falls back to the first
+attempt's behaviour (towards the goal) only when no route is left.
+
+Poses are (x [m], y [m], yaw [rad]) in the odom (= world) frame; times are simulated seconds.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass, field as dataclass_field, replace
+
+import numpy as np
+
+from ehpf_ros.control import ControllerConfig, track, wrap_angle
+from ehpf_ros.evolution import (EvolutionSettings, grid_route, Mode, polyline_length,
+                                route_is_safe, RouteCostModel, shortcut, smooth_corners)
+from ehpf_ros.local_planner import (LocalPlan, PlannerConfig, PlanStatus, segment_blocked,
+                                    solve_segment, StageTimes)
+from ehpf_ros.local_problem import (build_local_problem, check_scan, clean_ranges,
+                                    LocalProblem, ScanError)
+from ehpf_ros.physics import cast_rays, WallGeometry
+from ehpf_ros.projection import choose_projected_point, ProjectionMethod
+from ehpf_ros.sensed_map import SensedMap
+from ehpf_ros.status import PlannerState, PlannerStatus
+from ehpf_ros.world import Sensor, World
+
+WALL_MARGIN_M = 0.10  # [m] beyond the radius kept from sensed walls (grid and tracking errors)
+GOAL_TOLERANCE_M = 0.10  # [m] the goal counts as reached this close
+WAYPOINT_TOLERANCE_M = 0.20  # [m] q_p (or a via point) counts as reached this close
+PROGRESS_TIMEOUT_S = 5.0  # [s] simulated time without progress along a segment -> STUCK
+PROGRESS_STEP_M = 0.05  # [m] the remaining segment must shrink by this much to be progress
+STUCK_RADIUS_M = 0.4  # [m] arcs with a point this close to a q_p that led nowhere are excluded
+MAX_LOCAL_FIELDS = 150  # local fields in one attempt before it is given up as UNREACHABLE
+STATUS_PERIOD_S = 1.0  # [s] simulated time between two status reports at the latest
+TURN_TOLERANCE_RAD = 0.1  # [rad] a turn to look elsewhere (narrow sensors) is done this close
+MIN_PATH_STEP_M = 1e-3  # [m] a pose this close to the last one is not added to the path
+EXPECTED_RETURN_SLACK_M = 0.1  # [m] a known wall this far inside the range must give a return
+ROUTE_MARGIN_M = 0.06  # [m] beyond the radius kept from sensed walls by a replanned route
+ROUTE_SOFT_EXTRA_M = 0.04  # [m] beyond that margin preferred by a replanned route
+SNAP_M = 0.15  # [m] a via point just outside the reachable C-space is moved this far at most
+
+
+@dataclass(frozen=True)
+class RobotModel:
+    """What the planner knows before it sees anything: its body, its sensor, the workspace."""
+
+    radius_m: float
+    sensor: Sensor
+    bounds: tuple[float, float, float, float]  # xmin, ymin, xmax, ymax [m]
+    wall_thickness_m: float  # [m] of the outer walls, which lie on the bounds
+    goal: tuple[float, float]  # the default goal [m]
+
+    @classmethod
+    def of(cls, world: World) -> RobotModel:
+        """Return the model of a world's robot: radius, sensor, bounds, goal (not the walls)."""
+        return cls(world.robot_radius_m, world.sensor, tuple(world.bounds),
+                   world.wall_thickness_m, tuple(world.goal))
+
+
+@dataclass(frozen=True)
+class NavigatorConfig:
+    """Parameters of the navigator; the node fills them from its ROS parameters."""
+
+    planner: PlannerConfig = dataclass_field(
+        default_factory=lambda: PlannerConfig(wall_margin_m=WALL_MARGIN_M))
+    controller: ControllerConfig = dataclass_field(default_factory=ControllerConfig)
+    attempts: int = 3
+    goal_tolerance_m: float = GOAL_TOLERANCE_M
+    waypoint_tolerance_m: float = WAYPOINT_TOLERANCE_M
+    progress_timeout_s: float = PROGRESS_TIMEOUT_S
+    max_local_fields: int = MAX_LOCAL_FIELDS
+    route_mode: Mode = Mode.EXPLORE  # how a route replanned mid-attempt may use unknown space
+    replan_in_view: bool = True  # replan as soon as the goal (a later via point) is in view
+
+
+@dataclass
+class Step:
+    """What one scan gives: the command, and what the node is to publish and log."""
+
+    command: tuple[float, float] = (0.0, 0.0)  # forward speed [m/s], turn rate [rad/s]
+    statuses: list[PlannerStatus] = dataclass_field(default_factory=list)
+    plans: list[LocalPlan] = dataclass_field(default_factory=list)  # local fields solved
+    segment: np.ndarray | None = None  # (N, 2) the new current segment, when it changed
+    logs: list[tuple[str, str]] = dataclass_field(default_factory=list)  # (level, text)
+    attempt_ended: bool = False  # GOAL_REACHED or UNREACHABLE in this step
+    accepted: bool = False  # the scan and pose were used (not refused, not out of order)
+    times: StageTimes = dataclass_field(default_factory=StageTimes)  # of this step's work [ms]
+
+
+def plan_on_problem(problem: LocalProblem, goal_xy, visited_xy, config: PlannerConfig,
+                    excluded_arcs=(), problem_ms: float = 0.0) -> LocalPlan:
+    """
+    Plan a segment on a local problem already built: q_p, then the local field and its descent.
+
+    The second half of :func:`ehpf_ros.local_planner.plan_step`, for the navigator, which
+    builds one local problem per scan anyway (to see whether the segment is blocked).
+    """
+    started = time.perf_counter()
+    visited = np.asarray(visited_xy, dtype=float).reshape(-1, 2)
+    projected = choose_projected_point(problem, goal_xy, visited, config.ga, excluded_arcs)
+    projection_ms = (time.perf_counter() - started) * 1e3
+    if projected is None:
+        return LocalPlan(PlanStatus.NO_FRONTIER, problem, None, None, np.zeros((0, 2)),
+                         StageTimes(problem_ms, projection_ms))
+    harmonic, segment, field_ms, descent_ms = solve_segment(problem, projected.xy, config)
+    status = PlanStatus.SEGMENT if len(segment) >= 2 else PlanStatus.NO_PATH
+    return LocalPlan(status, problem, projected, harmonic, segment,
+                     StageTimes(problem_ms, projection_ms, field_ms, descent_ms))
+
+
+def arcs_near(problem: LocalProblem, points: np.ndarray, radius_m: float) -> list[int]:
+    """Return the indices of the frontier arcs with a position within ``radius_m`` of a point."""
+    points = np.asarray(points, dtype=float).reshape(-1, 2)
+    if len(points) == 0:
+        return []
+    return [i for i, arc in enumerate(problem.arcs)
+            if np.linalg.norm(arc.points[:, None, :] - points[None], axis=-1).min() <= radius_m]
+
+
+def route_reachable(problem: LocalProblem, route: np.ndarray) -> bool:
+    """Return whether a polyline stays in the reachable free C-space of the local problem."""
+    return all(problem.line_is_reachable(a, b) for a, b in zip(route[:-1], route[1:]))
+
+
+def farthest_via_in_view(problem: LocalProblem, route: np.ndarray, index: int) -> int:
+    """
+    Return the index of the farthest via point from ``index`` on that the scan shows reachable.
+
+    A via point qualifies when it lies within the sensor range and the route from via point
+    ``index`` to it stays in the reachable free C-space (so the segment to it is no longer than
+    that stretch of route). Returns ``index`` when no later one qualifies.
+    """
+    robot = problem.robot_xy
+    best = index
+    for j in range(index, len(route)):
+        if np.linalg.norm(route[j] - robot) > problem.sensor_range_m:
+            break
+        if (problem.is_reachable(route[j][None])[0]
+                and route_reachable(problem, route[index:j + 1])):
+            best = j
+    return best
+
+
+def snap_to_reachable(problem: LocalProblem, point, radius_m: float) -> np.ndarray:
+    """
+    Return ``point``, or the nearest reachable cell centre within ``radius_m`` if it is not.
+
+    Routes from the optimiser may keep a smaller margin from the walls than the local C-space,
+    so a via point beside a wall can fall just outside it.
+    """
+    point = np.asarray(point, dtype=float)
+    if problem.is_reachable(point[None])[0]:
+        return point
+    cells = np.argwhere(problem.reachable)
+    if len(cells) == 0:
+        return point
+    centres = problem.grid.centre_of(cells)
+    distance = np.linalg.norm(centres - point, axis=1)
+    nearest = int(np.argmin(distance))
+    return centres[nearest] if distance[nearest] <= radius_m else point
+
+
+def plan_route(sensed: SensedMap, start_xy, goal_xy, robot_radius_m: float, mode: Mode,
+               margin_m: float = ROUTE_MARGIN_M) -> np.ndarray | None:
+    """
+    Return a route from ``start_xy`` to the goal on the sensed map, or None if none is safe.
+
+    The cheapest cell path (:func:`ehpf_ros.evolution.grid_route`; unknown space priced in
+    EXPLORE mode, forbidden in CONSERVATIVE), string-pulled and its corners cut, checked with
+    :func:`ehpf_ros.evolution.route_is_safe`. It keeps ``margin_m`` beyond the radius from the
+    sensed walls (the planner's wall margin, so that its local fields can follow it).
+    """
+    start = np.asarray(start_xy, dtype=float).reshape(2)
+    goal = np.asarray(goal_xy, dtype=float).reshape(2)
+    settings = EvolutionSettings(margin_m=margin_m + ROUTE_SOFT_EXTRA_M, hard_margin_m=margin_m)
+    model = RouteCostModel(sensed, robot_radius_m, settings.hard_margin_m, mode, settings,
+                           endpoints=(start, goal), margin_m=settings.margin_m)
+    cells = grid_route(model, start, goal)
+    if cells is None:
+        return None
+    route = shortcut(cells, model)
+    route = shortcut(smooth_corners(route, model, settings.smoothing_cut_m,
+                                    settings.smoothing_passes), model)
+    if not route_is_safe(route, sensed, robot_radius_m, mode):
+        return None
+    return route
+
+
+def expected_return(robot: RobotModel, pose, angles_world: np.ndarray,
+                    sensed: SensedMap) -> float:
+    """
+    Return the distance [m] of the nearest known wall in view within the range, inf if none.
+
+    Known walls are the outer walls on the bounds and the cells that earlier scans found
+    occupied. Used to refuse a scan without a single return where one must have come back.
+    """
+    bounds = WallGeometry.of(np.array(_bound_segments(robot.bounds)), robot.wall_thickness_m / 2)
+    nearest = float(np.min(cast_rays(np.asarray(pose[:2], float), angles_world, bounds,
+                                     robot.sensor.range_m), initial=np.inf))
+    occupied = sensed.grid.centre_of(np.argwhere(sensed.occupied))
+    if len(occupied):
+        offset = occupied - np.asarray(pose[:2], float)
+        distance = np.hypot(offset[:, 0], offset[:, 1])
+        bearing = np.arctan2(offset[:, 1], offset[:, 0]) - pose[2]
+        bearing = np.mod(bearing + math.pi, 2.0 * math.pi) - math.pi
+        in_view = robot.sensor.full_circle | (np.abs(bearing) <= robot.sensor.fov_rad / 2.0)
+        in_view &= distance <= robot.sensor.range_m
+        if in_view.any():
+            nearest = min(nearest, float(distance[in_view].min()))
+    return nearest
+
+
+def _bound_segments(bounds) -> list[list[float]]:
+    x0, y0, x1, y1 = bounds
+    return [[x0, y0, x1, y0], [x1, y0, x1, y1], [x1, y1, x0, y1], [x0, y1, x0, y0]]
+
+
+class Navigator:
+    """
+    The planner's decisions, one scan at a time (see the module docstring).
+
+    ``attempt`` is 1-based. Between attempts the caller resets the world, then calls
+    :meth:`wait_for_route` and :meth:`begin_attempt` (with the evolved route, or None).
+    """
+
+    def __init__(self, robot: RobotModel, config: NavigatorConfig = NavigatorConfig()):
+        self.robot = robot
+        self.config = config
+        self.sensed = SensedMap.covering(robot.bounds, config.planner.resolution_m)
+        self.attempt = 1
+        self.state = PlannerState.WAITING
+        self.message = 'waiting for the first scan'
+        self.goal: np.ndarray | None = None
+        self.last_stamp_s: float | None = None
+        self._published: tuple[PlannerState, str] | None = None
+        self._status_stamp_s = -math.inf
+        self._start_attempt(None)
+        refusal = self._goal_problem(np.asarray(robot.goal, dtype=float))
+        if refusal:
+            self._refuse_goal(refusal)
+        else:
+            self.goal = np.asarray(robot.goal, dtype=float)
+
+    # --- attempt bookkeeping ------------------------------------------------------------
+
+    def _start_attempt(self, route: np.ndarray | None):
+        self.route = route
+        self.via_index = 1
+        self.segment: np.ndarray | None = None
+        self.segment_to_goal = False
+        self.progress = 0
+        self.best_remaining_m = math.inf
+        self.progress_stamp_s: float | None = None
+        self.path: list[np.ndarray] = []
+        self.projected: list[np.ndarray] = []
+        self.visited: list[np.ndarray] = []
+        self.dead_ends: list[np.ndarray] = []
+        self.local_fields = 0
+        self.fields_before_goal_in_view: int | None = None
+        self.turn_to: float | None = None
+        self.turns = 0
+        self.route_replans = 0
+
+    @property
+    def path_length_m(self) -> float:
+        """Return the length [m] driven so far in this attempt (along the scan poses)."""
+        return polyline_length(np.array(self.path)) if len(self.path) > 1 else 0.0
+
+    @property
+    def driven_path(self) -> np.ndarray:
+        """Return the (N, 2) positions of this attempt at its scans."""
+        return np.array(self.path, dtype=float).reshape(-1, 2)
+
+    @property
+    def projected_points(self) -> np.ndarray:
+        """Return this attempt's q_p (K, 2) in the order they were set."""
+        return np.array(self.projected, dtype=float).reshape(-1, 2)
+
+    @property
+    def more_attempts(self) -> bool:
+        """Whether an attempt follows the current one."""
+        return self.attempt < self.config.attempts
+
+    def status(self, stamp_s: float) -> PlannerStatus:
+        """Return the current status, stamped ``stamp_s``."""
+        distance = (float(np.linalg.norm(self.goal - self.path[-1]))
+                    if self.goal is not None and self.path else math.nan)
+        return PlannerStatus(state=self.state, attempt=self.attempt, stamp_s=stamp_s,
+                             message=self.message, distance_to_goal_m=distance,
+                             local_fields=self.local_fields, path_length_m=self.path_length_m,
+                             attempts=self.config.attempts)
+
+    def _set(self, state: PlannerState, message: str):
+        self.state, self.message = state, message
+
+    def _report(self, step: Step, stamp_s: float, force: bool = False):
+        """Add the status to the step on a change of state or message, or once a period."""
+        now = (self.state, self.message)
+        if force or now != self._published or stamp_s - self._status_stamp_s >= STATUS_PERIOD_S:
+            step.statuses.append(self.status(stamp_s))
+            self._published = now
+            self._status_stamp_s = stamp_s
+
+    # --- the goal -----------------------------------------------------------------------
+
+    def _goal_problem(self, goal: np.ndarray) -> str:
+        """Return why a goal cannot be accepted, or '' if it can."""
+        if goal.shape != (2,) or not np.all(np.isfinite(goal)):
+            return f'goal {goal.tolist()} is not a finite (x, y)'
+        x0, y0, x1, y1 = self.robot.bounds
+        if not (x0 < goal[0] < x1 and y0 < goal[1] < y1):
+            return (f'goal ({goal[0]:.2f}, {goal[1]:.2f}) lies outside the bounds '
+                    f'[{x0:g}, {x1:g}] x [{y0:g}, {y1:g}]')
+        inside = self.robot.wall_thickness_m / 2.0 + self.robot.radius_m
+        edge = min(goal[0] - x0, x1 - goal[0], goal[1] - y0, y1 - goal[1])
+        if edge <= inside:
+            return (f'goal ({goal[0]:.2f}, {goal[1]:.2f}) lies inside the outer wall for the '
+                    f'robot: {edge:.2f} m from the bounds, needs more than {inside:.2f} m')
+        if self.sensed.occupied.any():
+            distance = float(self.sensed.distance_function()(goal[None])[0])
+            if distance <= self.robot.radius_m:
+                return (f'goal ({goal[0]:.2f}, {goal[1]:.2f}) lies inside a sensed obstacle '
+                        f'for the robot: {distance:.2f} m from it, radius '
+                        f'{self.robot.radius_m:g} m')
+        return ''
+
+    def _refuse_goal(self, reason: str):
+        self.goal = None
+        self._set(PlannerState.INVALID_INPUT, f'goal refused: {reason}; stopped, waiting '
+                  'for a valid goal_pose')
+
+    def set_goal(self, goal_xy, stamp_s: float) -> Step:
+        """
+        Take a new goal: plan towards it from where the robot stands, in the same attempt.
+
+        A goal outside the bounds, not finite, or inside an obstacle known so far (the outer
+        walls, sensed walls) is refused: INVALID_INPUT, the robot stops until a valid goal.
+        """
+        step = Step()
+        goal = np.asarray(goal_xy, dtype=float).reshape(-1)
+        reason = self._goal_problem(goal)
+        if reason:
+            self._refuse_goal(reason)
+            step.logs.append(('error', self.message))
+        else:
+            self.goal = goal
+            self.segment, self.route, self.turn_to = None, None, None
+            self.dead_ends = []
+            self._set(PlannerState.PLANNING, f'new goal ({goal[0]:.2f}, {goal[1]:.2f})')
+            step.logs.append(('info', self.message))
+        self._report(step, stamp_s, force=True)
+        return step
+
+    # --- between attempts ---------------------------------------------------------------
+
+    def wait_for_route(self, stamp_s: float) -> Step:
+        """Say that the world was reset and the evolved route is awaited."""
+        step = Step()
+        self._set(PlannerState.WAITING_FOR_ROUTE,
+                  f'attempt {self.attempt} done: waiting for the evolved route')
+        self._report(step, stamp_s, force=True)
+        return step
+
+    def begin_attempt(self, route: np.ndarray | None, stamp_s: float) -> Step:
+        """
+        Start the next attempt, following ``route`` (M, 2) via points, or exploring without.
+
+        A route that is not a finite polyline of two points or more is ignored (exploring).
+        """
+        step = Step()
+        if route is not None:
+            route = np.asarray(route, dtype=float).reshape(-1, 2)
+            if len(route) < 2 or not np.all(np.isfinite(route)):
+                step.logs.append(('warn', f'ignoring an evolved route of {len(route)} points '
+                                  'that is not a finite polyline'))
+                route = None
+        self.attempt += 1
+        self._start_attempt(route)
+        self.goal = np.asarray(self.robot.goal if self.goal is None else self.goal, float)
+        text = (f'attempt {self.attempt}: following an evolved route of {len(route)} via '
+                f'points ({polyline_length(route):.2f} m)' if route is not None else
+                f'attempt {self.attempt}: no route, exploring as in attempt 1')
+        self._set(PlannerState.PLANNING, text)
+        step.logs.append(('info', text))
+        self._report(step, stamp_s, force=True)
+        return step
+
+    # --- one scan -----------------------------------------------------------------------
+
+    def refuse(self, stamp_s: float, reason: str) -> Step:
+        """Stop for one scan that cannot be used: INVALID_INPUT, zero command, a log line."""
+        step = Step()
+        if self.state in (PlannerState.PLANNING, PlannerState.DRIVING, PlannerState.STUCK,
+                          PlannerState.WAITING, PlannerState.INVALID_INPUT):
+            self._set(PlannerState.INVALID_INPUT, reason)
+        step.logs.append(('warn', reason))
+        self._report(step, stamp_s, force=True)
+        return step
+
+    def step(self, stamp_s: float, pose, angles_body, ranges, range_min_m: float = 0.0) -> Step:
+        """
+        Answer one scan taken at ``pose`` at simulated time ``stamp_s`` with one command.
+
+        Refused, with INVALID_INPUT, a log line and a zero command, but never raising: a scan
+        not newer than the last one used, a non-finite pose, a malformed scan (no beams,
+        lengths that disagree, no valid beam), and a scan without a single return where a
+        known wall lies in view within the range.
+        """
+        stamp_s = float(stamp_s)
+        if self.last_stamp_s is not None and not stamp_s > self.last_stamp_s:
+            return self.refuse(stamp_s, f'scan stamped {stamp_s:.3f} s is not newer than the '
+                               f'last one used ({self.last_stamp_s:.3f} s): ignored, stopping')
+        try:
+            pose = tuple(float(v) for v in pose)
+        except (TypeError, ValueError):
+            pose = (math.nan,) * 3
+        if len(pose) != 3 or not all(math.isfinite(v) for v in pose):
+            return self.refuse(stamp_s, f'odometry at {stamp_s:.3f} s is not a finite pose '
+                               f'{pose}: scan ignored, stopping')
+        started = time.perf_counter()
+        try:
+            angles_body, ranges = check_scan(angles_body, ranges)
+            problem = build_local_problem(
+                pose, angles_body, ranges, self.robot.sensor.range_m, self.robot.sensor.fov_rad,
+                self.robot.radius_m, self.config.planner.resolution_m,
+                self.config.planner.wall_margin_m, range_min_m,
+                self.config.planner.shadow_frontiers)
+        except ScanError as error:
+            return self.refuse(stamp_s, f'scan at {stamp_s:.3f} s refused: {error}; stopping')
+        problem_ms = (time.perf_counter() - started) * 1e3
+        angles_world = angles_body + pose[2]
+        cleaned = clean_ranges(ranges, range_min_m, self.robot.sensor.range_m)
+        if len(problem.hits) == 0:
+            nearest = expected_return(self.robot, pose, angles_world, self.sensed)
+            if nearest < self.robot.sensor.range_m - EXPECTED_RETURN_SLACK_M:
+                return self.refuse(
+                    stamp_s, f'scan at {stamp_s:.3f} s refused: no beam returned, yet a known '
+                    f'wall lies {nearest:.2f} m away in view (range '
+                    f'{self.robot.sensor.range_m:g} m): sensor fault? stopping')
+        self.last_stamp_s = stamp_s
+        self.sensed.add_scan(pose[:2], angles_world, cleaned, self.robot.sensor.range_m)
+        step = Step(accepted=True)
+        if self.state in (PlannerState.GOAL_REACHED, PlannerState.UNREACHABLE,
+                          PlannerState.FINISHED, PlannerState.WAITING_FOR_ROUTE) \
+                or self.goal is None:
+            self._report(step, stamp_s)
+            return step
+        xy = np.array(pose[:2])
+        if not self.path or np.linalg.norm(xy - self.path[-1]) > MIN_PATH_STEP_M:
+            self.path.append(xy)
+        self._drive(step, stamp_s, pose, problem)
+        step.times = replace(step.times, local_problem_ms=problem_ms)
+        self._report(step, stamp_s, force=step.attempt_ended)
+        return step
+
+    # --- planning and driving -----------------------------------------------------------
+
+    def _drive(self, step: Step, stamp_s: float, pose, problem: LocalProblem):
+        xy = np.array(pose[:2])
+        distance = float(np.linalg.norm(self.goal - xy))
+        if distance <= self.config.goal_tolerance_m:
+            self._end(step, stamp_s, PlannerState.GOAL_REACHED,
+                      f'goal reached in attempt {self.attempt}: {self.path_length_m:.2f} m, '
+                      f'{self.local_fields} local fields')
+            return
+        if distance <= self.robot.sensor.range_m and len(problem.hits):
+            to_wall = float(np.linalg.norm(problem.hits - self.goal, axis=1).min())
+            if to_wall < self.robot.radius_m:
+                self._end(step, stamp_s, PlannerState.UNREACHABLE,
+                          f'goal ({self.goal[0]:.2f}, {self.goal[1]:.2f}) lies {to_wall:.2f} m '
+                          f'from a sensed wall, inside the robot radius: unreachable, stopped')
+                return
+        if self.turn_to is not None:
+            if abs(wrap_angle(self.turn_to - pose[2])) > TURN_TOLERANCE_RAD:
+                turn = math.copysign(self.config.controller.max_angular_radps,
+                                     wrap_angle(self.turn_to - pose[2]))
+                step.command = (0.0, turn)
+                return
+            self.turn_to = None
+
+        why = self._replan_reason(stamp_s, pose, problem)
+        if why == 'stuck':
+            self._report(step, stamp_s)
+        if self.route is not None:
+            self._follow_route(step, xy, problem)
+            if why is None and self.segment is None:
+                why = 'the route ahead was blocked'
+        if why is not None:
+            if not self._plan(step, stamp_s, pose, problem, why):
+                return
+        clearance = self._clearance(xy, problem)
+        command = track(pose, self.segment, self.progress, clearance, self.config.controller)
+        self.progress = command.progress
+        step.command = (command.linear_mps, command.angular_radps)
+        if self.state is not PlannerState.DRIVING:
+            self._set(PlannerState.DRIVING, self._driving_text())
+
+    def _driving_text(self) -> str:
+        target = self.segment[-1]
+        kind = 'the goal' if self.segment_to_goal else 'q_p'
+        return (f'driving to {kind} ({target[0]:.2f}, {target[1]:.2f}), local field '
+                f'{self.local_fields}')
+
+    def _clearance(self, xy: np.ndarray, problem: LocalProblem) -> float:
+        if len(problem.hits) == 0:
+            return math.inf
+        return float(np.linalg.norm(problem.hits - xy, axis=1).min()) - self.robot.radius_m
+
+    def _replan_reason(self, stamp_s: float, pose, problem: LocalProblem) -> str | None:
+        """Return why a new segment is needed now, or None to go on along this one."""
+        if self.segment is None:
+            return 'no segment yet'
+        xy = np.array(pose[:2])
+        # The segment to the goal ends with the attempt (goal_tolerance_m), not with a new field.
+        if not self.segment_to_goal and \
+                np.linalg.norm(self.segment[-1] - xy) <= self.config.waypoint_tolerance_m:
+            return 'q_p reached'
+        ahead = np.vstack([xy, self.segment[self.progress + 1:]])
+        if segment_blocked(ahead, problem):
+            return 'a newly seen obstacle blocks the segment'
+        if self.config.replan_in_view and not self.segment_to_goal and self._target_in_view(
+                problem):
+            return 'the goal came into view' if self.route is None else \
+                'a later via point came into view'
+        remaining = polyline_length(ahead)
+        if remaining < self.best_remaining_m - PROGRESS_STEP_M:
+            self.best_remaining_m, self.progress_stamp_s = remaining, stamp_s
+        elif stamp_s - self.progress_stamp_s > self.config.progress_timeout_s:
+            self.dead_ends.append(self.segment[-1].copy())
+            self._set(PlannerState.STUCK,
+                      f'no progress for {self.config.progress_timeout_s:g} s towards '
+                      f'({self.segment[-1][0]:.2f}, {self.segment[-1][1]:.2f}): trying another '
+                      'frontier')
+            return 'stuck'
+        return None
+
+    def _target_in_view(self, problem: LocalProblem) -> bool:
+        """Whether a farther target than the segment's is in view and reachable now."""
+        if self.route is None:
+            return (np.linalg.norm(self.goal - problem.robot_xy) <= problem.sensor_range_m
+                    and bool(problem.is_reachable(self.goal[None])[0]))
+        return farthest_via_in_view(problem, self.route, self.via_index) > self.via_index
+
+    def _follow_route(self, step: Step, xy: np.ndarray, problem: LocalProblem):
+        """Advance along the route; replan it from here when a sensed obstacle blocks it."""
+        route = self.route
+        while (self.via_index < len(route) - 1
+               and np.linalg.norm(route[self.via_index] - xy) <= self.config.waypoint_tolerance_m):
+            self.via_index += 1
+        ahead = route[self.via_index - 1:]
+        if not segment_blocked(ahead, problem):
+            return
+        replanned = plan_route(self.sensed, xy, self.goal, self.robot.radius_m,
+                               self.config.route_mode, self.config.planner.wall_margin_m)
+        self.route_replans += 1
+        self.segment = None  # it led along the old route
+        if replanned is None:
+            self.route = None
+            step.logs.append(('warn', f'attempt {self.attempt}: the route ahead is blocked and '
+                              'the sensed map leaves no route: exploring towards the goal'))
+        else:
+            self.route, self.via_index = replanned, 1
+            step.logs.append(('info', f'attempt {self.attempt}: the route ahead is blocked; '
+                              f'replanned from ({xy[0]:.2f}, {xy[1]:.2f}): '
+                              f'{len(replanned)} via points, {polyline_length(replanned):.2f} m'))
+
+    def _target(self, problem: LocalProblem) -> tuple[np.ndarray, bool]:
+        """Return the target of the next local field and whether it is the goal."""
+        if self.route is None:
+            return self.goal, True
+        self.via_index = farthest_via_in_view(problem, self.route, self.via_index)
+        final = self.via_index == len(self.route) - 1
+        if final:
+            return self.goal, True
+        return snap_to_reachable(problem, self.route[self.via_index], SNAP_M), False
+
+    def _plan(self, step: Step, stamp_s: float, pose, problem: LocalProblem, why: str) -> bool:
+        """Solve a local field for a new segment; return False if the robot must stand."""
+        xy = np.array(pose[:2])
+        target, is_goal = self._target(problem)
+        excluded = arcs_near(problem, np.array(self.dead_ends), STUCK_RADIUS_M)
+        visited = np.array(self.visited, dtype=float).reshape(-1, 2)
+        plan = plan_on_problem(problem, target, visited, self.config.planner, excluded)
+        if plan.status is PlanStatus.NO_PATH and plan.projected is not None:
+            step.plans.append(plan)
+            self.dead_ends.append(np.array(plan.projected.xy))
+            excluded = arcs_near(problem, np.array(self.dead_ends), STUCK_RADIUS_M)
+            plan = plan_on_problem(problem, target, visited, self.config.planner, excluded)
+        if plan.status is not PlanStatus.SEGMENT and excluded:
+            # Every arc left led nowhere before: try them all again rather than give up.
+            self.dead_ends = []
+            plan = plan_on_problem(problem, target, visited, self.config.planner)
+        step.plans.append(plan)
+        step.times = plan.times
+        self.local_fields += sum(p.field is not None for p in step.plans)
+        if plan.status is not PlanStatus.SEGMENT:
+            if not self.robot.sensor.full_circle and \
+                    (self.turns + 1) * self.robot.sensor.fov_rad <= 2.0 * math.pi + 1e-9:
+                self.turns += 1
+                self.turn_to = wrap_angle(pose[2] + self.robot.sensor.fov_rad)
+                self.segment = None
+                self._set(PlannerState.PLANNING, 'no free frontier in view: turning to look')
+                step.command = (0.0, math.copysign(self.config.controller.max_angular_radps,
+                                                   1.0))
+                return False
+            self._end(step, stamp_s, PlannerState.UNREACHABLE,
+                      f'no free frontier left and the goal not in view after {why}: '
+                      f'unreachable, stopped at ({xy[0]:.2f}, {xy[1]:.2f})')
+            return False
+        if self.local_fields > self.config.max_local_fields:
+            self._end(step, stamp_s, PlannerState.UNREACHABLE,
+                      f'{self.local_fields} local fields without reaching the goal: given up '
+                      f'as unreachable at ({xy[0]:.2f}, {xy[1]:.2f})')
+            return False
+        self.turns = 0
+        goal_in_view = is_goal and plan.projected.method is ProjectionMethod.GOAL
+        if goal_in_view and self.fields_before_goal_in_view is None:
+            self.fields_before_goal_in_view = self.local_fields - (plan.field is not None)
+        self.segment = plan.segment
+        self.segment_to_goal = goal_in_view
+        self.progress = 0
+        self.best_remaining_m = polyline_length(plan.segment)
+        self.progress_stamp_s = stamp_s
+        self.projected.append(np.array(plan.projected.xy))
+        self.visited.append(xy)
+        step.segment = plan.segment
+        step.logs.append(('debug', f'{why}: local field {self.local_fields}, q_p by '
+                          f'{plan.projected.method.value} at ({plan.projected.xy[0]:.2f}, '
+                          f'{plan.projected.xy[1]:.2f}), {plan.times.total_ms:.1f} ms'))
+        self._set(PlannerState.DRIVING, self._driving_text())
+        return True
+
+    def _end(self, step: Step, stamp_s: float, state: PlannerState, message: str):
+        """End the attempt: stop, say so; after the last attempt's goal, FINISHED too."""
+        step.command = (0.0, 0.0)
+        step.attempt_ended = True
+        self.segment = None
+        self._set(state, message)
+        step.logs.append(('info' if state is PlannerState.GOAL_REACHED else 'error', message))
+        if state is PlannerState.GOAL_REACHED and not self.more_attempts:
+            self._report(step, stamp_s, force=True)
+            self._set(PlannerState.FINISHED,
+                      f'all {self.config.attempts} attempts done: {message}')

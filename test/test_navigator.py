@@ -1,0 +1,184 @@
+"""The navigator driven directly by the physics world and its lidar, as the lockstep system."""
+
+import math
+
+import numpy as np
+import pytest
+
+from ehpf_ros.navigator import (farthest_via_in_view, Navigator, NavigatorConfig, plan_route,
+                                RobotModel)
+from ehpf_ros.physics import Lidar, PhysicsWorld, WallGeometry
+from ehpf_ros.sensed_map import SensedMap
+from ehpf_ros.shortest_path import min_clearance, path_length, shortest_path
+from ehpf_ros.status import PlannerState
+from ehpf_ros.world import load_world
+
+PHYSICS_DT_S = 0.01  # [s] the simulator's default physics step
+STEPS_PER_SCAN = 10  # 10 Hz scans, as the simulator
+SHORTEST_M = {'two_walls': 12.12, 'house': 11.88}  # shortest_path(world).length_m
+
+
+def drive(world, navigator, physics=None, max_s=150.0):
+    """Run scan -> step -> command -> physics until the attempt ends; return the physics."""
+    physics = physics or PhysicsWorld(world, PHYSICS_DT_S)
+    lidar = Lidar(world.sensor, WallGeometry.of(physics.segments, physics.half_thickness_m))
+    steps = []
+    while physics.time_s < max_s:
+        step = navigator.step(physics.time_s, physics.pose, lidar.angles,
+                              lidar.scan(physics.pose), lidar.range_min_m)
+        steps.append(step)
+        if step.attempt_ended:
+            break
+        physics.set_command(*step.command)
+        physics.step(STEPS_PER_SCAN)
+    return physics, steps
+
+
+@pytest.fixture(scope='module')
+def two_walls():
+    """Return the world and the navigator and physics after its first attempt."""
+    world = load_world('two_walls')
+    navigator = Navigator(RobotModel.of(world), NavigatorConfig(attempts=2))
+    physics, steps = drive(world, navigator)
+    return world, navigator, physics, steps
+
+
+def test_shortest_reference_lengths():
+    """The reference lengths the ratios below divide by."""
+    for name, length in SHORTEST_M.items():
+        assert shortest_path(load_world(name)).length_m == pytest.approx(length, abs=0.01)
+
+
+def test_two_walls_first_attempt_reaches_the_goal_short_and_clear(two_walls):
+    """The goal, no contact, at most 1.5 x the shortest path, clear of the walls."""
+    world, navigator, physics, steps = two_walls
+    assert navigator.state is PlannerState.GOAL_REACHED
+    assert physics.contacts == 0
+    path = navigator.driven_path
+    assert np.linalg.norm(path[-1] - world.goal) <= navigator.config.goal_tolerance_m
+    assert path_length(path) <= 1.5 * SHORTEST_M['two_walls']
+    assert min_clearance(world, path) > 0.05
+    # Every local field became a q_p, and the goal came into view before the end.
+    assert len(navigator.projected_points) == navigator.local_fields
+    assert 0 < navigator.fields_before_goal_in_view < navigator.local_fields
+    # One command per scan, and the statuses: driving, then the goal with the attempt's figures.
+    assert all(len(s.command) == 2 for s in steps)
+    end = steps[-1].statuses[-1]
+    assert end.state is PlannerState.GOAL_REACHED and end.attempt == 1
+    assert end.path_length_m == pytest.approx(path_length(path))
+    assert end.local_fields == navigator.local_fields
+
+
+def test_house_first_attempt_with_a_half_circle_sensor():
+    """house: 3 m, 180 degree sensor, doors 0.9 m: the goal without contact."""
+    world = load_world('house')
+    navigator = Navigator(RobotModel.of(world), NavigatorConfig(attempts=1))
+    physics, steps = drive(world, navigator)
+    assert steps[-1].statuses[-1].state is PlannerState.FINISHED
+    assert physics.contacts == 0
+    assert path_length(navigator.driven_path) <= 2.0 * SHORTEST_M['house']
+
+
+def test_next_attempt_follows_a_given_route(two_walls):
+    """Attempt 2 along the shortest route (0.1 m off the walls): near its length, no contact."""
+    world, navigator, physics, _ = two_walls
+    route = shortest_path(world, extra_clearance_m=0.1).path
+    physics.reset()
+    begun = navigator.begin_attempt(route, navigator.last_stamp_s)
+    assert begun.statuses[-1].state is PlannerState.PLANNING
+    assert 'following an evolved route' in begun.statuses[-1].message
+    physics, steps = drive(world, navigator, physics, max_s=physics.time_s + 100.0)
+    assert steps[-1].statuses[-1].state is PlannerState.FINISHED
+    assert physics.contacts == 0
+    assert navigator.attempt == 2 and navigator.route_replans == 0
+    assert path_length(navigator.driven_path) <= 1.05 * path_length(route)
+
+
+def test_a_route_through_unseen_walls_is_replanned_on_the_way():
+    """A straight route through both walls: replanned from the sensed map, goal, no contact."""
+    world = load_world('two_walls')
+    navigator = Navigator(RobotModel.of(world), NavigatorConfig(attempts=2))
+    navigator.attempt = 0  # begin_attempt makes it attempt 1, following the route
+    navigator.begin_attempt(np.array([world.start[:2], world.goal]), 0.0)
+    physics, _ = drive(world, navigator)
+    assert navigator.state is PlannerState.GOAL_REACHED
+    assert physics.contacts == 0
+    assert navigator.route_replans >= 2  # once per wall at least
+    # It knows no more than attempt 1 does, and goes the way the map shows as it unfolds.
+    assert path_length(navigator.driven_path) <= 1.6 * SHORTEST_M['two_walls']
+
+
+def test_plan_route_crosses_unknown_only_in_explore_mode():
+    """On an empty map a route exists through unknown space in EXPLORE, none in CONSERVATIVE."""
+    world = load_world('two_walls')
+    sensed = SensedMap.covering(world.bounds)
+    route = plan_route(sensed, world.start[:2], world.goal, world.robot_radius_m, 'explore')
+    assert route is not None
+    assert path_length(route) == pytest.approx(
+        np.linalg.norm(np.subtract(world.goal, world.start[:2])), rel=0.02)
+    assert plan_route(sensed, world.start[:2], world.goal, world.robot_radius_m,
+                      'conservative') is None
+
+
+def test_farthest_via_in_view_skips_to_the_last_reachable(two_walls):
+    """Via points 0.35 m apart from the start: the last one inside the free C-space is taken."""
+    world, navigator, _, steps = two_walls
+    problem = steps[0].plans[0].problem
+    start = np.array(world.start[:2])
+    heading = np.array([math.cos(-2.4), math.sin(-2.4)])  # towards the goal, open for 2 m
+    route = start + np.arange(0, 6)[:, None] * 0.35 * heading  # 1.4 m: beyond the C-space
+    assert farthest_via_in_view(problem, route, 1) == 3
+    assert farthest_via_in_view(problem, route, 4) == 4  # nothing later in view
+
+
+def bad(navigator, *args):
+    """Return the step of a bad input, after checking it stops the robot and says so."""
+    step = navigator.step(*args)
+    assert step.command == (0.0, 0.0) and not step.accepted
+    assert step.statuses[-1].state is PlannerState.INVALID_INPUT
+    assert step.logs and step.logs[-1][0] == 'warn'
+    return step.statuses[-1].message
+
+
+def test_bad_input_is_refused_with_the_reason():
+    """Each bad input stops the robot with INVALID_INPUT and its reason; good input resumes."""
+    world = load_world('two_walls')
+    navigator = Navigator(RobotModel.of(world))
+    physics = PhysicsWorld(world, PHYSICS_DT_S)
+    lidar = Lidar(world.sensor, WallGeometry.of(physics.segments, physics.half_thickness_m))
+    pose, angles, ranges = physics.pose, lidar.angles, lidar.scan(physics.pose)
+    assert navigator.step(1.0, pose, angles, ranges).command != (0.0, 0.0)
+    assert 'no beams' in bad(navigator, 1.1, pose, [], [])
+    assert 'no beam returned' in bad(navigator, 1.2, pose, angles, np.full(360, np.inf))
+    assert 'all NaN' in bad(navigator, 1.3, pose, angles, np.full(360, np.nan))
+    assert '359 ranges for 360' in bad(navigator, 1.4, pose, angles, ranges[:-1])
+    assert 'not newer' in bad(navigator, 0.9, pose, angles, ranges)
+    assert 'not a finite pose' in bad(navigator, 1.5, (np.nan, 1.0, 0.0), angles, ranges)
+    resumed = navigator.step(1.6, pose, angles, ranges)
+    assert resumed.command != (0.0, 0.0) and resumed.statuses[-1].state is PlannerState.DRIVING
+
+
+def test_bad_goals_are_refused_and_a_sensed_wall_goal_too():
+    """Outside, in the outer wall, in a sensed wall: refused; the robot then stands still."""
+    world = load_world('two_walls')
+    navigator = Navigator(RobotModel.of(world))
+    physics = PhysicsWorld(world, PHYSICS_DT_S)
+    lidar = Lidar(world.sensor, WallGeometry.of(physics.segments, physics.half_thickness_m))
+    navigator.step(1.0, physics.pose, lidar.angles, lidar.scan(physics.pose))
+    for goal, words in (((11.0, 2.0), 'outside the bounds'), ((5.0, 9.47), 'outer wall'),
+                        ((np.nan, 1.0), 'not a finite'),
+                        ((9.99, 7.9), 'outer wall')):
+        step = navigator.set_goal(goal, 1.0)
+        assert step.statuses[-1].state is PlannerState.INVALID_INPUT
+        assert words in step.statuses[-1].message and navigator.goal is None
+    step = navigator.step(1.1, physics.pose, lidar.angles, lidar.scan(physics.pose))
+    assert step.command == (0.0, 0.0) and navigator.state is PlannerState.INVALID_INPUT
+    # Put the robot where it sees wall 1, and ask for a goal on it.
+    physics.body.position = (7.0, 4.8)
+    navigator.step(1.2, physics.pose, lidar.angles, lidar.scan(physics.pose))
+    step = navigator.set_goal((7.2, 5.713), 1.2)  # on wall 1's centre line, 0.9 m off
+    assert 'inside a sensed obstacle' in step.statuses[-1].message
+    step = navigator.set_goal((8.0, 7.0), 1.3)
+    assert step.statuses[-1].state is PlannerState.PLANNING
+    assert navigator.step(1.4, physics.pose, lidar.angles,
+                          lidar.scan(physics.pose)).command != (0.0, 0.0)

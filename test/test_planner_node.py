@@ -1,0 +1,225 @@
+"""Launch-free tests of the planner node: with the lockstep simulator, and fed bad input."""
+
+import math
+
+import numpy as np
+import pytest
+from diagnostic_msgs.msg import DiagnosticArray
+from geometry_msgs.msg import PoseArray, PoseStamped, Twist
+from nav_msgs.msg import OccupancyGrid, Odometry, Path
+from rclpy.executors import SingleThreadedExecutor
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+from rclpy.qos import qos_profile_sensor_data
+from sensor_msgs.msg import LaserScan
+from std_msgs.msg import UInt32
+
+from ehpf_ros import conversions as conv
+from ehpf_ros.nodes.planner import LATCHED, Planner
+from ehpf_ros.nodes.simulator import Simulator
+from ehpf_ros.physics import beam_angles, beam_increment, cast_rays, WallGeometry
+from ehpf_ros.shortest_path import shortest_path
+from ehpf_ros.status import PlannerState
+
+pytestmark = pytest.mark.ros
+
+WAIT_S = 60.0  # [s] wall bound of a whole attempt in lockstep
+REPLY_S = 10.0  # [s] wall bound of one answer
+TWO_WALLS_SHORTEST_M = 12.12  # [m] shortest_path(two_walls), checked below
+
+
+class Watcher(Node):
+    """Hears the planner (and the simulator's collision count); can play scan, odom, goal."""
+
+    def __init__(self, context, namespace):
+        super().__init__('watcher', context=context, namespace=namespace)
+        self.statuses, self.twists, self.fields, self.paths, self.points = [], [], [], [], []
+        self.local_paths, self.collisions = [], []
+        self.create_subscription(DiagnosticArray, 'ehpf/status', self._on_status, 50)
+        self.create_subscription(Twist, 'cmd_vel', self.twists.append, 50)
+        self.create_subscription(OccupancyGrid, 'ehpf/local_field', self.fields.append, 50)
+        self.create_subscription(Path, 'ehpf/path', self.paths.append, 50)
+        self.create_subscription(Path, 'ehpf/local_path', self.local_paths.append, 50)
+        self.create_subscription(PoseArray, 'ehpf/projected_points', self.points.append, 50)
+        self.create_subscription(UInt32, 'collisions', self.collisions.append, LATCHED)
+        self.scan_pub = self.create_publisher(LaserScan, 'scan', qos_profile_sensor_data)
+        self.odom_pub = self.create_publisher(Odometry, 'odom', 10)
+        self.goal_pub = self.create_publisher(PoseStamped, 'goal_pose', 10)
+        self.route_pub = self.create_publisher(Path, 'ehpf/evolved_path', LATCHED)
+
+    def _on_status(self, msg):
+        self.statuses.append(conv.status_from_message(msg))
+
+    def states(self):
+        """Return the states reported, in order."""
+        return [s.state for s in self.statuses]
+
+
+@pytest.fixture
+def rig(ros_context, ros_namespace):
+    """Build a planner (and optionally a lockstep simulator) with a watcher on one executor."""
+    nodes = []
+    executor = SingleThreadedExecutor(context=ros_context)
+
+    def build(simulator=True, **overrides):
+        watcher = Watcher(ros_context, ros_namespace)
+        made = [watcher]
+        planner = Planner(context=ros_context, namespace=ros_namespace,
+                          parameter_overrides=[Parameter(k, value=v)
+                                               for k, v in overrides.items()])
+        made.append(planner)
+        if simulator:
+            sim = Simulator(context=ros_context, namespace=ros_namespace,
+                            parameter_overrides=[Parameter('lockstep', value=True),
+                                                 Parameter('real_time_factor', value=1000.0),
+                                                 Parameter('lockstep_timeout_s', value=30.0)])
+            made.append(sim)
+        for node in made:
+            nodes.append(node)
+            executor.add_node(node)
+        planner.simulator = sim if simulator else None
+        return planner, watcher, executor
+
+    yield build
+    executor.shutdown()
+    for node in nodes:
+        node.destroy_node()
+
+
+def test_first_attempt_reaches_the_two_walls_goal_without_collision(rig, spin_until):
+    """Lockstep, one attempt: the goal, no contact, <= 1.5 x the shortest path, the figures."""
+    planner, watcher, executor = rig(lockstep=True, attempts=1)
+    world = planner.world
+    assert shortest_path(world).length_m == pytest.approx(TWO_WALLS_SHORTEST_M, abs=0.01)
+    assert spin_until(executor, lambda: PlannerState.FINISHED in watcher.states(), WAIT_S)
+    spin_until(executor, lambda: False, 0.3)
+    reached = [s for s in watcher.statuses if s.state is PlannerState.GOAL_REACHED]
+    assert len(reached) == 1
+    end = reached[0]
+    assert end.stamp_s < 120.0  # simulated seconds
+    assert watcher.collisions and watcher.collisions[-1].data == 0
+    path = conv.points_from_path([p for p in watcher.paths
+                                  if conv.seconds_from_stamp(p.header.stamp) == end.stamp_s][-1])
+    length = float(np.linalg.norm(np.diff(path, axis=0), axis=1).sum())
+    assert np.linalg.norm(path[-1] - world.goal) <= 0.1
+    assert length == pytest.approx(end.path_length_m, rel=1e-9)
+    assert length <= 1.5 * TWO_WALLS_SHORTEST_M
+    # One local field published per field solved, and every q_p published at the end.
+    assert len(watcher.fields) == end.local_fields
+    points = [p for p in watcher.points if conv.seconds_from_stamp(p.header.stamp) == end.stamp_s]
+    assert len(conv.points_from_pose_array(points[-1])) >= end.local_fields
+    # Exactly one cmd_vel per scan the simulator published (its lockstep depends on it): the
+    # last scan may still be on its way.
+    assert planner.simulator.scans_published - planner.cmd_count in (0, 1)
+    before = planner.navigator.fields_before_goal_in_view
+    print(f'\ntwo_walls attempt 1 through the nodes: {length:.2f} m '
+          f'({length / TWO_WALLS_SHORTEST_M:.3f} x shortest), {end.local_fields} local fields, '
+          f'{before} before the goal came into view (paper: 6), sim {end.stamp_s:.1f} s, '
+          f'median scan -> cmd_vel {np.median(planner.latencies_ms):.1f} ms')
+    assert before is not None and 1 <= before < end.local_fields
+
+
+def test_second_attempt_follows_a_published_route(rig, spin_until):
+    """After the goal: reset, wait for the route, follow it (near its length), FINISHED."""
+    planner, watcher, executor = rig(lockstep=True, attempts=2, route_timeout_s=30.0)
+    world = planner.world
+    route = shortest_path(world, extra_clearance_m=0.1).path
+    assert spin_until(executor, lambda: PlannerState.WAITING_FOR_ROUTE in watcher.states(),
+                      WAIT_S)
+    first_end = [s for s in watcher.statuses if s.state is PlannerState.GOAL_REACHED][0]
+    watcher.route_pub.publish(conv.path_message(route, first_end.stamp_s))
+    assert spin_until(executor, lambda: PlannerState.FINISHED in watcher.states(), WAIT_S)
+    spin_until(executor, lambda: False, 0.3)
+    ends = [s for s in watcher.statuses if s.state is PlannerState.GOAL_REACHED]
+    assert [s.attempt for s in ends] == [1, 2]
+    assert watcher.collisions[-1].data == 0
+    route_length = float(np.linalg.norm(np.diff(route, axis=0), axis=1).sum())
+    print(f'\nattempt 2 along a {route_length:.2f} m route: {ends[1].path_length_m:.2f} m, '
+          f'{ends[1].local_fields} local fields')
+    assert ends[1].path_length_m <= 1.1 * route_length
+    assert ends[1].path_length_m < ends[0].path_length_m
+
+
+def bad_input_rig(rig, spin_until):
+    """Return a planner without simulator and a function that plays one scan, odom pair."""
+    planner, watcher, executor = rig(simulator=False)
+    world = planner.world
+    assert spin_until(executor, lambda: watcher.scan_pub.get_subscription_count() > 0, REPLY_S)
+    walls = WallGeometry.of(world.segments(include_bounds=True), world.wall_thickness_m / 2)
+    angles = beam_angles(world.sensor)
+
+    def play(stamp_s, ranges=None, pose=None, odom=True, declared=None):
+        pose = np.array(world.start if pose is None else pose, dtype=float)
+        if ranges is None:
+            ranges = cast_rays(pose[:2], angles + pose[2], walls, world.sensor.range_m)
+        msg = conv.laser_scan_message(np.asarray(ranges), stamp_s, 'base_scan',
+                                      float(angles[0]), beam_increment(world.sensor), 0.02,
+                                      world.sensor.range_m)
+        if declared is not None:
+            msg.angle_max = float(angles[0] + (declared - 1) * beam_increment(world.sensor))
+        if odom:
+            watcher.odom_pub.publish(conv.odometry_message(pose, np.zeros(3), stamp_s))
+        count = len(watcher.twists)
+        watcher.scan_pub.publish(msg)
+        assert spin_until(executor, lambda: len(watcher.twists) > count, REPLY_S)
+        return watcher.twists[-1]
+
+    return planner, watcher, executor, play
+
+
+def assert_refused(watcher, twist, state, words):
+    """Check that the last answer is a zero twist and the last status says why."""
+    assert (twist.linear.x, twist.angular.z) == (0.0, 0.0)
+    status = watcher.statuses[-1]
+    assert status.state is state
+    for word in words:
+        assert word in status.message
+
+
+def test_bad_scans_and_odometry_stop_the_robot_and_say_why(rig, spin_until):
+    """Empty, all-inf, all-NaN, short, older, NaN odometry: zero twist and INVALID_INPUT."""
+    planner, watcher, executor, play = bad_input_rig(rig, spin_until)
+    beams = planner.world.sensor.beams
+    good = play(1.0)
+    assert good.linear.x != 0.0 or good.angular.z != 0.0  # a healthy scan drives
+    invalid = PlannerState.INVALID_INPUT
+    assert_refused(watcher, play(1.1, ranges=np.zeros(0), declared=beams), invalid,
+                   ['refused', '0 ranges for 360'])
+    assert_refused(watcher, play(1.2, ranges=np.full(beams, math.inf)), invalid,
+                   ['no beam returned', 'known wall'])
+    assert_refused(watcher, play(1.3, ranges=np.full(beams, math.nan)), invalid,
+                   ['all NaN'])
+    assert_refused(watcher, play(1.4, ranges=np.ones(beams - 10), declared=beams), invalid,
+                   ['350 ranges for 360'])
+    assert_refused(watcher, play(0.5), invalid, ['not newer'])
+    assert_refused(watcher, play(1.5, pose=[math.nan, 7.9, 0.7]), invalid, ['not a finite'])
+    assert spin_until(executor, lambda: False, 0.2) is False
+    resumed = play(1.6)
+    assert resumed.linear.x != 0.0 or resumed.angular.z != 0.0
+    assert watcher.statuses[-1].state is PlannerState.DRIVING
+
+
+def test_a_scan_without_its_odometry_is_answered_with_zero(rig, spin_until):
+    """No odometry of the scan's stamp: after a bounded wait, zero twist and the reason."""
+    _, watcher, _, play = bad_input_rig(rig, spin_until)
+    assert_refused(watcher, play(2.0, odom=False), PlannerState.INVALID_INPUT,
+                   ['no odometry stamped 2.000'])
+
+
+def test_bad_goals_are_refused_and_the_robot_stops(rig, spin_until):
+    """A goal outside the bounds or inside the outer wall: INVALID_INPUT, zero twists."""
+    _, watcher, executor, play = bad_input_rig(rig, spin_until)
+    play(1.0)
+    for goal, words in (((12.0, 3.0), ['outside the bounds']),
+                        ((9.98, 7.9), ['inside the outer wall'])):
+        count = len(watcher.statuses)
+        watcher.goal_pub.publish(conv.pose_stamped_message(goal, 1.0))
+        assert spin_until(executor, lambda: len(watcher.statuses) > count, REPLY_S)
+        assert watcher.statuses[-1].state is PlannerState.INVALID_INPUT
+        assert all(w in watcher.statuses[-1].message for w in words)
+        assert_refused(watcher, play(1.1 + 0.1 * count), PlannerState.INVALID_INPUT,
+                       ['goal refused'])
+    watcher.goal_pub.publish(conv.pose_stamped_message((7.5, 7.0), 2.0))
+    assert spin_until(executor, lambda: 'new goal' in watcher.statuses[-1].message, REPLY_S)
+    twist = play(3.0)
+    assert twist.linear.x != 0.0 or twist.angular.z != 0.0
