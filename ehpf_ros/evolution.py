@@ -127,6 +127,10 @@ class EvolutionSettings:
     smoothing_cut_m: float = 0.30  # [m] how far from a corner the corner cutting may start
     smoothing_passes: int = 3
     attempts_used: int = 3  # most recent attempts seeded from
+    # [m] a new route replaces the route the last attempt followed only when it is this much
+    # shorter (CONSERVATIVE) or cheaper (EXPLORE): an unchanged route is driven again exactly
+    # (lockstep runs are deterministic), so attempts never get longer by tracking noise alone.
+    min_improvement_m: float = 0.05
 
     @property
     def gene_mutation_probability(self) -> float:
@@ -633,15 +637,40 @@ def _as_route(route: np.ndarray, model: RouteCostModel) -> EvolvedRoute:
 
 def evolve_route(attempts: Sequence[Attempt], sensed_map: SensedMap, start, goal,
                  robot_radius_m: float, mode: Mode | str = Mode.EXPLORE, seed: int = 0,
-                 settings: EvolutionSettings = EvolutionSettings()) -> EvolvedRoute:
+                 settings: EvolutionSettings = EvolutionSettings(),
+                 previous: EvolvedRoute | None = None) -> EvolvedRoute:
     """
     Return the route for the next attempt, evolved from the attempts so far on the sensed map.
 
     In CONSERVATIVE mode the route is no longer than the driven path of the last attempt that
     reached the goal whenever a feasible route that short exists (that path's own shortcut is
-    one when the path lies in sensed free space). Deterministic for a given seed.
-    Raises :class:`NoSafeRouteError` when no route passes :func:`route_is_safe`.
+    one when the path lies in sensed free space). ``previous``, the route the last attempt
+    followed, is kept (its figures recomputed on the current map) unless it is no longer safe
+    or the new route improves on it by ``settings.min_improvement_m``. Deterministic for a given
+    seed. Raises :class:`NoSafeRouteError` when no route passes :func:`route_is_safe`.
     """
+    route = _evolve_new_route(attempts, sensed_map, start, goal, robot_radius_m, mode, seed,
+                              settings)
+    if previous is None:
+        return route
+    mode = Mode.parse(mode)
+    model = RouteCostModel(sensed_map, robot_radius_m, settings.hard_margin_m, mode, settings,
+                           endpoints=(np.asarray(start, float), np.asarray(goal, float)),
+                           margin_m=settings.margin_m)
+    points = np.asarray(previous.via_points, dtype=float)
+    if (model.figures(points)['forbidden_m'] > 0.0
+            or not route_is_safe(points, sensed_map, robot_radius_m, mode)):
+        return route
+    kept = _as_route(points, model)
+    if mode is Mode.CONSERVATIVE:
+        better = route.length_m < kept.length_m - settings.min_improvement_m
+    else:
+        better = route.cost < kept.cost - settings.min_improvement_m
+    return route if better else kept
+
+
+def _evolve_new_route(attempts, sensed_map, start, goal, robot_radius_m, mode, seed, settings):
+    """Evolve a route from the attempts alone (:func:`evolve_route` without ``previous``)."""
     mode = Mode.parse(mode)
     start = np.asarray(start, dtype=float).reshape(2)
     goal = np.asarray(goal, dtype=float).reshape(2)

@@ -175,6 +175,41 @@ def test_conservative_never_longer_than_the_last_attempt_and_ga_keeps_the_best()
     assert min_clearance(world, evolved.via_points) > 0.05
 
 
+def test_the_route_followed_is_kept_unless_the_new_one_is_clearly_better():
+    """A previous route that is still safe stays, figures recomputed; a marginal gain is not
+    worth a change, a clear gain or a newly sensed wall across the old route is."""
+    sensed = detour_map()
+    start, goal = (3.0, 3.0), (7.0, 3.0)
+    fresh = evolve_route([], sensed, start, goal, RADIUS, Mode.CONSERVATIVE, seed=1,
+                         settings=FAST)
+    # The same route nudged sideways: a few centimetres longer, still safe.
+    nudged = fresh.via_points.copy()
+    nudged[1:-1, 0] += 0.01
+    previous = evolve_route([], sensed, start, goal, RADIUS, Mode.CONSERVATIVE, seed=1,
+                            settings=FAST)
+    previous = type(previous)(nudged, previous.length_m, previous.cost, 0.0)
+    kept = evolve_route([], sensed, start, goal, RADIUS, Mode.CONSERVATIVE, seed=1,
+                        settings=FAST, previous=previous)
+    assert np.array_equal(kept.via_points, nudged)
+    assert kept.length_m == pytest.approx(polyline_length(nudged))
+    # A long detour as the previous route: the new, clearly shorter route replaces it.
+    a, b = fresh.via_points[0], fresh.via_points[1]
+    normal = np.array([b[1] - a[1], a[0] - b[0]]) / np.linalg.norm(b - a)
+    detour = np.vstack([a, (a + b) / 2 + 0.5 * normal, fresh.via_points[1:]])
+    assert route_is_safe(detour, sensed, RADIUS, Mode.CONSERVATIVE)
+    long_previous = type(fresh)(detour, polyline_length(detour), math.inf, 0.0)
+    replaced = evolve_route([], sensed, start, goal, RADIUS, Mode.CONSERVATIVE, seed=1,
+                            settings=FAST, previous=long_previous)
+    assert np.array_equal(replaced.via_points, fresh.via_points)
+    # A previous route straight through the sensed wall is never kept.
+    through = type(fresh)(np.array([start, goal]), 4.0, 4.0, 0.0)
+    assert not route_is_safe(through.via_points, sensed, RADIUS, Mode.EXPLORE)
+    safe = evolve_route([], sensed, start, goal, RADIUS, Mode.EXPLORE, seed=1, settings=FAST,
+                        previous=through)
+    assert not np.array_equal(safe.via_points, through.via_points)
+    assert route_is_safe(safe.via_points, sensed, RADIUS, Mode.EXPLORE)
+
+
 def test_a_fixed_seed_gives_the_same_route_and_leaves_global_random_alone():
     import random
     sensed = detour_map()

@@ -377,7 +377,8 @@ class Optimiser(Node):
         try:
             route = evolve_route(self.memory.attempts, self.memory.sensed_map, self.start_xy,
                                  self.goal_xy, self.robot_radius_m, self.mode,
-                                 self.seed + status.attempt, self.settings)
+                                 self.seed + status.attempt, self.settings,
+                                 previous=self.memory.last_route)
         except NoSafeRouteError as error:
             self.get_logger().error(f'attempt {status.attempt} ({status.state.value}): {error};'
                                     ' publishing no new route')
