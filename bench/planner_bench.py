@@ -8,7 +8,8 @@ points, and prints the median and 95th percentile of each stage: local problem, 
 goal test, the line of sight and the GAs), field solve and descent. It does so for the paper's
 GA and for the exhaustive table minimum that gives the same answers, beside the issue's target
 (median <= 10 ms from scan to segment). The node's own overhead (messages, controller) is not
-in these figures. The last line is machine-readable.
+in these figures. The last line is machine-readable. ``--node`` times the planner node instead,
+from a scan's arrival to its cmd_vel (:func:`node_main`).
 """
 
 from __future__ import annotations
@@ -88,5 +89,66 @@ def main() -> int:
     return 0
 
 
+def node_main() -> int:
+    """
+    Print the planner node's time from a scan's arrival to its cmd_vel, by stage; return 0.
+
+    Runs ``python bench/planner_bench.py --node``: the simulator (lockstep) and the planner
+    node on one private context and executor for the first attempt on two_walls; the node
+    times every scan it answers (wall clock), and the navigator splits that into local problem
+    (built on every scan), projection (GA), field and descent (on the scans that plan).
+    """
+    import rclpy
+    from rclpy.context import Context
+    from rclpy.executors import SingleThreadedExecutor
+    from rclpy.parameter import Parameter
+
+    from ehpf_ros.nodes.planner import Planner
+    from ehpf_ros.nodes.simulator import Simulator
+    from ehpf_ros.status import PlannerState
+
+    context = Context()
+    rclpy.init(context=context)
+    executor = SingleThreadedExecutor(context=context)
+    namespace = '/planner_bench'
+    planner = Planner(context=context, namespace=namespace, parameter_overrides=[
+        Parameter('lockstep', value=True), Parameter('attempts', value=1)])
+    simulator = Simulator(context=context, namespace=namespace, parameter_overrides=[
+        Parameter('lockstep', value=True), Parameter('real_time_factor', value=1000.0),
+        Parameter('lockstep_timeout_s', value=30.0)])
+    try:
+        for node in (planner, simulator):
+            executor.add_node(node)
+        while (planner.navigator.state is not PlannerState.FINISHED
+               and simulator.physics.time_s < 300.0):
+            executor.spin_once(timeout_sec=0.1)
+    finally:
+        executor.shutdown()
+        planner.destroy_node()
+        simulator.destroy_node()
+        rclpy.try_shutdown(context=context)
+    timings = planner.scan_timings
+    latency = np.array([t[0] for t in timings])
+    planned = np.array([t[2] for t in timings])
+    stages = ('local_problem_ms', 'projection_ms', 'field_ms', 'descent_ms')
+    print(f'planner_bench --node: {WORLD} attempt 1 through the nodes, '
+          f'{planner.navigator.path_length_m:.2f} m, {planner.navigator.local_fields} local '
+          f'fields, {len(timings)} scans ({int(planned.sum())} planned on)')
+    print(f'{"scans":>8} {"stat":>6} {"scan->cmd_vel":>14} '
+          + ' '.join(f'{s[:-3]:>14}' for s in stages))
+    for name, rows in (('all', np.ones(len(timings), bool)), ('planned', planned),
+                       ('tracking', ~planned)):
+        for stat, fn in (('median', np.median), ('p95', lambda t: np.percentile(t, 95))):
+            split = [fn([getattr(t[1], s) for t, keep in zip(timings, rows) if keep])
+                     for s in stages]
+            print(f'{name:>8} {stat:>6} {fn(latency[rows]):>14.2f} '
+                  + ' '.join(f'{v:>14.2f}' for v in split))
+    print(f'planner_bench --node: median_ms={np.median(latency):.2f} '
+          f'p95_ms={np.percentile(latency, 95):.2f} '
+          f'planned_median_ms={np.median(latency[planned]):.2f} '
+          f'target_median_ms={TARGET_MEDIAN_MS:.1f}')
+    return 0
+
+
 if __name__ == '__main__':
-    sys.exit(main())
+    sys.exit(node_main() if '--node' in sys.argv[1:] else main())

@@ -127,7 +127,8 @@ class Planner(Node):
         self.navigator = Navigator(RobotModel.of(self.world), config)
         self.phase = Phase.RUNNING
         self.latencies_ms: list[float] = []  # scan arrival -> its cmd_vel, wall [ms]
-        self.stage_times = []  # StageTimes of every answered scan that was planned on
+        # Per scan answered by the navigator: (latency [ms], its StageTimes, planned on it).
+        self.scan_timings: list[tuple[float, object, bool]] = []
         self.cmd_count = 0
         self._odoms: OrderedDict[float, np.ndarray] = OrderedDict()  # stamp -> pose
         self._pending = None  # (scan, arrival wall [s]) waiting for its odometry
@@ -244,8 +245,7 @@ class Planner(Node):
             self._start_reset(stamp)
             return
         self._publish_command(step.command, arrival)
-        if step.plans:
-            self.stage_times.append(step.times)
+        self.scan_timings.append((self.latencies_ms[-1], step.times, bool(step.plans)))
 
     def _publish_command(self, command, arrival: float):
         self.cmd_pub.publish(conversions.twist_message(*command))
