@@ -16,6 +16,13 @@ module, so each GA seeds it from :attr:`GAConfig.seed` and restores its state af
 
 Points already visited count against a candidate (:func:`visited_penalty`), added to both
 fitness functions, so that the robot does not oscillate between two frontiers.
+
+Given the returns of the attempt's earlier scans, the choice also looks at the known geometry
+(:class:`KnownGeometry`): the second term of eqs. 5 and 6 becomes the length of the way round
+what is known (unknown space counted free, walls seen running out of the range continued,
+:func:`wall_continuations`), the line of sight is taken only where its way on is clear of it,
+and where every frontier arc turns away from a way on that the scan cannot yet show (a narrow
+passage beside a wall's end), q_p gets closer to it instead (:func:`approach_point`).
 """
 
 from __future__ import annotations
@@ -27,11 +34,32 @@ from enum import Enum
 
 from deap import base, creator, tools
 import numpy as np
+from scipy import ndimage
+from scipy.sparse import coo_matrix
+from scipy.sparse.csgraph import dijkstra
 
-from ehpf_ros.local_problem import LocalProblem
+from ehpf_ros.grid import Grid
+from ehpf_ros.local_problem import FrontierKind, LocalProblem, near_points
 
 QUADRANT_RAD = math.pi / 2.0
 TOURNAMENT_SIZE = 2  # binary tournaments
+KNOWN_RESOLUTION_M = 0.1  # [m/cell] of the grid behind the cost to go round known obstacles
+KNOWN_MARGIN_M = 1.0  # [m] that grid reaches this far beyond the robot, the goal and the hits
+WAY_ON_M = 1.0  # [m] along the way on to the goal that a robot looks towards (KnownGeometry)
+# A detour the frontier arcs force that is worth getting closer for, as a fraction of the
+# usable radius (one step): a failed approach costs about a step there and back.
+APPROACH_GAIN = 0.5
+APPROACH_MIN_STEP = 0.25  # of the usable radius: the shortest step that gets closer
+APPROACH_TIE_M = 0.05  # [m] approach points this close to the best count as equal: go farthest
+WALL_RUN_M = 1.0  # [m] how far on a wall seen running out of the range is taken to go
+LIKELY_WALL_FACTOR = 5.0  # crossing where a wall probably runs on costs this many times its length
+WALL_RUN_SPACING_M = 0.025  # [m] between the points that stand for that continuation
+OPEN_END_PROBE_M = 0.1  # [m] a wall gone on this far past its last return would have been seen
+WALL_DIRECTION_M = 0.3  # [m] the returns this close to a wall's last one give its direction
+SEALED_COST_M = 1e6  # [m] the cost to go of a candidate that known obstacles seal off
+# Moves of the cost-to-go search (16-connected: within 2.7 % of the straight length in any
+# direction, where 8-connected moves are up to 8 % long and bias the choice by direction).
+MOVES = ((0, 1), (1, 0), (1, 1), (1, -1), (1, 2), (2, 1), (1, -2), (2, -1))
 
 if not hasattr(creator, 'EhpfFitnessMin'):
     creator.create('EhpfFitnessMin', base.Fitness, weights=(-1.0,))
@@ -45,6 +73,7 @@ class ProjectionMethod(Enum):
     GOAL = 'goal'
     LINE_OF_SIGHT = 'line_of_sight'
     GA = 'ga'
+    APPROACH = 'approach'  # inside the sensed region, closer to a way on the arcs do not show
 
 
 @dataclass(frozen=True)
@@ -57,6 +86,10 @@ class GAConfig:
     ``obstacle_weight`` [m^2] scales the paper's 1/|r - r_obst| term of eq. 6 (1 in the paper);
     ``visited_weight`` [m] and ``visited_radius_m`` shape :func:`visited_penalty`; the radius
     defaults to the problem's usable radius (one step), so the whole way back is penalised.
+    With the look at the known geometry (:class:`KnownGeometry`) the remembered walls already
+    keep the robot from turning back for nothing, and the way on may well lead back past where
+    it has been (out of a dead end): ``visited_weight_known`` replaces ``visited_weight`` then,
+    small enough not to block that way and enough to break cycles among near-equal choices.
     ``exhaustive`` takes the exact minimum of each fitness table instead of running the GA: the
     tables hold only 50 positions per arc, so this gives the GA's answer at a fraction of its
     cost; the paper's GA stays the default.
@@ -71,6 +104,7 @@ class GAConfig:
     stall_generations: int = 4
     obstacle_weight: float = 0.1  # [m^2]
     visited_weight: float = 3.0  # [m]
+    visited_weight_known: float = 1.0  # [m], instead, when the known geometry is looked at
     visited_radius_m: float | None = None  # [m]; None: the usable radius of the problem
     exhaustive: bool = False
 
@@ -102,13 +136,18 @@ def fitness_eq6(q_prev, r, q_next, r_obst, obstacle_weight: float = 1.0) -> np.n
     planner takes q_next = the goal, since q_{p+1} is not known yet. ``obstacle_weight`` is w
     [m^2] (1 in the paper, whose eq. 6 adds metres and inverse metres).
     """
+    return fitness_eq5(q_prev, r, q_next) + obstacle_repulsion(r, r_obst, obstacle_weight)
+
+
+def obstacle_repulsion(r, r_obst, obstacle_weight: float = 1.0) -> np.ndarray:
+    """Return eq. 6's safety term, the sum over k of w / |r - r_obst_k|, for each r (..., 2)."""
     r = np.asarray(r, dtype=float)
     ends = np.asarray(r_obst, dtype=float).reshape(-1, 2)
     repulsion = np.zeros(r.shape[:-1])
     for end in ends:
         repulsion = repulsion + obstacle_weight / np.maximum(
             np.linalg.norm(r - end, axis=-1), np.finfo(float).eps)
-    return fitness_eq5(q_prev, r, q_next) + repulsion
+    return repulsion
 
 
 def visited_penalty(r, visited_xy, weight_m: float, radius_m: float) -> np.ndarray:
@@ -125,6 +164,199 @@ def visited_penalty(r, visited_xy, weight_m: float, radius_m: float) -> np.ndarr
         return np.zeros(r.shape[:-1])
     d = np.linalg.norm(r[..., None, :] - visited, axis=-1)
     return weight_m * np.clip(1.0 - d / radius_m, 0.0, None).sum(axis=-1)
+
+
+class KnownGeometry:
+    """
+    The obstacles seen so far this attempt, and the length of the way round them to the goal.
+
+    Every return of every scan so far is an obstacle point. A cell of a coarse grid
+    (:data:`KNOWN_RESOLUTION_M`) is blocked when its centre lies within the robot radius of one,
+    so that a gap the disk fits through stays open; with ``bounds`` (xmin, ymin, xmax, ymax)
+    [m], the outer walls that the planner knows of, nothing outside them is a way on (the cost
+    to go of a point outside, or of one sealed off, is inf). Unknown space counts as free
+    (nothing is known about it), so :meth:`cost_to_goal` is the length of the shortest way on
+    that the robot can still hope for: the straight distance (eq. 5's second term) where the
+    straight line to the goal is clear of the known obstacles, else a 16-connected grid path
+    round them, crossing the cells near ``likely_hits`` (:func:`wall_continuations`) at
+    :data:`LIKELY_WALL_FACTOR` times their length. This is what lets the GA choose between the
+    two ends of a wall by what it has seen of the wall, and stay with its choice: each step
+    along the wall shows more of it, which makes the way back round the other end longer. The
+    grid search runs once, on the first :meth:`goal_distance` or :meth:`cost_to_goal` that
+    needs it.
+    """
+
+    def __init__(self, hits, goal_xy, around_xy, radius_m: float,
+                 resolution: float = KNOWN_RESOLUTION_M, likely_hits=(), bounds=None):
+        self.hits = np.asarray(hits, dtype=float).reshape(-1, 2)
+        self.goal = np.asarray(goal_xy, dtype=float)
+        self.bounded = bounds is not None
+        likely_hits = np.asarray(likely_hits, dtype=float).reshape(-1, 2)
+        around = np.vstack([np.asarray(around_xy, dtype=float).reshape(-1, 2),
+                            self.goal[None, :], self.hits, likely_hits])
+        lo = around.min(axis=0) - KNOWN_MARGIN_M
+        hi = around.max(axis=0) + KNOWN_MARGIN_M
+        if bounds is not None:  # the outer walls: no way on runs outside them
+            lo = np.maximum(lo, np.asarray(bounds[:2], dtype=float))
+            hi = np.minimum(hi, np.asarray(bounds[2:], dtype=float))
+        grid = Grid.covering((lo[0], lo[1], hi[0], hi[1]), resolution)
+        blocked = near_points(grid, self.hits, radius_m, among=np.ones(grid.shape, dtype=bool))
+        if bounds is not None:
+            centres = grid.centres()
+            blocked |= ((centres[..., 0] < bounds[0] + radius_m)
+                        | (centres[..., 0] > bounds[2] - radius_m)
+                        | (centres[..., 1] < bounds[1] + radius_m)
+                        | (centres[..., 1] > bounds[3] - radius_m))
+        self.goal_cell = tuple(int(v) for v in grid.cell_of(self.goal))
+        self.goal_inside = bool(grid.contains(np.array(self.goal_cell)))
+        if self.goal_inside:
+            blocked[self.goal_cell] = False
+        self.grid = grid.with_free(~blocked)
+        # Cells near points where a wall probably is (wall_continuations) cost
+        # LIKELY_WALL_FACTOR times their length to cross: not sealed, as a door may be there.
+        self.likely = near_points(grid, likely_hits, radius_m, among=~blocked)
+        if self.goal_inside:
+            self.likely[self.goal_cell] = False
+        self._distance = None
+
+    def clear_to_goal(self, points) -> np.ndarray:
+        """Return whether the straight line from each point (P, 2) to the goal is clear."""
+        points = np.asarray(points, dtype=float).reshape(-1, 2)
+        if not len(points):
+            return np.zeros(0, dtype=bool)
+        longest = float(np.linalg.norm(self.goal - points, axis=1).max())
+        t = np.linspace(0.0, 1.0, max(2, int(np.ceil(2.0 * longest / self.grid.resolution)) + 1))
+        samples = points[:, None, :] + t[None, :, None] * (self.goal - points)[:, None, :]
+        cells = self.grid.cell_of(samples)
+        inside = self.grid.contains(cells)
+        # Off the grid lies nothing known, or, with bounds, the outside of the outer walls.
+        clear = np.full(inside.shape, not self.bounded)
+        clear[inside] = (self.grid.free & ~self.likely)[cells[inside][:, 0], cells[inside][:, 1]]
+        return clear.all(axis=1)
+
+    def goal_distance(self) -> np.ndarray:
+        """
+        Return the grid path length [m] from every cell to the goal's cell (inf: sealed off).
+
+        Blocked cells get their free neighbours' length plus a diagonal, twice over, so that a
+        point just inside the coarse inflation (a frontier position near a wall) still has one.
+        """
+        if self._distance is not None:
+            return self._distance
+        if not self.goal_inside:  # a goal outside the outer walls: nothing leads there
+            self._distance = np.full(self.grid.shape, np.inf)
+            return self._distance
+        free = self.grid.free
+        rows, cols = free.shape
+        index = np.arange(rows * cols).reshape(rows, cols)
+        heads, tails, lengths = [], [], []
+        for dr, dc in MOVES:
+            window = (slice(0, rows - dr), slice(max(0, -dc), cols - max(0, dc)))
+
+            def shifted(array, r, c, window=window):
+                return array[window[0].start + r:window[0].stop + r,
+                             window[1].start + c:window[1].stop + c]
+
+            ok = shifted(free, 0, 0) & shifted(free, dr, dc)
+            if abs(dr) + abs(dc) == 3:  # a knight's move crosses the two cells between
+                mid = (int(dr / 2), int(dc / 2))
+                ok &= shifted(free, *mid) & shifted(free, dr - mid[0], dc - mid[1])
+            heads.append(shifted(index, 0, 0)[ok])
+            tails.append(shifted(index, dr, dc)[ok])
+            likely = (shifted(self.likely, 0, 0) | shifted(self.likely, dr, dc))[ok]
+            lengths.append(math.hypot(dr, dc) * self.grid.resolution
+                           * np.where(likely, LIKELY_WALL_FACTOR, 1.0))
+        graph = coo_matrix((np.concatenate(lengths),
+                            (np.concatenate(heads), np.concatenate(tails))),
+                           shape=(rows * cols, rows * cols)).tocsr()
+        distance = dijkstra(graph, directed=False,
+                            indices=int(index[self.goal_cell])).reshape(rows, cols)
+        distance[~free] = np.inf
+        step = math.sqrt(2.0) * self.grid.resolution
+        for _ in range(2):
+            nearby = ndimage.minimum_filter(distance, size=3, mode='constant', cval=np.inf)
+            distance = np.where(free, distance, np.minimum(distance, nearby + step))
+        self._distance = distance
+        return distance
+
+    def way_on(self, point, distance_m: float = WAY_ON_M) -> float:
+        """
+        Return the bearing [rad] from ``point`` of the way on to the goal, ``distance_m`` along.
+
+        The straight bearing where the line to the goal is clear, else the direction to the end
+        of :meth:`descent`: where a robot with a narrow sensor should look next.
+        """
+        point = np.asarray(point, dtype=float)
+        target = self.goal
+        if not self.clear_to_goal(point[None, :])[0]:
+            target = self.descent(point, distance_m)[-1]
+        return math.atan2(target[1] - point[1], target[0] - point[0])
+
+    def descent(self, point, distance_m: float) -> np.ndarray:
+        """Return the cell centres (K, 2) [m] of the steepest descent of the grid path length."""
+        distance = self.goal_distance()
+        cell = self.grid.cell_of(np.asarray(point, dtype=float))
+        steps = np.array([(dr, dc) for dr, dc in MOVES] + [(-dr, -dc) for dr, dc in MOVES])
+        path = [cell]
+        travelled = 0.0
+        while travelled < distance_m and self.grid.contains(cell):
+            around = cell + steps
+            inside = self.grid.contains(around)
+            around = around[inside]
+            best = around[np.argmin(distance[around[:, 0], around[:, 1]])]
+            if not distance[tuple(best)] < distance[tuple(cell)]:
+                break
+            travelled += float(np.hypot(*(best - cell))) * self.grid.resolution
+            cell = best
+            path.append(cell)
+        return self.grid.centre_of(np.array(path))
+
+    def cost_to_goal(self, points) -> np.ndarray:
+        """Return the length [m] of the shortest hoped-for way from each point to the goal."""
+        points = np.asarray(points, dtype=float).reshape(-1, 2)
+        cost = np.linalg.norm(self.goal - points, axis=1)
+        around = ~self.clear_to_goal(points)
+        if around.any():
+            cells = self.grid.cell_of(points[around])
+            inside = self.grid.contains(cells)
+            detour = np.full(len(cells), np.inf)
+            detour[inside] = self.goal_distance()[cells[inside, 0], cells[inside, 1]]
+            cost[around] = np.maximum(cost[around], detour)
+        return cost
+
+
+def wall_continuations(problem: LocalProblem, length_m: float = WALL_RUN_M) -> np.ndarray:
+    """
+    Return points (K, 2) [m] that continue the walls this scan saw running out of its range.
+
+    A rim arc's obstacle end is where the returns of a wall stop and the beams beside them see
+    nothing. If the wall, gone straight on by :data:`OPEN_END_PROBE_M` in the direction of its
+    returns near that end (:data:`WALL_DIRECTION_M`), would lie beyond the range, the beams
+    could not have seen it go on: it left the sensed disc there and its true end is out of
+    sight. Taken as ending right there (unknown counted free), a long wall seen across the view
+    would look shortest to pass on its unseen side, while an end the beams saw past is known to
+    be an end. So such a wall is continued straight on, ``length_m`` beyond its last return;
+    :class:`KnownGeometry` prices crossing the continuation rather than sealing it.
+    """
+    ends = [arc.obstacle_ends for arc in problem.arcs if arc.kind is FrontierKind.RIM]
+    if not ends or not len(problem.hits):
+        return np.zeros((0, 2))
+    ends = np.vstack(ends)
+    steps = np.arange(1, int(length_m / WALL_RUN_SPACING_M) + 1) * WALL_RUN_SPACING_M
+    points = []
+    for end in ends:
+        near = problem.hits[np.linalg.norm(problem.hits - end, axis=1) <= WALL_DIRECTION_M]
+        if len(near) < 3:
+            continue
+        centred = near - near.mean(axis=0)
+        direction = np.linalg.svd(centred, full_matrices=False)[2][0]
+        if np.dot(direction, end - near.mean(axis=0)) < 0.0:
+            direction = -direction
+        probe = end + OPEN_END_PROBE_M * direction
+        if np.linalg.norm(probe - problem.robot_xy) < problem.sensor_range_m:
+            continue  # the beams would have seen the wall go on: it ends here
+        points.append(end + steps[:, None] * direction)
+    return np.vstack(points) if points else np.zeros((0, 2))
 
 
 def arc_positions(points: np.ndarray, count: int) -> np.ndarray:
@@ -230,13 +462,19 @@ def line_of_sight_point(problem: LocalProblem, goal_xy, usable_arcs,
 
 
 def choose_projected_point(problem: LocalProblem, goal_xy, visited_xy, config: GAConfig,
-                           excluded_arcs=()) -> ProjectedPoint | None:
+                           excluded_arcs=(), known_hits=None,
+                           bounds=None) -> ProjectedPoint | None:
     """
     Return q_p for this scan, or None when no free arc is left (stuck, or the goal unreachable).
 
     ``visited_xy`` (V, 2) are points already visited this attempt (scan positions, earlier
     q_p); ``excluded_arcs`` are indices into ``problem.arcs`` not to be chosen (a frontier that
-    brought no progress).
+    brought no progress). ``known_hits`` (H, 2), the returns of the earlier scans of this
+    attempt, turn on the look at the known geometry (:class:`KnownGeometry`, with this scan's
+    hits added): the second term of eqs. 5 and 6 becomes the way round the known obstacles
+    instead of the straight distance, and the line of sight is taken only where its straight
+    way on to the goal is clear of them. None keeps the paper's purely local choice.
+    ``bounds`` (xmin, ymin, xmax, ymax) [m] are the outer walls, known before any scan.
     """
     robot = problem.robot_xy
     goal = np.asarray(goal_xy, dtype=float)
@@ -249,12 +487,21 @@ def choose_projected_point(problem: LocalProblem, goal_xy, visited_xy, config: G
     # Where the robot stands now is not "already visited": only earlier points count.
     visited_xy = np.asarray(visited_xy, dtype=float).reshape(-1, 2)
     visited_xy = visited_xy[np.linalg.norm(visited_xy - robot, axis=1) > problem.grid.resolution]
+    known = None
+    if known_hits is not None:
+        known = KnownGeometry(np.vstack([np.asarray(known_hits, float).reshape(-1, 2),
+                                         problem.hits]),
+                              goal, np.vstack([robot[None, :], visited_xy]),
+                              problem.robot_radius_m, likely_hits=wall_continuations(problem),
+                              bounds=bounds)
+
+    weight = config.visited_weight if known is None else config.visited_weight_known
 
     def penalty(points):
-        return visited_penalty(points, visited_xy, config.visited_weight, radius)
+        return visited_penalty(points, visited_xy, weight, radius)
 
     sight = line_of_sight_point(problem, goal, usable, penalty)
-    if sight is not None:
+    if sight is not None and (known is None or known.clear_to_goal(np.array([sight.xy]))[0]):
         return sight
     if not usable:
         return None
@@ -262,22 +509,70 @@ def choose_projected_point(problem: LocalProblem, goal_xy, visited_xy, config: G
     positions = [arc_positions(problem.arcs[i].points, config.positions_per_arc) for i in usable]
     owner = np.concatenate([np.full(len(p), i) for i, p in zip(usable, positions)])
     positions = np.vstack(positions)
+    to_goal = np.linalg.norm(goal - positions, axis=1)
+    if known is not None:
+        detour = known.cost_to_goal(positions)
+        if np.isfinite(detour).any():  # else the known obstacles seal the goal off: eq. 5
+            to_goal = np.minimum(detour, SEALED_COST_M)
+    from_robot = np.linalg.norm(positions - robot, axis=1)
+    fitness = from_robot + to_goal + penalty(positions)  # eq. 5 (+ the visited penalty)
     quadrant = quadrant_of(robot, positions)
     best = None  # (fitness, position index)
     for q in range(4):
         members = np.flatnonzero(quadrant == q)
         if len(members) == 0:
             continue
-        table = fitness_eq5(robot, positions[members], goal) + penalty(positions[members])
+        table = fitness[members]
         pick = ga_minimise(table, config, stream=q)
         if best is None or table[pick] < best[0]:
             best = (float(table[pick]), members[pick])
     arc_index = int(owner[best[1]])
     arc = problem.arcs[arc_index]
     along = arc_positions(arc.points, config.positions_per_arc)
-    table = (fitness_eq6(robot, along, goal, arc.obstacle_ends, config.obstacle_weight)
+    along_to_goal = np.linalg.norm(goal - along, axis=1)
+    if known is not None and np.isfinite(known.cost_to_goal(along)).any():
+        along_to_goal = np.minimum(known.cost_to_goal(along), SEALED_COST_M)
+    table = (np.linalg.norm(along - robot, axis=1) + along_to_goal  # eq. 6
+             + obstacle_repulsion(along, arc.obstacle_ends, config.obstacle_weight)
              + penalty(along))
     chosen = ga_minimise(table, config, stream=4)
     xy = along[chosen]
+    if known is not None:
+        closer = approach_point(problem, known, penalty,
+                                best[0] - APPROACH_GAIN * problem.usable_radius_m)
+        if closer is not None:
+            return closer
     return ProjectedPoint((float(xy[0]), float(xy[1])), ProjectionMethod.GA, arc_index,
                           float(table[chosen]))
+
+
+def approach_point(problem: LocalProblem, known: KnownGeometry, penalty,
+                   below: float) -> ProjectedPoint | None:
+    """
+    Return a reachable point that gets closer to the way on, if it beats ``below`` (eq. 5) [m].
+
+    The frontier arcs are only where the beams ran out. Where the known geometry shows the way
+    on through a passage that this scan cannot yet show free to its far side (a gap beside a
+    wall's end seen at a grazing angle, too narrow on the first look), every arc turns away and
+    costs a detour. Then the robot gets closer instead: to the reachable cell, at least
+    :data:`APPROACH_MIN_STEP` of the usable radius away, with the least eq. 5 fitness (the known
+    way on as its second term) plus the visited penalty, the farthest of the near-equal ones.
+    """
+    cells = np.argwhere(problem.reachable)
+    xy = problem.grid.centre_of(cells)
+    step = np.linalg.norm(xy - problem.robot_xy, axis=1)
+    keep = step >= APPROACH_MIN_STEP * problem.usable_radius_m
+    xy, step = xy[keep], step[keep]
+    known_cells = known.grid.cell_of(xy)
+    inside = known.grid.contains(known_cells)
+    if not inside.any():
+        return None
+    xy, step, known_cells = xy[inside], step[inside], known_cells[inside]
+    fitness = (step + known.goal_distance()[known_cells[:, 0], known_cells[:, 1]]
+               + penalty(xy))
+    if not fitness.min() < below:
+        return None
+    near_best = np.flatnonzero(fitness <= fitness.min() + APPROACH_TIE_M)
+    pick = near_best[np.argmax(step[near_best])]
+    return ProjectedPoint((float(xy[pick, 0]), float(xy[pick, 1])), ProjectionMethod.APPROACH,
+                          None, float(fitness[pick]))

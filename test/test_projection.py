@@ -11,7 +11,8 @@ from ehpf_ros import projection
 from ehpf_ros.local_problem import build_local_problem
 from ehpf_ros.physics import cast_rays, WallGeometry
 from ehpf_ros.projection import (choose_projected_point, fitness_eq5, fitness_eq6, GAConfig,
-                                 ga_minimise, ProjectionMethod, visited_penalty)
+                                 ga_minimise, KnownGeometry, ProjectionMethod, visited_penalty,
+                                 wall_continuations)
 
 FULL_CIRCLE = np.arange(360) * np.pi / 180.0
 RANGE = 1.5  # [m]
@@ -132,3 +133,59 @@ def test_creator_classes_are_created_once():
         runpy.run_path(projection.__file__)  # a second import, leaving sys.modules alone
     assert not [w for w in caught if 'already been created' in str(w.message)]
     assert projection.creator.EhpfViaPoint is via_point
+
+
+def test_the_cost_to_go_is_straight_where_clear_and_round_a_known_wall_else():
+    """KnownGeometry: the straight distance past nothing; round a 2 m wall, its grid length."""
+    wall = np.stack([np.zeros(81), np.linspace(-1.0, 1.0, 81)], axis=1)  # x = 0, |y| <= 1
+    known = KnownGeometry(wall, (1.0, 0.0), np.array([[-1.0, 0.0]]), RADIUS)
+    assert known.cost_to_goal([[1.0, 3.0]]) == pytest.approx([3.0])  # clear: exactly straight
+    # Round either end: two legs of sqrt(1 + 1.2^2) past the end inflated by the radius, less
+    # the corner the disk cuts; the 16-connected grid path is at most 2.7 % long.
+    cost = known.cost_to_goal([[-1.0, 0.0]])[0]
+    assert 2.95 < cost < 2.0 * np.hypot(1.0, 1.2) * 1.027
+    assert abs(abs(known.way_on((-1.0, 0.0))) - np.pi / 2) < 0.8  # up or down, not on
+    # The outer walls seal what lies outside them, and a wall to them seals off the goal.
+    boxed = KnownGeometry(wall, (1.0, 0.0), np.array([[-1.0, 0.0]]), RADIUS,
+                          bounds=(-2.0, -1.0, 2.0, 1.0))
+    assert boxed.cost_to_goal([[-1.0, 0.0], [1.0, 0.5]]) == pytest.approx([np.inf, 0.5])
+
+
+def test_a_wall_running_out_of_the_range_is_continued_and_a_seen_end_is_not():
+    """wall_continuations: points beyond the end the range cut off, along the wall, none else."""
+    problem = problem_among([[0.9, -1.1, 0.9, 3.0]])  # lower end seen at 1.42 m, upper cut off
+    points = wall_continuations(problem, length_m=1.0)
+    assert len(points) == 40
+    assert points[:, 0] == pytest.approx(0.9, abs=0.1)  # straight on along the wall
+    assert points[:, 1].min() > 1.1 and points[:, 1].max() == pytest.approx(2.2, abs=0.1)
+    assert len(wall_continuations(problem_among([[0.9, -1.0, 0.9, 1.0]]))) == 0  # both seen
+
+
+@pytest.mark.parametrize('exhaustive', [False, True])
+def test_the_known_geometry_picks_the_wall_end_in_view_over_the_one_out_of_range(exhaustive):
+    """
+    A slanted wall, its lower end in view and its upper part cut off by the range.
+
+    Eq. 5 alone passes it on the upper side, nearer the line of sight, as if the wall ended
+    where the beams stop seeing it; the look at the known geometry goes round the end it saw.
+    """
+    problem = problem_among([[0.5, -1.2, 1.4, 2.0]])
+    config = GAConfig(exhaustive=exhaustive)
+    local = choose_projected_point(problem, (8.0, 0.0), NO_VISITS, config)
+    assert local.method is ProjectionMethod.GA and local.xy[1] > 0.5
+    known = choose_projected_point(problem, (8.0, 0.0), NO_VISITS, config,
+                                   known_hits=np.zeros((0, 2)))
+    assert known.method is ProjectionMethod.GA and known.xy[1] < -1.1
+
+
+def test_the_known_geometry_keeps_the_line_of_sight_only_if_its_way_on_is_clear():
+    """Open space now, but a wall seen earlier across the way to the goal: no line of sight."""
+    problem = problem_among([])
+    earlier = np.stack([np.full(161, 3.0), np.linspace(-4.0, 4.0, 161)], axis=1)
+    assert choose_projected_point(problem, (6.0, 0.0), NO_VISITS, GAConfig(),
+                                  known_hits=np.zeros((0, 2))).method \
+        is ProjectionMethod.LINE_OF_SIGHT
+    chosen = choose_projected_point(problem, (6.0, 0.0), NO_VISITS, GAConfig(exhaustive=True),
+                                    known_hits=earlier)
+    assert chosen.method is ProjectionMethod.GA
+    assert abs(chosen.xy[1]) > 0.8  # heading for an end of the known wall
