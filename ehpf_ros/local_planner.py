@@ -22,14 +22,15 @@ from enum import Enum
 import numpy as np
 
 from ehpf_ros import field
-from ehpf_ros.local_problem import (build_local_problem, line_samples, LocalProblem,
-                                    WALL_MARGIN_M)
+from ehpf_ros.local_problem import (build_local_problem, FULL_CIRCLE_RAD, line_samples,
+                                    LocalProblem, WALL_MARGIN_M)
 from ehpf_ros.physics import beam_angles, cast_rays, WallGeometry
-from ehpf_ros.projection import (choose_projected_point, GAConfig, ProjectedPoint,
-                                 ProjectionMethod)
+from ehpf_ros.projection import (choose_projected_point, GAConfig, KnownGeometry,
+                                 ProjectedPoint, ProjectionMethod)
 from ehpf_ros.world import Sensor, World
 
 RESOLUTION_M = 0.05  # [m/cell] of the local grids
+HIT_MEMORY_RESOLUTION_M = 0.025  # [m] returns of an attempt closer than this are kept once
 MAX_SCANS = 80  # scans before an offline attempt gives up
 
 
@@ -153,13 +154,16 @@ def solve_segment(problem: LocalProblem, target_xy, config: PlannerConfig):
 def plan_step(pose, angles_body: np.ndarray, ranges: np.ndarray, sensor: Sensor,
               robot_radius_m: float, goal_xy, visited_xy=(),
               config: PlannerConfig = PlannerConfig(), excluded_arcs=(),
-              range_min_m: float = 0.0) -> LocalPlan:
+              range_min_m: float = 0.0, known_hits=None, bounds=None) -> LocalPlan:
     """
     Plan the next segment from one scan taken at ``pose`` (x, y, yaw).
 
     Raises :class:`ehpf_ros.local_problem.ScanError` for a malformed scan (no beams, lengths
     that disagree, no valid beam) or a non-finite pose. ``visited_xy`` are the points already
-    visited this attempt; ``excluded_arcs`` are frontier arcs of this scan not to be chosen.
+    visited this attempt; ``excluded_arcs`` are frontier arcs of this scan not to be chosen;
+    ``known_hits`` are the returns of the earlier scans of this attempt (:func:`remember_hits`),
+    for the look at the known geometry in :func:`ehpf_ros.projection.choose_projected_point`,
+    and ``bounds`` (xmin, ymin, xmax, ymax) [m] the outer walls it may assume.
     """
     started = time.perf_counter()
     problem = build_local_problem(pose, angles_body, ranges, sensor.range_m, sensor.fov_rad,
@@ -169,7 +173,8 @@ def plan_step(pose, angles_body: np.ndarray, ranges: np.ndarray, sensor: Sensor,
     problem_ms = (time.perf_counter() - started) * 1e3
     started = time.perf_counter()
     visited = np.asarray(visited_xy, dtype=float).reshape(-1, 2)
-    projected = choose_projected_point(problem, goal_xy, visited, config.ga, excluded_arcs)
+    projected = choose_projected_point(problem, goal_xy, visited, config.ga, excluded_arcs,
+                                       known_hits, bounds)
     projection_ms = (time.perf_counter() - started) * 1e3
     if projected is None:
         return LocalPlan(PlanStatus.NO_FRONTIER, problem, None, None, np.zeros((0, 2)),
@@ -178,6 +183,22 @@ def plan_step(pose, angles_body: np.ndarray, ranges: np.ndarray, sensor: Sensor,
     status = PlanStatus.SEGMENT if len(segment) >= 2 else PlanStatus.NO_PATH
     return LocalPlan(status, problem, projected, harmonic, segment,
                      StageTimes(problem_ms, projection_ms, field_ms, descent_ms))
+
+
+def remember_hits(known_hits, new_hits, resolution_m: float = HIT_MEMORY_RESOLUTION_M):
+    """
+    Return the returns seen so far (H, 2) [m] with the new ones added, one per small cell.
+
+    Scans overlap, so most returns fall where earlier ones did; keeping one point per
+    ``resolution_m`` cell keeps the memory of an attempt to the size of the walls it has seen.
+    """
+    points = np.vstack([np.asarray(known_hits, dtype=float).reshape(-1, 2),
+                        np.asarray(new_hits, dtype=float).reshape(-1, 2)])
+    if not len(points):
+        return points
+    _, first = np.unique(np.floor(points / resolution_m).astype(np.int64), axis=0,
+                         return_index=True)
+    return points[np.sort(first)]
 
 
 def segment_blocked(segment: np.ndarray, problem: LocalProblem) -> bool:
@@ -224,17 +245,22 @@ def scan_at(world: World, walls: WallGeometry, pose) -> tuple[np.ndarray, np.nda
 
 
 def simulate_first_attempt(world: World, config: PlannerConfig = PlannerConfig(),
-                           max_scans: int = MAX_SCANS) -> FirstAttempt:
+                           max_scans: int = MAX_SCANS, start=None,
+                           known_geometry: bool = True) -> FirstAttempt:
     """
     Drive the first attempt offline: scan, plan, move exactly along the segment, repeat.
 
     The heading after a segment is the direction of its last stretch, so a 180 degree sensor
     looks where the robot went. When a scan leaves no free arc, the robot turns by its field of
-    view and scans again (once per turn up to a full turn) before it gives up.
+    view and scans again (once per turn up to a full turn) before it gives up. ``start`` (x, y,
+    yaw) replaces the world's start pose. With ``known_geometry`` every plan sees the returns of
+    the scans before it (:func:`remember_hits`) and the world's bounds (its outer walls);
+    without, each plan knows only its own scan.
     """
     walls = WallGeometry.of(world.segments(include_bounds=True), world.wall_thickness_m / 2)
-    pose = tuple(float(v) for v in world.start)
+    pose = tuple(float(v) for v in (world.start if start is None else start))
     path = [np.array(pose[:2])]
+    known_hits = np.zeros((0, 2))
     visited = [np.array(pose[:2])]
     plans = []
     turns = 0
@@ -243,8 +269,10 @@ def simulate_first_attempt(world: World, config: PlannerConfig = PlannerConfig()
     for _ in range(max_scans):
         angles, ranges = scan_at(world, walls, pose)
         plan = plan_step(pose, angles, ranges, world.sensor, world.robot_radius_m, world.goal,
-                         visited, config)
+                         visited, config, known_hits=known_hits if known_geometry else None,
+                         bounds=world.bounds if known_geometry else None)
         plans.append(plan)
+        known_hits = remember_hits(known_hits, plan.problem.hits)
         if plan.status is not PlanStatus.SEGMENT:
             turns += 1
             if turns * world.sensor.fov_rad > 2.0 * math.pi + 1e-9:
@@ -257,8 +285,13 @@ def simulate_first_attempt(world: World, config: PlannerConfig = PlannerConfig()
         segment = plan.segment
         path.extend(segment[1:])
         heading = segment[-1] - segment[-2]
-        pose = (float(segment[-1, 0]), float(segment[-1, 1]),
-                math.atan2(heading[1], heading[0]))
+        yaw = math.atan2(heading[1], heading[0])
+        if known_geometry and world.sensor.fov_rad < FULL_CIRCLE_RAD:
+            # A narrow sensor looks along the way on round what is known, not back the way
+            # the last stretch happened to come (the door it stands in, the wall it passed).
+            yaw = KnownGeometry(known_hits, world.goal, segment, world.robot_radius_m,
+                                bounds=world.bounds).way_on(segment[-1])
+        pose = (float(segment[-1, 0]), float(segment[-1, 1]), yaw)
         visited.append(segment[-1])
         if plan.goal_in_view:
             reached = True

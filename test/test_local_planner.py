@@ -1,10 +1,12 @@
 """Tests of local_planner.py: planning steps, blocked segments and offline first attempts."""
 
+from dataclasses import replace
+
 import numpy as np
 import pytest
 
-from ehpf_ros.local_planner import (plan_step, PlannerConfig, PlanStatus, segment_blocked,
-                                    simulate_first_attempt)
+from ehpf_ros.local_planner import (plan_step, PlannerConfig, PlanStatus, remember_hits,
+                                    segment_blocked, simulate_first_attempt)
 from ehpf_ros.local_problem import build_local_problem, line_samples, ScanError
 from ehpf_ros.physics import cast_rays, WallGeometry
 from ehpf_ros.projection import ProjectionMethod
@@ -15,6 +17,8 @@ FULL_CIRCLE = np.arange(360) * np.pi / 180.0
 SENSOR = Sensor(range_m=1.5, fov_rad=2 * np.pi, beams=360)
 RADIUS = 0.2  # [m]
 PROPERTY_SCANS = 25
+START_SHIFTS_M = (-0.05, 0.0, 0.05)  # [m] in x and in y: the perturbed two_walls starts
+START_TURNS_DEG = (-10.0, 0.0, 10.0)  # [deg]
 
 
 def ranges_among(walls, pose):
@@ -150,7 +154,7 @@ def test_two_walls_first_attempt_reaches_the_goal_clear_of_walls(two_walls_attem
           f'(x{ratio:.3f}), {attempt.fields} local fields, '
           f'{attempt.fields_before_goal_in_view} before the goal came into view')
     assert 12.0 < shortest.length_m < 12.3
-    assert ratio <= 1.5
+    assert ratio <= 1.3  # issue 5: at most 1.5, aim 1.25
 
 
 def test_fields_before_the_goal_in_view_are_counted_up_to_the_first_goal_plan(
@@ -161,7 +165,9 @@ def test_fields_before_the_goal_in_view_are_counted_up_to_the_first_goal_plan(
     first_goal = methods.index(ProjectionMethod.GOAL)
     assert attempt.fields_before_goal_in_view == first_goal
     assert attempt.fields == len(attempt.plans) == first_goal + 1
-    assert 6 <= attempt.fields_before_goal_in_view <= 25
+    # Steps of at most the usable radius (1.2 m) along a path of about 15 m, the last 1.5 m in
+    # view of the goal: at least 11 fields before it (the paper counts 6 on its figure).
+    assert 10 <= attempt.fields_before_goal_in_view <= 14
 
 
 def test_house_first_attempt_with_a_half_disc_sensor_reaches_the_kitchen():
@@ -174,4 +180,42 @@ def test_house_first_attempt_with_a_half_disc_sensor_reaches_the_kitchen():
     ratio = attempt.length_m / shortest.length_m
     print(f'house: {attempt.length_m:.2f} m vs shortest {shortest.length_m:.2f} m '
           f'(x{ratio:.3f}), {attempt.fields} local fields')
-    assert ratio <= 1.5
+    assert ratio <= 1.2
+
+
+def test_two_walls_first_attempts_from_perturbed_starts_all_stay_within_1_3():
+    """
+    Starts moved by 5 cm in x and y and turned by 10 degrees: every attempt is short and clear.
+
+    The line of sight meets both walls near their middles, a tie between their ends: without
+    the look at the known geometry, such small changes flipped the route and the ratio jumped
+    between 1.4 and 2.3. The distribution is printed.
+    """
+    world = load_world('two_walls')
+    ratios = []
+    for dx in START_SHIFTS_M:
+        for dy in START_SHIFTS_M:
+            for turn in START_TURNS_DEG:
+                start = (world.start[0] + dx, world.start[1] + dy,
+                         world.start[2] + np.radians(turn))
+                moved = replace(world, start=start)
+                attempt = simulate_first_attempt(world, start=start)
+                assert attempt.reached, start
+                assert attempt.path[0] == pytest.approx(start[:2])
+                assert min_clearance(moved, attempt.path) > 0.0, start
+                ratios.append(attempt.length_m / shortest_path(moved).length_m)
+    ratios = np.array(ratios)
+    print(f'two_walls perturbed starts: {len(ratios)} attempts, ratio min {ratios.min():.3f} '
+          f'median {np.median(ratios):.3f} max {ratios.max():.3f}')
+    assert ratios.max() <= 1.35  # issue 5: at most 1.5
+
+
+def test_remembered_hits_keep_one_point_per_small_cell():
+    """remember_hits: the same wall seen twice is kept once; new points are added in order."""
+    wall = np.stack([np.linspace(0.0, 1.0, 41), np.zeros(41)], axis=1)  # 2.5 cm apart
+    once = remember_hits(np.zeros((0, 2)), wall)
+    assert len(once) == 41
+    again = remember_hits(once, wall + 0.001)
+    assert len(again) == 41 and again == pytest.approx(once)
+    more = remember_hits(once, [[5.0, 5.0]])
+    assert len(more) == 42 and more[-1] == pytest.approx((5.0, 5.0))
