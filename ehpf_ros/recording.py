@@ -17,6 +17,7 @@ import math
 import time
 
 import numpy as np
+import shapely
 
 from ehpf_ros.global_planner import plan_global
 from ehpf_ros.shortest_path import min_clearance, NoPathError, path_length, shortest_path
@@ -26,6 +27,9 @@ from ehpf_ros.world import World
 DECIMALS = 4  # coordinates in results.json are rounded to 0.1 mm; the measures use those
 LINE_OF_SIGHT_TOLERANCE_M = 0.1  # [m] a q_p this near the robot-goal ray was not the GA's
 QP_MATCH_M = 0.15  # [m] the streamline end and its projected point are at most this apart
+# [m] the sensed outlines are thinned to this (Douglas-Peucker): beam ends on a wall or on the
+# range circle are nearly collinear, and a few hundred full scans make a slow figure.
+OUTLINE_TOLERANCE_M = 0.01
 
 
 class EndReason:
@@ -226,6 +230,21 @@ def sensed_region(pose, scan: Scan, full_circle: bool) -> np.ndarray:
     return np.vstack([np.asarray(pose, float)[:2], ends])
 
 
+def simplified_outlines(polygons: list, tolerance_m: float = OUTLINE_TOLERANCE_M) -> list:
+    """
+    Return each (N, 2) polygon thinned so that its outline moves by at most ``tolerance_m``.
+
+    Polygons of fewer than three points are dropped (a scan with no valid beam).
+    """
+    kept = [np.asarray(p, float) for p in polygons if len(p) >= 3]
+    if not kept:
+        return []
+    rings = shapely.simplify(np.array([shapely.linearrings(p) for p in kept]), tolerance_m,
+                             preserve_topology=False)
+    outlines = [shapely.get_coordinates(ring)[:-1] for ring in rings]
+    return [o for o in outlines if len(o) >= 3]
+
+
 def poses_by_stamp(odom: list) -> dict:
     """Return a stamp [s] -> (x, y, yaw) array dict of the odometry (the last one per stamp)."""
     return {o[0]: np.array(o[1:4], dtype=float) for o in odom}
@@ -367,10 +386,10 @@ def attempt_records(recording: Recording, world: World, outcomes: list[AttemptOu
         if route is not None:
             record['route'] = _json_points(route)
         if k == 1:
-            record['sensed_regions'] = [
-                _json_points(sensed_region(poses[s.stamp_s], s, world.sensor.full_circle))
-                for s in recording.scans
-                if s.stamp_s in poses and in_attempt(s.stamp_s, 1, end_stamps)]
+            regions = [sensed_region(poses[s.stamp_s], s, world.sensor.full_circle)
+                       for s in recording.scans
+                       if s.stamp_s in poses and in_attempt(s.stamp_s, 1, end_stamps)]
+            record['sensed_regions'] = [_json_points(o) for o in simplified_outlines(regions)]
         records.append(record)
     return records
 

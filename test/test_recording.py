@@ -4,12 +4,13 @@ import math
 
 import numpy as np
 import pytest
+import shapely
 
 from ehpf_ros.recording import (assemble_results, attempt_collisions, attempt_ends,
                                 attempt_of_stamps, attempt_path, AttemptOutcome, beam_ends,
                                 chosen_by_search, distinct_segments, EndReason,
-                                failure_message, LocalField, Recording, route_followed, Scan,
-                                sensed_region)
+                                failure_message, LocalField, OUTLINE_TOLERANCE_M, Recording,
+                                route_followed, Scan, sensed_region, simplified_outlines)
 from ehpf_ros.report import validate_results
 from ehpf_ros.shortest_path import min_clearance, path_length
 from ehpf_ros.status import PlannerState, PlannerStatus
@@ -112,6 +113,20 @@ def test_sensed_region_clips_inf_drops_nan_and_closes_through_the_robot():
     assert sector.shape == (4, 2)
 
 
+def test_outlines_are_thinned_within_the_tolerance():
+    """Collinear beam ends along a wall go; corners and the robot's apex stay."""
+    wall = np.column_stack([np.linspace(0.0, 2.0, 101), np.full(101, 1.0)])
+    sector = np.vstack([[[1.0, 0.0]], wall])  # robot at (1, 0), a wall 1 m ahead
+    thinned, = simplified_outlines([sector, sector[:2]])
+    assert sorted(map(tuple, thinned.tolist())) == [(0.0, 1.0), (1.0, 0.0), (2.0, 1.0)]
+    arc = 1.5 * np.column_stack([np.cos(np.linspace(0, 2 * np.pi, 360, endpoint=False)),
+                                 np.sin(np.linspace(0, 2 * np.pi, 360, endpoint=False))])
+    circle, = simplified_outlines([arc])
+    assert len(circle) < 60
+    assert shapely.hausdorff_distance(shapely.Polygon(circle),
+                                      shapely.Polygon(arc)) <= OUTLINE_TOLERANCE_M
+
+
 def test_frontier_search_choice_is_told_from_line_of_sight():
     """On the robot-goal ray or at the goal: line of sight; off it: the frontier search."""
     robot, goal = (0.0, 0.0), (10.0, 0.0)
@@ -169,7 +184,10 @@ def test_assembled_results_match_the_schema_and_their_own_paths(two_walls):
     assert second['sim_time_s'] == pytest.approx(end2 - end1)
     assert len(first['segments']) == 2 and 'route' not in first
     assert len(second['route']) == 2
-    assert len(first['sensed_regions']) == 2 and len(first['sensed_regions'][0]) == 36
+    assert len(first['sensed_regions']) == 2
+    exact = sensed_region((*two_walls.start[:2], 0.0), rec.scans[0], full_circle=True)
+    outline = shapely.Polygon(first['sensed_regions'][0])
+    assert shapely.hausdorff_distance(outline, shapely.Polygon(exact)) <= OUTLINE_TOLERANCE_M
     assert len(first['projected_points']) == 2
     assert 10.0 < results['shortest_path_m'] < results['global_hpf']['path_length_m']
     assert results['global_hpf']['path_length_m'] == path_length(

@@ -1,0 +1,142 @@
+"""
+The experiment command end to end: the real nodes in a subprocess, results.json and report.png.
+
+Slow (tens of seconds per run) but part of the normal suite: the runs of two_walls are shared by
+the tests through a module fixture.
+"""
+
+import json
+import os
+from pathlib import Path
+import random
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+import yaml
+
+from ehpf_ros.report import validate_results
+from ehpf_ros.shortest_path import min_clearance, path_length
+from ehpf_ros.world import load_world
+
+pytestmark = [pytest.mark.slow, pytest.mark.ros]
+pytest.importorskip('ehpf_ros.nodes.planner', reason='the planner node is not there yet')
+
+RUN_TIMEOUT_S = 240.0  # [s] wall bound of one experiment subprocess
+PNG_SIGNATURE = b'\x89PNG\r\n\x1a\n'
+MIN_PNG_BYTES = 50_000  # a drawn 17 x 10 in figure is far larger; an empty one is smaller
+MIN_POINTS_PER_M = 10.0
+
+
+def start_experiment(out_dir, world='two_walls', attempts=2, seed=0, extra=(), domain=None):
+    """Start ``python -m ehpf_ros.experiment`` and return the Popen (stdout, stderr piped)."""
+    env = dict(os.environ)
+    if domain is not None:
+        env['ROS_DOMAIN_ID'] = str(domain)
+    command = [sys.executable, '-m', 'ehpf_ros.experiment', '--world', str(world),
+               '--attempts', str(attempts), '--seed', str(seed), '--out', str(out_dir),
+               '--quiet', *extra]
+    return subprocess.Popen(command, env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                            text=True)
+
+
+def finish(process):
+    """Wait for an experiment and return (exit code, stdout, stderr, results dict or None)."""
+    try:
+        stdout, stderr = process.communicate(timeout=RUN_TIMEOUT_S)
+    except subprocess.TimeoutExpired:
+        process.kill()
+        stdout, stderr = process.communicate()
+        pytest.fail(f'experiment did not finish in {RUN_TIMEOUT_S} s:\n{stderr[-3000:]}')
+    out_dir = Path(process.args[process.args.index('--out') + 1])
+    results_file = out_dir / 'results.json'
+    results = json.loads(results_file.read_text()) if results_file.exists() else None
+    return process.returncode, stdout, stderr, results
+
+
+def other_domains(count):
+    """Return ``count`` DDS domain ids in 1..100, distinct from each other and from ours."""
+    ours = int(os.environ.get('ROS_DOMAIN_ID', '0'))
+    return random.SystemRandom().sample([d for d in range(1, 101) if d != ours], count)
+
+
+@pytest.fixture(scope='module', name='two_walls_run')
+def two_walls_run_fixture(tmp_path_factory):
+    """Run two_walls with 2 attempts once for the module, over a stale memory file."""
+    out_dir = tmp_path_factory.mktemp('two_walls')
+    (out_dir / 'optimiser_memory.json').write_text('{"stale": true}')
+    code, stdout, stderr, results = finish(start_experiment(out_dir))
+    return {'code': code, 'stdout': stdout, 'stderr': stderr, 'results': results,
+            'out': out_dir}
+
+
+def test_two_walls_end_to_end(two_walls_run):
+    """Exit 0, valid results whose measures are those of their own paths, a drawn PNG."""
+    run = two_walls_run
+    assert run['code'] == 0, run['stderr'][-3000:]
+    results = run['results']
+    assert validate_results(results) == []
+    world = load_world('two_walls')
+    assert [a['attempt'] for a in results['attempts']] == [1, 2]
+    for attempt in results['attempts']:
+        path = np.array(attempt['path'])
+        assert attempt['reached_goal'] is True
+        assert attempt['path_length_m'] == pytest.approx(path_length(path), rel=1e-12)
+        assert attempt['min_clearance_m'] == pytest.approx(min_clearance(world, path),
+                                                           abs=1e-12)
+        assert len(path) / attempt['path_length_m'] >= MIN_POINTS_PER_M
+        assert np.linalg.norm(path[0] - np.array(world.start[:2])) < 0.01
+        assert np.linalg.norm(path[-1] - np.array(world.goal)) < 0.5
+        assert attempt['local_fields'] >= 1 and attempt['sim_time_s'] > 0
+        assert attempt['path_length_m'] >= results['shortest_path_m'] * 0.97
+    assert results['shortest_path_m'] == pytest.approx(12.0, abs=1.0)
+    png = (run['out'] / 'report.png').read_bytes()
+    assert png[:8] == PNG_SIGNATURE and len(png) > MIN_PNG_BYTES
+    assert 'attempt 1' in run['stdout'] and 'results.json' in run['stdout']
+    # The stale memory planted before the run was removed, not moved aside and read.
+    assert sorted(p.name for p in run['out'].iterdir()
+                  if p.name.startswith('optimiser_memory.json.')) == []
+
+
+def test_same_seed_gives_the_same_paths_under_load(two_walls_run, tmp_path):
+    """Two concurrent runs of the same seed drive the first run's paths (lengths within 1 %)."""
+    assert two_walls_run['code'] == 0, two_walls_run['stderr'][-3000:]
+    reference = [a['path_length_m'] for a in two_walls_run['results']['attempts']]
+    processes = [start_experiment(tmp_path / f'run{k}', domain=domain)
+                 for k, domain in enumerate(other_domains(2))]
+    for process in processes:
+        code, _, stderr, results = finish(process)
+        assert code == 0, stderr[-3000:]
+        lengths = [a['path_length_m'] for a in results['attempts']]
+        assert lengths == pytest.approx(reference, rel=0.01)
+
+
+def boxed_goal_world(tmp_path):
+    """Write a 5 m x 5 m world whose goal sits inside a closed box of four walls."""
+    gx, gy, half = 3.8, 3.8, 0.6  # goal and half the box side [m]: 0.55 m from wall surfaces
+    box = [[gx - half, gy - half, gx + half, gy - half], [gx + half, gy - half, gx + half,
+                                                          gy + half],
+           [gx + half, gy + half, gx - half, gy + half], [gx - half, gy + half, gx - half,
+                                                          gy - half]]
+    world = {'name': 'boxed_goal', 'bounds': [0.0, 0.0, 5.0, 5.0], 'wall_thickness': 0.1,
+             'walls': box, 'robot': {'radius': 0.2}, 'start': [1.0, 1.0, 45.0],
+             'goal': [gx, gy], 'sensor': {'range': 1.5, 'fov_deg': 360, 'beams': 360}}
+    path = tmp_path / 'boxed_goal.yaml'
+    path.write_text(yaml.safe_dump(world))
+    return path
+
+
+def test_unreachable_goal_fails_clearly(tmp_path):
+    """A boxed-in goal: non-zero exit, reached_goal false, a message naming the attempt."""
+    world_file = boxed_goal_world(tmp_path)
+    assert load_world(world_file).name == 'boxed_goal'
+    code, stdout, stderr, results = finish(start_experiment(
+        tmp_path / 'out', world=world_file, attempts=1,
+        extra=('--max-attempt-sim-s', '150')))
+    assert code != 0
+    assert validate_results(results) == []
+    assert [a['reached_goal'] for a in results['attempts']] == [False]
+    assert results['shortest_path_m'] is None
+    assert 'attempt 1 of 1 did not reach the goal' in stderr
+    assert (tmp_path / 'out' / 'report.png').read_bytes()[:8] == PNG_SIGNATURE
