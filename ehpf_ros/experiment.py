@@ -61,6 +61,7 @@ class ExperimentConfig:
     max_attempt_sim_s: float = DEFAULT_MAX_ATTEMPT_SIM_S
     max_attempt_wall_s: float = DEFAULT_MAX_ATTEMPT_WALL_S
     quiet: bool = False
+    ros_args: tuple[str, ...] = ()  # a command line; rcl takes its --ros-args sections
 
 
 @dataclass
@@ -192,7 +193,8 @@ def run_experiment(config: ExperimentConfig) -> ExperimentRun:
     namespace = f'/experiment_{os.getpid()}_{secrets.token_hex(3)}'
     context = Context()
     # /clock is absolute: into the namespace with it, so two runs on one domain stay apart.
-    rclpy.init(args=['--ros-args', '-r', f'/clock:={namespace}/clock'], context=context)
+    ros_args = ['experiment', *config.ros_args, '--ros-args', '-r', f'/clock:={namespace}/clock']
+    rclpy.init(args=ros_args + ['--log-level', 'warn'] * config.quiet, context=context)
     start_wall_s = time.monotonic()
     nodes = []
     executor = SingleThreadedExecutor(context=context)
@@ -243,7 +245,8 @@ def run_experiment(config: ExperimentConfig) -> ExperimentRun:
 
 
 def parse_arguments(argv: list[str]) -> ExperimentConfig:
-    """Return the configuration of a command line (without the ROS arguments)."""
+    """Return the configuration of a command line; its ROS arguments go to the Context."""
+    from rclpy.utilities import remove_ros_args
     parser = argparse.ArgumentParser(
         prog='experiment', description='Run the EHPF simulator, planner and optimiser for N '
         'attempts on a world, compare with the global harmonic field path and the shortest '
@@ -261,8 +264,9 @@ def parse_arguments(argv: list[str]) -> ExperimentConfig:
     parser.add_argument('--max-attempt-wall-s', type=float, default=DEFAULT_MAX_ATTEMPT_WALL_S,
                         help='wall seconds after which an attempt counts as failed '
                         f'(default {DEFAULT_MAX_ATTEMPT_WALL_S:g})')
-    parser.add_argument('--quiet', action='store_true', help='no progress lines')
-    args = parser.parse_args(argv)
+    parser.add_argument('--quiet', action='store_true',
+                        help='no progress lines, and only warnings from the nodes')
+    args = parser.parse_args(remove_ros_args(['experiment', *argv])[1:])
     if args.attempts < 1:
         parser.error('--attempts must be at least 1')
     if not (args.max_attempt_sim_s > 0 and args.max_attempt_wall_s > 0):
@@ -270,7 +274,8 @@ def parse_arguments(argv: list[str]) -> ExperimentConfig:
     return ExperimentConfig(world=args.world, attempts=args.attempts, out_dir=args.out,
                             seed=args.seed, mode=args.mode,
                             max_attempt_sim_s=args.max_attempt_sim_s,
-                            max_attempt_wall_s=args.max_attempt_wall_s, quiet=args.quiet)
+                            max_attempt_wall_s=args.max_attempt_wall_s, quiet=args.quiet,
+                            ros_args=tuple(argv))
 
 
 def isolate_dds():
@@ -282,9 +287,8 @@ def isolate_dds():
 
 def main(argv=None) -> int:
     """Run the experiment command; return 0 iff every attempt reached the goal."""
-    from rclpy.utilities import remove_ros_args
     argv = sys.argv[1:] if argv is None else list(argv)
-    config = parse_arguments(remove_ros_args(['experiment'] + argv)[1:])
+    config = parse_arguments(argv)
     isolate_dds()
     try:
         run = run_experiment(config)
