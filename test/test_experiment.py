@@ -5,28 +5,41 @@ Slow (tens of seconds per run) but part of the normal suite: the runs of two_wal
 the tests through a module fixture.
 """
 
+import importlib.util
 import json
 import os
 from pathlib import Path
 import random
 import subprocess
 import sys
+import time
 
 import numpy as np
 import pytest
 import yaml
 
+from ehpf_ros.experiment import ExperimentConfig, Supervisor
+from ehpf_ros.recording import EndReason, Recording
 from ehpf_ros.report import validate_results
 from ehpf_ros.shortest_path import min_clearance, path_length
+from ehpf_ros.status import PlannerState, PlannerStatus
 from ehpf_ros.world import load_world
 
-pytestmark = [pytest.mark.slow, pytest.mark.ros]
-pytest.importorskip('ehpf_ros.nodes.planner', reason='the planner node is not there yet')
+END_TO_END = [pytest.mark.slow, pytest.mark.ros,
+              pytest.mark.skipif(importlib.util.find_spec('ehpf_ros.nodes.planner') is None,
+                                 reason='the planner node is not there yet')]
 
 RUN_TIMEOUT_S = 240.0  # [s] wall bound of one experiment subprocess
 PNG_SIGNATURE = b'\x89PNG\r\n\x1a\n'
 MIN_PNG_BYTES = 50_000  # a drawn 17 x 10 in figure is far larger; an empty one is smaller
 MIN_POINTS_PER_M = 10.0
+
+
+def end_to_end(test):
+    """Mark a test as an end-to-end run of the experiment."""
+    for mark in END_TO_END:
+        test = mark(test)
+    return test
 
 
 def start_experiment(out_dir, world='two_walls', attempts=2, seed=0, extra=(), domain=None):
@@ -71,6 +84,7 @@ def two_walls_run_fixture(tmp_path_factory):
             'out': out_dir}
 
 
+@end_to_end
 def test_two_walls_end_to_end(two_walls_run):
     """Exit 0, valid results whose measures are those of their own paths, a drawn PNG."""
     run = two_walls_run
@@ -99,6 +113,7 @@ def test_two_walls_end_to_end(two_walls_run):
                   if p.name.startswith('optimiser_memory.json.')) == []
 
 
+@end_to_end
 def test_same_seed_gives_the_same_paths_under_load(two_walls_run, tmp_path):
     """Two concurrent runs of the same seed drive the first run's paths (lengths within 1 %)."""
     assert two_walls_run['code'] == 0, two_walls_run['stderr'][-3000:]
@@ -127,16 +142,84 @@ def boxed_goal_world(tmp_path):
     return path
 
 
+@end_to_end
 def test_unreachable_goal_fails_clearly(tmp_path):
     """A boxed-in goal: non-zero exit, reached_goal false, a message naming the attempt."""
     world_file = boxed_goal_world(tmp_path)
     assert load_world(world_file).name == 'boxed_goal'
     code, stdout, stderr, results = finish(start_experiment(
         tmp_path / 'out', world=world_file, attempts=1,
-        extra=('--max-attempt-sim-s', '150')))
+        extra=('--max-attempt-sim-s', '90')))
     assert code != 0
     assert validate_results(results) == []
     assert [a['reached_goal'] for a in results['attempts']] == [False]
     assert results['shortest_path_m'] is None
     assert 'attempt 1 of 1 did not reach the goal' in stderr
     assert (tmp_path / 'out' / 'report.png').read_bytes()[:8] == PNG_SIGNATURE
+
+
+class FakeRecorder:
+    """What the supervisor reads of the recorder: its recording and the newest odom stamp."""
+
+    def __init__(self):
+        self.recording = Recording()
+        self.last_odom_s = 0.0
+
+    def hear(self, state, attempt, stamp_s, message=''):
+        """Add a status heard now."""
+        self.recording.statuses.append((PlannerStatus(state, attempt, stamp_s,
+                                                      message=message), time.monotonic()))
+        self.last_odom_s = max(self.last_odom_s, stamp_s)
+
+
+def supervisor(attempts, **bounds):
+    """Return a quiet supervisor over a fake recorder, and the recorder."""
+    recorder = FakeRecorder()
+    config = ExperimentConfig(world='two_walls', attempts=attempts, out_dir=Path('.'),
+                              quiet=True, **bounds)
+    return Supervisor(config, load_world('two_walls'), recorder, time.monotonic()), recorder
+
+
+def test_supervisor_ends_after_the_last_attempt_and_on_unreachable():
+    """Every attempt ended: done; an unreachable attempt ends the run early with its reason."""
+    sup, rec = supervisor(2)
+    rec.hear(PlannerState.GOAL_REACHED, 1, 40.0)
+    rec.hear(PlannerState.WAITING_FOR_ROUTE, 1, 40.0)
+    assert not sup.done() and sup.running_attempt == 2
+    rec.hear(PlannerState.GOAL_REACHED, 2, 70.0)
+    assert sup.done()
+    outcomes, ends = sup.outcomes()
+    assert [(o.attempt, o.reached_goal) for o in outcomes] == [(1, True), (2, True)]
+    assert ends == [40.0, 70.0]
+
+    sup, rec = supervisor(3)
+    rec.hear(PlannerState.UNREACHABLE, 1, 25.0, 'no frontier left')
+    assert sup.done()
+    outcomes, ends = sup.outcomes()
+    assert [(o.attempt, o.reached_goal, o.reason, o.detail) for o in outcomes] == [
+        (1, False, EndReason.UNREACHABLE, 'no frontier left')]
+
+
+def test_supervisor_cuts_an_attempt_at_its_simulated_time_bound():
+    """The bound counts from the end of the attempt before; the cut attempt ends now."""
+    sup, rec = supervisor(3, max_attempt_sim_s=100.0)
+    rec.hear(PlannerState.GOAL_REACHED, 1, 60.0)
+    rec.hear(PlannerState.DRIVING, 2, 150.0)
+    assert not sup.done()
+    rec.last_odom_s = 160.5
+    assert sup.done()
+    outcomes, ends = sup.outcomes()
+    assert [(o.attempt, o.reached_goal, o.reason) for o in outcomes] == [
+        (1, True, EndReason.GOAL), (2, False, EndReason.SIM_TIMEOUT)]
+    assert ends == [60.0, 160.5]
+
+
+def test_supervisor_cuts_an_attempt_at_its_wall_time_bound():
+    """A stalled system (no status, no odom) ends at the wall bound, the attempt failed."""
+    sup, rec = supervisor(1, max_attempt_wall_s=0.05)
+    assert not sup.done()
+    time.sleep(0.1)
+    assert sup.done()
+    outcomes, _ = sup.outcomes()
+    assert [(o.attempt, o.reached_goal, o.reason) for o in outcomes] == [
+        (1, False, EndReason.WALL_TIMEOUT)]
