@@ -27,7 +27,9 @@ passage beside a wall's end), q_p gets closer to it instead (:func:`approach_poi
 
 from __future__ import annotations
 
+import functools
 import math
+from operator import attrgetter
 import random
 from dataclasses import dataclass
 from enum import Enum
@@ -35,7 +37,7 @@ from enum import Enum
 from deap import base, creator, tools
 import numpy as np
 from scipy import ndimage
-from scipy.sparse import coo_matrix
+from scipy.sparse import coo_matrix, csr_matrix
 from scipy.sparse.csgraph import dijkstra
 
 from ehpf_ros.grid import Grid
@@ -43,7 +45,10 @@ from ehpf_ros.local_problem import FrontierKind, LocalProblem, near_points
 
 QUADRANT_RAD = math.pi / 2.0
 TOURNAMENT_SIZE = 2  # binary tournaments
-KNOWN_RESOLUTION_M = 0.1  # [m/cell] of the grid behind the cost to go round known obstacles
+KNOWN_RESOLUTION_M = 0.2  # [m/cell] of the grid behind the cost to go round known obstacles
+# Known cells are blocked within max(radius - half a cell, this many cells) of a return: a gap
+# the disk fits through stays open, and a wall never lets a path slip between its cells.
+BLOCK_MIN_CELLS = 0.75
 KNOWN_MARGIN_M = 1.0  # [m] that grid reaches this far beyond the robot, the goal and the hits
 WAY_ON_M = 1.0  # [m] along the way on to the goal that a robot looks towards (KnownGeometry)
 # A detour the frontier arcs force that is worth getting closer for, as a fraction of the
@@ -60,6 +65,8 @@ SEALED_COST_M = 1e6  # [m] the cost to go of a candidate that known obstacles se
 # Moves of the cost-to-go search (16-connected: within 2.7 % of the straight length in any
 # direction, where 8-connected moves are up to 8 % long and bias the choice by direction).
 MOVES = ((0, 1), (1, 0), (1, 1), (1, -1), (1, 2), (2, 1), (1, -2), (2, -1))
+IMPASSABLE_M = 1e9  # [m] the length given to a move through a blocked cell: never taken
+NEIGHBOURHOOD = np.array([(dr, dc) for dr in (-1, 0, 1) for dc in (-1, 0, 1)])
 
 if not hasattr(creator, 'EhpfFitnessMin'):
     creator.create('EhpfFitnessMin', base.Fitness, weights=(-1.0,))
@@ -83,6 +90,10 @@ class GAConfig:
 
     ``mutation`` is the per-bit flip probability. A GA stops after ``generations``, or earlier
     once the best fitness has not improved for ``stall_generations`` (as Matlab's StallGenLimit).
+    ``positions_as_population`` starts the population on the frontier positions themselves, as
+    the paper does ("uses as the population all free points of the boundary"), one individual
+    per position up to the population size and random bit strings for the rest; otherwise all
+    start random.
     ``obstacle_weight`` [m^2] scales the paper's 1/|r - r_obst| term of eq. 6 (1 in the paper);
     ``visited_weight`` [m] and ``visited_radius_m`` shape :func:`visited_penalty`; the radius
     defaults to the problem's usable radius (one step), so the whole way back is penalised.
@@ -101,7 +112,8 @@ class GAConfig:
     generations: int = 20
     seed: int = 0
     positions_per_arc: int = 50
-    stall_generations: int = 4
+    stall_generations: int = 1
+    positions_as_population: bool = True
     obstacle_weight: float = 0.1  # [m^2]
     visited_weight: float = 3.0  # [m]
     visited_weight_known: float = 1.0  # [m], instead, when the known geometry is looked at
@@ -166,15 +178,68 @@ def visited_penalty(r, visited_xy, weight_m: float, radius_m: float) -> np.ndarr
     return weight_m * np.clip(1.0 - d / radius_m, 0.0, None).sum(axis=-1)
 
 
+@dataclass(frozen=True)
+class GridMoves:
+    """
+    Every move of :data:`MOVES` on a grid, both ways, and the CSR layout of the graph they make.
+
+    ``heads``, ``tails`` are flat cell indices (E,); ``crossed`` (E, 2) the cells that a move
+    passes between its ends (a diagonal cuts no corner, a knight's move crosses two cells;
+    the head for a straight move); ``lengths`` in cells; ``order`` maps the CSR entries to
+    the moves, so that a graph is built from a new length per move without sorting.
+    """
+
+    heads: np.ndarray
+    tails: np.ndarray
+    crossed: np.ndarray
+    lengths: np.ndarray
+    order: np.ndarray
+    indices: np.ndarray
+    indptr: np.ndarray
+
+
+@functools.lru_cache(maxsize=8)
+def grid_moves(rows: int, cols: int) -> GridMoves:
+    """Return the moves of a grid of this shape (cached: the outer walls fix it per world)."""
+    index = np.arange(rows * cols).reshape(rows, cols)
+    heads, tails, crossed, lengths = [], [], [], []
+    for dr, dc in MOVES:
+        window = (slice(0, rows - dr), slice(max(0, -dc), cols - max(0, dc)))
+
+        def shifted(r, c, window=window):
+            return index[window[0].start + r:window[0].stop + r,
+                         window[1].start + c:window[1].stop + c].ravel()
+
+        if abs(dr) + abs(dc) == 1:
+            between = (shifted(0, 0), shifted(0, 0))
+        elif abs(dr) + abs(dc) == 2:
+            between = (shifted(0, dc), shifted(dr, 0))
+        else:
+            mid = (int(dr / 2), int(dc / 2))
+            between = (shifted(*mid), shifted(dr - mid[0], dc - mid[1]))
+        head, tail = shifted(0, 0), shifted(dr, dc)
+        for a, b in ((head, tail), (tail, head)):
+            heads.append(a)
+            tails.append(b)
+            crossed.append(np.stack(between, axis=1))
+            lengths.append(np.full(len(a), math.hypot(dr, dc)))
+    heads, tails = np.concatenate(heads), np.concatenate(tails)
+    template = coo_matrix((np.arange(1, len(heads) + 1, dtype=float), (heads, tails)),
+                          shape=(rows * cols, rows * cols)).tocsr()
+    return GridMoves(heads, tails, np.concatenate(crossed), np.concatenate(lengths),
+                     template.data.astype(np.int64) - 1, template.indices, template.indptr)
+
+
 class KnownGeometry:
     """
     The obstacles seen so far this attempt, and the length of the way round them to the goal.
 
     Every return of every scan so far is an obstacle point. A cell of a coarse grid
-    (:data:`KNOWN_RESOLUTION_M`) is blocked when its centre lies within the robot radius of one,
-    so that a gap the disk fits through stays open; with ``bounds`` (xmin, ymin, xmax, ymax)
-    [m], the outer walls that the planner knows of, nothing outside them is a way on (the cost
-    to go of a point outside, or of one sealed off, is inf). Unknown space counts as free
+    (:data:`KNOWN_RESOLUTION_M`, coarse so that the search costs about a millisecond) is blocked
+    when its centre lies within about the robot radius of one (:data:`BLOCK_MIN_CELLS`), so
+    that a gap the disk fits through stays open; with ``bounds`` (xmin, ymin, xmax, ymax) [m],
+    the outer walls that the planner knows of, nothing outside them is a way on (the cost to
+    go of a point outside, or of one sealed off, is inf). Unknown space counts as free
     (nothing is known about it), so :meth:`cost_to_goal` is the length of the shortest way on
     that the robot can still hope for: the straight distance (eq. 5's second term) where the
     straight line to the goal is clear of the known obstacles, else a 16-connected grid path
@@ -187,10 +252,11 @@ class KnownGeometry:
     """
 
     def __init__(self, hits, goal_xy, around_xy, radius_m: float,
-                 resolution: float = KNOWN_RESOLUTION_M, likely_hits=(), bounds=None):
+                 resolution: float | None = None, likely_hits=(), bounds=None):
         self.hits = np.asarray(hits, dtype=float).reshape(-1, 2)
         self.goal = np.asarray(goal_xy, dtype=float)
         self.bounded = bounds is not None
+        resolution = KNOWN_RESOLUTION_M if resolution is None else resolution
         likely_hits = np.asarray(likely_hits, dtype=float).reshape(-1, 2)
         around = np.vstack([np.asarray(around_xy, dtype=float).reshape(-1, 2),
                             self.goal[None, :], self.hits, likely_hits])
@@ -200,13 +266,13 @@ class KnownGeometry:
             lo = np.maximum(lo, np.asarray(bounds[:2], dtype=float))
             hi = np.minimum(hi, np.asarray(bounds[2:], dtype=float))
         grid = Grid.covering((lo[0], lo[1], hi[0], hi[1]), resolution)
+        radius_m = max(radius_m - resolution / 2.0, BLOCK_MIN_CELLS * resolution)
         blocked = near_points(grid, self.hits, radius_m, among=np.ones(grid.shape, dtype=bool))
         if bounds is not None:
-            centres = grid.centres()
-            blocked |= ((centres[..., 0] < bounds[0] + radius_m)
-                        | (centres[..., 0] > bounds[2] - radius_m)
-                        | (centres[..., 1] < bounds[1] + radius_m)
-                        | (centres[..., 1] > bounds[3] - radius_m))
+            x = grid.origin[0] + (np.arange(grid.shape[1]) + 0.5) * resolution
+            y = grid.origin[1] + (np.arange(grid.shape[0]) + 0.5) * resolution
+            blocked[:, (x < bounds[0] + radius_m) | (x > bounds[2] - radius_m)] = True
+            blocked[(y < bounds[1] + radius_m) | (y > bounds[3] - radius_m), :] = True
         self.goal_cell = tuple(int(v) for v in grid.cell_of(self.goal))
         self.goal_inside = bool(grid.contains(np.array(self.goal_cell)))
         if self.goal_inside:
@@ -244,39 +310,31 @@ class KnownGeometry:
         if self._distance is not None:
             return self._distance
         if not self.goal_inside:  # a goal outside the outer walls: nothing leads there
-            self._distance = np.full(self.grid.shape, np.inf)
+            self._distance = self._free_distance = np.full(self.grid.shape, np.inf)
             return self._distance
+        free = self.grid.free.ravel()
+        moves = grid_moves(*self.grid.shape)
+        passable = (free[moves.heads] & free[moves.tails]
+                    & free[moves.crossed[:, 0]] & free[moves.crossed[:, 1]])
+        likely = self.likely.ravel()
+        crosses_likely = (likely[moves.heads] | likely[moves.tails]
+                          | likely[moves.crossed[:, 0]] | likely[moves.crossed[:, 1]])
+        lengths = moves.lengths * self.grid.resolution * np.where(
+            crosses_likely, LIKELY_WALL_FACTOR, 1.0)
+        lengths[~passable] = IMPASSABLE_M
+        graph = csr_matrix((lengths[moves.order], moves.indices, moves.indptr),
+                           shape=(free.size, free.size))
+        distance = dijkstra(graph, directed=True,
+                            indices=int(np.ravel_multi_index(self.goal_cell, self.grid.shape)))
+        distance = distance.reshape(self.grid.shape)
         free = self.grid.free
-        rows, cols = free.shape
-        index = np.arange(rows * cols).reshape(rows, cols)
-        heads, tails, lengths = [], [], []
-        for dr, dc in MOVES:
-            window = (slice(0, rows - dr), slice(max(0, -dc), cols - max(0, dc)))
-
-            def shifted(array, r, c, window=window):
-                return array[window[0].start + r:window[0].stop + r,
-                             window[1].start + c:window[1].stop + c]
-
-            ok = shifted(free, 0, 0) & shifted(free, dr, dc)
-            if abs(dr) + abs(dc) == 3:  # a knight's move crosses the two cells between
-                mid = (int(dr / 2), int(dc / 2))
-                ok &= shifted(free, *mid) & shifted(free, dr - mid[0], dc - mid[1])
-            heads.append(shifted(index, 0, 0)[ok])
-            tails.append(shifted(index, dr, dc)[ok])
-            likely = (shifted(self.likely, 0, 0) | shifted(self.likely, dr, dc))[ok]
-            lengths.append(math.hypot(dr, dc) * self.grid.resolution
-                           * np.where(likely, LIKELY_WALL_FACTOR, 1.0))
-        graph = coo_matrix((np.concatenate(lengths),
-                            (np.concatenate(heads), np.concatenate(tails))),
-                           shape=(rows * cols, rows * cols)).tocsr()
-        distance = dijkstra(graph, directed=False,
-                            indices=int(index[self.goal_cell])).reshape(rows, cols)
-        distance[~free] = np.inf
+        distance[(distance >= IMPASSABLE_M) | ~free] = np.inf
         step = math.sqrt(2.0) * self.grid.resolution
         for _ in range(2):
             nearby = ndimage.minimum_filter(distance, size=3, mode='constant', cval=np.inf)
             distance = np.where(free, distance, np.minimum(distance, nearby + step))
         self._distance = distance
+        self._free_distance = np.where(self.grid.free, distance, np.inf)
         return distance
 
     def way_on(self, point, distance_m: float = WAY_ON_M) -> float:
@@ -317,12 +375,34 @@ class KnownGeometry:
         cost = np.linalg.norm(self.goal - points, axis=1)
         around = ~self.clear_to_goal(points)
         if around.any():
-            cells = self.grid.cell_of(points[around])
-            inside = self.grid.contains(cells)
-            detour = np.full(len(cells), np.inf)
-            detour[inside] = self.goal_distance()[cells[inside, 0], cells[inside, 1]]
-            cost[around] = np.maximum(cost[around], detour)
+            cost[around] = np.maximum(cost[around], self.distance_at(points[around]))
         return cost
+
+    def distance_at(self, points) -> np.ndarray:
+        """
+        Return the grid path length [m] to the goal from each point (P, 2), inf off the grid.
+
+        The least over the free cells of the 3 x 3 around the point's own of the cell's length
+        plus the straight step from the point to its centre: continuous across cells, so that
+        points in one coarse cell still differ by where they lie.
+        """
+        points = np.asarray(points, dtype=float).reshape(-1, 2)
+        distance = self.goal_distance()
+        # Only free cells continue to a point: a blocked cell's filled length may come from
+        # the far side of a wall.
+        free_distance = self._free_distance
+        own = self.grid.cell_of(points)
+        around = own[:, None, :] + NEIGHBOURHOOD[None, :, :]
+        inside = self.grid.contains(around)
+        rows = np.where(inside, around[..., 0], 0)
+        cols = np.where(inside, around[..., 1], 0)
+        step = np.linalg.norm(self.grid.centre_of(around) - points[:, None, :], axis=-1)
+        result = np.where(inside, free_distance[rows, cols] + step, np.inf).min(axis=1)
+        # A point inside the coarse inflation (no free cell round it) takes its cell's fill.
+        own_inside = self.grid.contains(own)
+        stuck = ~np.isfinite(result) & own_inside
+        result[stuck] = distance[own[stuck, 0], own[stuck, 1]]
+        return result
 
 
 def wall_continuations(problem: LocalProblem, length_m: float = WALL_RUN_M) -> np.ndarray:
@@ -369,9 +449,21 @@ def ga_minimise(table: np.ndarray, config: GAConfig, stream: int) -> int:
     """
     Return the index of the position that a DEAP GA finds best in a table of fitness values.
 
-    Individuals are bit strings decoding to an index into ``table``. ``stream`` separates the
-    random streams of different GAs of one planning step, so that each is reproducible. With
-    ``config.exhaustive`` the exact minimum is returned without a GA.
+    Individuals are bit strings (DEAP individuals) decoding to an index into ``table``; DEAP's
+    tournament selection, one-point crossover and bit-flip mutation breed them, the best so far
+    kept (elitism). With ``config.positions_as_population`` (the paper's population: the
+    frontier positions themselves) the GA starts with one individual per position, so that up
+    to ``config.population`` positions the best of the table is in it from the start and the
+    generations only confirm it; with more positions they search between them. Made cheap for
+    several GAs per scan: the fitness table is computed once (by the caller, with numpy), the
+    whole population is evaluated in one call (its bits decoded to table indices by one matrix
+    product), and no individual is created or cloned after the first generation (offspring
+    are plain lists that DEAP's operators accept and that replace the population's bits in
+    place; DEAP's ``toolbox.clone`` would deep-copy each). The GA stops after
+    ``config.generations``, or once the best has not improved for ``config.stall_generations``.
+    ``stream`` separates the random streams of different GAs of one planning step, so that
+    each is reproducible. With ``config.exhaustive`` the exact
+    minimum is returned without a GA.
     """
     n = len(table)
     if n == 1:
@@ -379,51 +471,63 @@ def ga_minimise(table: np.ndarray, config: GAConfig, stream: int) -> int:
     if config.exhaustive:
         return int(np.argmin(table))
     bits = max(2, math.ceil(math.log2(n)))
+    place_values = 2 ** np.arange(bits - 1, -1, -1)
     scale = n / 2 ** bits
-    values = table.tolist()
+    values = np.asarray(table, dtype=float)
 
-    def decode(individual) -> int:
-        return min(n - 1, int(int(''.join('1' if bit else '0' for bit in individual), 2) * scale))
+    def decode(individuals) -> np.ndarray:
+        codes = np.asarray(individuals, dtype=np.int64).reshape(-1, bits) @ place_values
+        return np.minimum(n - 1, (codes * scale).astype(np.int64))
 
-    def evaluate(individual):
-        individual.fitness.values = (values[decode(individual)],)
-        return individual
+    def evaluate(individuals):
+        if individuals:
+            for individual, value in zip(individuals, values[decode(individuals)].tolist()):
+                individual.fitness.values = (value,)
 
-    def copy(individual):
-        twin = creator.EhpfViaPoint(individual)
-        twin.fitness.values = individual.fitness.values
-        return twin
+    def fittest(individuals):  # tools.selBest(individuals, 1)[0] without the sort
+        return max(individuals, key=attrgetter('fitness'))
 
     saved = random.getstate()
     random.seed(config.seed * 1_000_003 + stream)
     try:
-        population = [evaluate(creator.EhpfViaPoint(random.getrandbits(1) for _ in range(bits)))
-                      for _ in range(config.population)]
-        best = copy(tools.selBest(population, 1)[0])
+        codes = []
+        if config.positions_as_population:
+            # The paper's population is the free frontier positions themselves: one individual
+            # on each (spread evenly when there are more positions than individuals).
+            seeds = np.rint(np.linspace(0, n - 1, min(n, config.population))).astype(np.int64)
+            codes = np.ceil(seeds / scale - 1e-9).astype(np.int64).tolist()  # decode: seeds
+        population = [creator.EhpfViaPoint((code >> shift) & 1
+                                           for shift in range(bits - 1, -1, -1))
+                      for code in codes]
+        population += [creator.EhpfViaPoint(random.getrandbits(1) for _ in range(bits))
+                       for _ in range(config.population - len(population))]
+        evaluate(population)
+        champion = fittest(population)
+        best, best_fitness = champion[:], champion.fitness.values[0]
         stall = 0
         for _ in range(config.generations):
-            offspring = [copy(ind) for ind in
+            # The offspring are plain lists (DEAP's operators take any mutable sequence); they
+            # replace the population's bits in place, so no individual is created or cloned.
+            offspring = [individual[:] for individual in
                          tools.selTournament(population, len(population), TOURNAMENT_SIZE)]
-            for a, b in zip(offspring[::2], offspring[1::2]):
+            for k in range(0, len(offspring) - 1, 2):
                 if random.random() < config.crossover:
-                    tools.cxOnePoint(a, b)
-                    evaluate(a)
-                    evaluate(b)
-            for individual in offspring:
-                before = list(individual)
-                tools.mutFlipBit(individual, config.mutation)
-                if individual != before:
-                    evaluate(individual)
-            offspring[0] = copy(best)  # elitism: the best so far survives
-            population = offspring
-            champion = tools.selBest(population, 1)[0]
-            if champion.fitness.values[0] < best.fitness.values[0]:
-                best, stall = copy(champion), 0
+                    tools.cxOnePoint(offspring[k], offspring[k + 1])
+            for child in offspring:
+                tools.mutFlipBit(child, config.mutation)
+            offspring[0] = best[:]  # elitism: the best so far survives
+            for individual, child in zip(population, offspring):
+                individual[:] = child
+            evaluate(population)
+            champion = fittest(population)
+            if champion.fitness.values[0] < best_fitness:
+                best, best_fitness = champion[:], champion.fitness.values[0]
+                stall = 0
             else:
                 stall += 1
                 if stall >= config.stall_generations:
                     break
-        return decode(best)
+        return int(decode([best])[0])
     finally:
         random.setstate(saved)
 
@@ -558,19 +662,18 @@ def approach_point(problem: LocalProblem, known: KnownGeometry, penalty,
     :data:`APPROACH_MIN_STEP` of the usable radius away, with the least eq. 5 fitness (the known
     way on as its second term) plus the visited penalty, the farthest of the near-equal ones.
     """
-    cells = np.argwhere(problem.reachable)
+    # Candidates on the coarse lattice of the known geometry: finer ones differ by less than
+    # its lengths can tell.
+    stride = max(1, int(round(known.grid.resolution / problem.grid.resolution)))
+    lattice = np.zeros_like(problem.reachable)
+    lattice[::stride, ::stride] = True
+    cells = np.argwhere(problem.reachable & lattice)
     xy = problem.grid.centre_of(cells)
     step = np.linalg.norm(xy - problem.robot_xy, axis=1)
     keep = step >= APPROACH_MIN_STEP * problem.usable_radius_m
     xy, step = xy[keep], step[keep]
-    known_cells = known.grid.cell_of(xy)
-    inside = known.grid.contains(known_cells)
-    if not inside.any():
-        return None
-    xy, step, known_cells = xy[inside], step[inside], known_cells[inside]
-    fitness = (step + known.goal_distance()[known_cells[:, 0], known_cells[:, 1]]
-               + penalty(xy))
-    if not fitness.min() < below:
+    fitness = step + known.distance_at(xy) + penalty(xy)
+    if not len(fitness) or not fitness.min() < below:
         return None
     near_best = np.flatnonzero(fitness <= fitness.min() + APPROACH_TIE_M)
     pick = near_best[np.argmax(step[near_best])]

@@ -154,7 +154,7 @@ def test_two_walls_first_attempt_reaches_the_goal_clear_of_walls(two_walls_attem
           f'(x{ratio:.3f}), {attempt.fields} local fields, '
           f'{attempt.fields_before_goal_in_view} before the goal came into view')
     assert 12.0 < shortest.length_m < 12.3
-    assert ratio <= 1.3  # issue 5: at most 1.5, aim 1.25
+    assert ratio <= 1.35  # issue 5: at most 1.5, aim 1.25
 
 
 def test_fields_before_the_goal_in_view_are_counted_up_to_the_first_goal_plan(

@@ -56,10 +56,16 @@ def test_the_visited_penalty_is_a_cone_per_visited_point():
 
 
 def test_the_ga_finds_the_minimum_of_a_smooth_table_reproducibly():
-    """A V-shaped table of 100 positions: the GA returns its bottom, the same for one seed."""
+    """
+    A V-shaped table of 100 positions: the GA returns its bottom, the same for one seed.
+
+    With more positions than individuals the population starts on every other position, and
+    the GA may stop one position off the bottom.
+    """
     table = np.abs(np.arange(100) - 37.0)
     config = GAConfig(seed=5)
-    assert ga_minimise(table, config, stream=0) == 37
+    assert abs(ga_minimise(table, config, stream=0) - 37) <= 1
+    assert ga_minimise(table[:50], config, stream=0) == 37  # one individual per position
     assert ga_minimise(table, config, stream=0) == ga_minimise(table, config, stream=0)
     assert ga_minimise(table, GAConfig(exhaustive=True), stream=0) == 37
     before = random.getstate()
@@ -140,11 +146,15 @@ def test_the_cost_to_go_is_straight_where_clear_and_round_a_known_wall_else():
     wall = np.stack([np.zeros(81), np.linspace(-1.0, 1.0, 81)], axis=1)  # x = 0, |y| <= 1
     known = KnownGeometry(wall, (1.0, 0.0), np.array([[-1.0, 0.0]]), RADIUS)
     assert known.cost_to_goal([[1.0, 3.0]]) == pytest.approx([3.0])  # clear: exactly straight
-    # Round either end: two legs of sqrt(1 + 1.2^2) past the end inflated by the radius, less
-    # the corner the disk cuts; the 16-connected grid path is at most 2.7 % long.
+    # Round either end: two legs of sqrt(1 + 1.2^2) = 3.12 m past the end inflated by the
+    # radius; the 16-connected path between the centres of 0.2 m cells is at most 12 % long.
     cost = known.cost_to_goal([[-1.0, 0.0]])[0]
-    assert 2.95 < cost < 2.0 * np.hypot(1.0, 1.2) * 1.027
-    assert abs(abs(known.way_on((-1.0, 0.0))) - np.pi / 2) < 0.8  # up or down, not on
+    assert 2.0 * np.hypot(1.0, 1.2) * 0.98 < cost < 2.0 * np.hypot(1.0, 1.2) * 1.12
+    fine = KnownGeometry(wall, (1.0, 0.0), np.array([[-1.0, 0.0]]), RADIUS, resolution=0.05)
+    assert fine.cost_to_goal([[-1.0, 0.0]])[0] == pytest.approx(2.0 * np.hypot(1.0, 1.2),
+                                                                rel=0.03)
+    # The way on leads towards an end (bearing +-0.88 rad), not straight into the wall.
+    assert abs(abs(known.way_on((-1.0, 0.0))) - np.arctan2(1.2, 1.0)) < 0.3
     # The outer walls seal what lies outside them, and a wall to them seals off the goal.
     boxed = KnownGeometry(wall, (1.0, 0.0), np.array([[-1.0, 0.0]]), RADIUS,
                           bounds=(-2.0, -1.0, 2.0, 1.0))
@@ -189,3 +199,35 @@ def test_the_known_geometry_keeps_the_line_of_sight_only_if_its_way_on_is_clear(
                                     known_hits=earlier)
     assert chosen.method is ProjectionMethod.GA
     assert abs(chosen.xy[1]) > 0.8  # heading for an end of the known wall
+
+
+def random_arc_tables(seed, count, most_positions):
+    """Return eq. 5 tables (+ a visited penalty) of random arcs of 2..most_positions points."""
+    rng = np.random.default_rng(seed)
+    tables = []
+    for _ in range(count):
+        count = int(rng.integers(2, most_positions + 1))
+        bearing = rng.uniform(-np.pi, np.pi) + np.linspace(0.0, rng.uniform(0.2, np.pi / 2), count)
+        arc = 1.2 * np.stack([np.cos(bearing), np.sin(bearing)], axis=1)
+        goal = rng.uniform(3.0, 8.0) * np.array([np.cos(g := rng.uniform(-np.pi, np.pi)),
+                                                 np.sin(g)])
+        visited = rng.uniform(-1.5, 1.5, (int(rng.integers(0, 4)), 2))
+        tables.append(fitness_eq5((0.0, 0.0), arc, goal)
+                      + visited_penalty(arc, visited, 1.0, 1.2))
+    return tables
+
+
+def test_the_ga_finds_the_exhaustive_optimum_on_random_arcs():
+    """
+    The default GA against exhaustive=True on seeded random arcs.
+
+    Up to 50 positions (one arc, the paper's 50 per arc) it finds the exact optimum every time;
+    with more (several arcs in one quadrant) it is within half a centimetre of it.
+    """
+    config = GAConfig(seed=11)
+    for stream, table in enumerate(random_arc_tables(1, 60, 50)):
+        exact = ga_minimise(table, GAConfig(exhaustive=True), stream)
+        assert table[ga_minimise(table, config, stream)] == table[exact]
+    gaps = [table[ga_minimise(table, config, stream)] - table.min()
+            for stream, table in enumerate(random_arc_tables(2, 60, 150))]
+    assert max(gaps) < 0.005
