@@ -22,8 +22,8 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
-from ehpf_ros.local_planner import (plan_step, PlannerConfig, scan_at,  # noqa: E402
-                                    simulate_first_attempt)
+from ehpf_ros.local_planner import (plan_step, PlannerConfig, remember_hits,  # noqa: E402
+                                    scan_at, simulate_first_attempt)
 from ehpf_ros.physics import WallGeometry  # noqa: E402
 from ehpf_ros.shortest_path import shortest_path  # noqa: E402
 from ehpf_ros.world import load_world  # noqa: E402
@@ -35,15 +35,21 @@ STAGES = ('local_problem_ms', 'projection_ms', 'field_ms', 'descent_ms', 'total_
 
 
 def replay_inputs(world, config: PlannerConfig):
-    """Return the attempt and, per scan, (pose, angles, ranges, visited) as it planned them."""
+    """
+    Return the attempt and, per scan, (pose, angles, ranges, visited, known hits).
+
+    As the attempt planned them: the known hits are the returns of its earlier scans.
+    """
     attempt = simulate_first_attempt(world, config)
     walls = WallGeometry.of(world.segments(include_bounds=True), world.wall_thickness_m / 2)
     visited = [np.array(world.start[:2], float)]
+    known = np.zeros((0, 2))
     inputs = []
     for plan in attempt.plans:
         pose = plan.problem.pose
         angles, ranges = scan_at(world, walls, pose)
-        inputs.append((pose, angles, ranges, np.array(visited)))
+        inputs.append((pose, angles, ranges, np.array(visited), known))
+        known = remember_hits(known, plan.problem.hits)
         if len(plan.segment):
             visited.append(plan.segment[-1])
     return attempt, inputs
@@ -53,9 +59,10 @@ def stage_times(world, config: PlannerConfig, inputs) -> dict[str, np.ndarray]:
     """Return every stage's times [ms] over ``REPEATS`` replays of the scans."""
     times = {stage: [] for stage in STAGES}
     for _ in range(REPEATS):
-        for pose, angles, ranges, visited in inputs:
+        for pose, angles, ranges, visited, known in inputs:
             plan = plan_step(pose, angles, ranges, world.sensor, world.robot_radius_m,
-                             world.goal, visited, config)
+                             world.goal, visited, config, known_hits=known,
+                             bounds=world.bounds)
             for stage in STAGES:
                 times[stage].append(getattr(plan.times, stage))
     return {stage: np.array(values) for stage, values in times.items()}
