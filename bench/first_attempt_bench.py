@@ -1,0 +1,79 @@
+"""
+Figures of the offline first attempt (issue 5): lengths against the shortest disk path.
+
+Run as ``python bench/first_attempt_bench.py [--no-suite]``. It drives
+:func:`ehpf_ros.local_planner.simulate_first_attempt` on two_walls and house, on two_walls from
+27 perturbed starts (5 cm in x and y, 10 degrees in yaw), and on the seeded random worlds of
+``worldgen.evaluation_suite(16, 0)``, and prints per run the ratio to the exact shortest disk
+path (:func:`ehpf_ros.shortest_path.shortest_path`), the local fields (all, and before the goal
+came into view) and the least clearance, then the distributions. A run that does not reach the
+goal, or touches a wall, counts as ratio inf. The last line is machine-readable.
+"""
+
+from __future__ import annotations
+
+from dataclasses import replace
+import math
+from pathlib import Path
+import sys
+
+import numpy as np
+
+sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
+
+from ehpf_ros.local_planner import simulate_first_attempt  # noqa: E402
+from ehpf_ros.shortest_path import min_clearance, shortest_path  # noqa: E402
+from ehpf_ros.world import load_world  # noqa: E402
+from ehpf_ros.worldgen import evaluation_suite  # noqa: E402
+
+SHIFTS_M = (-0.05, 0.0, 0.05)  # [m] start moved in x and in y
+TURNS_DEG = (-10.0, 0.0, 10.0)  # [deg] start turned
+SUITE = (16, 0)  # worlds, seed of worldgen.evaluation_suite
+TARGET_RATIO = 1.5  # issue 5 (aim 1.25)
+
+
+def ratio_of(world, label: str) -> float:
+    """Run one offline first attempt, print its line and return its ratio (inf: failed)."""
+    attempt = simulate_first_attempt(world)
+    clearance = min_clearance(world, attempt.path) if attempt.reached else math.nan
+    ok = attempt.reached and clearance > 0.0
+    ratio = attempt.length_m / shortest_path(world).length_m if ok else math.inf
+    print(f'  {label:>22}: ratio {ratio:6.3f}  {attempt.length_m:6.2f} m  fields '
+          f'{attempt.fields:3d} ({attempt.fields_before_goal_in_view} before the goal in view)'
+          f'  clearance {clearance:.3f} m')
+    return ratio
+
+
+def summary(name: str, ratios) -> str:
+    """Return a one-line distribution of ratios."""
+    r = np.array(ratios)
+    return (f'{name}: n={len(r)} reached={int(np.isfinite(r).sum())} min={r.min():.3f} '
+            f'median={np.median(r):.3f} max={r.max():.3f} above_{TARGET_RATIO}='
+            f'{int((r > TARGET_RATIO).sum())}')
+
+
+def main() -> int:
+    """Print the figures; return 0 when every run is within the target ratio."""
+    lines = []
+    for name in ('two_walls', 'house'):
+        lines.append(summary(name, [ratio_of(load_world(name), name)]))
+    world = load_world('two_walls')
+    perturbed = []
+    for dx in SHIFTS_M:
+        for dy in SHIFTS_M:
+            for turn in TURNS_DEG:
+                start = (world.start[0] + dx, world.start[1] + dy,
+                         world.start[2] + math.radians(turn))
+                perturbed.append(ratio_of(replace(world, start=start),
+                                          f'{dx:+.2f} {dy:+.2f} {turn:+.0f} deg'))
+    lines.append(summary('two_walls_perturbed', perturbed))
+    if '--no-suite' not in sys.argv[1:]:
+        suite = [ratio_of(w, w.name) for w in evaluation_suite(*SUITE)]
+        lines.append(summary('worldgen_suite', suite))
+    for line in lines:
+        print('first_attempt_bench: ' + line)
+    return 0 if max(perturbed) <= TARGET_RATIO else 1
+
+
+if __name__ == '__main__':
+    sys.exit(main())
