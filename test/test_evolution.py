@@ -176,8 +176,11 @@ def test_conservative_never_longer_than_the_last_attempt_and_ga_keeps_the_best()
 
 
 def test_the_route_followed_is_kept_unless_the_new_one_is_clearly_better():
-    """A previous route that is still safe stays, figures recomputed; a marginal gain is not
-    worth a change, a clear gain or a newly sensed wall across the old route is."""
+    """
+    Keep a previous route that is still safe (figures recomputed) unless clearly beaten.
+
+    A marginal gain is not worth a change; a clear gain or a sensed wall across the old route is.
+    """
     sensed = detour_map()
     start, goal = (3.0, 3.0), (7.0, 3.0)
     fresh = evolve_route([], sensed, start, goal, RADIUS, Mode.CONSERVATIVE, seed=1,
