@@ -339,11 +339,13 @@ def _draw_map(axes, results: dict, world: World) -> list:
         handles.append(Line2D([], [], color=GLOBAL_COLOUR, ls='-.', lw=1.8,
                               label=_length_label('global HPF', hpf.get('path_length_m'))))
 
+    routes_drawn = False
     for k, attempt in enumerate(attempts):
         colour = ATTEMPT_COLOURS[k % len(ATTEMPT_COLOURS)]
         route = _points(attempt.get('route'))
         if len(route) >= 2:
             axes.plot(*route.T, color=colour, lw=1.0, ls=(0, (1, 2)), alpha=0.8, zorder=5.5)
+            routes_drawn = True
         path = _points(attempt.get('path'))
         if len(path) >= 2:
             axes.plot(*path.T, color=colour, lw=2.4 if k == 0 else 2.0, alpha=0.9, zorder=6)
@@ -351,6 +353,9 @@ def _draw_map(axes, results: dict, world: World) -> list:
         handles.append(Line2D([], [], color=colour, lw=2.2, label=_length_label(
             f'attempt {attempt.get("attempt", k + 1)} driven', attempt.get('path_length_m'))
             + reached))
+    if routes_drawn:
+        handles.append(Line2D([], [], color='#555555', lw=1.0, ls=(0, (1, 2)),
+                              label='evolved routes (dotted)'))
     projected = _points(first.get('projected_points'))
     if len(projected):
         axes.scatter(*projected.T, marker='D', s=34, facecolor='white', edgecolor=SEGMENT_COLOUR,
@@ -438,8 +443,11 @@ def _draw_local_field(axes, example, world: World):
     if len(target):
         axes.scatter(*target.T, marker='D', s=70, facecolor='white', edgecolor=SEGMENT_COLOUR,
                      linewidths=2.0, zorder=8, label='projected point q_p (V = 0)')
-    axes.set_xlim(extent[0], extent[1])
-    axes.set_ylim(extent[2], extent[3])
+    # The local grid may reach past the world's outer walls; nothing is out there to show.
+    margin = 2 * world.wall_thickness_m
+    bx0, by0, bx1, by1 = world.bounds
+    axes.set_xlim(max(extent[0], bx0 - margin), min(extent[1], bx1 + margin))
+    axes.set_ylim(max(extent[2], by0 - margin), min(extent[3], by1 + margin))
     axes.set_aspect('equal')
     axes.set_xlabel('x [m]')
     axes.set_ylabel('y [m]')
