@@ -12,10 +12,11 @@ outer bounds of the workspace (to refuse goals outside them). Never the walls: t
 
 Per attempt (the paper's section 2.2, issue 5 item 4):
 
-- on the first scan, on reaching q_p, when a newly seen obstacle blocks the rest of the segment
-  (:func:`ehpf_ros.local_planner.segment_blocked`), or after ``progress_timeout_s`` simulated
-  seconds without progress along it (STUCK: the frontiers near that q_p are excluded), it builds
-  the local problem of the scan, chooses q_p and solves the local field (eq. 3) for the segment;
+- on the first scan, on reaching q_p, when a newly seen return blocks the rest of the segment
+  (:meth:`ScanView.blocks`), when the goal comes into view, or after ``progress_timeout_s``
+  simulated seconds without progress along it (STUCK: the frontiers near that q_p are
+  excluded), it builds the local problem of the scan, chooses q_p and solves the local field
+  (eq. 3) for the segment;
 - between plans it tracks the segment by pure pursuit (:mod:`ehpf_ros.control`);
 - it stops at the goal (GOAL_REACHED) and when no frontier is left (UNREACHABLE).
 
@@ -36,14 +37,15 @@ import time
 from dataclasses import dataclass, field as dataclass_field, replace
 
 import numpy as np
+from scipy.spatial import cKDTree
 
 from ehpf_ros.control import ControllerConfig, track, wrap_angle
 from ehpf_ros.evolution import (EvolutionSettings, grid_route, Mode, polyline_length,
                                 route_is_safe, RouteCostModel, shortcut, smooth_corners)
-from ehpf_ros.local_planner import (LocalPlan, PlannerConfig, PlanStatus, segment_blocked,
-                                    solve_segment, StageTimes)
-from ehpf_ros.local_problem import (build_local_problem, check_scan, clean_ranges,
-                                    LocalProblem, ScanError)
+from ehpf_ros.local_planner import (LocalPlan, PlannerConfig, PlanStatus, solve_segment,
+                                    StageTimes)
+from ehpf_ros.local_problem import (build_local_problem, check_scan, clean_ranges, hit_points,
+                                    line_samples, LocalProblem, MAX_WEDGE_INCREMENTS, ScanError)
 from ehpf_ros.physics import cast_rays, WallGeometry
 from ehpf_ros.projection import choose_projected_point, ProjectionMethod
 from ehpf_ros.sensed_map import SensedMap
@@ -119,7 +121,7 @@ def plan_on_problem(problem: LocalProblem, goal_xy, visited_xy, config: PlannerC
     Plan a segment on a local problem already built: q_p, then the local field and its descent.
 
     The second half of :func:`ehpf_ros.local_planner.plan_step`, for the navigator, which
-    builds one local problem per scan anyway (to see whether the segment is blocked).
+    builds the local problem itself (:class:`ScanView`), and only on the scans that need it.
     """
     started = time.perf_counter()
     visited = np.asarray(visited_xy, dtype=float).reshape(-1, 2)
@@ -241,6 +243,107 @@ def _bound_segments(bounds) -> list[list[float]]:
     return [[x0, y0, x1, y0], [x1, y0, x1, y1], [x1, y1, x0, y1], [x0, y1, x0, y0]]
 
 
+class ScanView:
+    """
+    One accepted scan as the navigator reads it: its returns at once, the local problem lazily.
+
+    Most scans only track the segment: whether a new return blocks it, how near the walls are,
+    whether the goal (a later via point) may have come into view. The returns alone answer
+    those (:meth:`blocks`, :meth:`clearance`, :meth:`may_be_reachable`); the full local problem
+    (:func:`ehpf_ros.local_problem.build_local_problem`, most of a tracking scan's time) is
+    built on the first use of :attr:`problem`, and :attr:`build_ms` says what it cost.
+    """
+
+    def __init__(self, pose, angles_body: np.ndarray, ranges: np.ndarray, cleaned: np.ndarray,
+                 range_min_m: float, robot: RobotModel, config: PlannerConfig):
+        self.pose = pose
+        self.robot_xy = np.array(pose[:2], dtype=float)
+        self.angles_world = angles_body + pose[2]
+        self.cleaned = cleaned
+        self.robot = robot
+        self.config = config
+        self.hits = hit_points(self.robot_xy, self.angles_world, cleaned)
+        self._tree = cKDTree(self.hits) if len(self.hits) else None
+        self._build = (pose, angles_body, ranges, range_min_m)
+        self._problem: LocalProblem | None = None
+        self.build_ms = 0.0
+
+    @property
+    def built(self) -> bool:
+        """Whether the local problem has been built."""
+        return self._problem is not None
+
+    @property
+    def problem(self) -> LocalProblem:
+        """Return the scan's local problem, building it on first use."""
+        if self._problem is None:
+            started = time.perf_counter()
+            pose, angles_body, ranges, range_min_m = self._build
+            self._problem = build_local_problem(
+                pose, angles_body, ranges, self.robot.sensor.range_m, self.robot.sensor.fov_rad,
+                self.robot.radius_m, self.config.resolution_m, self.config.wall_margin_m,
+                range_min_m, self.config.shadow_frontiers)
+            self.build_ms = (time.perf_counter() - started) * 1e3
+        return self._problem
+
+    def hit_distance(self, points) -> np.ndarray:
+        """Return the distance [m] of each (x, y) point to the nearest return (inf if none)."""
+        points = np.asarray(points, dtype=float).reshape(-1, 2)
+        if self._tree is None:
+            return np.full(len(points), math.inf)
+        return self._tree.query(points)[0]
+
+    def clearance(self) -> float:
+        """Return the distance [m] between the robot's edge and the nearest return."""
+        return float(self.hit_distance(self.robot_xy)[0]) - self.robot.radius_m
+
+    def blocks(self, segment: np.ndarray) -> bool:
+        """
+        Return whether a return of this scan blocks the (remaining) segment.
+
+        The rule of :func:`ehpf_ros.local_planner.segment_blocked`, from the returns alone:
+        some point of the segment comes closer to a return than the robot radius, or than
+        the segment's start already is (a robot brushing a wall may still drive away from it).
+        """
+        points = np.asarray(segment, dtype=float).reshape(-1, 2)
+        if len(points) == 0 or self._tree is None:
+            return False
+        resolution = self.config.resolution_m
+        samples = np.vstack([line_samples(a, b, resolution)
+                             for a, b in zip(points[:-1], points[1:])]) if len(points) > 1 \
+            else points
+        d = self.hit_distance(samples)
+        limit = min(self.robot.radius_m, d[0] - resolution / 2)
+        return bool(np.any(d < limit))
+
+    def may_be_reachable(self, point) -> bool:
+        """
+        Return False only if ``point`` cannot lie in the local problem's reachable cells.
+
+        Reachable cells are sensed: the robot's own disk, or swept cells, whose centre lies
+        inside a wedge between two adjacent beams that both reach past it
+        (:func:`ehpf_ros.local_problem.sweep`). So, allowing for the half cell diagonal between
+        a point and its cell centre, a point beyond the range, or one that no beam at most a
+        wedge and a half off its bearing reaches, is not reachable. True means: build the
+        problem and ask it.
+        """
+        slack = self.config.resolution_m * math.sqrt(0.5)
+        offset = np.asarray(point, dtype=float).reshape(2) - self.robot_xy
+        distance = float(np.hypot(offset[0], offset[1]))
+        if distance <= self.robot.radius_m + slack:
+            return True
+        if distance >= self.robot.sensor.range_m + slack:
+            return False
+        start = np.sort(np.mod(self.angles_world, 2.0 * math.pi))
+        width = np.mod(np.roll(start, -1) - start, 2.0 * math.pi)
+        increment = float(np.median(width[width > 0.0])) if np.any(width > 0.0) else math.pi
+        window = MAX_WEDGE_INCREMENTS * increment + math.asin(min(1.0, slack / distance)) + 1e-9
+        off_bearing = np.abs(wrap_angle(self.angles_world - math.atan2(offset[1], offset[0])))
+        reach = np.where(np.isnan(self.cleaned), 0.0,
+                         np.minimum(self.cleaned, self.robot.sensor.range_m))
+        return bool(np.any(reach[off_bearing <= window] >= distance - slack))
+
+
 class Navigator:
     """
     The planner's decisions, one scan at a time (see the module docstring).
@@ -259,6 +362,8 @@ class Navigator:
         self.goal: np.ndarray | None = None
         self.last_stamp_s: float | None = None
         self._published: tuple[PlannerState, str] | None = None
+        self.scans_used = 0  # accepted scans, over all attempts
+        self.problems_built = 0  # of those, the scans whose full local problem was built
         self._status_stamp_s = -math.inf
         self._start_attempt(None)
         refusal = self._goal_problem(np.asarray(robot.goal, dtype=float))
@@ -446,25 +551,24 @@ class Navigator:
         started = time.perf_counter()
         try:
             angles_body, ranges = check_scan(angles_body, ranges)
-            problem = build_local_problem(
-                pose, angles_body, ranges, self.robot.sensor.range_m, self.robot.sensor.fov_rad,
-                self.robot.radius_m, self.config.planner.resolution_m,
-                self.config.planner.wall_margin_m, range_min_m,
-                self.config.planner.shadow_frontiers)
         except ScanError as error:
             return self.refuse(stamp_s, f'scan at {stamp_s:.3f} s refused: {error}; stopping')
-        problem_ms = (time.perf_counter() - started) * 1e3
-        angles_world = angles_body + pose[2]
         cleaned = clean_ranges(ranges, range_min_m, self.robot.sensor.range_m)
-        if len(problem.hits) == 0:
-            nearest = expected_return(self.robot, pose, angles_world, self.sensed)
+        if np.isnan(cleaned).all():
+            return self.refuse(stamp_s, f'scan at {stamp_s:.3f} s refused: no valid beam among '
+                               f'the {len(cleaned)} of the scan (all NaN); stopping')
+        view = ScanView(pose, angles_body, ranges, cleaned, range_min_m, self.robot,
+                        self.config.planner)
+        if len(view.hits) == 0:
+            nearest = expected_return(self.robot, pose, view.angles_world, self.sensed)
             if nearest < self.robot.sensor.range_m - EXPECTED_RETURN_SLACK_M:
                 return self.refuse(
                     stamp_s, f'scan at {stamp_s:.3f} s refused: no beam returned, yet a known '
                     f'wall lies {nearest:.2f} m away in view (range '
                     f'{self.robot.sensor.range_m:g} m): sensor fault? stopping')
+        scan_ms = (time.perf_counter() - started) * 1e3
         self.last_stamp_s = stamp_s
-        self.sensed.add_scan(pose[:2], angles_world, cleaned, self.robot.sensor.range_m)
+        self.sensed.add_scan(pose[:2], view.angles_world, cleaned, self.robot.sensor.range_m)
         step = Step(accepted=True)
         if self.state in (PlannerState.GOAL_REACHED, PlannerState.UNREACHABLE,
                           PlannerState.FINISHED, PlannerState.WAITING_FOR_ROUTE) \
@@ -474,14 +578,17 @@ class Navigator:
         xy = np.array(pose[:2])
         if not self.path or np.linalg.norm(xy - self.path[-1]) > MIN_PATH_STEP_M:
             self.path.append(xy)
-        self._drive(step, stamp_s, pose, problem)
-        step.times = replace(step.times, local_problem_ms=problem_ms)
+        self._drive(step, stamp_s, pose, view)
+        self.scans_used += 1
+        self.problems_built += view.built
+        # The scan's own reading, and the local problem if this step needed one.
+        step.times = replace(step.times, local_problem_ms=scan_ms + view.build_ms)
         self._report(step, stamp_s, force=step.attempt_ended)
         return step
 
     # --- planning and driving -----------------------------------------------------------
 
-    def _drive(self, step: Step, stamp_s: float, pose, problem: LocalProblem):
+    def _drive(self, step: Step, stamp_s: float, pose, view: ScanView):
         xy = np.array(pose[:2])
         distance = float(np.linalg.norm(self.goal - xy))
         if distance <= self.config.goal_tolerance_m:
@@ -489,8 +596,8 @@ class Navigator:
                       f'goal reached in attempt {self.attempt}: {self.path_length_m:.2f} m, '
                       f'{self.local_fields} local fields')
             return
-        if distance <= self.robot.sensor.range_m and len(problem.hits):
-            to_wall = float(np.linalg.norm(problem.hits - self.goal, axis=1).min())
+        if distance <= self.robot.sensor.range_m and len(view.hits):
+            to_wall = float(view.hit_distance(self.goal)[0])
             if to_wall < self.robot.radius_m:
                 self._end(step, stamp_s, PlannerState.UNREACHABLE,
                           f'goal ({self.goal[0]:.2f}, {self.goal[1]:.2f}) lies {to_wall:.2f} m '
@@ -504,17 +611,17 @@ class Navigator:
                 return
             self.turn_to = None
 
-        why = self._replan_reason(stamp_s, pose, problem)
+        why = self._replan_reason(stamp_s, pose, view)
         if why == 'stuck':
             self._report(step, stamp_s)
         if self.route is not None:
-            self._follow_route(step, xy, problem)
+            self._follow_route(step, xy, view)
             if why is None and self.segment is None:
                 why = 'the route ahead was blocked'
         if why is not None:
-            if not self._plan(step, stamp_s, pose, problem, why):
+            if not self._plan(step, stamp_s, pose, view.problem, why):
                 return
-        clearance = self._clearance(xy, problem)
+        clearance = view.clearance()
         command = track(pose, self.segment, self.progress, clearance, self.config.controller)
         self.progress = command.progress
         step.command = (command.linear_mps, command.angular_radps)
@@ -527,12 +634,7 @@ class Navigator:
         return (f'driving to {kind} ({target[0]:.2f}, {target[1]:.2f}), local field '
                 f'{self.local_fields}')
 
-    def _clearance(self, xy: np.ndarray, problem: LocalProblem) -> float:
-        if len(problem.hits) == 0:
-            return math.inf
-        return float(np.linalg.norm(problem.hits - xy, axis=1).min()) - self.robot.radius_m
-
-    def _replan_reason(self, stamp_s: float, pose, problem: LocalProblem) -> str | None:
+    def _replan_reason(self, stamp_s: float, pose, view: ScanView) -> str | None:
         """Return why a new segment is needed now, or None to go on along this one."""
         if self.segment is None:
             return 'no segment yet'
@@ -542,10 +644,10 @@ class Navigator:
                 np.linalg.norm(self.segment[-1] - xy) <= self.config.waypoint_tolerance_m:
             return 'q_p reached'
         ahead = np.vstack([xy, self.segment[self.progress + 1:]])
-        if segment_blocked(ahead, problem):
+        if view.blocks(ahead):
             return 'a newly seen obstacle blocks the segment'
         if self.config.replan_in_view and not self.segment_to_goal and self._target_in_view(
-                problem):
+                view):
             return 'the goal came into view' if self.route is None else \
                 'a later via point came into view'
         remaining = polyline_length(ahead)
@@ -560,21 +662,34 @@ class Navigator:
             return 'stuck'
         return None
 
-    def _target_in_view(self, problem: LocalProblem) -> bool:
-        """Whether a farther target than the segment's is in view and reachable now."""
-        if self.route is None:
-            return (np.linalg.norm(self.goal - problem.robot_xy) <= problem.sensor_range_m
-                    and bool(problem.is_reachable(self.goal[None])[0]))
-        return farthest_via_in_view(problem, self.route, self.via_index) > self.via_index
+    def _target_in_view(self, view: ScanView) -> bool:
+        """
+        Whether a farther target than the segment's is in view and reachable now.
 
-    def _follow_route(self, step: Step, xy: np.ndarray, problem: LocalProblem):
+        The local problem is built only when the beams leave that possible
+        (:meth:`ScanView.may_be_reachable` of the goal, or of the via point after the current
+        one, which the stretch of route to any later one passes through).
+        """
+        range_m = self.robot.sensor.range_m
+        if self.route is None:
+            return (np.linalg.norm(self.goal - view.robot_xy) <= range_m
+                    and view.may_be_reachable(self.goal)
+                    and bool(view.problem.is_reachable(self.goal[None])[0]))
+        following = self.via_index + 1
+        return (following < len(self.route)
+                and np.linalg.norm(self.route[self.via_index] - view.robot_xy) <= range_m
+                and view.may_be_reachable(self.route[following])
+                and farthest_via_in_view(view.problem, self.route,
+                                         self.via_index) > self.via_index)
+
+    def _follow_route(self, step: Step, xy: np.ndarray, view: ScanView):
         """Advance along the route; replan it from here when a sensed obstacle blocks it."""
         route = self.route
         while (self.via_index < len(route) - 1
                and np.linalg.norm(route[self.via_index] - xy) <= self.config.waypoint_tolerance_m):
             self.via_index += 1
         ahead = route[self.via_index - 1:]
-        if not segment_blocked(ahead, problem):
+        if not view.blocks(ahead):
             return
         replanned = plan_route(self.sensed, xy, self.goal, self.robot.radius_m,
                                self.config.route_mode, self.config.planner.wall_margin_m)

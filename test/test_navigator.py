@@ -5,8 +5,10 @@ import math
 import numpy as np
 import pytest
 
+from ehpf_ros.local_planner import PlannerConfig, segment_blocked
+from ehpf_ros.local_problem import clean_ranges
 from ehpf_ros.navigator import (farthest_via_in_view, Navigator, NavigatorConfig, plan_route,
-                                RobotModel)
+                                RobotModel, ScanView, WALL_MARGIN_M)
 from ehpf_ros.physics import Lidar, PhysicsWorld, WallGeometry
 from ehpf_ros.sensed_map import SensedMap
 from ehpf_ros.shortest_path import min_clearance, path_length, shortest_path
@@ -67,6 +69,8 @@ def test_two_walls_first_attempt_reaches_the_goal_short_and_clear(two_walls):
     assert end.state is PlannerState.GOAL_REACHED and end.attempt == 1
     assert end.path_length_m == pytest.approx(path_length(path))
     assert end.local_fields == navigator.local_fields
+    # Tracking scans read the returns only: the full local problem is built on few scans.
+    assert navigator.local_fields <= navigator.problems_built < 0.2 * navigator.scans_used
 
 
 def test_house_first_attempt_with_a_half_circle_sensor():
@@ -182,3 +186,52 @@ def test_bad_goals_are_refused_and_a_sensed_wall_goal_too():
     assert step.statuses[-1].state is PlannerState.PLANNING
     assert navigator.step(1.4, physics.pose, lidar.angles,
                           lidar.scan(physics.pose)).command != (0.0, 0.0)
+
+
+def scan_views(world, count, seed):
+    """Return ``count`` scan views at random collision-free poses of ``world``, seeded."""
+    rng = np.random.default_rng(seed)
+    physics = PhysicsWorld(world, PHYSICS_DT_S)
+    lidar = Lidar(world.sensor, WallGeometry.of(physics.segments, physics.half_thickness_m))
+    config = PlannerConfig(wall_margin_m=WALL_MARGIN_M)
+    robot = RobotModel.of(world)
+    x0, y0, x1, y1 = world.bounds
+    views = []
+    while len(views) < count:
+        pose = (rng.uniform(x0, x1), rng.uniform(y0, y1), rng.uniform(-math.pi, math.pi))
+        if world.clearance(np.array([pose[:2]]))[0] < world.robot_radius_m + 0.02:
+            continue
+        ranges = lidar.scan(pose)
+        cleaned = clean_ranges(ranges, lidar.range_min_m, world.sensor.range_m)
+        views.append(ScanView(pose, lidar.angles, ranges, cleaned, lidar.range_min_m, robot,
+                              config))
+    return views
+
+
+@pytest.mark.parametrize('name', ['two_walls', 'house'])
+def test_scan_view_answers_as_the_local_problem(name):
+    """Blocked as segment_blocked says; never 'not reachable' where the problem says reachable."""
+    world = load_world(name)
+    rng = np.random.default_rng(7)
+    blocked = reachable = skipped = 0
+    for view in scan_views(world, 12, seed=3):
+        problem = view.problem
+        np.testing.assert_allclose(view.hits, problem.hits)
+        assert view.clearance() == pytest.approx(
+            np.linalg.norm(problem.hits - view.robot_xy, axis=1).min(initial=np.inf)
+            - world.robot_radius_m)
+        for _ in range(20):
+            segment = view.robot_xy + np.cumsum(rng.normal(0.0, 0.4, (4, 2)), axis=0)
+            segment = np.vstack([view.robot_xy, segment])
+            assert view.blocks(segment) == segment_blocked(segment, problem)
+            blocked += view.blocks(segment)
+        offsets = rng.uniform(-1.0, 1.0, (200, 2)) * world.sensor.range_m * 1.1
+        points = view.robot_xy + offsets
+        truth = problem.is_reachable(points)
+        guess = np.array([view.may_be_reachable(p) for p in points])
+        assert not np.any(truth & ~guess)
+        reachable += int(truth.sum())
+        skipped += int((~guess).sum())
+    # Both answers occur, and the cheap test spares the build for most unreachable points.
+    assert 0 < blocked < 240 and reachable > 50
+    assert skipped > 0.5 * (12 * 200 - reachable)
