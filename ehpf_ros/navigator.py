@@ -18,7 +18,8 @@ Per attempt (the paper's section 2.2, issue 5 item 4):
   excluded), it builds the local problem of the scan, chooses q_p and solves the local field
   (eq. 3) for the segment;
 - between plans it tracks the segment by pure pursuit (:mod:`ehpf_ros.control`);
-- it stops at the goal (GOAL_REACHED) and when no frontier is left (UNREACHABLE).
+- it stops at the goal (GOAL_REACHED), and with UNREACHABLE when no frontier is left or when,
+  before a plan, the walls sensed so far enclose the goal (:func:`goal_enclosed`).
 
 From attempt 2 on it may follow a route (the optimiser's evolved via points, issue 6 item 3):
 each local field then leads to the farthest via point in view whose stretch of route the scan
@@ -37,6 +38,7 @@ import time
 from dataclasses import dataclass, field as dataclass_field, replace
 
 import numpy as np
+from scipy import ndimage
 from scipy.spatial import cKDTree
 
 from ehpf_ros.control import ControllerConfig, track, wrap_angle
@@ -66,6 +68,8 @@ EXPECTED_RETURN_SLACK_M = 0.1  # [m] a known wall this far inside the range must
 ROUTE_MARGIN_M = 0.06  # [m] beyond the radius kept from sensed walls by a replanned route
 ROUTE_SOFT_EXTRA_M = 0.04  # [m] beyond that margin preferred by a replanned route
 SNAP_M = 0.15  # [m] a via point just outside the reachable C-space is moved this far at most
+ENCLOSURE_NOISE_M = 0.01  # [m] range noise allowed for before sensed walls count as closed
+ENCLOSURE_SEED_CELLS = 2.0  # the robot (goal) side is the passable cells this near to it
 
 
 @dataclass(frozen=True)
@@ -212,6 +216,49 @@ def plan_route(sensed: SensedMap, start_xy, goal_xy, robot_radius_m: float, mode
     if not route_is_safe(route, sensed, robot_radius_m, mode):
         return None
     return route
+
+
+def goal_enclosed(sensed: SensedMap, start_xy, goal_xy, robot_radius_m: float,
+                  outer_wall_thickness_m: float = 0.0) -> bool:
+    """
+    Return whether the sensed walls alone leave the disk robot no way from start to goal.
+
+    True only when no world that agrees with the map lets the robot through: unknown cells
+    count as passable, and a cell is closed only when its centre lies nearer than the robot
+    radius (without any wall margin) less a cell diagonal and :data:`ENCLOSURE_NOISE_M` to an
+    occupied cell or to the outer walls (on the grid's edge, ``outer_wall_thickness_m`` thick,
+    known before they are seen). A return lies within half
+    a cell diagonal of its cell's centre, and so does every point of a path of the centre of
+    the cell it crosses, so a gap the disk fits through is never closed; gaps narrower than the
+    robot by more than that slack are. Connectivity is 8-neighbour (again on the open side).
+    The robot's (goal's) side is every passable cell within :data:`ENCLOSURE_SEED_CELLS` of
+    it; with none on either side there is no verdict (False): the other checks decide.
+    """
+    resolution = sensed.grid.resolution
+    closed_within = robot_radius_m - resolution * math.sqrt(2.0) - ENCLOSURE_NOISE_M
+    rows, cols = sensed.grid.shape
+    row, col = np.indices(sensed.grid.shape)
+    to_edge = resolution * np.minimum(np.minimum(row + 0.5, rows - row - 0.5),
+                                      np.minimum(col + 0.5, cols - col - 0.5))
+    passable = ((sensed.obstacle_distance() >= closed_within)
+                & (to_edge - outer_wall_thickness_m / 2.0 >= closed_within))
+    labels, _ = ndimage.label(passable, structure=np.ones((3, 3), dtype=bool))
+    sides = []
+    reach = int(math.ceil(ENCLOSURE_SEED_CELLS))
+    offsets = np.stack(np.meshgrid(np.arange(-reach, reach + 1), np.arange(-reach, reach + 1),
+                                   indexing='ij'), axis=-1).reshape(-1, 2)
+    for point in (start_xy, goal_xy):
+        point = np.asarray(point, dtype=float).reshape(2)
+        cells = sensed.grid.cell_of(point) + offsets
+        cells = cells[sensed.grid.contains(cells)]
+        near = np.linalg.norm(sensed.grid.centre_of(cells) - point, axis=1) \
+            <= ENCLOSURE_SEED_CELLS * resolution
+        cells = cells[near]
+        cells = cells[passable[cells[:, 0], cells[:, 1]]]
+        if len(cells) == 0:
+            return False
+        sides.append(set(labels[cells[:, 0], cells[:, 1]].tolist()))
+    return not (sides[0] & sides[1])
 
 
 def expected_return(robot: RobotModel, pose, angles_world: np.ndarray,
@@ -619,6 +666,13 @@ class Navigator:
             if why is None and self.segment is None:
                 why = 'the route ahead was blocked'
         if why is not None:
+            if goal_enclosed(self.sensed, xy, self.goal, self.robot.radius_m,
+                             self.robot.wall_thickness_m):
+                self._end(step, stamp_s, PlannerState.UNREACHABLE,
+                          f'goal ({self.goal[0]:.2f}, {self.goal[1]:.2f}) is enclosed by sensed '
+                          f'walls: no way through known or unknown space from ({xy[0]:.2f}, '
+                          f'{xy[1]:.2f}): unreachable, stopped')
+                return
             if not self._plan(step, stamp_s, pose, view.problem, why):
                 return
         clearance = view.clearance()

@@ -128,8 +128,14 @@ def test_same_seed_gives_the_same_paths_under_load(two_walls_run, tmp_path):
 
 
 def boxed_goal_world(tmp_path):
-    """Write a 5 m x 5 m world whose goal sits inside a closed box of four walls."""
-    gx, gy, half = 3.8, 3.8, 0.6  # goal and half the box side [m]: 0.55 m from wall surfaces
+    """
+    Write a 5 m x 5 m world whose goal sits inside a closed box of four walls.
+
+    The box stands 1.3 m from the outer walls, so that the robot can drive round it and see
+    all four faces. (Wedged 0.5 m from them, narrower than the planner's 2 (r + margin), its far
+    faces stay unseen and the way in, for all the robot knows, open.)
+    """
+    gx, gy, half = 3.0, 3.0, 0.6  # goal and half the box side [m]: 0.55 m from wall surfaces
     box = [[gx - half, gy - half, gx + half, gy - half], [gx + half, gy - half, gx + half,
                                                           gy + half],
            [gx + half, gy + half, gx - half, gy + half], [gx - half, gy + half, gx - half,
@@ -144,7 +150,7 @@ def boxed_goal_world(tmp_path):
 
 @end_to_end
 def test_unreachable_goal_fails_clearly(tmp_path):
-    """A boxed-in goal: non-zero exit, reached_goal false, a message naming the attempt."""
+    """A boxed-in goal: found enclosed well inside the bound, non-zero exit, a clear message."""
     world_file = boxed_goal_world(tmp_path)
     assert load_world(world_file).name == 'boxed_goal'
     code, stdout, stderr, results = finish(start_experiment(
@@ -153,6 +159,10 @@ def test_unreachable_goal_fails_clearly(tmp_path):
     assert code != 0
     assert validate_results(results) == []
     assert [a['reached_goal'] for a in results['attempts']] == [False]
+    # The planner says so (about 24 s simulated here), not the supervisor's 90 s bound.
+    assert 'found the goal unreachable' in stderr and 'enclosed by sensed walls' in stderr
+    assert 'simulated-time bound' not in stderr
+    assert results['attempts'][0]['sim_time_s'] < 45.0
     assert results['shortest_path_m'] is None
     assert 'attempt 1 of 1 did not reach the goal' in stderr
     assert (tmp_path / 'out' / 'report.png').read_bytes()[:8] == PNG_SIGNATURE

@@ -7,13 +7,14 @@ import pytest
 
 from ehpf_ros.local_planner import PlannerConfig, segment_blocked
 from ehpf_ros.local_problem import clean_ranges
-from ehpf_ros.navigator import (farthest_via_in_view, Navigator, NavigatorConfig, plan_route,
-                                RobotModel, ScanView, WALL_MARGIN_M)
+from ehpf_ros.navigator import (farthest_via_in_view, goal_enclosed, Navigator,
+                                NavigatorConfig, plan_route, RobotModel, ScanView, WALL_MARGIN_M)
 from ehpf_ros.physics import Lidar, PhysicsWorld, WallGeometry
 from ehpf_ros.sensed_map import SensedMap
 from ehpf_ros.shortest_path import min_clearance, path_length, shortest_path
 from ehpf_ros.status import PlannerState
-from ehpf_ros.world import load_world
+from ehpf_ros.world import load_world, World
+from ehpf_ros.worldgen import random_world
 
 PHYSICS_DT_S = 0.01  # [s] the simulator's default physics step
 STEPS_PER_SCAN = 10  # 10 Hz scans, as the simulator
@@ -235,3 +236,72 @@ def test_scan_view_answers_as_the_local_problem(name):
     # Both answers occur, and the cheap test spares the build for most unreachable points.
     assert 0 < blocked < 240 and reachable > 50
     assert skipped > 0.5 * (12 * 200 - reachable)
+
+
+def boxed_goal(gap_m=None):
+    """
+    Return a 5 m x 5 m world whose goal (3, 3) sits in a closed box of 1.2 m.
+
+    With ``gap_m`` the box's top wall has a gap of that width (wall surface to surface).
+    """
+    x0, x1, y = 2.4, 3.6, 3.6
+    top = [[x0, y, x1, y]] if gap_m is None else \
+        [[x0, y, 3.0 - gap_m / 2 - 0.05, y], [3.0 + gap_m / 2 + 0.05, y, x1, y]]
+    walls = [[x0, x0, x1, x0], [x1, x0, x1, y], [x0, y, x0, x0]] + top
+    world = load_world('two_walls')
+    return World(name='boxed_goal', bounds=(0.0, 0.0, 5.0, 5.0), wall_thickness_m=0.1,
+                 walls=tuple(map(tuple, walls)), robot_radius_m=0.2, start=(1.0, 1.0, 0.8),
+                 goal=(3.0, 3.0), sensor=world.sensor, rooms=())
+
+
+def test_a_boxed_goal_is_found_unreachable_and_the_robot_stops():
+    """Four walls round the goal: UNREACHABLE (enclosed) once it has seen them, then zero twist."""
+    world = boxed_goal()
+    navigator = Navigator(RobotModel.of(world), NavigatorConfig(attempts=1))
+    physics, steps = drive(world, navigator, max_s=60.0)
+    assert navigator.state is PlannerState.UNREACHABLE and physics.contacts == 0
+    assert 'enclosed by sensed walls' in navigator.message
+    assert len(steps) < 400  # 40 s simulated; about 240 scans here
+    end = steps[-1]
+    assert end.attempt_ended and end.command == (0.0, 0.0)
+    assert end.statuses[-1].state is PlannerState.UNREACHABLE
+    # Afterwards it answers every scan with a zero twist and stays UNREACHABLE.
+    lidar = Lidar(world.sensor, WallGeometry.of(physics.segments, physics.half_thickness_m))
+    for k in range(3):
+        later = navigator.step(physics.time_s + 0.1 * (k + 1), physics.pose, lidar.angles,
+                               lidar.scan(physics.pose), lidar.range_min_m)
+        assert later.accepted and later.command == (0.0, 0.0)
+    assert navigator.state is PlannerState.UNREACHABLE
+
+
+def test_goal_enclosed_closes_gaps_narrower_than_the_robot_only():
+    """On the fully sensed box: closed; a gap of 2 r stays open, one of r does not."""
+    def sensed_box(gap_m):
+        world = boxed_goal(gap_m)
+        sensed = SensedMap.covering(world.bounds)
+        lidar = Lidar(world.sensor, WallGeometry.of(world.segments(), world.wall_thickness_m / 2))
+        for x in np.arange(0.5, 5.0, 0.5):  # scans from a lattice of poses round the box
+            for y in np.arange(0.5, 5.0, 0.5):
+                if world.clearance(np.array([[x, y]]))[0] > 0.25 and not (
+                        2.4 < x < 3.6 and 2.4 < y < 3.6):
+                    ranges = lidar.scan((x, y, 0.0))
+                    sensed.add_scan((x, y), lidar.angles, ranges, world.sensor.range_m)
+        return world, sensed
+
+    for gap, closed in ((None, True), (0.4, False), (0.2, True)):
+        world, sensed = sensed_box(gap)
+        assert goal_enclosed(sensed, world.start[:2], world.goal, world.robot_radius_m,
+                             world.wall_thickness_m) is closed, gap
+    # On an empty map nothing is enclosed, and the outer walls' thickness alone closes nothing.
+    empty = SensedMap.covering(world.bounds)
+    assert not goal_enclosed(empty, (1.0, 1.0), (4.6, 4.6), 0.2, 0.1)
+
+
+@pytest.mark.parametrize('kind, seed', [('gaps', 1), ('rooms', 1), ('trap', 2)])
+def test_a_goal_behind_a_detour_is_not_declared_unreachable(kind, seed):
+    """Worlds whose goal needs a detour: the goal, never UNREACHABLE on the way."""
+    world = random_world(seed, kind)
+    navigator = Navigator(RobotModel.of(world), NavigatorConfig(attempts=1))
+    physics, steps = drive(world, navigator, max_s=150.0)
+    assert steps[-1].statuses[-1].state is PlannerState.FINISHED
+    assert physics.contacts == 0
