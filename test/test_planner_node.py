@@ -4,6 +4,7 @@ import math
 
 import numpy as np
 import pytest
+import yaml
 from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import PoseArray, PoseStamped, Twist
 from nav_msgs.msg import OccupancyGrid, Odometry, Path
@@ -69,10 +70,13 @@ def rig(ros_context, ros_namespace):
                                                for k, v in overrides.items()])
         made.append(planner)
         if simulator:
+            same_world = [Parameter('world', value=overrides['world'])] \
+                if 'world' in overrides else []
             sim = Simulator(context=ros_context, namespace=ros_namespace,
                             parameter_overrides=[Parameter('lockstep', value=True),
                                                  Parameter('real_time_factor', value=1000.0),
-                                                 Parameter('lockstep_timeout_s', value=30.0)])
+                                                 Parameter('lockstep_timeout_s', value=30.0),
+                                                 *same_world])
             made.append(sim)
         for node in made:
             nodes.append(node)
@@ -117,6 +121,27 @@ def test_first_attempt_reaches_the_two_walls_goal_without_collision(rig, spin_un
           f'{before} before the goal came into view (paper: 6), sim {end.stamp_s:.1f} s, '
           f'median scan -> cmd_vel {np.median(planner.latencies_ms):.1f} ms')
     assert before is not None and 1 <= before < end.local_fields
+
+
+def test_a_boxed_goal_ends_unreachable_and_the_robot_stands(rig, spin_until, tmp_path):
+    """Four walls round the goal: UNREACHABLE (enclosed) with its stamp, then zero twists."""
+    world = {'name': 'boxed', 'bounds': [0.0, 0.0, 5.0, 5.0], 'wall_thickness': 0.1,
+             'walls': [[2.4, 2.4, 3.6, 2.4], [3.6, 2.4, 3.6, 3.6], [3.6, 3.6, 2.4, 3.6],
+                       [2.4, 3.6, 2.4, 2.4]],
+             'robot': {'radius': 0.2}, 'start': [1.0, 1.0, 45.0], 'goal': [3.0, 3.0],
+             'sensor': {'range': 1.5, 'fov_deg': 360, 'beams': 360}}
+    path = tmp_path / 'boxed.yaml'
+    path.write_text(yaml.safe_dump(world))
+    planner, watcher, executor = rig(lockstep=True, attempts=1, world=str(path))
+    assert spin_until(executor, lambda: PlannerState.UNREACHABLE in watcher.states(), WAIT_S)
+    end = [s for s in watcher.statuses if s.state is PlannerState.UNREACHABLE][0]
+    assert 'enclosed by sensed walls' in end.message and end.stamp_s < 45.0
+    heard = len(watcher.twists)
+    spin_until(executor, lambda: len(watcher.twists) >= heard + 5, REPLY_S)
+    later = watcher.twists[heard:]
+    assert len(later) >= 5
+    assert all(t.linear.x == 0.0 and t.angular.z == 0.0 for t in later)
+    assert watcher.collisions[-1].data == 0
 
 
 def test_second_attempt_follows_a_published_route(rig, spin_until):
