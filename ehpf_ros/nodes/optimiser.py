@@ -32,10 +32,7 @@ from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import PoseArray
 from nav_msgs.msg import Odometry, Path
 import numpy as np
-import rclpy
 from rclpy.clock import Clock as RosClock, ClockType
-from rclpy.exceptions import InvalidParameterValueException
-from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.qos import (DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy)
 from sensor_msgs.msg import LaserScan
@@ -45,6 +42,7 @@ from ehpf_ros.evolution import (Attempt, evolve_route, EvolutionSettings, Evolve
                                 NoSafeRouteError, route_is_safe)
 from ehpf_ros.memory import load_memory, Memory, move_aside, save_memory
 from ehpf_ros.nodes.parameters import declare_settings, Setting
+from ehpf_ros.nodes.runner import run
 from ehpf_ros.sensed_map import SensedMap
 from ehpf_ros.status import PlannerState, PlannerStatus
 from ehpf_ros.world import load_world
@@ -404,22 +402,7 @@ class Optimiser(Node):
 
 def main(args=None) -> int:
     """Run the optimiser node; return 1 when the world, the mode or a parameter is invalid."""
-    rclpy.init(args=args)
-    node = None
-    try:
-        try:
-            node = Optimiser()
-        except (ValueError, InvalidParameterValueException) as error:
-            rclpy.logging.get_logger('optimiser').fatal(f'cannot start: {error}')
-            return 1
-        rclpy.spin(node)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    finally:
-        if node is not None:
-            node.destroy_node()
-        rclpy.try_shutdown()
-    return 0
+    return run(Optimiser, 'optimiser', args)
 
 
 if __name__ == '__main__':

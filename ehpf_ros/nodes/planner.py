@@ -31,10 +31,7 @@ from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import PoseArray, PoseStamped, Twist
 from nav_msgs.msg import OccupancyGrid, Odometry, Path
 import numpy as np
-import rclpy
 from rclpy.clock import Clock as RosClock, ClockType
-from rclpy.exceptions import InvalidParameterValueException
-from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.qos import (DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy,
                        qos_profile_sensor_data)
@@ -47,9 +44,10 @@ from ehpf_ros.local_planner import PlannerConfig
 from ehpf_ros.navigator import (GOAL_TOLERANCE_M, Navigator, NavigatorConfig,
                                 PROGRESS_TIMEOUT_S, RobotModel, Step, WALL_MARGIN_M)
 from ehpf_ros.nodes.parameters import declare_settings, Setting
+from ehpf_ros.nodes.runner import run
 from ehpf_ros.projection import GAConfig
 from ehpf_ros.status import PlannerState
-from ehpf_ros.world import load_world, WorldError
+from ehpf_ros.world import load_world
 
 ODOM_FRAME = 'odom'
 ODOM_KEPT = 50  # odometry messages kept to match scans by stamp
@@ -345,21 +343,7 @@ class Planner(Node):
 
 def main(args=None) -> int:
     """Run the planner node; return 1 when the world or a parameter is invalid."""
-    rclpy.init(args=args)
-    node = None
-    try:
-        node = Planner()
-        rclpy.spin(node)
-    except (WorldError, InvalidParameterValueException) as error:
-        rclpy.logging.get_logger('planner').fatal(f'cannot start: {error}')
-        return 1
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    finally:
-        if node is not None:
-            node.destroy_node()
-        rclpy.try_shutdown()
-    return 0
+    return run(Planner, 'planner', args)
 
 
 if __name__ == '__main__':

@@ -23,10 +23,7 @@ import time
 
 from geometry_msgs.msg import Twist
 from nav_msgs.msg import Odometry
-import rclpy
 from rclpy.clock import Clock as RosClock, ClockType
-from rclpy.exceptions import InvalidParameterValueException
-from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.qos import (DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy,
                        qos_profile_sensor_data)
@@ -38,8 +35,9 @@ from visualization_msgs.msg import MarkerArray
 
 from ehpf_ros import conversions
 from ehpf_ros.nodes.parameters import declare_settings, Setting
+from ehpf_ros.nodes.runner import run
 from ehpf_ros.physics import beam_increment, DriveLimits, Lidar, PhysicsWorld, WallGeometry
-from ehpf_ros.world import load_world, WorldError
+from ehpf_ros.world import load_world
 
 SCAN_FRAME = 'base_scan'
 ODOM_FRAME = 'odom'
@@ -315,21 +313,7 @@ class Simulator(Node):
 
 def main(args=None) -> int:
     """Run the simulator node; return 1 when the world or a parameter is invalid."""
-    rclpy.init(args=args)
-    node = None
-    try:
-        node = Simulator()
-        rclpy.spin(node)
-    except (WorldError, InvalidParameterValueException) as error:
-        rclpy.logging.get_logger('simulator').fatal(f'cannot start: {error}')
-        return 1
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    finally:
-        if node is not None:
-            node.destroy_node()
-        rclpy.try_shutdown()
-    return 0
+    return run(Simulator, 'simulator', args)
 
 
 if __name__ == '__main__':
