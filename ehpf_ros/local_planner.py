@@ -171,6 +171,20 @@ def plan_step(pose, angles_body: np.ndarray, ranges: np.ndarray, sensor: Sensor,
                                   range_min_m, config.shadow_frontiers,
                                   config.shadow_clearance_m)
     problem_ms = (time.perf_counter() - started) * 1e3
+    return plan_on_problem(problem, goal_xy, visited_xy, config, excluded_arcs, known_hits,
+                           bounds, problem_ms)
+
+
+def plan_on_problem(problem: LocalProblem, goal_xy, visited_xy=(),
+                    config: PlannerConfig = PlannerConfig(), excluded_arcs=(), known_hits=None,
+                    bounds=None, problem_ms: float = 0.0) -> LocalPlan:
+    """
+    Plan a segment on a local problem already built: q_p, then the local field and its descent.
+
+    The second half of :func:`plan_step` (the arguments mean the same), for a caller that
+    builds the local problem itself and only on the scans that need one (the navigator's
+    :class:`ehpf_ros.navigator.ScanView`); ``problem_ms`` is what building it cost.
+    """
     started = time.perf_counter()
     visited = np.asarray(visited_xy, dtype=float).reshape(-1, 2)
     projected = choose_projected_point(problem, goal_xy, visited, config.ga, excluded_arcs,
@@ -199,6 +213,62 @@ def remember_hits(known_hits, new_hits, resolution_m: float = HIT_MEMORY_RESOLUT
     _, first = np.unique(np.floor(points / resolution_m).astype(np.int64), axis=0,
                          return_index=True)
     return points[np.sort(first)]
+
+
+class HitMemory:
+    """
+    The returns of an attempt's scans, one per small cell, gathered scan by scan.
+
+    The same points as :func:`remember_hits` applied to every scan in turn (the first return
+    in each ``resolution_m`` cell, in the order seen), at a cost that grows with the new
+    returns of a scan only, not with all those kept: the planner adds every scan it reads.
+    """
+
+    def __init__(self, resolution_m: float = HIT_MEMORY_RESOLUTION_M):
+        self.resolution_m = resolution_m
+        self._cells: set[tuple[int, int]] = set()
+        self._chunks: list[np.ndarray] = []
+        self._points: np.ndarray | None = np.zeros((0, 2))
+
+    def add(self, hits):
+        """Keep the returns (K, 2) [m] that fall in a cell with none kept yet."""
+        hits = np.asarray(hits, dtype=float).reshape(-1, 2)
+        if not len(hits):
+            return
+        cells = np.floor(hits / self.resolution_m).astype(np.int64)
+        _, first = np.unique(cells, axis=0, return_index=True)
+        first = np.sort(first)
+        new = [i for i, cell in zip(first.tolist(), map(tuple, cells[first].tolist()))
+               if cell not in self._cells]
+        if new:
+            self._cells.update(map(tuple, cells[new].tolist()))
+            self._chunks.append(hits[new])
+            self._points = None
+
+    @property
+    def points(self) -> np.ndarray:
+        """Return the kept returns (H, 2) [m]."""
+        if self._points is None:
+            self._points = np.vstack(self._chunks)
+        return self._points
+
+    def __len__(self) -> int:
+        """Return the number of returns kept."""
+        return len(self._cells)
+
+
+def way_on_yaw(known_hits, goal_xy, segment: np.ndarray, robot_radius_m: float,
+               bounds=None) -> float:
+    """
+    Return the yaw [rad] a narrow sensor should look in at the end of a segment.
+
+    Along the way on round what is known (:meth:`ehpf_ros.projection.KnownGeometry.way_on`),
+    not back the way the last stretch happened to come (the door the robot stands in, the wall
+    it passed). ``known_hits`` are the returns seen so far, ``bounds`` the outer walls.
+    """
+    segment = np.asarray(segment, dtype=float).reshape(-1, 2)
+    return KnownGeometry(known_hits, goal_xy, segment, robot_radius_m,
+                         bounds=bounds).way_on(segment[-1])
 
 
 def segment_blocked(segment: np.ndarray, problem: LocalProblem) -> bool:
@@ -287,10 +357,8 @@ def simulate_first_attempt(world: World, config: PlannerConfig = PlannerConfig()
         heading = segment[-1] - segment[-2]
         yaw = math.atan2(heading[1], heading[0])
         if known_geometry and world.sensor.fov_rad < FULL_CIRCLE_RAD:
-            # A narrow sensor looks along the way on round what is known, not back the way
-            # the last stretch happened to come (the door it stands in, the wall it passed).
-            yaw = KnownGeometry(known_hits, world.goal, segment, world.robot_radius_m,
-                                bounds=world.bounds).way_on(segment[-1])
+            yaw = way_on_yaw(known_hits, world.goal, segment, world.robot_radius_m,
+                             world.bounds)
         pose = (float(segment[-1, 0]), float(segment[-1, 1]), yaw)
         visited.append(segment[-1])
         if plan.goal_in_view:

@@ -16,7 +16,11 @@ Per attempt (the paper's section 2.2, issue 5 item 4):
   (:meth:`ScanView.blocks`), when the goal comes into view, or after ``progress_timeout_s``
   simulated seconds without progress along it (STUCK: the frontiers near that q_p are
   excluded), it builds the local problem of the scan, chooses q_p and solves the local field
-  (eq. 3) for the segment;
+  (eq. 3) for the segment (:func:`ehpf_ros.local_planner.plan_on_problem`); q_p is chosen
+  with the returns of every scan of the attempt so far (:class:`ehpf_ros.local_planner.HitMemory`) and the outer
+  walls, so that the way round what it has already seen counts (issue 7's target ratio);
+- on reaching q_p a narrow (180 degree) sensor first turns towards the way on round what is
+  known (:func:`ehpf_ros.local_planner.way_on_yaw`), as the offline first attempt does;
 - between plans it tracks the segment by pure pursuit (:mod:`ehpf_ros.control`);
 - it stops at the goal (GOAL_REACHED), and with UNREACHABLE when no frontier is left or when,
   before a plan, the walls sensed so far enclose the goal (:func:`goal_enclosed`).
@@ -44,12 +48,12 @@ from scipy.spatial import cKDTree
 from ehpf_ros.control import ControllerConfig, track, wrap_angle
 from ehpf_ros.evolution import (EvolutionSettings, grid_route, Mode, polyline_length,
                                 route_is_safe, RouteCostModel, shortcut, smooth_corners)
-from ehpf_ros.local_planner import (LocalPlan, PlannerConfig, PlanStatus, solve_segment,
-                                    StageTimes)
+from ehpf_ros.local_planner import (HitMemory, LocalPlan, plan_on_problem, PlannerConfig,
+                                    PlanStatus, StageTimes, way_on_yaw)
 from ehpf_ros.local_problem import (build_local_problem, check_scan, clean_ranges, hit_points,
                                     line_samples, LocalProblem, MAX_WEDGE_INCREMENTS, ScanError)
 from ehpf_ros.physics import cast_rays, WallGeometry
-from ehpf_ros.projection import choose_projected_point, ProjectionMethod
+from ehpf_ros.projection import ProjectionMethod
 from ehpf_ros.sensed_map import SensedMap
 from ehpf_ros.status import PlannerState, PlannerStatus
 from ehpf_ros.world import Sensor, World
@@ -117,27 +121,6 @@ class Step:
     attempt_ended: bool = False  # GOAL_REACHED or UNREACHABLE in this step
     accepted: bool = False  # the scan and pose were used (not refused, not out of order)
     times: StageTimes = dataclass_field(default_factory=StageTimes)  # of this step's work [ms]
-
-
-def plan_on_problem(problem: LocalProblem, goal_xy, visited_xy, config: PlannerConfig,
-                    excluded_arcs=(), problem_ms: float = 0.0) -> LocalPlan:
-    """
-    Plan a segment on a local problem already built: q_p, then the local field and its descent.
-
-    The second half of :func:`ehpf_ros.local_planner.plan_step`, for the navigator, which
-    builds the local problem itself (:class:`ScanView`), and only on the scans that need it.
-    """
-    started = time.perf_counter()
-    visited = np.asarray(visited_xy, dtype=float).reshape(-1, 2)
-    projected = choose_projected_point(problem, goal_xy, visited, config.ga, excluded_arcs)
-    projection_ms = (time.perf_counter() - started) * 1e3
-    if projected is None:
-        return LocalPlan(PlanStatus.NO_FRONTIER, problem, None, None, np.zeros((0, 2)),
-                         StageTimes(problem_ms, projection_ms))
-    harmonic, segment, field_ms, descent_ms = solve_segment(problem, projected.xy, config)
-    status = PlanStatus.SEGMENT if len(segment) >= 2 else PlanStatus.NO_PATH
-    return LocalPlan(status, problem, projected, harmonic, segment,
-                     StageTimes(problem_ms, projection_ms, field_ms, descent_ms))
 
 
 def arcs_near(problem: LocalProblem, points: np.ndarray, radius_m: float) -> list[int]:
@@ -329,7 +312,7 @@ class ScanView:
             self._problem = build_local_problem(
                 pose, angles_body, ranges, self.robot.sensor.range_m, self.robot.sensor.fov_rad,
                 self.robot.radius_m, self.config.resolution_m, self.config.wall_margin_m,
-                range_min_m, self.config.shadow_frontiers)
+                range_min_m, self.config.shadow_frontiers, self.config.shadow_clearance_m)
             self.build_ms = (time.perf_counter() - started) * 1e3
         return self._problem
 
@@ -438,6 +421,7 @@ class Navigator:
         self.turn_to: float | None = None
         self.turns = 0
         self.route_replans = 0
+        self.known = HitMemory()  # the returns of this attempt's scans
 
     @property
     def path_length_m(self) -> float:
@@ -626,6 +610,7 @@ class Navigator:
         if not self.path or np.linalg.norm(xy - self.path[-1]) > MIN_PATH_STEP_M:
             self.path.append(xy)
         self._drive(step, stamp_s, pose, view)
+        self.known.add(view.hits)
         self.scans_used += 1
         self.problems_built += view.built
         # The scan's own reading, and the local problem if this step needed one.
@@ -661,6 +646,8 @@ class Navigator:
         why = self._replan_reason(stamp_s, pose, view)
         if why == 'stuck':
             self._report(step, stamp_s)
+        if why == 'q_p reached' and self._look_along_the_way_on(step, pose, view):
+            return
         if self.route is not None:
             self._follow_route(step, xy, view)
             if why is None and self.segment is None:
@@ -681,6 +668,28 @@ class Navigator:
         step.command = (command.linear_mps, command.angular_radps)
         if self.state is not PlannerState.DRIVING:
             self._set(PlannerState.DRIVING, self._driving_text())
+
+    def _look_along_the_way_on(self, step: Step, pose, view: ScanView) -> bool:
+        """
+        At q_p, turn a narrow sensor towards the way on round what is known; True if turning.
+
+        As the offline first attempt does (:func:`ehpf_ros.local_planner.way_on_yaw`): the
+        next scan then looks where the known geometry says the way goes, not back the way
+        the last stretch of the segment happened to come. Not while following a route, whose
+        via points say where to go.
+        """
+        if self.robot.sensor.full_circle or self.route is not None:
+            return False
+        yaw = way_on_yaw(np.vstack([self.known.points, view.hits]), self.goal, self.segment,
+                         self.robot.radius_m, self.robot.bounds)
+        if abs(wrap_angle(yaw - pose[2])) <= TURN_TOLERANCE_RAD:
+            return False
+        self.turn_to = yaw
+        self.segment = None
+        self._set(PlannerState.PLANNING, 'q_p reached: turning to look along the way on')
+        step.command = (0.0, math.copysign(self.config.controller.max_angular_radps,
+                                           wrap_angle(yaw - pose[2])))
+        return True
 
     def _driving_text(self) -> str:
         target = self.segment[-1]
@@ -775,16 +784,21 @@ class Navigator:
         target, is_goal = self._target(problem)
         excluded = arcs_near(problem, np.array(self.dead_ends), STUCK_RADIUS_M)
         visited = np.array(self.visited, dtype=float).reshape(-1, 2)
-        plan = plan_on_problem(problem, target, visited, self.config.planner, excluded)
+
+        def plan_with(excluded_arcs):
+            return plan_on_problem(problem, target, visited, self.config.planner, excluded_arcs,
+                                   self.known.points, self.robot.bounds)
+
+        plan = plan_with(excluded)
         if plan.status is PlanStatus.NO_PATH and plan.projected is not None:
             step.plans.append(plan)
             self.dead_ends.append(np.array(plan.projected.xy))
             excluded = arcs_near(problem, np.array(self.dead_ends), STUCK_RADIUS_M)
-            plan = plan_on_problem(problem, target, visited, self.config.planner, excluded)
+            plan = plan_with(excluded)
         if plan.status is not PlanStatus.SEGMENT and excluded:
             # Every arc left led nowhere before: try them all again rather than give up.
             self.dead_ends = []
-            plan = plan_on_problem(problem, target, visited, self.config.planner)
+            plan = plan_with(())
         step.plans.append(plan)
         step.times = plan.times
         self.local_fields += sum(p.field is not None for p in step.plans)

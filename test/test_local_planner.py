@@ -5,8 +5,9 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
-from ehpf_ros.local_planner import (plan_step, PlannerConfig, PlanStatus, remember_hits,
-                                    segment_blocked, simulate_first_attempt)
+from ehpf_ros.local_planner import (HitMemory, plan_on_problem, plan_step, PlannerConfig,
+                                    PlanStatus, remember_hits, segment_blocked,
+                                    simulate_first_attempt)
 from ehpf_ros.local_problem import build_local_problem, line_samples, ScanError
 from ehpf_ros.physics import cast_rays, WallGeometry
 from ehpf_ros.projection import ProjectionMethod
@@ -219,3 +220,33 @@ def test_remembered_hits_keep_one_point_per_small_cell():
     assert len(again) == 41 and again == pytest.approx(once)
     more = remember_hits(once, [[5.0, 5.0]])
     assert len(more) == 42 and more[-1] == pytest.approx((5.0, 5.0))
+
+
+def test_hit_memory_keeps_what_remember_hits_keeps_scan_by_scan():
+    """HitMemory.add over overlapping scans: the same points, in the same order."""
+    rng = np.random.default_rng(5)
+    scans = [rng.uniform(0.0, 0.3, (200, 2)) + 0.1 * k for k in range(6)]
+    memory, known = HitMemory(), np.zeros((0, 2))
+    for hits in scans:
+        memory.add(hits)
+        known = remember_hits(known, hits)
+    memory.add(np.zeros((0, 2)))
+    assert len(memory) == len(known) < 6 * 200
+    np.testing.assert_array_equal(memory.points, known)
+
+
+def test_plan_on_a_built_problem_is_plan_step():
+    """plan_on_problem on the scan's local problem gives plan_step's q_p and segment."""
+    world = load_world('two_walls')
+    walls = WallGeometry.of(world.segments(), world.wall_thickness_m / 2)
+    pose = (6.0, 4.6, 2.0)  # wall 1 in view
+    ranges = cast_rays(np.array(pose[:2]), FULL_CIRCLE + pose[2], walls, SENSOR.range_m)
+    known = np.array([[5.0, 5.7], [6.5, 5.7]])
+    step = plan_step(pose, FULL_CIRCLE, ranges, SENSOR, RADIUS, world.goal,
+                     known_hits=known, bounds=world.bounds)
+    problem = build_local_problem(pose, FULL_CIRCLE, ranges, SENSOR.range_m, SENSOR.fov_rad,
+                                  RADIUS, step.problem.grid.resolution)
+    plan = plan_on_problem(problem, world.goal, known_hits=known, bounds=world.bounds)
+    assert plan.status is step.status is PlanStatus.SEGMENT
+    assert plan.projected.xy == pytest.approx(step.projected.xy)
+    np.testing.assert_allclose(plan.segment, step.segment)

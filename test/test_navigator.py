@@ -53,13 +53,13 @@ def test_shortest_reference_lengths():
 
 
 def test_two_walls_first_attempt_reaches_the_goal_short_and_clear(two_walls):
-    """The goal, no contact, at most 1.5 x the shortest path, clear of the walls."""
+    """The goal, no contact, at most 1.35 x the shortest path (1.24 here), clear of the walls."""
     world, navigator, physics, steps = two_walls
     assert navigator.state is PlannerState.GOAL_REACHED
     assert physics.contacts == 0
     path = navigator.driven_path
     assert np.linalg.norm(path[-1] - world.goal) <= navigator.config.goal_tolerance_m
-    assert path_length(path) <= 1.5 * SHORTEST_M['two_walls']
+    assert path_length(path) <= 1.35 * SHORTEST_M['two_walls']  # 1.21-1.31 perturbed
     assert min_clearance(world, path) > 0.05
     # Every local field became a q_p, and the goal came into view before the end.
     assert len(navigator.projected_points) == navigator.local_fields
@@ -75,13 +75,13 @@ def test_two_walls_first_attempt_reaches_the_goal_short_and_clear(two_walls):
 
 
 def test_house_first_attempt_with_a_half_circle_sensor():
-    """house: 3 m, 180 degree sensor, doors 0.9 m: the goal without contact."""
+    """house: 3 m, 180 degree sensor, doors 0.9 m: the goal without contact, <= 1.5 x."""
     world = load_world('house')
     navigator = Navigator(RobotModel.of(world), NavigatorConfig(attempts=1))
     physics, steps = drive(world, navigator)
     assert steps[-1].statuses[-1].state is PlannerState.FINISHED
     assert physics.contacts == 0
-    assert path_length(navigator.driven_path) <= 2.0 * SHORTEST_M['house']
+    assert path_length(navigator.driven_path) <= 1.5 * SHORTEST_M['house']  # 1.16 here
 
 
 def test_next_attempt_follows_a_given_route(two_walls):
