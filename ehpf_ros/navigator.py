@@ -17,8 +17,9 @@ Per attempt (the paper's section 2.2, issue 5 item 4):
   simulated seconds without progress along it (STUCK: the frontiers near that q_p are
   excluded), it builds the local problem of the scan, chooses q_p and solves the local field
   (eq. 3) for the segment (:func:`ehpf_ros.local_planner.plan_on_problem`); q_p is chosen
-  with the returns of every scan of the attempt so far (:class:`ehpf_ros.local_planner.HitMemory`) and the outer
-  walls, so that the way round what it has already seen counts (issue 7's target ratio);
+  with the returns of every scan of the attempt so far
+  (:class:`ehpf_ros.local_planner.HitMemory`) and the outer walls, so that the way round
+  what it has already seen counts (issue 7's target ratio);
 - on reaching q_p a narrow (180 degree) sensor first turns towards the way on round what is
   known (:func:`ehpf_ros.local_planner.way_on_yaw`), as the offline first attempt does;
 - between plans it tracks the segment by pure pursuit (:mod:`ehpf_ros.control`);
