@@ -46,7 +46,7 @@ import numpy as np
 from scipy import ndimage
 from scipy.spatial import cKDTree
 
-from ehpf_ros.control import ControllerConfig, track, wrap_angle
+from ehpf_ros.control import ControllerConfig, lookahead_point, track, wrap_angle
 from ehpf_ros.evolution import (EvolutionSettings, grid_route, Mode, polyline_length,
                                 route_is_safe, RouteCostModel, shortcut, smooth_corners)
 from ehpf_ros.local_planner import (HitMemory, LocalPlan, plan_on_problem, PlannerConfig,
@@ -68,6 +68,7 @@ STUCK_RADIUS_M = 0.4  # [m] arcs with a point this close to a q_p that led nowhe
 MAX_LOCAL_FIELDS = 150  # local fields in one attempt before it is given up as UNREACHABLE
 STATUS_PERIOD_S = 1.0  # [s] simulated time between two status reports at the latest
 TURN_TOLERANCE_RAD = 0.1  # [rad] a turn to look elsewhere (narrow sensors) is done this close
+ALIGN_RAD = math.radians(10.0)  # [rad] a new segment this far off the heading is turned to first
 MIN_PATH_STEP_M = 1e-3  # [m] a pose this close to the last one is not added to the path
 EXPECTED_RETURN_SLACK_M = 0.1  # [m] a known wall this far inside the range must give a return
 ROUTE_MARGIN_M = 0.06  # [m] beyond the radius kept from sensed walls by a replanned route
@@ -108,6 +109,9 @@ class NavigatorConfig:
     max_local_fields: int = MAX_LOCAL_FIELDS
     route_mode: Mode = Mode.EXPLORE  # how a route replanned mid-attempt may use unknown space
     replan_in_view: bool = True  # replan as soon as the goal (a later via point) is in view
+    # A new segment starting more than this off the heading [rad] is turned to on the spot
+    # first (None: pure pursuit alone); see Navigator._align_with_segment.
+    align_rad: float | None = ALIGN_RAD
 
 
 @dataclass
@@ -641,8 +645,15 @@ class Navigator:
                 turn = math.copysign(self.config.controller.max_angular_radps,
                                      wrap_angle(self.turn_to - pose[2]))
                 step.command = (0.0, turn)
+                if self.state is PlannerState.INVALID_INPUT:  # good input again: say so
+                    if self.segment is None:
+                        self._set(PlannerState.PLANNING, 'turning to look')
+                    else:
+                        self._set(PlannerState.DRIVING, self._driving_text())
                 return
             self.turn_to = None
+            if self.segment is not None:  # aligned with a new segment: its time starts now
+                self.progress_stamp_s = stamp_s
 
         why = self._replan_reason(stamp_s, pose, view)
         if why == 'stuck':
@@ -663,12 +674,39 @@ class Navigator:
                 return
             if not self._plan(step, stamp_s, pose, view.problem, why):
                 return
+            if self._align_with_segment(step, pose):
+                return
         clearance = view.clearance()
         command = track(pose, self.segment, self.progress, clearance, self.config.controller)
         self.progress = command.progress
         step.command = (command.linear_mps, command.angular_radps)
         if self.state is not PlannerState.DRIVING:
             self._set(PlannerState.DRIVING, self._driving_text())
+
+    def _align_with_segment(self, step: Step, pose) -> bool:
+        """
+        Turn on the spot towards a new segment that starts far off the heading; True if so.
+
+        Pure pursuit drives off with a heading error up to the controller's turn-in-place
+        angle, on an arc that bulges beside the segment by up to r (1 - cos e), r = l / (2 sin
+        e) for the look-ahead l (7 cm at 50 degrees, 0.3 m): into the wall margin beside a
+        door. Turned to within ``align_rad`` first (10 degrees), it stays below 1.5 cm.
+        """
+        align = self.config.align_rad
+        if align is None:
+            return False
+        ahead = lookahead_point(self.segment, 0, self.segment[0],
+                                self.config.controller.lookahead_m)
+        offset = ahead - np.asarray(pose[:2], dtype=float)
+        if np.hypot(*offset) < 1e-9:
+            return False
+        bearing = math.atan2(offset[1], offset[0])
+        if abs(wrap_angle(bearing - pose[2])) <= align:
+            return False
+        self.turn_to = bearing
+        step.command = (0.0, math.copysign(self.config.controller.max_angular_radps,
+                                           wrap_angle(bearing - pose[2])))
+        return True
 
     def _look_along_the_way_on(self, step: Step, pose, view: ScanView) -> bool:
         """

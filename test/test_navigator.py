@@ -7,7 +7,8 @@ import pytest
 
 from ehpf_ros.local_planner import PlannerConfig, segment_blocked
 from ehpf_ros.local_problem import clean_ranges
-from ehpf_ros.navigator import (farthest_via_in_view, goal_enclosed, Navigator,
+from ehpf_ros.control import lookahead_point, wrap_angle
+from ehpf_ros.navigator import (ALIGN_RAD, farthest_via_in_view, goal_enclosed, Navigator,
                                 NavigatorConfig, plan_route, RobotModel, ScanView, WALL_MARGIN_M)
 from ehpf_ros.physics import Lidar, PhysicsWorld, WallGeometry
 from ehpf_ros.sensed_map import SensedMap
@@ -53,13 +54,13 @@ def test_shortest_reference_lengths():
 
 
 def test_two_walls_first_attempt_reaches_the_goal_short_and_clear(two_walls):
-    """The goal, no contact, at most 1.35 x the shortest path (1.24 here), clear of the walls."""
+    """The goal, no contact, at most 1.35 x the shortest path (1.21 here), clear of the walls."""
     world, navigator, physics, steps = two_walls
     assert navigator.state is PlannerState.GOAL_REACHED
     assert physics.contacts == 0
     path = navigator.driven_path
     assert np.linalg.norm(path[-1] - world.goal) <= navigator.config.goal_tolerance_m
-    assert path_length(path) <= 1.35 * SHORTEST_M['two_walls']  # 1.21-1.31 perturbed
+    assert path_length(path) <= 1.35 * SHORTEST_M['two_walls']  # 1.20-1.33 perturbed
     assert min_clearance(world, path) > 0.05
     # Every local field became a q_p, and the goal came into view before the end.
     assert len(navigator.projected_points) == navigator.local_fields
@@ -75,13 +76,34 @@ def test_two_walls_first_attempt_reaches_the_goal_short_and_clear(two_walls):
 
 
 def test_house_first_attempt_with_a_half_circle_sensor():
-    """house: 3 m, 180 degree sensor, doors 0.9 m: the goal without contact, <= 1.5 x."""
+    """house: 3 m, 180 degree sensor, doors 0.9 m: the goal without contact, <= 1.4 x, clear."""
     world = load_world('house')
     navigator = Navigator(RobotModel.of(world), NavigatorConfig(attempts=1))
     physics, steps = drive(world, navigator)
     assert steps[-1].statuses[-1].state is PlannerState.FINISHED
     assert physics.contacts == 0
-    assert path_length(navigator.driven_path) <= 1.5 * SHORTEST_M['house']  # 1.16 here
+    assert path_length(navigator.driven_path) <= 1.4 * SHORTEST_M['house']  # 1.13-1.37 perturbed
+    assert min_clearance(world, navigator.driven_path) > 0.05
+
+
+def test_a_new_segment_far_off_the_heading_is_turned_to_first():
+    """30 degrees off the first segment: a turn on the spot, where pure pursuit drives off."""
+    world = load_world('two_walls')
+    lidar = Lidar(world.sensor, WallGeometry.of(world.segments(), world.wall_thickness_m / 2))
+    robot = RobotModel.of(world)
+    first = Navigator(robot).step(0.0, world.start, lidar.angles, lidar.scan(world.start))
+    ahead = lookahead_point(first.segment, 0, first.segment[0], 0.3) - world.start[:2]
+    pose = (world.start[0], world.start[1], math.atan2(ahead[1], ahead[0]) + math.radians(30))
+    for align, turns in ((ALIGN_RAD, True), (None, False)):
+        step = Navigator(robot, NavigatorConfig(align_rad=align)).step(
+            0.0, pose, lidar.angles, lidar.scan(pose))
+        ahead = lookahead_point(step.segment, 0, step.segment[0], 0.3) - pose[:2]
+        error = wrap_angle(math.atan2(ahead[1], ahead[0]) - pose[2])
+        assert ALIGN_RAD < abs(error) < math.radians(50)  # pure pursuit would drive here
+        if turns:
+            assert step.command == (0.0, math.copysign(1.5, error))
+        else:
+            assert step.command[0] > 0.0
 
 
 def test_next_attempt_follows_a_given_route(two_walls):
