@@ -103,7 +103,9 @@ def node_main() -> int:
     Runs ``python bench/planner_bench.py --node``: the simulator (lockstep) and the planner
     node on one private context and executor for the first attempt on two_walls; the node
     times every scan it answers (wall clock), and the navigator splits that into local problem
-    (built on every scan), projection (GA), field and descent (on the scans that plan).
+    (the scan's own reading on every scan; the full local problem only on the scans that plan
+    or may see the goal, see :class:`ehpf_ros.navigator.ScanView`), projection (GA and the
+    known geometry), field and descent (on the scans that plan).
     """
     import rclpy
     from rclpy.context import Context

@@ -226,7 +226,7 @@ class HitMemory:
 
     def __init__(self, resolution_m: float = HIT_MEMORY_RESOLUTION_M):
         self.resolution_m = resolution_m
-        self._cells: set[tuple[int, int]] = set()
+        self._cells: set[int] = set()
         self._chunks: list[np.ndarray] = []
         self._points: np.ndarray | None = np.zeros((0, 2))
 
@@ -236,12 +236,13 @@ class HitMemory:
         if not len(hits):
             return
         cells = np.floor(hits / self.resolution_m).astype(np.int64)
-        _, first = np.unique(cells, axis=0, return_index=True)
-        first = np.sort(first)
-        new = [i for i, cell in zip(first.tolist(), map(tuple, cells[first].tolist()))
-               if cell not in self._cells]
+        keys = (cells[:, 0] << 32) + cells[:, 1]  # one integer per cell (|index| < 2**31)
+        new = []
+        for i, key in enumerate(keys.tolist()):
+            if key not in self._cells:
+                self._cells.add(key)
+                new.append(i)
         if new:
-            self._cells.update(map(tuple, cells[new].tolist()))
             self._chunks.append(hits[new])
             self._points = None
 

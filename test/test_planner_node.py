@@ -91,7 +91,7 @@ def rig(ros_context, ros_namespace):
 
 
 def test_first_attempt_reaches_the_two_walls_goal_without_collision(rig, spin_until):
-    """Lockstep, one attempt: the goal, no contact, <= 1.5 x the shortest path, the figures."""
+    """Lockstep, one attempt: the goal, no contact, <= 1.35 x the shortest path, the figures."""
     planner, watcher, executor = rig(lockstep=True, attempts=1)
     world = planner.world
     assert shortest_path(world).length_m == pytest.approx(TWO_WALLS_SHORTEST_M, abs=0.01)
@@ -107,7 +107,7 @@ def test_first_attempt_reaches_the_two_walls_goal_without_collision(rig, spin_un
     length = float(np.linalg.norm(np.diff(path, axis=0), axis=1).sum())
     assert np.linalg.norm(path[-1] - world.goal) <= 0.1
     assert length == pytest.approx(end.path_length_m, rel=1e-9)
-    assert length <= 1.5 * TWO_WALLS_SHORTEST_M
+    assert length <= 1.35 * TWO_WALLS_SHORTEST_M  # 1.214 (as test_navigator's physics run)
     # One local field published per field solved, and every q_p published at the end.
     assert len(watcher.fields) == end.local_fields
     points = [p for p in watcher.points if conv.seconds_from_stamp(p.header.stamp) == end.stamp_s]
