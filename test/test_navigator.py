@@ -132,7 +132,7 @@ def test_a_route_through_unseen_walls_is_replanned_on_the_way():
     assert physics.contacts == 0
     assert navigator.route_replans >= 2  # once per wall at least
     # It knows no more than attempt 1 does, and goes the way the map shows as it unfolds.
-    assert path_length(navigator.driven_path) <= 1.6 * SHORTEST_M['two_walls']
+    assert path_length(navigator.driven_path) <= 1.45 * SHORTEST_M['two_walls']  # 1.35 here
 
 
 def test_plan_route_crosses_unknown_only_in_explore_mode():
@@ -319,11 +319,14 @@ def test_goal_enclosed_closes_gaps_narrower_than_the_robot_only():
     assert not goal_enclosed(empty, (1.0, 1.0), (4.6, 4.6), 0.2, 0.1)
 
 
-@pytest.mark.parametrize('kind, seed', [('gaps', 1), ('rooms', 1), ('trap', 2)])
-def test_a_goal_behind_a_detour_is_not_declared_unreachable(kind, seed):
-    """Worlds whose goal needs a detour: the goal, never UNREACHABLE on the way."""
+@pytest.mark.parametrize('kind, seed, ratio', [('gaps', 1, 1.2), ('rooms', 1, 1.35),
+                                               ('trap', 2, 1.9)])
+def test_a_goal_behind_a_detour_is_not_declared_unreachable(kind, seed, ratio):
+    """Worlds whose goal needs a detour: the goal, never UNREACHABLE on the way, not long."""
     world = random_world(seed, kind)
     navigator = Navigator(RobotModel.of(world), NavigatorConfig(attempts=1))
     physics, steps = drive(world, navigator, max_s=150.0)
     assert steps[-1].statuses[-1].state is PlannerState.FINISHED
     assert physics.contacts == 0
+    # Here 1.08, 1.20 and 1.72 x the shortest path.
+    assert path_length(navigator.driven_path) <= ratio * shortest_path(world).length_m
