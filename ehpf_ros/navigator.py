@@ -69,6 +69,7 @@ MAX_LOCAL_FIELDS = 150  # local fields in one attempt before it is given up as U
 STATUS_PERIOD_S = 1.0  # [s] simulated time between two status reports at the latest
 TURN_TOLERANCE_RAD = 0.1  # [rad] a turn to look elsewhere (narrow sensors) is done this close
 ALIGN_RAD = math.radians(10.0)  # [rad] a new segment this far off the heading is turned to first
+ROUTE_ALIGN_RAD = math.radians(20.0)  # [rad] the same for a segment along a route
 MIN_PATH_STEP_M = 1e-3  # [m] a pose this close to the last one is not added to the path
 EXPECTED_RETURN_SLACK_M = 0.1  # [m] a known wall this far inside the range must give a return
 ROUTE_MARGIN_M = 0.06  # [m] beyond the radius kept from sensed walls by a replanned route
@@ -112,6 +113,7 @@ class NavigatorConfig:
     # A new segment starting more than this off the heading [rad] is turned to on the spot
     # first (None: pure pursuit alone); see Navigator._align_with_segment.
     align_rad: float | None = ALIGN_RAD
+    route_align_rad: float | None = ROUTE_ALIGN_RAD  # the same while following a route
 
 
 @dataclass
@@ -691,8 +693,12 @@ class Navigator:
         angle, on an arc that bulges beside the segment by up to r (1 - cos e), r = l / (2 sin
         e) for the look-ahead l (7 cm at 50 degrees, 0.3 m): into the wall margin beside a
         door. Turned to within ``align_rad`` first (10 degrees), it stays below 1.5 cm.
+        Along a route the bound is ``route_align_rad`` (20 degrees): its segments continue
+        one another along the evolved route, and turning on the spot at every slight joint
+        made the later attempts wander (two_walls conservative at 10 degrees: 12.31 then
+        12.55 m; at 20: 12.34, 12.34 m).
         """
-        align = self.config.align_rad
+        align = self.config.align_rad if self.route is None else self.config.route_align_rad
         if align is None:
             return False
         ahead = lookahead_point(self.segment, 0, self.segment[0],
