@@ -121,4 +121,8 @@ def test_three_attempts_reach_the_goal_and_get_shorter(ros_context, ros_namespac
     if mode == 'conservative':
         assert lengths[1] <= lengths[0] and lengths[2] <= lengths[1], lengths
     else:
-        assert lengths[2] < min(lengths[0], lengths[1]), lengths
+        # Attempt 3 is the shortest of the three: once the route has converged, attempts 2
+        # and 3 drive the same route and tie, so shorter than attempt 1, no longer than 2.
+        assert lengths[2] < lengths[0] and lengths[2] <= lengths[1], lengths
+        # Issue 6's target: attempt 3 within 1.08 x the shortest collision-free path.
+        assert lengths[2] <= 1.08 * shortest_path(WORLD).length_m, lengths
