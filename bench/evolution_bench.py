@@ -18,7 +18,7 @@ import time
 import numpy as np
 
 from ehpf_ros.evolution import (Attempt, EvolutionSettings, evolve_route, Mode,
-                                polyline_length, resample, route_is_safe)
+                                path_length, resample, route_is_safe)
 from ehpf_ros.physics import beam_angles, cast_rays, WallGeometry
 from ehpf_ros.sensed_map import SensedMap
 from ehpf_ros.shortest_path import min_clearance, shortest_path
@@ -98,8 +98,8 @@ def run(first: np.ndarray, mode: Mode, seed: int, settings: EvolutionSettings, w
     sensed = SensedMap.for_world(world)
     scanner.along(sensed, first)
     attempts = [Attempt(first.copy(), resample(first, 0.05))]
-    print(f'{mode.value:12s} attempt 1: driven {polyline_length(first):6.2f} m '
-          f'({polyline_length(first) / reference:.3f} x shortest)')
+    print(f'{mode.value:12s} attempt 1: driven {path_length(first):6.2f} m '
+          f'({path_length(first) / reference:.3f} x shortest)')
     for number in (2, 3):
         began = time.perf_counter()
         route = evolve_route(attempts, sensed, world.start[:2], world.goal,
@@ -110,8 +110,8 @@ def run(first: np.ndarray, mode: Mode, seed: int, settings: EvolutionSettings, w
         print(f'{mode.value:12s} attempt {number}: evolved {route.length_m:6.2f} m '
               f'({route.length_m / reference:.3f} x), {len(route.via_points):2d} via points, '
               f'unknown {route.crosses_unknown_m:5.2f} m, in {elapsed * 1e3:6.0f} ms; '
-              f'driven {polyline_length(driven):6.2f} m '
-              f'({polyline_length(driven) / reference:.3f} x, target <= {TARGET_RATIO}), '
+              f'driven {path_length(driven):6.2f} m '
+              f'({path_length(driven) / reference:.3f} x, target <= {TARGET_RATIO}), '
               f'{replans} replans, clearance {min_clearance(world, driven):.3f} m')
 
 

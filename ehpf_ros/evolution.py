@@ -44,6 +44,7 @@ from scipy.sparse import csr_matrix
 from scipy.sparse.csgraph import dijkstra
 
 from ehpf_ros.sensed_map import SensedMap
+from ehpf_ros.world import path_length
 
 MIN_CLEARANCE_M = 0.05  # [m] robot edge to sensed obstacle that every returned route keeps
 INFEASIBLE_COST = 1.0e3  # added to the cost of a route that crosses a forbidden cell
@@ -181,12 +182,6 @@ def _seeded_global_random(seed: int) -> Iterator[None]:
 
 
 # --- polyline helpers --------------------------------------------------------------------------
-
-def polyline_length(points: np.ndarray) -> float:
-    """Return the length [m] of an (N, 2) polyline."""
-    p = np.asarray(points, dtype=float).reshape(-1, 2)
-    return float(np.linalg.norm(np.diff(p, axis=0), axis=1).sum())
-
 
 def remove_repeats(points: np.ndarray, tolerance_m: float = 1e-9) -> np.ndarray:
     """Return the polyline without consecutive points closer than ``tolerance_m``."""
@@ -677,13 +672,13 @@ def _evolve_new_route(attempts, sensed_map, start, goal, robot_radius_m, mode, s
     length_cap = math.inf
     finished = [a for a in attempts if a.reached_goal and len(a.driven_path)]
     if mode is Mode.CONSERVATIVE and finished:
-        length_cap = polyline_length(np.vstack([start, finished[-1].driven_path, goal]))
+        length_cap = path_length(np.vstack([start, finished[-1].driven_path, goal]))
     model = RouteCostModel(sensed_map, robot_radius_m, settings.hard_margin_m, mode, settings,
                            endpoints=(start, goal), margin_m=settings.margin_m)
     seeds = _seed_routes(attempts, model, start, goal, settings)
     feasible = [s for s in seeds if model.figures(s)['forbidden_m'] == 0.0]
     if feasible:
-        shortest_seed = min(polyline_length(s) for s in feasible)
+        shortest_seed = min(path_length(s) for s in feasible)
         # Keep CONSERVATIVE's cap when a seed meets it; otherwise the GA would only chase it.
         cap = length_cap if shortest_seed <= length_cap + LENGTH_CAP_SLACK_M else math.inf
         with _seeded_global_random(seed):

@@ -16,7 +16,7 @@ import numpy as np
 
 from ehpf_ros.field import HarmonicField, ObstacleCondition, descend, solve_field
 from ehpf_ros.grid import DEFAULT_RESOLUTION, Grid, rasterise_segments
-from ehpf_ros.world import World
+from ehpf_ros.world import path_length, World
 
 
 @dataclass(frozen=True)
@@ -65,7 +65,7 @@ def plan_global(world: World, resolution: float = DEFAULT_RESOLUTION,
         raise ValueError(f'{world.name}: the goal cannot be reached from the start in the '
                          f'C-space at {resolution} m/cell')
     path = descend(field, start_xy)
-    length = float(np.sum(np.linalg.norm(np.diff(path, axis=0), axis=1)))
+    length = path_length(path)
     clearance = float(world.clearance(densify(path, resolution / 4)).min()) - world.robot_radius_m
     return GlobalPlan(path, length, clearance, solve_ms, field)
 

@@ -27,7 +27,7 @@ from ehpf_ros.local_problem import (build_local_problem, FULL_CIRCLE_RAD, line_s
 from ehpf_ros.physics import beam_angles, cast_rays, WallGeometry
 from ehpf_ros.projection import (choose_projected_point, GAConfig, KnownGeometry,
                                  ProjectedPoint, ProjectionMethod)
-from ehpf_ros.world import Sensor, World
+from ehpf_ros.world import path_length, Sensor, World
 
 RESOLUTION_M = 0.05  # [m/cell] of the local grids
 HIT_MEMORY_RESOLUTION_M = 0.025  # [m] returns of an attempt closer than this are kept once
@@ -305,7 +305,7 @@ class FirstAttempt:
     @property
     def length_m(self) -> float:
         """Return the driven path length [m]."""
-        return float(np.linalg.norm(np.diff(self.path, axis=0), axis=1).sum())
+        return path_length(self.path)
 
 
 def scan_at(world: World, walls: WallGeometry, pose) -> tuple[np.ndarray, np.ndarray]:

@@ -47,8 +47,8 @@ from scipy import ndimage
 from scipy.spatial import cKDTree
 
 from ehpf_ros.control import ControllerConfig, lookahead_point, track, wrap_angle
-from ehpf_ros.evolution import (EvolutionSettings, grid_route, Mode, polyline_length,
-                                route_is_safe, RouteCostModel, shortcut, smooth_corners)
+from ehpf_ros.evolution import (EvolutionSettings, grid_route, Mode, route_is_safe,
+                                RouteCostModel, shortcut, smooth_corners)
 from ehpf_ros.local_planner import (HitMemory, LocalPlan, plan_on_problem, PlannerConfig,
                                     PlanStatus, StageTimes, way_on_yaw)
 from ehpf_ros.local_problem import (build_local_problem, check_scan, clean_ranges, hit_points,
@@ -57,7 +57,7 @@ from ehpf_ros.physics import cast_rays, WallGeometry
 from ehpf_ros.projection import ProjectionMethod
 from ehpf_ros.sensed_map import SensedMap
 from ehpf_ros.status import PlannerState, PlannerStatus
-from ehpf_ros.world import Sensor, World
+from ehpf_ros.world import path_length, Sensor, World
 
 WALL_MARGIN_M = 0.10  # [m] beyond the radius kept from sensed walls (grid and tracking errors)
 GOAL_TOLERANCE_M = 0.10  # [m] the goal counts as reached this close
@@ -433,7 +433,7 @@ class Navigator:
     @property
     def path_length_m(self) -> float:
         """Return the length [m] driven so far in this attempt (along the scan poses)."""
-        return polyline_length(np.array(self.path)) if len(self.path) > 1 else 0.0
+        return path_length(np.array(self.path)) if len(self.path) > 1 else 0.0
 
     @property
     def driven_path(self) -> np.ndarray:
@@ -547,7 +547,7 @@ class Navigator:
         self._start_attempt(route)
         self.goal = np.asarray(self.robot.goal if self.goal is None else self.goal, float)
         text = (f'attempt {self.attempt}: following an evolved route of {len(route)} via '
-                f'points ({polyline_length(route):.2f} m)' if route is not None else
+                f'points ({path_length(route):.2f} m)' if route is not None else
                 f'attempt {self.attempt}: no route, exploring as in attempt 1')
         self._set(PlannerState.PLANNING, text)
         step.logs.append(('info', text))
@@ -758,7 +758,7 @@ class Navigator:
                 view):
             return 'the goal came into view' if self.route is None else \
                 'a later via point came into view'
-        remaining = polyline_length(ahead)
+        remaining = path_length(ahead)
         if remaining < self.best_remaining_m - PROGRESS_STEP_M:
             self.best_remaining_m, self.progress_stamp_s = remaining, stamp_s
         elif stamp_s - self.progress_stamp_s > self.config.progress_timeout_s:
@@ -811,7 +811,7 @@ class Navigator:
             self.route, self.via_index = replanned, 1
             step.logs.append(('info', f'attempt {self.attempt}: the route ahead is blocked; '
                               f'replanned from ({xy[0]:.2f}, {xy[1]:.2f}): '
-                              f'{len(replanned)} via points, {polyline_length(replanned):.2f} m'))
+                              f'{len(replanned)} via points, {path_length(replanned):.2f} m'))
 
     def _target(self, problem: LocalProblem) -> tuple[np.ndarray, bool]:
         """Return the target of the next local field and whether it is the goal."""
@@ -873,7 +873,7 @@ class Navigator:
         self.segment = plan.segment
         self.segment_to_goal = goal_in_view
         self.progress = 0
-        self.best_remaining_m = polyline_length(plan.segment)
+        self.best_remaining_m = path_length(plan.segment)
         self.progress_stamp_s = stamp_s
         self.projected.append(np.array(plan.projected.xy))
         self.visited.append(xy)

@@ -33,7 +33,7 @@ from scipy.sparse.csgraph import dijkstra
 from shapely.geometry import Polygon, box
 from shapely.geometry.polygon import orient
 
-from ehpf_ros.world import World, point_segment_distance
+from ehpf_ros.world import point_segment_distance, World
 
 QUAD_SEGS = 8  # segments per quarter circle of a round cap
 SAFETY_MARGIN_M = 1e-5  # [m] added to the inflation so that float rounding never touches a wall
@@ -50,12 +50,6 @@ class ShortestPath:
 
     path: np.ndarray  # (N, 2) x, y [m]
     length_m: float  # [m]
-
-
-def path_length(path: np.ndarray) -> float:
-    """Return the length [m] of a polyline given as (N, 2) points."""
-    p = np.asarray(path, dtype=float).reshape(-1, 2)
-    return float(np.linalg.norm(np.diff(p, axis=0), axis=1).sum())
 
 
 def min_clearance(world: World, path: np.ndarray) -> float:

@@ -101,6 +101,12 @@ def point_segment_distance(points: np.ndarray, segments: np.ndarray) -> np.ndarr
     return np.linalg.norm(p - (a + t[..., None] * ab), axis=-1)
 
 
+def path_length(points: np.ndarray) -> float:
+    """Return the length [m] of an (N, 2) polyline (0 for fewer than two points)."""
+    p = np.asarray(points, dtype=float).reshape(-1, 2)
+    return float(np.linalg.norm(np.diff(p, axis=0), axis=1).sum())
+
+
 def worlds_dir() -> Path:
     """Return the folder of the shipped worlds: installed share folder, else source tree."""
     try:

@@ -19,9 +19,9 @@ from std_msgs.msg import UInt32
 from ehpf_ros import conversions as conv
 from ehpf_ros.nodes.optimiser import Optimiser
 from ehpf_ros.nodes.simulator import LATCHED, Simulator
-from ehpf_ros.shortest_path import min_clearance, path_length, shortest_path
+from ehpf_ros.shortest_path import min_clearance, shortest_path
 from ehpf_ros.status import PlannerState
-from ehpf_ros.world import load_world
+from ehpf_ros.world import load_world, path_length
 
 pytestmark = pytest.mark.ros
 # The planner node lands separately; until it does, this file skips.

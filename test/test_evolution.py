@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from ehpf_ros.evolution import (Attempt, EvolutionSettings, evolve_route, Mode,
-                                NoSafeRouteError, polyline_length, remove_loops, resample,
+                                NoSafeRouteError, path_length, remove_loops, resample,
                                 route_is_safe, RouteCostModel, shortcut)
 from ehpf_ros.physics import beam_angles, cast_rays, WallGeometry
 from ehpf_ros.sensed_map import CellState, SensedMap
@@ -68,8 +68,8 @@ def test_remove_loops_on_a_dense_path_that_circles_once():
     path = np.vstack([np.column_stack([np.linspace(0, 2, 21), np.zeros(21)]), circle,
                       np.column_stack([np.linspace(2, 4, 21), np.zeros(21)])])
     cleaned = remove_loops(path, 0.05)
-    assert polyline_length(path) > 4.0 + 2 * math.pi - 0.01
-    assert polyline_length(cleaned) == pytest.approx(4.0, abs=0.02)
+    assert path_length(path) > 4.0 + 2 * math.pi - 0.01
+    assert path_length(cleaned) == pytest.approx(4.0, abs=0.02)
     assert np.abs(cleaned[:, 1]).max() < 0.05
 
 
@@ -87,7 +87,7 @@ def test_shortcut_straightens_a_zigzag_in_free_space_but_not_through_a_wall():
     around = np.array([[0.5, 2.0], [1.5, 1.5], [3.0, 0.7], [4.5, 1.5], [5.5, 2.0]])
     route = shortcut(around, model)
     assert 2 < len(route) < len(around)
-    assert polyline_length(route) < polyline_length(around)
+    assert path_length(route) < path_length(around)
     assert route_is_safe(route, sensed, RADIUS, Mode.CONSERVATIVE)
 
 
@@ -163,7 +163,7 @@ def test_conservative_never_longer_than_the_last_attempt_and_ga_keeps_the_best()
     scan_along(world, sensed, driven)
     stuck = Attempt(driven[1:2], np.array([[2.0, 2.0], [2.2, 2.5]]), reached_goal=False)
     attempts = [Attempt(driven[1:-1], resample(driven, 0.05)), stuck]
-    previous = polyline_length(driven)  # the last attempt that reached the goal
+    previous = path_length(driven)  # the last attempt that reached the goal
     zero = evolve_route(attempts, sensed, driven[0], driven[-1], RADIUS, Mode.CONSERVATIVE,
                         seed=3, settings=EvolutionSettings(generations=0))
     evolved = evolve_route(attempts, sensed, driven[0], driven[-1], RADIUS, Mode.CONSERVATIVE,
@@ -194,13 +194,13 @@ def test_the_route_followed_is_kept_unless_the_new_one_is_clearly_better():
     kept = evolve_route([], sensed, start, goal, RADIUS, Mode.CONSERVATIVE, seed=1,
                         settings=FAST, previous=previous)
     assert np.array_equal(kept.via_points, nudged)
-    assert kept.length_m == pytest.approx(polyline_length(nudged))
+    assert kept.length_m == pytest.approx(path_length(nudged))
     # A long detour as the previous route: the new, clearly shorter route replaces it.
     a, b = fresh.via_points[0], fresh.via_points[1]
     normal = np.array([b[1] - a[1], a[0] - b[0]]) / np.linalg.norm(b - a)
     detour = np.vstack([a, (a + b) / 2 + 0.5 * normal, fresh.via_points[1:]])
     assert route_is_safe(detour, sensed, RADIUS, Mode.CONSERVATIVE)
-    long_previous = type(fresh)(detour, polyline_length(detour), math.inf, 0.0)
+    long_previous = type(fresh)(detour, path_length(detour), math.inf, 0.0)
     replaced = evolve_route([], sensed, start, goal, RADIUS, Mode.CONSERVATIVE, seed=1,
                             settings=FAST, previous=long_previous)
     assert np.array_equal(replaced.via_points, fresh.via_points)
@@ -276,7 +276,7 @@ def test_routes_on_random_sensed_maps_never_cross_a_sensed_obstacle(seed):
             states = sensed.state_at(points[5:-5])
             assert np.all(states == CellState.FREE)
             assert route.crosses_unknown_m == 0.0
-            assert route.length_m <= polyline_length(wander) + 1e-9
+            assert route.length_m <= path_length(wander) + 1e-9
             assert min_clearance(world, route.via_points) > 0.0
 
 
@@ -292,6 +292,6 @@ def test_two_walls_route_after_a_long_first_attempt_is_near_the_shortest_path():
         route = evolve_route(attempts, sensed, world.start[:2], world.goal, world.robot_radius_m,
                              mode, seed=2)
         assert route.length_m <= 1.03 * reference, mode
-        assert route.length_m < 0.75 * polyline_length(LONG_WAY)
+        assert route.length_m < 0.75 * path_length(LONG_WAY)
         assert min_clearance(world, route.via_points) >= 0.05
         assert route_is_safe(route.via_points, sensed, world.robot_radius_m, mode)

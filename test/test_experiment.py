@@ -21,9 +21,9 @@ import yaml
 from ehpf_ros.experiment import ExperimentConfig, Supervisor
 from ehpf_ros.recording import EndReason, Recording
 from ehpf_ros.report import validate_results
-from ehpf_ros.shortest_path import min_clearance, path_length
+from ehpf_ros.shortest_path import min_clearance
 from ehpf_ros.status import PlannerState, PlannerStatus
-from ehpf_ros.world import load_world
+from ehpf_ros.world import load_world, path_length
 
 END_TO_END = [pytest.mark.slow, pytest.mark.ros,
               pytest.mark.skipif(importlib.util.find_spec('ehpf_ros.nodes.planner') is None,

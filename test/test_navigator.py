@@ -12,9 +12,9 @@ from ehpf_ros.navigator import (ALIGN_RAD, farthest_via_in_view, goal_enclosed, 
                                 NavigatorConfig, plan_route, RobotModel, ScanView, WALL_MARGIN_M)
 from ehpf_ros.physics import Lidar, PhysicsWorld, WallGeometry
 from ehpf_ros.sensed_map import SensedMap
-from ehpf_ros.shortest_path import min_clearance, path_length, shortest_path
+from ehpf_ros.shortest_path import min_clearance, shortest_path
 from ehpf_ros.status import PlannerState
-from ehpf_ros.world import load_world, World
+from ehpf_ros.world import load_world, path_length, World
 from ehpf_ros.worldgen import random_world
 
 PHYSICS_DT_S = 0.01  # [s] the simulator's default physics step

@@ -21,13 +21,13 @@ from rclpy.serialization import deserialize_message, serialize_message
 from sensor_msgs.msg import LaserScan
 
 from ehpf_ros import conversions as conv
-from ehpf_ros.evolution import Mode, polyline_length, resample, route_is_safe
+from ehpf_ros.evolution import Mode, resample, route_is_safe
 from ehpf_ros.memory import load_memory, Memory, save_memory
 from ehpf_ros.nodes.optimiser import LATCHED, Optimiser
 from ehpf_ros.physics import beam_increment, Lidar, WallGeometry
 from ehpf_ros.sensed_map import SensedMap
 from ehpf_ros.status import PlannerState, PlannerStatus
-from ehpf_ros.world import load_world
+from ehpf_ros.world import load_world, path_length
 
 pytestmark = pytest.mark.ros
 
@@ -205,7 +205,7 @@ def test_an_attempt_end_brings_a_shorter_safe_route_stamped_with_the_status(rig,
     np.testing.assert_allclose(route[0], START, atol=1e-12)
     np.testing.assert_allclose(route[-1], GOAL, atol=1e-12)
     assert route_is_safe(route, sensed, WORLD.robot_radius_m, mode)
-    assert polyline_length(route) < 0.8 * polyline_length(LONG_WAY)
+    assert path_length(route) < 0.8 * path_length(LONG_WAY)
     assert len(planner.routes) == 1
 
     saved = load_memory(rig.memory_file, 'two_walls', mode).memory

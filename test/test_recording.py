@@ -12,9 +12,9 @@ from ehpf_ros.recording import (assemble_results, attempt_collisions, attempt_en
                                 failure_message, LocalField, OUTLINE_TOLERANCE_M, Recording,
                                 route_followed, Scan, sensed_region, simplified_outlines)
 from ehpf_ros.report import validate_results
-from ehpf_ros.shortest_path import min_clearance, path_length
+from ehpf_ros.shortest_path import min_clearance
 from ehpf_ros.status import PlannerState, PlannerStatus
-from ehpf_ros.world import load_world
+from ehpf_ros.world import load_world, path_length
 
 SPEED_MPS = 0.5  # [m/s]
 RATE_HZ = 10.0  # [Hz] odometry and scans
