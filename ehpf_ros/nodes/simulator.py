@@ -88,8 +88,7 @@ class Simulator(Node):
 
     def __init__(self, **kwargs):
         super().__init__('simulator', **kwargs)
-        declare_settings(self, SETTINGS)
-        self._read_parameters()
+        self._read_parameters(declare_settings(self, SETTINGS))
         self.world = load_world(self.world_name)
 
         self.physics = PhysicsWorld(self.world, 1.0 / self.physics_rate_hz, self._drive_limits())
@@ -136,8 +135,7 @@ class Simulator(Node):
 
     # --- parameters ---------------------------------------------------------------------
 
-    def _read_parameters(self):
-        value = {name: self.get_parameter(name).value for name in SETTINGS}
+    def _read_parameters(self, value: dict):
         self.world_name = value['world']
         self.physics_rate_hz = value['physics_rate_hz']
         self.scan_rate_hz = value['scan_rate_hz']
