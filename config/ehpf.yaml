@@ -1,6 +1,14 @@
 # Parameters of the three EHPF nodes for `ros2 launch ehpf_ros ehpf.launch.py` (the launch file
 # sets `world` and `use_sim_time` itself). Every node's full table, with units and limits, is in
 # README.md; test/test_params_file.py checks that each key here is a parameter of its node.
+
+# The clearance model, shared by the planner and the optimiser (they must agree: a route the
+# optimiser publishes is checked by the planner with the same margins).
+/**:
+  ros__parameters:
+    wall_margin_m: 0.1            # [m] beyond the robot radius: local fields keep it, routes prefer it
+    hard_margin_m: 0.06           # [m] no route comes closer
+    check_margin_m: 0.05          # [m] every route published or followed is checked at it
 simulator:
   ros__parameters:
     physics_rate_hz: 100.0        # [Hz]
@@ -20,7 +28,8 @@ planner:
     goal_tolerance_m: 0.1         # [m]
     max_linear_speed_mps: 0.5     # [m/s]
     max_angular_speed_radps: 1.5  # [rad/s]
-    wall_margin_m: 0.1            # [m] beyond the robot radius
+    mode: explore                 # as the optimiser's (the launch file sets both)
+    explore_budget: 0.25          # a bet may cost 25 % more than the best proven length
     ga_population: 50             # the paper's
     ga_crossover: 0.7             # the paper's
     ga_mutation: 0.001            # the paper's

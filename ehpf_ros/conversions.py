@@ -285,9 +285,20 @@ def status_message(status: PlannerStatus) -> DiagnosticArray:
         ('attempts', str(status.attempts)),
         ('distance_to_goal_m', repr(float(status.distance_to_goal_m))),
         ('local_fields', str(status.local_fields)),
-        ('path_length_m', repr(float(status.path_length_m))))]
+        ('path_length_m', repr(float(status.path_length_m))),
+        ('route_kind', status.route_kind), ('bets', str(status.bets)),
+        ('bets_abandoned', str(status.bets_abandoned)),
+        ('routes_refused', str(status.routes_refused)),
+        ('best_length_m', repr(float(status.best_length_m))),
+        ('abandoned_at', ';'.join(f'{x!r},{y!r}' for x, y in status.abandoned_at)))]
     msg.status = [entry]
     return msg
+
+
+def _points_text(text: str) -> tuple[tuple[float, float], ...]:
+    """Return the (x, y) points of a status value ``x,y;x,y`` (empty text: none)."""
+    return tuple((float(x), float(y)) for x, y in
+                 (pair.split(',') for pair in text.split(';') if pair))
 
 
 def status_from_message(msg: DiagnosticArray) -> PlannerStatus | None:
@@ -303,7 +314,12 @@ def status_from_message(msg: DiagnosticArray) -> PlannerStatus | None:
                 distance_to_goal_m=float(values.get('distance_to_goal_m', 'nan')),
                 local_fields=int(values.get('local_fields', 0)),
                 path_length_m=float(values.get('path_length_m', 0.0)),
-                attempts=int(values.get('attempts', 1)))
+                attempts=int(values.get('attempts', 1)),
+                route_kind=values.get('route_kind', ''), bets=int(values.get('bets', 0)),
+                bets_abandoned=int(values.get('bets_abandoned', 0)),
+                routes_refused=int(values.get('routes_refused', 0)),
+                best_length_m=float(values.get('best_length_m', 'inf')),
+                abandoned_at=_points_text(values.get('abandoned_at', '')))
         except (KeyError, ValueError):
             return None
     return None

@@ -43,10 +43,11 @@ from deap import base, creator, tools
 from scipy.sparse import csr_matrix
 from scipy.sparse.csgraph import dijkstra
 
+from ehpf_ros.clearance import CHECK_MARGIN_M, HARD_MARGIN_M, WALL_MARGIN_M
 from ehpf_ros.sensed_map import SensedMap
 from ehpf_ros.world import path_length
 
-MIN_CLEARANCE_M = 0.05  # [m] robot edge to sensed obstacle that every returned route keeps
+MIN_CLEARANCE_M = CHECK_MARGIN_M  # [m] robot edge to sensed obstacle every route keeps
 INFEASIBLE_COST = 1.0e3  # added to the cost of a route that crosses a forbidden cell
 INFEASIBLE_COST_PER_M = 1.0e2  # [1/m] and this per metre of it, so the GA can climb out
 LENGTH_CAP_SLACK_M = 1e-9  # [m] float slack on CONSERVATIVE's "never longer" constraint
@@ -118,8 +119,8 @@ class EvolutionSettings:
     tournament_size: int = 3
     elite: int = 2  # best individuals copied unchanged into the next generation
     max_via_points: int = 40  # interior via points an individual may hold
-    margin_m: float = 0.10  # [m] preferred clearance beyond the robot radius (soft)
-    hard_margin_m: float = 0.06  # [m] clearance beyond the radius no route goes below
+    margin_m: float = WALL_MARGIN_M  # [m] preferred clearance beyond the robot radius (soft)
+    hard_margin_m: float = HARD_MARGIN_M  # [m] clearance beyond the radius no route goes below
     near_cost_per_m: float = 1.0  # extra cost per metre closer than radius + margin_m
     safety_weight_m2: float = 0.01  # [m^2] weight of eq. 6's 1 / |r - r_obst| per via point
     unknown_cost_per_m: float = 0.5  # EXPLORE: extra cost per metre of unknown space crossed

@@ -207,6 +207,7 @@ def run_experiment(config: ExperimentConfig) -> ExperimentRun:
             'memory_file': str(memory_file), 'use_sim_time': True})))
         nodes.append(Planner(**common, parameter_overrides=_parameters({
             'world': world_param, 'attempts': config.attempts, 'lockstep': True,
+            'mode': config.mode,
             'seed': config.seed, 'use_sim_time': True})))
         nodes.append(Simulator(**common, parameter_overrides=_parameters({
             'world': world_param, 'lockstep': True, 'real_time_factor': REAL_TIME_FACTOR,

@@ -46,20 +46,21 @@ import numpy as np
 from scipy import ndimage
 from scipy.spatial import cKDTree
 
+from ehpf_ros.clearance import CHECK_MARGIN_M, Clearance, HARD_MARGIN_M, WALL_MARGIN_M
 from ehpf_ros.control import ControllerConfig, lookahead_point, track, wrap_angle
-from ehpf_ros.evolution import (EvolutionSettings, grid_route, Mode, route_is_safe,
-                                RouteCostModel, shortcut, smooth_corners)
+from ehpf_ros.evolution import Mode
+from ehpf_ros.known_way import ProvenPaths
 from ehpf_ros.local_planner import (HitMemory, LocalPlan, plan_on_problem, PlannerConfig,
                                     PlanStatus, StageTimes, way_on_yaw)
 from ehpf_ros.local_problem import (build_local_problem, check_scan, clean_ranges, hit_points,
                                     line_samples, LocalProblem, MAX_WEDGE_INCREMENTS, ScanError)
 from ehpf_ros.physics import cast_rays, WallGeometry
 from ehpf_ros.projection import ProjectionMethod
+from ehpf_ros.route_following import RouteFollower
 from ehpf_ros.sensed_map import SensedMap
 from ehpf_ros.status import PlannerState, PlannerStatus
 from ehpf_ros.world import path_length, Sensor, World
 
-WALL_MARGIN_M = 0.10  # [m] beyond the radius kept from sensed walls (grid and tracking errors)
 GOAL_TOLERANCE_M = 0.10  # [m] the goal counts as reached this close
 WAYPOINT_TOLERANCE_M = 0.20  # [m] q_p (or a via point) counts as reached this close
 PROGRESS_TIMEOUT_S = 5.0  # [s] simulated time without progress along a segment -> STUCK
@@ -72,9 +73,10 @@ ALIGN_RAD = math.radians(10.0)  # [rad] a new segment this far off the heading i
 ROUTE_ALIGN_RAD = math.radians(20.0)  # [rad] the same for a segment along a route
 MIN_PATH_STEP_M = 1e-3  # [m] a pose this close to the last one is not added to the path
 EXPECTED_RETURN_SLACK_M = 0.1  # [m] a known wall this far inside the range must give a return
-ROUTE_MARGIN_M = 0.06  # [m] beyond the radius kept from sensed walls by a replanned route
-ROUTE_SOFT_EXTRA_M = 0.04  # [m] beyond that margin preferred by a replanned route
-SNAP_M = 0.15  # [m] a via point just outside the reachable C-space is moved this far at most
+# A bet on unseen space is given up once the distance driven plus the known way on exceeds
+# (1 + this) times the best proven length: the most a bet may cost, as a fraction.
+EXPLORE_BUDGET = 0.25
+MAX_BETS = 3  # routes through unseen space one attempt takes up at most
 ENCLOSURE_NOISE_M = 0.01  # [m] range noise allowed for before sensed walls count as closed
 ENCLOSURE_SEED_CELLS = 2.0  # the robot (goal) side is the passable cells this near to it
 
@@ -108,7 +110,12 @@ class NavigatorConfig:
     waypoint_tolerance_m: float = WAYPOINT_TOLERANCE_M
     progress_timeout_s: float = PROGRESS_TIMEOUT_S
     max_local_fields: int = MAX_LOCAL_FIELDS
-    route_mode: Mode = Mode.EXPLORE  # how a route replanned mid-attempt may use unknown space
+    # The optimiser's mode: whether a route may cross unseen space (EXPLORE bets on it).
+    route_mode: Mode = Mode.EXPLORE
+    hard_margin_m: float = HARD_MARGIN_M  # [m] see ehpf_ros.clearance
+    check_margin_m: float = CHECK_MARGIN_M  # [m] see ehpf_ros.clearance
+    explore_budget: float = EXPLORE_BUDGET  # fraction of the best proven length
+    max_bets: int = MAX_BETS
     replan_in_view: bool = True  # replan as soon as the goal (a later via point) is in view
     # A new segment starting more than this off the heading [rad] is turned to on the spot
     # first (None: pure pursuit alone); see Navigator._align_with_segment.
@@ -137,75 +144,6 @@ def arcs_near(problem: LocalProblem, points: np.ndarray, radius_m: float) -> lis
         return []
     return [i for i, arc in enumerate(problem.arcs)
             if np.linalg.norm(arc.points[:, None, :] - points[None], axis=-1).min() <= radius_m]
-
-
-def route_reachable(problem: LocalProblem, route: np.ndarray) -> bool:
-    """Return whether a polyline stays in the reachable free C-space of the local problem."""
-    return all(problem.line_is_reachable(a, b) for a, b in zip(route[:-1], route[1:]))
-
-
-def farthest_via_in_view(problem: LocalProblem, route: np.ndarray, index: int) -> int:
-    """
-    Return the index of the farthest via point from ``index`` on that the scan shows reachable.
-
-    A via point qualifies when it lies within the sensor range and the route from via point
-    ``index`` to it stays in the reachable free C-space (so the segment to it is no longer than
-    that stretch of route). Returns ``index`` when no later one qualifies.
-    """
-    robot = problem.robot_xy
-    best = index
-    for j in range(index, len(route)):
-        if np.linalg.norm(route[j] - robot) > problem.sensor_range_m:
-            break
-        if (problem.is_reachable(route[j][None])[0]
-                and route_reachable(problem, route[index:j + 1])):
-            best = j
-    return best
-
-
-def snap_to_reachable(problem: LocalProblem, point, radius_m: float) -> np.ndarray:
-    """
-    Return ``point``, or the nearest reachable cell centre within ``radius_m`` if it is not.
-
-    Routes from the optimiser may keep a smaller margin from the walls than the local C-space,
-    so a via point beside a wall can fall just outside it.
-    """
-    point = np.asarray(point, dtype=float)
-    if problem.is_reachable(point[None])[0]:
-        return point
-    cells = np.argwhere(problem.reachable)
-    if len(cells) == 0:
-        return point
-    centres = problem.grid.centre_of(cells)
-    distance = np.linalg.norm(centres - point, axis=1)
-    nearest = int(np.argmin(distance))
-    return centres[nearest] if distance[nearest] <= radius_m else point
-
-
-def plan_route(sensed: SensedMap, start_xy, goal_xy, robot_radius_m: float, mode: Mode,
-               margin_m: float = ROUTE_MARGIN_M) -> np.ndarray | None:
-    """
-    Return a route from ``start_xy`` to the goal on the sensed map, or None if none is safe.
-
-    The cheapest cell path (:func:`ehpf_ros.evolution.grid_route`; unknown space priced in
-    EXPLORE mode, forbidden in CONSERVATIVE), string-pulled and its corners cut, checked with
-    :func:`ehpf_ros.evolution.route_is_safe`. It keeps ``margin_m`` beyond the radius from the
-    sensed walls (the planner's wall margin, so that its local fields can follow it).
-    """
-    start = np.asarray(start_xy, dtype=float).reshape(2)
-    goal = np.asarray(goal_xy, dtype=float).reshape(2)
-    settings = EvolutionSettings(margin_m=margin_m + ROUTE_SOFT_EXTRA_M, hard_margin_m=margin_m)
-    model = RouteCostModel(sensed, robot_radius_m, settings.hard_margin_m, mode, settings,
-                           endpoints=(start, goal), margin_m=settings.margin_m)
-    cells = grid_route(model, start, goal)
-    if cells is None:
-        return None
-    route = shortcut(cells, model)
-    route = shortcut(smooth_corners(route, model, settings.smoothing_cut_m,
-                                    settings.smoothing_passes), model)
-    if not route_is_safe(route, sensed, robot_radius_m, mode):
-        return None
-    return route
 
 
 def goal_enclosed(sensed: SensedMap, start_xy, goal_xy, robot_radius_m: float,
@@ -393,6 +331,9 @@ class Navigator:
         self.robot = robot
         self.config = config
         self.sensed = SensedMap.covering(robot.bounds, config.planner.resolution_m)
+        self.clearance = Clearance(robot.radius_m, config.planner.wall_margin_m,
+                                   config.hard_margin_m, config.check_margin_m)
+        self.proven = ProvenPaths()  # driven paths that reached the goal, over all attempts
         self.attempt = 1
         self.state = PlannerState.WAITING
         self.message = 'waiting for the first scan'
@@ -412,8 +353,7 @@ class Navigator:
     # --- attempt bookkeeping ------------------------------------------------------------
 
     def _start_attempt(self, route: np.ndarray | None):
-        self.route = route
-        self.via_index = 1
+        self._start_following(route)
         self.segment: np.ndarray | None = None
         self.segment_to_goal = False
         self.progress = 0
@@ -427,8 +367,21 @@ class Navigator:
         self.fields_before_goal_in_view: int | None = None
         self.turn_to: float | None = None
         self.turns = 0
-        self.route_replans = 0
         self.known = HitMemory()  # the returns of this attempt's scans
+
+    @property
+    def route(self) -> np.ndarray | None:
+        """Return the route being followed (M, 2), None while exploring."""
+        return self.follower.route
+
+    @property
+    def route_replans(self) -> int:
+        """Return how often this attempt's route was replanned on the way."""
+        return self.follower.record.replans
+
+    def add_proven_path(self, path) -> bool:
+        """Keep a driven path that reached the goal (from the optimiser's memory, say)."""
+        return self.proven.add(path)
 
     @property
     def path_length_m(self) -> float:
@@ -454,10 +407,16 @@ class Navigator:
         """Return the current status, stamped ``stamp_s``."""
         distance = (float(np.linalg.norm(self.goal - self.path[-1]))
                     if self.goal is not None and self.path else math.nan)
+        record = self.follower.record
         return PlannerStatus(state=self.state, attempt=self.attempt, stamp_s=stamp_s,
                              message=self.message, distance_to_goal_m=distance,
                              local_fields=self.local_fields, path_length_m=self.path_length_m,
-                             attempts=self.config.attempts)
+                             attempts=self.config.attempts,
+                             route_kind=record.kind.value if record.kind else '',
+                             bets=record.bets, bets_abandoned=record.bets_abandoned,
+                             routes_refused=record.refused,
+                             best_length_m=self.proven.best_length_m,
+                             abandoned_at=tuple(record.abandoned_at))
 
     def _set(self, state: PlannerState, message: str):
         self.state, self.message = state, message
@@ -493,6 +452,16 @@ class Navigator:
                         f'{self.robot.radius_m:g} m')
         return ''
 
+    def _start_following(self, route: np.ndarray | None):
+        """Offer a route (None: the known way, if any) to a new follower for this goal."""
+        joint = self.config.route_align_rad
+        self.follower = RouteFollower(
+            self.sensed, self.clearance, self.proven,
+            self.goal if self.goal is not None else self.robot.goal, self.config.route_mode,
+            self.config.explore_budget, self.config.max_bets,
+            joint if joint is not None else math.pi)
+        self.follower.offer(route)
+
     def _refuse_goal(self, reason: str):
         self.goal = None
         self._set(PlannerState.INVALID_INPUT, f'goal refused: {reason}; stopped, waiting '
@@ -512,8 +481,11 @@ class Navigator:
             self._refuse_goal(reason)
             step.logs.append(('error', self.message))
         else:
+            if self.goal is None or not np.allclose(goal, self.goal):
+                self.proven = ProvenPaths()  # they led to another goal
             self.goal = goal
-            self.segment, self.route, self.turn_to = None, None, None
+            self.segment, self.turn_to = None, None
+            self._start_following(None)
             self.dead_ends = []
             self._set(PlannerState.PLANNING, f'new goal ({goal[0]:.2f}, {goal[1]:.2f})')
             step.logs.append(('info', self.message))
@@ -532,9 +504,12 @@ class Navigator:
 
     def begin_attempt(self, route: np.ndarray | None, stamp_s: float) -> Step:
         """
-        Start the next attempt, following ``route`` (M, 2) via points, or exploring without.
+        Start the next attempt, following ``route`` (M, 2) via points, or the known way.
 
-        A route that is not a finite polyline of two points or more is ignored (exploring).
+        The route is taken up on the attempt's first scan, if it passes the clearance check
+        there; without one (None, or not a finite polyline of two points or more) the attempt
+        follows the known way when an earlier attempt reached the goal, and explores as
+        attempt 1 did otherwise.
         """
         step = Step()
         if route is not None:
@@ -544,11 +519,17 @@ class Navigator:
                                   'that is not a finite polyline'))
                 route = None
         self.attempt += 1
-        self._start_attempt(route)
         self.goal = np.asarray(self.robot.goal if self.goal is None else self.goal, float)
-        text = (f'attempt {self.attempt}: following an evolved route of {len(route)} via '
-                f'points ({path_length(route):.2f} m)' if route is not None else
-                f'attempt {self.attempt}: no route, exploring as in attempt 1')
+        self._start_attempt(route)
+        if route is not None:
+            text = (f'attempt {self.attempt}: following an evolved route of {len(route)} via '
+                    f'points ({path_length(route):.2f} m)')
+        elif self.proven:
+            text = (f'attempt {self.attempt}: no evolved route, following the known way '
+                    f'(best proven {self.proven.best_length_m:.2f} m)')
+        else:
+            text = f'attempt {self.attempt}: no route, exploring as in attempt 1'
+
         self._set(PlannerState.PLANNING, text)
         step.logs.append(('info', text))
         self._report(step, stamp_s, force=True)
@@ -657,22 +638,24 @@ class Navigator:
             if self.segment is not None:  # aligned with a new segment: its time starts now
                 self.progress_stamp_s = stamp_s
 
+        if self.follower.pending:
+            step.logs.extend(self.follower.begin(xy, self.driven_path))
+        if self.follower.active:
+            self._drive_route(step, stamp_s, pose, view)
+            if self.follower.active:
+                return
         why = self._replan_reason(stamp_s, pose, view)
         if why == 'stuck':
             self._report(step, stamp_s)
         if why == 'q_p reached' and self._look_along_the_way_on(step, pose, view):
             return
-        if self.route is not None:
-            self._follow_route(step, xy, view)
-            if why is None and self.segment is None:
-                why = 'the route ahead was blocked'
         if why is not None:
             if goal_enclosed(self.sensed, xy, self.goal, self.robot.radius_m,
                              self.robot.wall_thickness_m):
-                self._end(step, stamp_s, PlannerState.UNREACHABLE,
-                          f'goal ({self.goal[0]:.2f}, {self.goal[1]:.2f}) is enclosed by sensed '
-                          f'walls: no way through known or unknown space from ({xy[0]:.2f}, '
-                          f'{xy[1]:.2f}): unreachable, stopped')
+                self._unreachable(step, stamp_s, xy,
+                                  f'goal ({self.goal[0]:.2f}, {self.goal[1]:.2f}) is enclosed '
+                                  'by sensed walls: no way through known or unknown space from '
+                                  f'({xy[0]:.2f}, {xy[1]:.2f}): unreachable, stopped')
                 return
             if not self._plan(step, stamp_s, pose, view.problem, why):
                 return
@@ -684,6 +667,72 @@ class Navigator:
         step.command = (command.linear_mps, command.angular_radps)
         if self.state is not PlannerState.DRIVING:
             self._set(PlannerState.DRIVING, self._driving_text())
+
+    def _drive_route(self, step: Step, stamp_s: float, pose, view: ScanView):
+        """Drive the route stretch by stretch; replan it where blocked, stuck or too long."""
+        follower = self.follower
+        xy = np.array(pose[:2])
+        way = follower.budget_exceeded(xy, self.path_length_m, self.driven_path, stamp_s)
+        if way is not None:
+            step.logs.extend(follower.abandon(xy, way))
+            self.segment = None
+        elif follower.blocked(view, xy):
+            step.logs.extend(follower.replan(xy, self.path_length_m, self.driven_path,
+                                             'a newly seen wall blocks the route ahead'))
+            self.segment = None
+        elif self.segment is not None and self._stalled(stamp_s, xy):
+            self._report(step, stamp_s)
+            step.logs.extend(follower.replan(xy, self.path_length_m, self.driven_path,
+                                             'no progress along the route'))
+            self.segment = None
+        if not follower.active:
+            return
+        if self.segment is not None and follower.reached(xy):
+            self.segment = None
+        if self.segment is None:
+            self._new_segment(follower.stretch(xy), stamp_s, to_goal=False)
+            step.segment = self.segment
+            self._set(PlannerState.DRIVING, self._driving_text())
+            if self._align_with_segment(step, pose):
+                return
+        command = track(pose, self.segment, self.progress, view.clearance(),
+                        self.config.controller)
+        self.progress = command.progress
+        step.command = (command.linear_mps, command.angular_radps)
+        if self.state is not PlannerState.DRIVING:
+            self._set(PlannerState.DRIVING, self._driving_text())
+
+    def _new_segment(self, segment: np.ndarray, stamp_s: float, to_goal: bool):
+        self.segment = segment
+        self.segment_to_goal = to_goal
+        self.progress = 0
+        self.best_remaining_m = path_length(segment)
+        self.progress_stamp_s = stamp_s
+
+    def _stalled(self, stamp_s: float, xy) -> bool:
+        """Whether the segment has not got shorter for ``progress_timeout_s``; say so if so."""
+        remaining = path_length(np.vstack([xy, self.segment[self.progress + 1:]]))
+        if remaining < self.best_remaining_m - PROGRESS_STEP_M:
+            self.best_remaining_m, self.progress_stamp_s = remaining, stamp_s
+            return False
+        if stamp_s - self.progress_stamp_s <= self.config.progress_timeout_s:
+            return False
+        self._set(PlannerState.STUCK,
+                  f'no progress for {self.config.progress_timeout_s:g} s towards '
+                  f'({self.segment[-1][0]:.2f}, {self.segment[-1][1]:.2f}): trying another '
+                  + ('way' if self.follower.active else 'frontier'))
+        return True
+
+    def _unreachable(self, step: Step, stamp_s: float, xy, message: str):
+        """End the attempt UNREACHABLE, unless a proven path shows a way: then take that."""
+        if self.proven:
+            step.logs.extend(self.follower.replan(
+                xy, self.path_length_m, self.driven_path,
+                'exploring found no way on, but an earlier attempt reached the goal'))
+            if self.follower.active:
+                self.segment = None
+                return
+        self._end(step, stamp_s, PlannerState.UNREACHABLE, message)
 
     def _align_with_segment(self, step: Step, pose) -> bool:
         """
@@ -756,77 +805,27 @@ class Navigator:
             return 'a newly seen obstacle blocks the segment'
         if self.config.replan_in_view and not self.segment_to_goal and self._target_in_view(
                 view):
-            return 'the goal came into view' if self.route is None else \
-                'a later via point came into view'
-        remaining = path_length(ahead)
-        if remaining < self.best_remaining_m - PROGRESS_STEP_M:
-            self.best_remaining_m, self.progress_stamp_s = remaining, stamp_s
-        elif stamp_s - self.progress_stamp_s > self.config.progress_timeout_s:
+            return 'the goal came into view'
+        if self._stalled(stamp_s, xy):
             self.dead_ends.append(self.segment[-1].copy())
-            self._set(PlannerState.STUCK,
-                      f'no progress for {self.config.progress_timeout_s:g} s towards '
-                      f'({self.segment[-1][0]:.2f}, {self.segment[-1][1]:.2f}): trying another '
-                      'frontier')
             return 'stuck'
         return None
 
     def _target_in_view(self, view: ScanView) -> bool:
         """
-        Whether a farther target than the segment's is in view and reachable now.
+        Whether the goal is in view and reachable now.
 
         The local problem is built only when the beams leave that possible
-        (:meth:`ScanView.may_be_reachable` of the goal, or of the via point after the current
-        one, which the stretch of route to any later one passes through).
+        (:meth:`ScanView.may_be_reachable`).
         """
-        range_m = self.robot.sensor.range_m
-        if self.route is None:
-            return (np.linalg.norm(self.goal - view.robot_xy) <= range_m
-                    and view.may_be_reachable(self.goal)
-                    and bool(view.problem.is_reachable(self.goal[None])[0]))
-        following = self.via_index + 1
-        return (following < len(self.route)
-                and np.linalg.norm(self.route[self.via_index] - view.robot_xy) <= range_m
-                and view.may_be_reachable(self.route[following])
-                and farthest_via_in_view(view.problem, self.route,
-                                         self.via_index) > self.via_index)
-
-    def _follow_route(self, step: Step, xy: np.ndarray, view: ScanView):
-        """Advance along the route; replan it from here when a sensed obstacle blocks it."""
-        route = self.route
-        while (self.via_index < len(route) - 1
-               and np.linalg.norm(route[self.via_index] - xy) <= self.config.waypoint_tolerance_m):
-            self.via_index += 1
-        ahead = route[self.via_index - 1:]
-        if not view.blocks(ahead):
-            return
-        replanned = plan_route(self.sensed, xy, self.goal, self.robot.radius_m,
-                               self.config.route_mode, self.config.planner.wall_margin_m)
-        self.route_replans += 1
-        self.segment = None  # it led along the old route
-        if replanned is None:
-            self.route = None
-            step.logs.append(('warn', f'attempt {self.attempt}: the route ahead is blocked and '
-                              'the sensed map leaves no route: exploring towards the goal'))
-        else:
-            self.route, self.via_index = replanned, 1
-            step.logs.append(('info', f'attempt {self.attempt}: the route ahead is blocked; '
-                              f'replanned from ({xy[0]:.2f}, {xy[1]:.2f}): '
-                              f'{len(replanned)} via points, {path_length(replanned):.2f} m'))
-
-    def _target(self, problem: LocalProblem) -> tuple[np.ndarray, bool]:
-        """Return the target of the next local field and whether it is the goal."""
-        if self.route is None:
-            return self.goal, True
-        self.via_index = farthest_via_in_view(problem, self.route, self.via_index)
-        final = self.via_index == len(self.route) - 1
-        if final:
-            return self.goal, True
-        return snap_to_reachable(problem, self.route[self.via_index], SNAP_M), False
+        return (np.linalg.norm(self.goal - view.robot_xy) <= self.robot.sensor.range_m
+                and view.may_be_reachable(self.goal)
+                and bool(view.problem.is_reachable(self.goal[None])[0]))
 
     def _plan(self, step: Step, stamp_s: float, pose, problem: LocalProblem, why: str) -> bool:
         """Solve a local field for a new segment; return False if the robot must stand."""
         xy = np.array(pose[:2])
-        target, is_goal = self._target(problem)
+        target, is_goal = self.goal, True
         excluded = arcs_near(problem, np.array(self.dead_ends), STUCK_RADIUS_M)
         visited = np.array(self.visited, dtype=float).reshape(-1, 2)
 
@@ -857,14 +856,14 @@ class Navigator:
                 step.command = (0.0, math.copysign(self.config.controller.max_angular_radps,
                                                    1.0))
                 return False
-            self._end(step, stamp_s, PlannerState.UNREACHABLE,
-                      f'no free frontier left and the goal not in view after {why}: '
-                      f'unreachable, stopped at ({xy[0]:.2f}, {xy[1]:.2f})')
+            self._unreachable(step, stamp_s, xy,
+                              f'no free frontier left and the goal not in view after {why}: '
+                              f'unreachable, stopped at ({xy[0]:.2f}, {xy[1]:.2f})')
             return False
         if self.local_fields > self.config.max_local_fields:
-            self._end(step, stamp_s, PlannerState.UNREACHABLE,
-                      f'{self.local_fields} local fields without reaching the goal: given up '
-                      f'as unreachable at ({xy[0]:.2f}, {xy[1]:.2f})')
+            self._unreachable(step, stamp_s, xy,
+                              f'{self.local_fields} local fields without reaching the goal: '
+                              f'given up as unreachable at ({xy[0]:.2f}, {xy[1]:.2f})')
             return False
         self.turns = 0
         goal_in_view = is_goal and plan.projected.method is ProjectionMethod.GOAL
@@ -891,6 +890,8 @@ class Navigator:
         self.segment = None
         self._set(state, message)
         step.logs.append(('info' if state is PlannerState.GOAL_REACHED else 'error', message))
+        if state is PlannerState.GOAL_REACHED:
+            self.proven.add(self.driven_path)
         if state is PlannerState.GOAL_REACHED and not self.more_attempts:
             self._report(step, stamp_s, force=True)
             self._set(PlannerState.FINISHED,

@@ -383,8 +383,10 @@ def attempt_records(recording: Recording, world: World, outcomes: list[AttemptOu
         if segments:
             record['segments'] = [_json_points(s) for s in segments]
         route = route_followed(recording.evolved_paths, k, end_stamps)
-        if route is not None:
+        if route is not None and len(route):
             record['route'] = _json_points(route)
+        if statuses_k:
+            record.update(route_figures(statuses_k[-1]))
         if k == 1:
             regions = [sensed_region(poses[s.stamp_s], s, world.sensor.full_circle)
                        for s in recording.scans
@@ -392,6 +394,15 @@ def attempt_records(recording: Recording, world: World, outcomes: list[AttemptOu
             record['sensed_regions'] = [_json_points(o) for o in simplified_outlines(regions)]
         records.append(record)
     return records
+
+
+def route_figures(status: PlannerStatus) -> dict:
+    """Return what an attempt's last status says of its routes, for results.json."""
+    return {'route_kind': status.route_kind or 'explored', 'bets': status.bets,
+            'bets_abandoned': status.bets_abandoned, 'routes_refused': status.routes_refused,
+            'best_length_m': (status.best_length_m
+                                     if math.isfinite(status.best_length_m) else None),
+            'bets_abandoned_at': _json_points(np.array(status.abandoned_at).reshape(-1, 2))}
 
 
 def failure_message(outcomes: list[AttemptOutcome], attempts: int) -> str:

@@ -55,7 +55,7 @@ GLOBAL_SCHEMA = {'path_length_m': 'number?', 'min_clearance_m': 'number?', 'solv
 OPTIONAL_TOP_SCHEMA = {'mode': 'str', 'shortest_path': 'points', 'straight_line_m': 'number'}
 
 TABLE_COLUMNS = ('run', 'goal', 'collisions', 'length [m]', 'x shortest', 'min clear. [m]',
-                 'local fields', 'sim [s]', 'wall [s]')
+                 'local fields', 'route', 'sim [s]', 'wall [s]')
 FIGURE_SIZE_IN = (17.0, 10.0)  # [in]
 DPI = 110
 FONT_SIZE = 11  # [pt]
@@ -116,6 +116,7 @@ def table_rows(results: dict) -> list[dict]:
                      'length [m]': length, 'x shortest': ratio(length),
                      'min clear. [m]': attempt.get('min_clearance_m'),
                      'local fields': attempt.get('local_fields'),
+                     'route': _route_text(attempt),
                      'sim [s]': attempt.get('sim_time_s'),
                      'wall [s]': attempt.get('wall_time_s')})
     hpf = results.get('global_hpf')
@@ -125,13 +126,22 @@ def table_rows(results: dict) -> list[dict]:
         rows.append({'run': 'global HPF', 'goal': _is_number(length) and length > 0,
                      'collisions': None, 'length [m]': length, 'x shortest': ratio(length),
                      'min clear. [m]': hpf.get('min_clearance_m'), 'local fields': None,
-                     'sim [s]': None,
+                     'route': None, 'sim [s]': None,
                      'wall [s]': solve_ms / 1000.0 if _is_number(solve_ms) else None})
     rows.append({'run': 'shortest path', 'goal': _is_number(shortest), 'collisions': None,
                  'length [m]': shortest, 'x shortest': ratio(shortest),
-                 'min clear. [m]': None, 'local fields': None, 'sim [s]': None,
+                 'min clear. [m]': None, 'local fields': None, 'route': None, 'sim [s]': None,
                  'wall [s]': None})
     return rows
+
+
+def _route_text(attempt: dict) -> str | None:
+    """Return what an attempt followed: explored, proven, or bets taken/given up."""
+    kind = attempt.get('route_kind')
+    if not isinstance(kind, str):
+        return None
+    bets, given_up = attempt.get('bets', 0), attempt.get('bets_abandoned', 0)
+    return kind + (f' ({bets} bet{"s" * (bets != 1)}, {given_up} given up)' if bets else '')
 
 
 def format_table(results: dict) -> str:
@@ -356,6 +366,17 @@ def _draw_map(axes, results: dict, world: World) -> list:
     if routes_drawn:
         handles.append(Line2D([], [], color='#555555', lw=1.0, ls=(0, (1, 2)),
                               label='evolved routes (dotted)'))
+    given_up = [(_points(a.get('bets_abandoned_at')), ATTEMPT_COLOURS[k % len(ATTEMPT_COLOURS)])
+                for k, a in enumerate(attempts)]
+    for points, colour in given_up:
+        if len(points):
+            axes.scatter(*points.T, marker='X', s=110, color=colour, edgecolor='black',
+                         linewidths=1.0, zorder=8)
+    count = sum(len(points) for points, _ in given_up)
+    if count:
+        handles.append(Line2D([], [], marker='X', ls='none', color='#777777', markersize=10,
+                              markeredgecolor='black',
+                              label=f'bet on unseen space given up ({count})'))
     projected = _points(first.get('projected_points'))
     if len(projected):
         axes.scatter(*projected.T, marker='D', s=34, facecolor='white', edgecolor=SEGMENT_COLOUR,

@@ -53,3 +53,10 @@ class PlannerStatus:
     local_fields: int = 0  # local fields solved in this attempt
     path_length_m: float = 0.0  # driven so far in this attempt
     attempts: int = 1  # attempts planned in all
+    route_kind: str = ''  # of the route followed: 'proven', 'bet', or '' while exploring
+    bets: int = 0  # routes through unseen space taken up in this attempt
+    bets_abandoned: int = 0  # of those, given up for the known way (over their budget)
+    routes_refused: int = 0  # evolved routes that failed the planner's clearance check
+    # The shortest attempt that reached the goal so far, this one included [m] (inf: none).
+    best_length_m: float = float('inf')
+    abandoned_at: tuple[tuple[float, float], ...] = ()  # where bets were given up (x, y) [m]

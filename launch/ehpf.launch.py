@@ -19,10 +19,14 @@ def generate_launch_description():
     share = Path(get_package_share_directory('ehpf_ros'))
     params = LaunchConfiguration('params_file')
     world = LaunchConfiguration('world')
-    common = [params, {'world': world, 'use_sim_time': True}]
+    mode = LaunchConfiguration('mode')
+    common = [params, {'world': world, 'mode': mode, 'use_sim_time': True}]
     return LaunchDescription([
         DeclareLaunchArgument('world', default_value='two_walls',
                               description='world name under config/worlds/ or a path'),
+        DeclareLaunchArgument('mode', default_value='explore',
+                              description="route evolution: 'explore' or 'conservative' "
+                              '(planner and optimiser)'),
         DeclareLaunchArgument('params_file', default_value=str(share / 'config' / 'ehpf.yaml'),
                               description='parameters of the three nodes'),
         DeclareLaunchArgument('rviz', default_value='false', description='start RViz'),

@@ -102,7 +102,14 @@ def test_two_walls_end_to_end(two_walls_run):
         assert len(path) / attempt['path_length_m'] >= MIN_POINTS_PER_M
         assert np.linalg.norm(path[0] - np.array(world.start[:2])) < 0.01
         assert np.linalg.norm(path[-1] - np.array(world.goal)) < 0.5
-        assert attempt['local_fields'] >= 1 and attempt['sim_time_s'] > 0
+        assert attempt['sim_time_s'] > 0
+        if attempt['attempt'] == 1:  # local fields through unseen walls
+            assert attempt['local_fields'] >= 1 and attempt['route_kind'] == 'explored'
+        else:  # the evolved route, checked and driven as it is
+            assert attempt['route_kind'] in ('proven', 'bet') and attempt['routes_refused'] == 0
+        # The shortest attempt so far, this one included (the planner's own measure).
+        assert attempt['best_length_m'] == pytest.approx(min(
+            a['path_length_m'] for a in results['attempts'][:attempt['attempt']]), rel=0.02)
         assert attempt['path_length_m'] >= results['shortest_path_m'] * 0.97
     assert results['shortest_path_m'] == pytest.approx(12.0, abs=1.0)
     png = (run['out'] / 'report.png').read_bytes()

@@ -8,8 +8,9 @@ import pytest
 from ehpf_ros.local_planner import PlannerConfig, segment_blocked
 from ehpf_ros.local_problem import clean_ranges
 from ehpf_ros.control import lookahead_point, wrap_angle
-from ehpf_ros.navigator import (ALIGN_RAD, farthest_via_in_view, goal_enclosed, Navigator,
-                                NavigatorConfig, plan_route, RobotModel, ScanView, WALL_MARGIN_M)
+from ehpf_ros.clearance import WALL_MARGIN_M
+from ehpf_ros.navigator import (ALIGN_RAD, goal_enclosed, Navigator, NavigatorConfig, RobotModel,
+                                ScanView)
 from ehpf_ros.physics import Lidar, PhysicsWorld, WallGeometry
 from ehpf_ros.sensed_map import SensedMap
 from ehpf_ros.shortest_path import min_clearance, shortest_path
@@ -133,29 +134,6 @@ def test_a_route_through_unseen_walls_is_replanned_on_the_way():
     assert navigator.route_replans >= 2  # once per wall at least
     # It knows no more than attempt 1 does, and goes the way the map shows as it unfolds.
     assert path_length(navigator.driven_path) <= 1.45 * SHORTEST_M['two_walls']  # 1.35 here
-
-
-def test_plan_route_crosses_unknown_only_in_explore_mode():
-    """On an empty map a route exists through unknown space in EXPLORE, none in CONSERVATIVE."""
-    world = load_world('two_walls')
-    sensed = SensedMap.covering(world.bounds)
-    route = plan_route(sensed, world.start[:2], world.goal, world.robot_radius_m, 'explore')
-    assert route is not None
-    assert path_length(route) == pytest.approx(
-        np.linalg.norm(np.subtract(world.goal, world.start[:2])), rel=0.02)
-    assert plan_route(sensed, world.start[:2], world.goal, world.robot_radius_m,
-                      'conservative') is None
-
-
-def test_farthest_via_in_view_skips_to_the_last_reachable(two_walls):
-    """Via points 0.35 m apart from the start: the last one inside the free C-space is taken."""
-    world, navigator, _, steps = two_walls
-    problem = steps[0].plans[0].problem
-    start = np.array(world.start[:2])
-    heading = np.array([math.cos(-2.4), math.sin(-2.4)])  # towards the goal, open for 2 m
-    route = start + np.arange(0, 6)[:, None] * 0.35 * heading  # 1.4 m: beyond the C-space
-    assert farthest_via_in_view(problem, route, 1) == 3
-    assert farthest_via_in_view(problem, route, 4) == 4  # nothing later in view
 
 
 def bad(navigator, *args):

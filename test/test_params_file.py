@@ -12,10 +12,23 @@ MODULES = {'simulator': 'ehpf_ros.nodes.simulator', 'planner': 'ehpf_ros.nodes.p
            'optimiser': 'ehpf_ros.nodes.optimiser'}
 
 
+SHARED = '/**'  # the block every node reads: the planner's and the optimiser's clearance model
+
+
 def test_the_file_configures_the_three_nodes():
-    """One ros__parameters block per node, as launch_ros expects."""
-    assert set(PARAMS) == set(MODULES)
+    """One ros__parameters block per node, as launch_ros expects, and one shared by all."""
+    assert set(PARAMS) == set(MODULES) | {SHARED}
     assert all(set(block) == {'ros__parameters'} for block in PARAMS.values())
+
+
+def test_the_shared_block_names_parameters_of_the_planner_and_the_optimiser():
+    """The clearance model is set once, for both nodes, with the same type and range."""
+    for node in ('planner', 'optimiser'):
+        settings = importlib.import_module(MODULES[node]).SETTINGS
+        for name, value in PARAMS[SHARED]['ros__parameters'].items():
+            assert name in settings, f'{node}: {name} is not a parameter'
+            assert type(value) is type(settings[name].default)
+            assert settings[name].low <= value <= settings[name].high
 
 
 @pytest.mark.parametrize('node', sorted(MODULES))

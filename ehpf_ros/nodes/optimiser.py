@@ -38,6 +38,7 @@ from rclpy.qos import (DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityP
 from sensor_msgs.msg import LaserScan
 
 from ehpf_ros import conversions
+from ehpf_ros.clearance import CHECK_MARGIN_M
 from ehpf_ros.evolution import (Attempt, evolve_route, EvolutionSettings, EvolvedRoute, Mode,
                                 NoSafeRouteError, route_is_safe)
 from ehpf_ros.memory import load_memory, Memory, move_aside, save_memory
@@ -45,7 +46,7 @@ from ehpf_ros.nodes.parameters import declare_settings, Setting
 from ehpf_ros.nodes.runner import run
 from ehpf_ros.sensed_map import SensedMap
 from ehpf_ros.status import PlannerState, PlannerStatus
-from ehpf_ros.world import load_world
+from ehpf_ros.world import load_world, path_length
 
 ODOM_FRAME = 'odom'
 DEFAULT_MEMORY_FILE = '~/.ros/ehpf_ros/optimiser_{world}_{mode}.json'
@@ -87,11 +88,13 @@ SETTINGS = {
                                    0.001, 1.0),
     'ga_max_via_points': Setting(_DEFAULTS.max_via_points,
                                  'most interior via points of a route', 1, 1000),
-    'margin_m': Setting(_DEFAULTS.margin_m, 'preferred clearance beyond the robot radius; '
-                        'closer costs extra [m]', 0.0, 2.0),
+    'wall_margin_m': Setting(_DEFAULTS.margin_m, 'preferred clearance beyond the robot radius '
+                             "(the planner's wall_margin_m); closer costs extra [m]", 0.0, 2.0),
     'hard_margin_m': Setting(_DEFAULTS.hard_margin_m, 'clearance beyond the robot radius no '
-                             'route goes below [m] (at least the 0.05 m every published route '
-                             'is checked against)', 0.05, 2.0),
+                             'route goes below [m] (the planner\'s hard_margin_m)', 0.0, 2.0),
+    'check_margin_m': Setting(CHECK_MARGIN_M, 'clearance beyond the robot radius every '
+                              'published route is checked against on the sensed map, as the '
+                              'planner checks it (at most hard_margin_m) [m]', 0.0, 2.0),
     'unknown_cost_per_m': Setting(_DEFAULTS.unknown_cost_per_m, 'explore: extra cost per metre '
                                   'of unknown space crossed [m of length per m]', 0.0, 1000.0),
     'safety_weight_m2': Setting(_DEFAULTS.safety_weight_m2, "weight of eq. 6's 1 / |r - "
@@ -143,12 +146,16 @@ class Optimiser(Node):
         self.seed = value['seed']
         self.save_every_scans = value['save_every_scans']
         self.attempt_data_timeout_s = value['attempt_data_timeout_s']
+        self.check_margin_m = value['check_margin_m']
+        if self.check_margin_m > value['hard_margin_m']:
+            raise ValueError(f'parameter check_margin_m ({self.check_margin_m} m) exceeds '
+                             f"hard_margin_m ({value['hard_margin_m']} m)")
         self.settings = EvolutionSettings(
             population=value['ga_population'], generations=value['ga_generations'],
             crossover_probability=value['ga_crossover'],
             mutation_rate_per_bit=value['ga_mutation'],
             mutation_sigma_m=value['ga_mutation_sigma_m'],
-            max_via_points=value['ga_max_via_points'], margin_m=value['margin_m'],
+            max_via_points=value['ga_max_via_points'], margin_m=value['wall_margin_m'],
             hard_margin_m=value['hard_margin_m'],
             unknown_cost_per_m=value['unknown_cost_per_m'],
             safety_weight_m2=value['safety_weight_m2'], attempts_used=value['attempts_used'])
@@ -175,6 +182,7 @@ class Optimiser(Node):
         self._wall_clock = RosClock(clock_type=ClockType.STEADY_TIME)
 
         self.route_pub = self.create_publisher(Path, 'ehpf/evolved_path', LATCHED)
+        self.proven_pub = self.create_publisher(Path, 'ehpf/proven_path', LATCHED)
         # odom first: the odometry of a scan's instant is published just before the scan.
         self.create_subscription(Odometry, 'odom', self._on_odom, SENSOR_STREAM)
         self.create_subscription(LaserScan, 'scan', self._on_scan, SENSOR_STREAM)
@@ -182,8 +190,9 @@ class Optimiser(Node):
         self.create_subscription(Path, 'ehpf/path', self._on_path, 10)
         self.create_subscription(DiagnosticArray, 'ehpf/status', self._on_status, 10)
 
+        stamp_ns = self._last_end[1] if self._last_end is not None else 0
+        self._publish_proven(stamp_ns)
         if self.memory.last_route is not None:
-            stamp_ns = self._last_end[1] if self._last_end is not None else 0
             self._publish(self.memory.last_route, stamp_ns)
             self.get_logger().info(
                 f'republished the last evolved route from memory ({len(self.memory.attempts)} '
@@ -366,6 +375,7 @@ class Optimiser(Node):
         self._path = self._points = None
         self._dirty = True
         try:
+            self._publish_proven(stamp_ns)
             self._evolve(status, stamp_ns)
         finally:
             self.save()
@@ -379,13 +389,17 @@ class Optimiser(Node):
                                  previous=self.memory.last_route)
         except NoSafeRouteError as error:
             self.get_logger().error(f'attempt {status.attempt} ({status.state.value}): {error};'
-                                    ' publishing no new route')
+                                    ' publishing an empty route (the planner takes the known '
+                                    'way)')
+            self._publish_none(stamp_ns)
             return
         elapsed_ms = (time.perf_counter() - began) * 1e3
         if not route_is_safe(route.via_points, self.memory.sensed_map, self.robot_radius_m,
-                             self.mode):
+                             self.mode, self.check_margin_m):
             self.get_logger().error(f'attempt {status.attempt}: the evolved route fails the '
-                                    'safety check on the sensed map; publishing no new route')
+                                    'safety check on the sensed map; publishing an empty route '
+                                    '(the planner takes the known way)')
+            self._publish_none(stamp_ns)
             return
         self.memory.last_route = route
         self._publish(route, stamp_ns)
@@ -393,6 +407,21 @@ class Optimiser(Node):
             f'attempt {status.attempt} ({status.state.value}): evolved a route of '
             f'{route.length_m:.2f} m, {len(route.via_points)} via points, '
             f'{route.crosses_unknown_m:.2f} m unknown, in {elapsed_ms:.0f} ms')
+
+    def _publish_none(self, stamp_ns: int):
+        """Say that no route was evolved for the next attempt: an empty path of that stamp."""
+        self.memory.last_route = None
+        self.route_pub.publish(conversions.path_message(
+            np.zeros((0, 2)), stamp_ns / NANOSECONDS_PER_SECOND, ODOM_FRAME))
+        self.routes_published += 1
+
+    def _publish_proven(self, stamp_ns: int):
+        """Publish the shortest driven path in memory that reached the goal, if any."""
+        proven = [a.driven_path for a in self.memory.attempts
+                  if a.reached_goal and len(a.driven_path) > 1]
+        if proven:
+            self.proven_pub.publish(conversions.path_message(
+                min(proven, key=path_length), stamp_ns / NANOSECONDS_PER_SECOND, ODOM_FRAME))
 
     def _publish(self, route: EvolvedRoute, stamp_ns: int):
         self.route_pub.publish(conversions.path_message(

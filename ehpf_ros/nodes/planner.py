@@ -2,21 +2,23 @@
 The ``planner`` node: local harmonic fields on each scan (EHPF's first attempt), then routes.
 
 Subscribes ``odom`` (first, so that the odometry of a scan's instant is in before the scan),
-``scan``, ``goal_pose`` (PoseStamped; without one the goal comes from the ``world`` parameter)
-and ``ehpf/evolved_path`` (Path, latched). Publishes ``cmd_vel`` (Twist: exactly one for every
-scan it processes, zero when stopped, waiting or refusing the input), ``ehpf/local_path``
-(the current segment), ``ehpf/path`` (the attempt so far: the odom poses it drove through),
-``ehpf/projected_points`` (this attempt's q_p), ``ehpf/local_field`` (OccupancyGrid, after
-each local solve) and ``ehpf/status`` (DiagnosticArray of a PlannerStatus). Calls the
-``reset_service`` (Trigger) between attempts. The protocol is /work/notes/PROTOCOL.md; every
-decision is taken by :class:`ehpf_ros.navigator.Navigator`, which knows the world's goal,
+``scan``, ``goal_pose`` (PoseStamped; without one the goal comes from the ``world`` parameter),
+``ehpf/evolved_path`` and ``ehpf/proven_path`` (Path, latched, from the optimiser). Publishes
+``cmd_vel`` (Twist: exactly one for every scan it processes, zero when stopped, waiting or
+refusing the input), ``ehpf/local_path`` (the current segment), ``ehpf/path`` (the attempt so
+far: the odom poses it drove through), ``ehpf/projected_points`` (this attempt's q_p),
+``ehpf/local_field`` (OccupancyGrid, after each local solve) and ``ehpf/status``
+(DiagnosticArray of a PlannerStatus). Calls the ``reset_service`` (Trigger) between attempts.
+Every decision is taken by :class:`ehpf_ros.navigator.Navigator`, which knows the world's goal,
 robot radius, sensor and bounds, never its walls.
 
 Between attempts (attempt k reached the goal, k < ``attempts``) it calls the reset service
 asynchronously and leaves the goal scan unanswered until the response (so a lockstep simulator
 holds the world still), then waits at most ``route_timeout_s`` wall seconds for an evolved path
 stamped no earlier than the goal, holding the next scan unanswered in lockstep (answering zero
-otherwise); attempt k + 1 follows that route, or explores as attempt 1 did if none came.
+otherwise). Attempt k + 1 follows that route if it passes the clearance check on the planner's
+own map; an empty path (the optimiser found no route), a refused route or none at all means
+the known way: the best path that reached the goal, and what the scans showed free.
 """
 
 from __future__ import annotations
@@ -41,8 +43,10 @@ from std_srvs.srv import Trigger
 from ehpf_ros import conversions
 from ehpf_ros.control import ControllerConfig
 from ehpf_ros.local_planner import PlannerConfig
-from ehpf_ros.navigator import (GOAL_TOLERANCE_M, Navigator, NavigatorConfig,
-                                PROGRESS_TIMEOUT_S, RobotModel, Step, WALL_MARGIN_M)
+from ehpf_ros.clearance import CHECK_MARGIN_M, HARD_MARGIN_M, WALL_MARGIN_M
+from ehpf_ros.evolution import Mode
+from ehpf_ros.navigator import (EXPLORE_BUDGET, GOAL_TOLERANCE_M, MAX_BETS, Navigator,
+                                NavigatorConfig, PROGRESS_TIMEOUT_S, RobotModel, Step)
 from ehpf_ros.nodes.parameters import declare_settings, Setting
 from ehpf_ros.nodes.runner import run
 from ehpf_ros.projection import GAConfig
@@ -75,7 +79,22 @@ SETTINGS = {
     'lookahead_m': Setting(_CONTROL.lookahead_m, 'pure pursuit look-ahead distance [m]', 0.02,
                            2.0),
     'wall_margin_m': Setting(WALL_MARGIN_M, 'clearance kept from sensed walls beyond the robot '
-                             'radius by every segment [m]', 0.0, 0.5),
+                             'radius by every local field segment, and preferred by routes '
+                             '[m]', 0.0, 0.5),
+    'hard_margin_m': Setting(HARD_MARGIN_M, 'clearance beyond the robot radius below which '
+                             'no route is planned (the optimiser\'s hard_margin_m) [m]', 0.0,
+                             0.5),
+    'check_margin_m': Setting(CHECK_MARGIN_M, 'clearance beyond the robot radius an evolved '
+                              'route must keep on the planner\'s map to be followed (at most '
+                              'hard_margin_m) [m]', 0.0, 0.5),
+    'mode': Setting('explore', "the optimiser's mode: 'explore' (routes may bet on unseen "
+                    "space) or 'conservative' (sensed free space only)"),
+    'explore_budget': Setting(EXPLORE_BUDGET, 'explore: a bet on unseen space is given up for '
+                              'the known way once the distance driven plus the known way on '
+                              'exceeds (1 + this) times the best proven length [fraction]',
+                              0.0, 10.0),
+    'max_bets': Setting(MAX_BETS, 'explore: routes through unseen space one attempt takes up '
+                        'at most', 0, 100),
     'ga_population': Setting(_GA.population, 'individuals of the q_p genetic algorithms', 2,
                              10000),
     'ga_crossover': Setting(_GA.crossover, 'crossover probability of the q_p genetic '
@@ -112,6 +131,13 @@ class Planner(Node):
         self.world = load_world(value['world'])
         self.lockstep = value['lockstep']
         self.route_timeout_s = value['route_timeout_s']
+        try:
+            mode = Mode.parse(value['mode'])
+        except ValueError as error:
+            raise ValueError(f'parameter mode: {error}') from None
+        if value['check_margin_m'] > value['hard_margin_m']:
+            raise ValueError(f"parameter check_margin_m ({value['check_margin_m']} m) exceeds "
+                             f"hard_margin_m ({value['hard_margin_m']} m)")
         config = NavigatorConfig(
             planner=PlannerConfig(wall_margin_m=value['wall_margin_m'], ga=GAConfig(
                 population=value['ga_population'], crossover=value['ga_crossover'],
@@ -121,7 +147,9 @@ class Planner(Node):
                                         max_angular_radps=value['max_angular_speed_radps'],
                                         lookahead_m=value['lookahead_m']),
             attempts=value['attempts'], goal_tolerance_m=value['goal_tolerance_m'],
-            progress_timeout_s=value['progress_timeout_s'])
+            progress_timeout_s=value['progress_timeout_s'], route_mode=mode,
+            hard_margin_m=value['hard_margin_m'], check_margin_m=value['check_margin_m'],
+            explore_budget=value['explore_budget'], max_bets=value['max_bets'])
         self.navigator = Navigator(RobotModel.of(self.world), config)
         self.phase = Phase.RUNNING
         self.latencies_ms: list[float] = []  # scan arrival -> its cmd_vel, wall [ms]
@@ -140,6 +168,7 @@ class Planner(Node):
         self.create_subscription(LaserScan, 'scan', self._on_scan, qos_profile_sensor_data)
         self.create_subscription(PoseStamped, 'goal_pose', self._on_goal, 10)
         self.create_subscription(Path, 'ehpf/evolved_path', self._on_route, LATCHED)
+        self.create_subscription(Path, 'ehpf/proven_path', self._on_proven, LATCHED)
         self.cmd_pub = self.create_publisher(Twist, 'cmd_vel', 10)
         self.local_path_pub = self.create_publisher(Path, 'ehpf/local_path', 10)
         self.path_pub = self.create_publisher(Path, 'ehpf/path', 10)
@@ -206,6 +235,11 @@ class Planner(Node):
         self._route = (conversions.points_from_path(msg),
                        conversions.seconds_from_stamp(msg.header.stamp))
         self._try_route()
+
+    def _on_proven(self, msg: Path):
+        """Keep the optimiser's best proven path: the known way survives a planner restart."""
+        if self.navigator.add_proven_path(conversions.points_from_path(msg)):
+            self.get_logger().info(f'proven path of {len(msg.poses)} poses from the optimiser')
 
     def _on_timer(self):
         now = time.monotonic()
@@ -318,7 +352,8 @@ class Planner(Node):
             return
         points, stamp = self._route
         if stamp >= self._goal_stamp_s:
-            self._begin_attempt(points)
+            # An empty path says: no evolved route for this attempt (the known way then).
+            self._begin_attempt(points if len(points) else None)
 
     def _begin_attempt(self, route):
         self.phase = Phase.RUNNING
