@@ -400,8 +400,8 @@ def route_figures(status: PlannerStatus) -> dict:
     """Return what an attempt's last status says of its routes, for results.json."""
     return {'route_kind': status.route_kind or 'explored', 'bets': status.bets,
             'bets_abandoned': status.bets_abandoned, 'routes_refused': status.routes_refused,
-            'best_length_m': (status.best_length_m
-                                     if math.isfinite(status.best_length_m) else None),
+            'best_length_m': (status.best_length_m if math.isfinite(status.best_length_m)
+                              else None),
             'bets_abandoned_at': _json_points(np.array(status.abandoned_at).reshape(-1, 2))}
 
 

@@ -9,6 +9,7 @@ from ehpf_ros.local_planner import PlannerConfig, segment_blocked
 from ehpf_ros.local_problem import clean_ranges
 from ehpf_ros.control import lookahead_point, wrap_angle
 from ehpf_ros.clearance import WALL_MARGIN_M
+from ehpf_ros.evolution import Mode
 from ehpf_ros.navigator import (ALIGN_RAD, goal_enclosed, Navigator, NavigatorConfig, RobotModel,
                                 ScanView)
 from ehpf_ros.physics import Lidar, PhysicsWorld, WallGeometry
@@ -308,3 +309,93 @@ def test_a_goal_behind_a_detour_is_not_declared_unreachable(kind, seed, ratio):
     assert physics.contacts == 0
     # Here 1.08, 1.20 and 1.72 x the shortest path.
     assert path_length(navigator.driven_path) <= ratio * shortest_path(world).length_m
+
+
+# --- routes from attempt 2 on: the clearance check, the known way, bets and their budget ------
+
+def second_attempt(world, navigator, physics, route, max_s=150.0):
+    """Reset the world, begin the next attempt with ``route``, drive it; return the steps."""
+    physics.reset()
+    navigator.wait_for_route(navigator.last_stamp_s)
+    navigator.begin_attempt(route, navigator.last_stamp_s)
+    physics, steps = drive(world, navigator, physics, max_s=physics.time_s + max_s)
+    return physics, steps
+
+
+def first_attempt(world, **config):
+    """Return a navigator and the physics after attempt 1 of ``world`` (3 attempts)."""
+    navigator = Navigator(RobotModel.of(world), NavigatorConfig(attempts=3, **config))
+    physics, _ = drive(world, navigator)
+    assert navigator.state is PlannerState.GOAL_REACHED
+    return navigator, physics
+
+
+def test_a_route_through_a_seen_wall_is_refused_loudly_and_the_known_way_taken():
+    """The straight line through both walls, offered after attempt 1: refused, said, not lost."""
+    world = load_world('two_walls')
+    navigator, physics = first_attempt(world)
+    first = navigator.path_length_m
+    physics, steps = second_attempt(world, navigator, physics,
+                                    np.array([world.start[:2], world.goal]))
+    assert navigator.state is PlannerState.GOAL_REACHED and physics.contacts == 0
+    errors = [text for step in steps for level, text in step.logs if level == 'error']
+    assert any('refused' in text for text in errors)
+    end = steps[-1].statuses[-1]
+    assert end.routes_refused == 1 and end.route_kind == 'proven' and end.bets == 0
+    assert navigator.path_length_m <= 1.01 * first  # the known way is never longer
+
+
+def test_after_a_restart_the_proven_path_alone_leads_to_the_goal():
+    """A new navigator (empty map) given attempt 1's path: it drives it, nothing else."""
+    world = load_world('two_walls')
+    navigator, _ = first_attempt(world)
+    proven = navigator.driven_path
+    restarted = Navigator(RobotModel.of(world), NavigatorConfig(attempts=2))
+    assert restarted.add_proven_path(proven)
+    restarted.attempt = 1
+    physics, steps = second_attempt(world, restarted, PhysicsWorld(world, PHYSICS_DT_S), None)
+    assert restarted.state is PlannerState.FINISHED and physics.contacts == 0
+    assert restarted.local_fields == 0  # no exploring: the known way
+    assert path_length(restarted.driven_path) == pytest.approx(path_length(proven), rel=0.03)
+
+
+def bet_world():
+    """A wall across the map with one door high up: attempt 1 finds it; below is unseen."""
+    return World(name='door_high', bounds=(0.0, 0.0, 10.0, 10.0), wall_thickness_m=0.1,
+                 walls=((5.0, 0.0, 5.0, 7.0),), robot_radius_m=0.2,
+                 start=(1.5, 5.0, 0.0), goal=(8.5, 5.0),
+                 sensor=load_world('two_walls').sensor)
+
+
+@pytest.mark.parametrize('mode', [Mode.EXPLORE, Mode.CONSERVATIVE])
+def test_a_bet_below_the_wall_is_blocked_and_the_known_way_taken(mode):
+    """A route through the unseen bottom of the wall: a bet, blocked, never far over budget."""
+    world = bet_world()
+    navigator, physics = first_attempt(world, route_mode=mode)
+    first = navigator.path_length_m
+    bet = np.array([world.start[:2], [4.0, 2.0], [6.0, 2.0], world.goal])
+    physics, steps = second_attempt(world, navigator, physics, bet)
+    assert navigator.state is PlannerState.GOAL_REACHED and physics.contacts == 0
+    end = steps[-1].statuses[-1]
+    if mode is Mode.CONSERVATIVE:  # a route over unseen space is no route for it
+        assert end.routes_refused == 1 and end.bets == 0
+        assert navigator.path_length_m <= 1.01 * first
+    else:
+        assert end.bets >= 1 and end.routes_refused == 0 and navigator.route_replans >= 1
+        assert navigator.path_length_m <= (1.0 + navigator.config.explore_budget) * first + 0.2
+
+
+def test_a_bet_that_cannot_pay_off_is_given_up_where_it_stands():
+    """A bet through unseen space longer than the budget allows: given up at once, marked."""
+    world = bet_world()
+    navigator, physics = first_attempt(world)
+    first = navigator.path_length_m
+    detour = np.array([world.start[:2], [1.5, 0.6], [9.4, 0.6], [9.4, 9.4], [6.0, 9.4],
+                       world.goal])
+    assert path_length(detour) > 1.5 * first
+    physics, steps = second_attempt(world, navigator, physics, detour)
+    assert navigator.state is PlannerState.GOAL_REACHED and physics.contacts == 0
+    end = steps[-1].statuses[-1]
+    assert end.bets == 1 and end.bets_abandoned == 1 and len(end.abandoned_at) == 1
+    assert np.linalg.norm(np.subtract(end.abandoned_at[0], world.start[:2])) < 0.3
+    assert navigator.path_length_m <= 1.01 * first
