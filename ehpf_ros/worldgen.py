@@ -5,7 +5,9 @@ Every world is drawn as the mapping of a world file and passed through
 :func:`ehpf_ros.world.parse_world`, so it obeys the same validation as the shipped worlds. A draw
 whose goal the disk robot cannot reach (:func:`ehpf_ros.shortest_path.shortest_path`), or whose
 start or goal sits too near a wall, is thrown away and drawn again from the next sub-seed, so that
-``random_world(seed, kind)`` is a pure function of its arguments.
+``random_world(seed, kind, sensor, radius_m)`` is a pure function of its arguments. Every margin
+that keeps a passage or a pose clear is counted beyond the robot radius of the world drawn, so a
+larger robot gets wider gaps and doors.
 
 Kinds (all in a 10 m x 10 m box, start and goal on opposite sides):
 
@@ -18,13 +20,36 @@ Kinds (all in a 10 m x 10 m box, start and goal on opposite sides):
     a wall across the whole map with one or two narrow gaps (at least 2 r + t + 0.15 m between
     the wall ends), none of them on the line of sight;
 ``rooms``
-    a 2 x 2 or 3 x 3 grid of labelled rooms joined by doors, from one corner room to the other.
+    a 2 x 2 or 3 x 3 grid of labelled rooms joined by doors, from one corner room to the other;
+``crossing``
+    4 to 7 walls that meet: one across the line of sight, at least one wall crossing another
+    (an X) and one ending on another or sharing an end with it (a T, or a V-shaped pocket);
+``posts``
+    a post field across the map between start and goal, the clutter of ground-navigation
+    benchmarks: round posts of 0.15 m diameter on a lattice whose column and row gaps range
+    from 2 r + 0.05 m up, with posts removed at random, always with some passage the robot
+    passes with 0.15 m to spare on each side;
+``zigzag``
+    two to four baffles from alternate sides of the map: a corridor that zig-zags to the goal;
+``far_door``
+    one wall across the map with a single door at least 3 m off the line of sight.
+
+The world format has one wall thickness per world and refuses zero-length walls, so a post is
+a wall of ``POST_LENGTH_M`` (2 mm) in a world whose ``wall_thickness`` is the post diameter: a
+capsule 2 mm longer than it is wide, which the physics, the ray caster and the shortest path all
+treat as the walls they are (RViz, whose LINE_LIST has square ends, shows a 2 mm sliver). In a
+``posts`` world the outer walls are that thick too.
+
+:func:`evaluation_suite` is the classic mix (the first four kinds, two_walls' robot and sensor);
+:func:`backslide_suite` cycles over the families that tempt a later attempt to do worse than an
+earlier one, and over sensors of 180, 270 and 360 degrees and robot radii of 0.15 to 0.3 m.
 """
 
 from __future__ import annotations
 
 import math
 from pathlib import Path
+import re
 from typing import Callable
 
 import numpy as np
@@ -33,42 +58,61 @@ import yaml
 from ehpf_ros.shortest_path import NoPathError, shortest_path
 from ehpf_ros.world import parse_world, point_segment_distance, World, WorldError
 
-KINDS = ('clutter', 'trap', 'gaps', 'rooms')
+KINDS = ('clutter', 'trap', 'gaps', 'rooms')  # the classic kinds, evaluation_suite's mix
+NEW_KINDS = ('crossing', 'posts', 'zigzag', 'far_door')
+ALL_KINDS = KINDS + NEW_KINDS  # the order fixes each kind's random stream: only append
+BACKSLIDE_FAMILIES = ('crossing', 'posts', 'rooms', 'trap', 'zigzag', 'far_door')
 SIZE_M = 10.0  # [m] side of the square map
 WALL_THICKNESS_M = 0.1  # [m]
 ROBOT_RADIUS_M = 0.2  # [m]
 DEFAULT_SENSOR = {'range': 1.5, 'fov_deg': 360, 'beams': 360}  # like two_walls
 GAP_MARGIN_M = 0.15  # [m] a gap is at least 2 r + t + this between the wall ends
-MIN_GAP_M = 2 * ROBOT_RADIUS_M + WALL_THICKNESS_M + GAP_MARGIN_M  # [m]
+MIN_GAP_M = 2 * ROBOT_RADIUS_M + WALL_THICKNESS_M + GAP_MARGIN_M  # [m] for the default robot
 POSE_MARGIN_M = 0.35  # [m] start and goal keep this much beyond the radius from every wall
-DOOR_WIDTH_M = (0.8, 1.1)  # [m] range of door widths (centre line ends)
+DOOR_WIDTH_M = (0.8, 1.1)  # [m] range of door widths (centre line ends) for the default robot
 MAX_DRAWS = 100  # sub-seeds tried before giving up
 SUITE_STRIDE = 1000  # seeds of suite `s` are s * SUITE_STRIDE + i
 DECIMALS = 3  # coordinates are rounded to millimetres, so that files read well
+ROUNDING_SPARE_M = 0.005  # [m] added to a drawn minimum so that rounding never goes below it
+
+POST_DIAMETER_M = 0.15  # [m] the world's wall thickness in a posts world
+POST_LENGTH_M = 0.002  # [m] centre line of a post: the world format refuses zero length
+POST_GAP_MARGIN_M = 0.05  # [m] the narrowest passage between posts is 2 r + this
+POST_GAP_SPREAD_M = 0.35  # [m] lattice gaps are drawn up to this much wider than the narrowest
+POST_ROUTE_CLEARANCE_M = 0.15  # [m] some route passes the posts with this much beyond the radius
+
+FOVS_DEG = (180, 270, 360)  # sensor fields of view of the backslide suite
+SENSOR_RANGE_M = (1.5, 3.0)  # [m] range of drawn sensor ranges
+BEAM_SPACING_DEG = 1.0  # [deg] angle between neighbouring beams of a drawn sensor
+RADIUS_RANGE_M = (0.15, 0.30)  # [m] range of drawn robot radii
+RADIUS_STRATA = 4  # the radius range is cut in this many bands, visited in turn per family
+BODY_STREAM = 7  # first entropy word of the robot and sensor draws, apart from the layouts'
 
 
 class _Redraw(Exception):
     """A drawer found no acceptable layout with this generator; try the next sub-seed."""
 
 
-def random_world(seed: int, kind: str = 'clutter', sensor: dict | None = None) -> World:
+def random_world(seed: int, kind: str = 'clutter', sensor: dict | None = None,
+                 radius_m: float = ROBOT_RADIUS_M, name: str | None = None) -> World:
     """
     Return a seeded random world of the given kind that the disk robot can solve.
 
     ``sensor`` is a world-file sensor mapping (range, fov_deg, beams); two_walls' by default.
-    The same (seed, kind, sensor) always gives the same world.
+    ``radius_m`` is the robot radius the world is drawn for, ``name`` the world's name
+    (``<kind>_<seed>`` by default). The same arguments always give the same world.
     """
     if kind not in _DRAWERS:
-        raise ValueError(f'unknown world kind {kind!r}; choose one of {list(KINDS)}')
+        raise ValueError(f'unknown world kind {kind!r}; choose one of {list(ALL_KINDS)}')
     for draw in range(MAX_DRAWS):
-        rng = np.random.default_rng([seed, KINDS.index(kind), draw])
+        rng = np.random.default_rng([seed, ALL_KINDS.index(kind), draw])
         try:
-            drawn = _DRAWERS[kind](rng)
+            drawn = _DRAWERS[kind](rng, radius_m)
         except _Redraw:
             continue
-        data = _rounded({'name': f'{kind}_{seed}', 'bounds': [0.0, 0.0, SIZE_M, SIZE_M],
-                         'wall_thickness': WALL_THICKNESS_M, 'walls': drawn['walls'],
-                         'robot': {'radius': ROBOT_RADIUS_M},
+        data = _rounded({'name': name or f'{kind}_{seed}', 'bounds': [0.0, 0.0, SIZE_M, SIZE_M],
+                         'wall_thickness': drawn.get('wall_thickness', WALL_THICKNESS_M),
+                         'walls': drawn['walls'], 'robot': {'radius': radius_m},
                          'start': drawn['start'], 'goal': drawn['goal'],
                          'sensor': dict(sensor if sensor is not None else DEFAULT_SENSOR)})
         if 'rooms' in drawn:
@@ -82,6 +126,8 @@ def random_world(seed: int, kind: str = 'clutter', sensor: dict | None = None) -
             continue
         try:
             shortest_path(world)
+            if 'route_clearance_m' in drawn:
+                shortest_path(world, extra_clearance_m=drawn['route_clearance_m'])
         except NoPathError:
             continue
         return world
@@ -95,6 +141,55 @@ def evaluation_suite(n: int, seed: int = 0, kinds: tuple[str, ...] = KINDS,
         raise ValueError(f'a suite holds at most {SUITE_STRIDE} worlds, asked for {n}')
     return [random_world(seed * SUITE_STRIDE + i, kinds[i % len(kinds)], sensor)
             for i in range(n)]
+
+
+def backslide_suite(n: int = 60, seed: int = 0,
+                    families: tuple[str, ...] = BACKSLIDE_FAMILIES) -> list[World]:
+    """
+    Return ``n`` worlds cycling over ``families``, robot radii and sensors, for backslide studies.
+
+    World i is of family ``families[i % F]`` (F families); its round ``j = i // F`` chooses the
+    field of view ``FOVS_DEG[j % 3]`` and the band ``j % RADIUS_STRATA`` of RADIUS_RANGE_M the
+    radius is drawn in, so that every family meets every sensor and every size of robot within
+    a dozen rounds. Radius (to the centimetre) and sensor range (to the decimetre) are drawn
+    from (seed, i), the layout from seed·1000 + i. Names read ``<family>_r<cm>_fov<deg>_<i>``.
+    """
+    if n > SUITE_STRIDE:
+        raise ValueError(f'a suite holds at most {SUITE_STRIDE} worlds, asked for {n}')
+    worlds = []
+    for i in range(n):
+        family = families[i % len(families)]
+        round_ = i // len(families)
+        fov_deg = FOVS_DEG[round_ % len(FOVS_DEG)]
+        rng = np.random.default_rng([BODY_STREAM, seed, i])
+        low, high = RADIUS_RANGE_M
+        band = (high - low) / RADIUS_STRATA
+        radius = round(low + band * (round_ % RADIUS_STRATA + rng.uniform()), 2)
+        sensor = sensor_for(fov_deg, round(rng.uniform(*SENSOR_RANGE_M), 1))
+        name = f'{family}_r{round(radius * 100)}_fov{fov_deg}_{i}'
+        worlds.append(random_world(seed * SUITE_STRIDE + i, family, sensor, radius, name))
+    return worlds
+
+
+def sensor_for(fov_deg: float, range_m: float) -> dict:
+    """Return the world-file sensor of a field of view with beams BEAM_SPACING_DEG apart."""
+    steps = int(round(fov_deg / BEAM_SPACING_DEG))
+    # A full circle's last beam would repeat its first; a partial one has both edge beams.
+    beams = steps if math.isclose(fov_deg, 360.0) else steps + 1
+    return {'range': range_m, 'fov_deg': fov_deg, 'beams': beams}
+
+
+def kind_of(world_name: str) -> str:
+    """Return the kind (family) a generated world's name starts with."""
+    for kind in sorted(ALL_KINDS, key=len, reverse=True):
+        if re.match(rf'{kind}_(r\d+_fov\d+_)?\d+$', world_name):
+            return kind
+    raise ValueError(f'{world_name!r} is not the name of a generated world')
+
+
+def min_gap_m(radius_m: float, thickness_m: float = WALL_THICKNESS_M) -> float:
+    """Return the narrowest gap [m] between wall ends (centre lines) a world holds for a radius."""
+    return 2 * radius_m + thickness_m + GAP_MARGIN_M
 
 
 def world_to_dict(world: World) -> dict:
@@ -192,12 +287,17 @@ def _crosses(a: np.ndarray, b: np.ndarray) -> bool:
     return (side(q1, q2, p1) * side(q1, q2, p2) < 0) and (side(p1, p2, q1) * side(p1, p2, q2) < 0)
 
 
-def _clutter_walls(rng: np.random.Generator, count: int, poses: np.ndarray,
+def _keep_clear_m(radius_m: float) -> float:
+    """Return how far [m] a random wall's centre line stays from start and goal."""
+    return radius_m + WALL_THICKNESS_M / 2 + POSE_MARGIN_M + 0.3
+
+
+def _clutter_walls(rng: np.random.Generator, count: int, poses: np.ndarray, radius_m: float,
                    length_m: tuple[float, float] = (1.0, 3.0),
                    keep_out: list[np.ndarray] = ()) -> list[np.ndarray]:
     """Return ``count`` random walls clear of the poses and not crossing ``keep_out`` walls."""
     walls = []
-    keep_clear = ROBOT_RADIUS_M + WALL_THICKNESS_M / 2 + POSE_MARGIN_M + 0.3  # [m]
+    keep_clear = _keep_clear_m(radius_m)
     for _ in range(20 * count):
         if len(walls) == count:
             break
@@ -207,11 +307,17 @@ def _clutter_walls(rng: np.random.Generator, count: int, poses: np.ndarray,
     return walls
 
 
-def _draw_clutter(rng: np.random.Generator) -> dict:
+def _draw_clutter(rng: np.random.Generator, radius_m: float) -> dict:
     """Draw random walls between opposite corners, one of them across the line of sight."""
     start, goal = _opposite_poses(rng)
     poses = np.array([start, goal])
-    # One wall straddles the line of sight somewhere in its middle, so the straight line is shut.
+    walls = [_sight_blocker(rng, start, goal)]
+    walls += _clutter_walls(rng, int(rng.integers(6, 12)), poses, radius_m)
+    return {'walls': [list(map(float, w)) for w in walls], **_pose_entries(rng, start, goal)}
+
+
+def _sight_blocker(rng: np.random.Generator, start: np.ndarray, goal: np.ndarray) -> np.ndarray:
+    """Return a wall straddling the line of sight in its middle, so the straight way is shut."""
     t = rng.uniform(0.35, 0.65)
     centre = start + t * (goal - start)
     direction = (goal - start) / np.linalg.norm(goal - start)
@@ -220,10 +326,8 @@ def _draw_clutter(rng: np.random.Generator) -> dict:
     along = math.cos(tilt) * normal + math.sin(tilt) * direction
     length = rng.uniform(1.5, 3.0)
     offset = rng.uniform(-0.3, 0.3) * length
-    blocker = np.concatenate([centre + (offset - length / 2) * along,
-                              centre + (offset + length / 2) * along])
-    walls = [blocker] + _clutter_walls(rng, int(rng.integers(6, 12)), poses)
-    return {'walls': [list(map(float, w)) for w in walls], **_pose_entries(rng, start, goal)}
+    return np.concatenate([centre + (offset - length / 2) * along,
+                           centre + (offset + length / 2) * along])
 
 
 def _symmetry(rng: np.random.Generator) -> Callable[[np.ndarray], np.ndarray]:
@@ -242,7 +346,7 @@ def _symmetry(rng: np.random.Generator) -> Callable[[np.ndarray], np.ndarray]:
     return apply
 
 
-def _draw_trap(rng: np.random.Generator) -> dict:
+def _draw_trap(rng: np.random.Generator, radius_m: float) -> dict:
     """Draw a U-shaped cul-de-sac on the line of sight, open towards the start."""
     # Canonical frame: start on the west, goal on the east, the U's back wall in between.
     width = rng.uniform(2.2, 3.8)  # [m] across the opening
@@ -261,24 +365,25 @@ def _draw_trap(rng: np.random.Generator) -> dict:
     move = _symmetry(rng)
     start, goal = move(start)[0], move(goal)[0]
     u_walls = [move(w.reshape(2, 2)).ravel() for w in u_walls]
-    extra = _clutter_walls(rng, int(rng.integers(0, 3)), np.array([start, goal]),
+    extra = _clutter_walls(rng, int(rng.integers(0, 3)), np.array([start, goal]), radius_m,
                            length_m=(0.8, 1.8), keep_out=u_walls)
     walls = u_walls + extra
     return {'walls': [list(map(float, w)) for w in walls],
             **_pose_entries(rng, start, goal, heading_noise_deg=20.0)}
 
 
-def _draw_gaps(rng: np.random.Generator) -> dict:
+def _draw_gaps(rng: np.random.Generator, radius_m: float) -> dict:
     """Draw a wall across the map with one or two narrow gaps off the line of sight."""
     wall_y = rng.uniform(4.0, 6.0)
     start = np.array([rng.uniform(1.0, 9.0), rng.uniform(0.9, wall_y - 1.6)])
     goal = np.array([rng.uniform(1.0, 9.0), rng.uniform(wall_y + 1.6, SIZE_M - 0.9)])
     sight_x = start[0] + (wall_y - start[1]) / (goal[1] - start[1]) * (goal[0] - start[0])
     count = int(rng.integers(1, 3))
+    min_gap = min_gap_m(radius_m)
     for _ in range(200):
         centres = np.sort(rng.uniform(1.2, SIZE_M - 1.2, count))
-        # A few millimetres spare: rounding to DECIMALS must never narrow a gap below MIN_GAP_M.
-        widths = rng.uniform(MIN_GAP_M + 0.005, MIN_GAP_M + 0.45, count)
+        # A few millimetres spare: rounding to DECIMALS must never narrow a gap below the least.
+        widths = rng.uniform(min_gap + 0.005, min_gap + 0.45, count)
         off_sight = np.all(np.abs(centres - sight_x) > widths / 2 + 1.0)
         apart = count == 1 or centres[1] - centres[0] > 2.0
         if off_sight and apart:
@@ -294,8 +399,10 @@ def _draw_gaps(rng: np.random.Generator) -> dict:
     return {'walls': [list(map(float, w)) for w in walls], **_pose_entries(rng, start, goal)}
 
 
-def _draw_rooms(rng: np.random.Generator) -> dict:
+def _draw_rooms(rng: np.random.Generator, radius_m: float) -> dict:
     """Draw a grid of rooms joined by doors (a random spanning tree plus a few more)."""
+    # A larger robot gets doors wider by its larger diameter: the same room to spare.
+    widen = 2 * (radius_m - ROBOT_RADIUS_M)
     n = int(rng.integers(2, 4))
     side = SIZE_M / n
     # Doors between neighbouring rooms: a random depth-first spanning tree, then extra doors.
@@ -329,7 +436,7 @@ def _draw_rooms(rng: np.random.Generator) -> dict:
                 hi = lo + side
                 span = [(lo, hi)]
                 if frozenset([(i, j), (ni, nj)]) in doors:
-                    width = rng.uniform(*DOOR_WIDTH_M)
+                    width = rng.uniform(DOOR_WIDTH_M[0] + widen, DOOR_WIDTH_M[1] + widen)
                     door_lo = rng.uniform(lo + 0.4, hi - 0.4 - width)
                     span = [(lo, door_lo), (door_lo + width, hi)]
                 for a, b in span:
@@ -346,5 +453,170 @@ def _draw_rooms(rng: np.random.Generator) -> dict:
     return {'walls': walls, **_pose_entries(rng, start, goal), 'rooms': rooms}
 
 
+def _rotated(vector: np.ndarray, angle_rad: float) -> np.ndarray:
+    """Return a 2-vector turned counter-clockwise by an angle."""
+    c, s = math.cos(angle_rad), math.sin(angle_rad)
+    return np.array([c * vector[0] - s * vector[1], s * vector[0] + c * vector[1]])
+
+
+def _inside_map(wall: np.ndarray, margin_m: float = 0.3) -> bool:
+    """Return whether both ends of a wall centre line lie ``margin_m`` inside the border."""
+    return bool(np.all((wall >= margin_m) & (wall <= SIZE_M - margin_m)))
+
+
+def _joined_wall(rng: np.random.Generator, base: np.ndarray, joint: str) -> np.ndarray:
+    """
+    Return a wall that meets ``base``: across it (X), from a point on it (T), from an end (V).
+
+    An X or T meets the base at 35 to 90 degrees in its middle half; a V leaves one end of the
+    base at 25 to 60 degrees to it, so the two walls make a pocket that opens away from the apex.
+    """
+    a, b = base[:2], base[2:]
+    sign = 1.0 if rng.random() < 0.5 else -1.0
+    if joint == 'V':
+        apex, other = (a, b) if rng.random() < 0.5 else (b, a)
+        away = (other - apex) / np.linalg.norm(other - apex)
+        direction = _rotated(away, sign * math.radians(rng.uniform(25.0, 60.0)))
+        return np.concatenate([apex, apex + rng.uniform(1.0, 2.2) * direction])
+    point = a + rng.uniform(0.25, 0.75) * (b - a)
+    along = (b - a) / np.linalg.norm(b - a)
+    direction = _rotated(along, sign * math.radians(rng.uniform(35.0, 90.0)))
+    length = rng.uniform(1.2, 2.5)
+    if joint == 'T':
+        return np.concatenate([point, point + length * direction])
+    share = rng.uniform(0.3, 0.7)  # of the X wall before the crossing point
+    return np.concatenate([point - share * length * direction,
+                           point + (1.0 - share) * length * direction])
+
+
+CROSSING_JOINTS = ('X', 'T', 'V', 'free')  # how each further wall of a crossing world is laid
+
+
+def _draw_crossing(rng: np.random.Generator, radius_m: float) -> dict:
+    """Draw 4 to 7 walls that cross and meet (X, T, V), one of them across the line of sight."""
+    start, goal = _opposite_poses(rng)
+    poses = np.array([start, goal])
+    keep_clear = _keep_clear_m(radius_m)
+    walls = [_sight_blocker(rng, start, goal)]
+    count = int(rng.integers(4, 8))
+    # The first two joints are an X and a T or V, so that every world has both kinds of meeting.
+    joints = ['X', 'TV'[int(rng.integers(2))]]
+    joints += [CROSSING_JOINTS[int(rng.integers(len(CROSSING_JOINTS)))]
+               for _ in range(count - 1 - len(joints))]
+    for joint in joints:
+        for _ in range(50):
+            if joint == 'free':
+                wall = _random_segment(rng, (1.0, 3.0))
+            else:
+                wall = _joined_wall(rng, walls[int(rng.integers(len(walls)))], joint)
+            if _inside_map(wall) and _far_from(poses, wall, keep_clear):
+                walls.append(wall)
+                break
+        else:
+            raise _Redraw(f'no room for a {joint} wall')
+    return {'walls': [list(map(float, w)) for w in walls], **_pose_entries(rng, start, goal)}
+
+
+def _lattice_line(rng: np.random.Generator, low_m: float, high_m: float, size_m: float,
+                  narrowest_m: float) -> np.ndarray:
+    """
+    Return post centres along a line, ``size_m`` wide and drawn gaps apart, rounded to DECIMALS.
+
+    The gaps are drawn from ``narrowest_m`` up by POST_GAP_SPREAD_M, and one of them between
+    two posts is set to the narrowest, so that every line holds its narrowest passage. The first
+    gap is measured from the surface at ``low_m``, and the line is then moved on by half of
+    what is left before ``high_m``, so that it is centred and no end leaves a wide bypass.
+    """
+    most = int((high_m - low_m) // (size_m + narrowest_m)) + 1
+    gaps = rng.uniform(narrowest_m, narrowest_m + POST_GAP_SPREAD_M, most)
+    count = int(np.sum(low_m + np.cumsum(gaps + size_m) <= high_m))
+    if count < 3:
+        raise _Redraw('no room for a lattice')
+    gaps = gaps[:count]
+    gaps[int(rng.integers(1, count))] = narrowest_m
+    far_sides = low_m + np.cumsum(gaps + size_m)
+    centres = far_sides - size_m / 2 + (high_m - far_sides[-1]) / 2
+    return np.round(centres, DECIMALS)
+
+
+def _draw_posts(rng: np.random.Generator, radius_m: float) -> dict:
+    """
+    Draw a field of round posts across the map between a start south and a goal north of it.
+
+    Columns and rows lie drawn gaps apart, from the narrowest 2 r + POST_GAP_MARGIN_M (a few
+    millimetres spare for rounding) up; the outer columns keep at least the narrowest gap from
+    the border. A random share of the posts is taken out, but never the two beside the
+    narrowest column gap in one row, nor the two beside the narrowest row gap in one column,
+    so that the field keeps its narrowest passages.
+    """
+    narrowest = 2 * radius_m + POST_GAP_MARGIN_M + ROUNDING_SPARE_M
+    extent = POST_LENGTH_M + POST_DIAMETER_M  # [m] a post from end to end along x
+    border = POST_DIAMETER_M / 2  # [m] the outer walls are as thick as the posts
+    columns = _lattice_line(rng, border, SIZE_M - border - narrowest, extent, narrowest)
+    rows = _lattice_line(rng, rng.uniform(2.6, 3.2), 7.5, POST_DIAMETER_M, narrowest)
+    keep = rng.random((len(columns), len(rows))) >= rng.uniform(0.15, 0.4)
+    k = int(np.argmin(np.diff(columns)))
+    keep[k:k + 2, int(rng.integers(len(rows)))] = True
+    k = int(np.argmin(np.diff(rows)))
+    keep[int(rng.integers(len(columns))), k:k + 2] = True
+    posts = [[x - POST_LENGTH_M / 2, y, x + POST_LENGTH_M / 2, y]
+             for i, x in enumerate(columns) for j, y in enumerate(rows) if keep[i, j]]
+    start = np.array([rng.uniform(1.0, 9.0), rng.uniform(0.8, rows[0] - 1.0)])
+    goal = np.array([rng.uniform(1.0, 9.0), rng.uniform(rows[-1] + 1.0, SIZE_M - 0.8)])
+    move = _symmetry(rng)
+    start, goal = move(start)[0], move(goal)[0]
+    walls = [move(np.reshape(w, (2, 2))).ravel() for w in posts]
+    return {'walls': [list(map(float, w)) for w in walls], 'wall_thickness': POST_DIAMETER_M,
+            'route_clearance_m': POST_ROUTE_CLEARANCE_M, **_pose_entries(rng, start, goal)}
+
+
+def _draw_zigzag(rng: np.random.Generator, radius_m: float) -> dict:
+    """Draw 2 to 4 slanted baffles from alternate sides: a corridor that zig-zags to the goal."""
+    count = int(rng.integers(2, 5))
+    low, high = 2.2, 7.8  # [m] the band of baffles
+    heights = low + (high - low) * (np.arange(count) + 0.5) / count
+    slants = rng.uniform(-0.2, 0.2, count)  # [m] rise of each baffle's end over its root
+    min_gap = min_gap_m(radius_m)
+    openings = rng.uniform(min_gap + ROUNDING_SPARE_M, min_gap + 0.6, count)
+    first_from_west = bool(rng.integers(2))
+    baffles = []
+    for k in range(count):
+        if (k % 2 == 0) == first_from_west:
+            baffles.append([0.0, heights[k], SIZE_M - openings[k], heights[k] + slants[k]])
+        else:
+            baffles.append([openings[k], heights[k] + slants[k], SIZE_M, heights[k]])
+    start = np.array([rng.uniform(1.0, 9.0), rng.uniform(0.8, heights[0] - 1.0)])
+    goal = np.array([rng.uniform(1.0, 9.0), rng.uniform(heights[-1] + 1.0, SIZE_M - 0.8)])
+    move = _symmetry(rng)
+    start, goal = move(start)[0], move(goal)[0]
+    walls = [move(np.reshape(w, (2, 2))).ravel() for w in baffles]
+    return {'walls': [list(map(float, w)) for w in walls], **_pose_entries(rng, start, goal)}
+
+
+FAR_DOOR_OFFSET_M = 3.0  # [m] least distance of the door centre from the line of sight
+
+
+def _draw_far_door(rng: np.random.Generator, radius_m: float) -> dict:
+    """Draw one wall across the map with a single door far off the line of sight."""
+    wall_y = rng.uniform(4.0, 6.0)
+    start = np.array([rng.uniform(1.0, 9.0), rng.uniform(0.9, wall_y - 1.6)])
+    goal = np.array([rng.uniform(1.0, 9.0), rng.uniform(wall_y + 1.6, SIZE_M - 0.9)])
+    sight_x = start[0] + (wall_y - start[1]) / (goal[1] - start[1]) * (goal[0] - start[0])
+    min_gap = min_gap_m(radius_m)
+    width = rng.uniform(min_gap + ROUNDING_SPARE_M, min_gap + 0.5)
+    for _ in range(100):
+        door = rng.uniform(0.8 + width / 2, SIZE_M - 0.8 - width / 2)
+        if abs(door - sight_x) >= FAR_DOOR_OFFSET_M:
+            break
+    else:
+        raise _Redraw('the line of sight leaves no room for a far door')
+    pieces = [[0.0, wall_y, door - width / 2, wall_y], [door + width / 2, wall_y, SIZE_M, wall_y]]
+    move = _symmetry(rng)
+    start, goal = move(start)[0], move(goal)[0]
+    walls = [move(np.reshape(w, (2, 2))).ravel() for w in pieces]
+    return {'walls': [list(map(float, w)) for w in walls], **_pose_entries(rng, start, goal)}
+
+
 _DRAWERS = {'clutter': _draw_clutter, 'trap': _draw_trap, 'gaps': _draw_gaps,
-            'rooms': _draw_rooms}
+            'rooms': _draw_rooms, 'crossing': _draw_crossing, 'posts': _draw_posts,
+            'zigzag': _draw_zigzag, 'far_door': _draw_far_door}
