@@ -459,7 +459,7 @@ class Navigator:
             self.sensed, self.clearance, self.proven,
             self.goal if self.goal is not None else self.robot.goal, self.config.route_mode,
             self.config.explore_budget, self.config.max_bets,
-            joint if joint is not None else math.pi)
+            joint if joint is not None else math.pi, self.config.controller.max_linear_mps)
         self.follower.offer(route)
 
     def _refuse_goal(self, reason: str):

@@ -33,7 +33,7 @@ from ehpf_ros.world import path_length
 UNKNOWN_BET_M = 0.05  # [m] a route crossing more unknown space than this is a bet
 START_TOLERANCE_M = 0.5  # [m] an offered route must start this close to the robot
 JOINT_TOLERANCE_M = 0.06  # [m] a stretch's last via point counts as reached this close
-BUDGET_CHECK_S = 1.0  # [s] simulated time between two looks at a bet's budget
+BUDGET_CHECK_S = 0.5  # [s] simulated time between two looks at a bet's budget
 MIN_GAIN_M = 0.05  # [m] a new bet must cost this much less than the known way
 
 
@@ -105,7 +105,8 @@ class RouteFollower:
     """
 
     def __init__(self, sensed: SensedMap, clearance: Clearance, proven: ProvenPaths, goal,
-                 mode: Mode, explore_budget: float, max_bets: int, joint_rad: float):
+                 mode: Mode, explore_budget: float, max_bets: int, joint_rad: float,
+                 max_speed_mps: float = 0.5):
         self.sensed = sensed
         self.clearance = clearance
         self.proven = proven
@@ -114,6 +115,9 @@ class RouteFollower:
         self.explore_budget = explore_budget
         self.max_bets = max_bets
         self.joint_rad = joint_rad
+        # Driving away from the known way, the distance driven and the way back each grow by
+        # up to the speed: between two looks at the budget the sum grows by at most this [m].
+        self.budget_slack_m = 2.0 * max_speed_mps * BUDGET_CHECK_S
         self.record = RouteRecord()
         self.route: np.ndarray | None = None
         self.via = 1  # index of the next via point to reach
@@ -249,14 +253,15 @@ class RouteFollower:
                 or stamp_s < self._next_budget_check_s:
             return None
         self._next_budget_check_s = stamp_s + BUDGET_CHECK_S
-        best = self.proven.best_length_m
         way = self.known_route(xy, driven)
         if way is None:
             return None
-        ahead = self.ahead(xy)
-        # Over when the way back and on is, and when the bet itself cannot pay off any more.
+        # Over when the way back and on would be by the next look, and when the bet itself
+        # cannot pay off any more.
+        driven_m += self.budget_slack_m
+        best = self.proven.best_length_m
         if over_budget(driven_m, path_length(way), best, self.explore_budget) or \
-                over_budget(driven_m, path_length(ahead), best, self.explore_budget):
+                over_budget(driven_m, path_length(self.ahead(xy)), best, self.explore_budget):
             return way
         return None
 
