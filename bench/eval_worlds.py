@@ -1,29 +1,65 @@
 """
-Evaluation beyond the two scenarios: the experiment on seeded random worlds it has never seen.
+Evaluation on seeded random worlds never seen before, each attempt against the best before it.
 
-Runs the experiment core (:func:`ehpf_ros.experiment.run_experiment`, the nodes in this process,
-lockstep) on ``worldgen.evaluation_suite(n, seed)`` (clutter, traps, narrow gaps, rooms in turn)
-and prints per world and overall: whether attempt 1 and attempt 3 reached the goal, the ratios
-attempt 1 / shortest, attempt 3 / shortest and global HPF / shortest, and the collisions. The
-last line is the summary, ``eval_worlds: worlds=<n> success1=.. success3=.. ratio1=.. ratio3=..
-ratio_hpf=..`` (ratios are means over the worlds where the attempt reached the goal).
+Runs the experiment core (:func:`ehpf_ros.experiment.run_experiment`: the nodes in one process,
+the simulator in lockstep, so that a run is a pure function of world, mode and seed) for every
+world and mode of a suite, in ``--jobs`` worker processes, each on a DDS domain of its own. It
+prints
 
-    .venv/bin/python bench/eval_worlds.py [--n 12] [--seed 0] [--attempts 3] [--out DIR]
+* one line per run as it ends: world, mode, for every attempt goal yes/NO and its length over
+  the exact shortest path for the disk, the backslide flag, collisions and wall seconds;
+* a table per family and mode: runs, success per attempt (fraction of runs), backslides (runs
+  with one), budget violations (explore), the mean ratio per attempt (over the attempts that
+  reached the goal) and the worst ratio of the last attempt;
+* one machine-readable line per mode, ``eval_worlds: suite=.. mode=.. runs=.. success1=..
+  success2=.. success3=.. backslides=.. ratio1=.. ratio2=.. ratio3=.. worst3=.. collisions=..``
+  (explore adds ``over_budget=..``), and the total wall time;
+* for the classic suite also the table this bench printed before it knew modes and backslides
+  (attempt 1, last attempt, global field, its summary line), once per mode;
 
-Targets of issue 7 (on two_walls and house): attempt 1 <= 1.5, attempt 3 <= 1.08 and the
-global field path <= 1.25 times the shortest path.
+and writes every run as a row of ``DIR/eval_rows.csv``, in suite order, so that two runs of the
+bench can be diffed.
+
+A *backslide* is an attempt k > 1 that fails after an earlier attempt reached the goal, or that
+drives more than BACKSLIDE_TOLERANCE x the shortest earlier attempt that reached it. In explore
+mode an attempt longer than (1 + explore budget) x that best earlier attempt is *over budget*;
+the budget is the navigator's ``EXPLORE_BUDGET`` where it has one, else DEFAULT_EXPLORE_BUDGET,
+and the bench says which.
+
+Suites: ``backslide`` (:func:`ehpf_ros.worldgen.backslide_suite`: crossing walls, post fields,
+rooms, U traps, zig-zag corridors, far doors; sensors of 180 to 360 degrees, radii 0.15 to 0.3 m;
+60 worlds by default) and ``classic`` (:func:`ehpf_ros.worldgen.evaluation_suite`: clutter,
+traps, gaps, rooms with two_walls' robot and sensor; 12 by default)::
+
+    .venv/bin/python bench/eval_worlds.py [--suite backslide|classic] [--n N] [--seed 0]
+        [--attempts 3] [--modes explore,conservative] [--families posts,trap] [--jobs 2]
+        [--out DIR]
+
+``--suite classic --modes explore`` prints the classic table as it always was.
 """
 
 import argparse
+import csv
 import math
+import multiprocessing
+import os
 from pathlib import Path
+import random
 import sys
 import tempfile
+import time
 
-from ehpf_ros.experiment import ExperimentConfig, isolate_dds, run_experiment
-from ehpf_ros.worldgen import evaluation_suite, write_world
+from ehpf_ros import navigator
+from ehpf_ros.experiment import ExperimentConfig, isolate_dds, MODES, run_experiment
+from ehpf_ros.worldgen import (backslide_suite, BACKSLIDE_FAMILIES, evaluation_suite, kind_of,
+                               KINDS, write_world)
 
 MAX_ATTEMPT_SIM_S = 400.0  # [s]
+BACKSLIDE_TOLERANCE = 1.05  # a later attempt may drive this much over the best earlier one
+DEFAULT_EXPLORE_BUDGET = 0.25  # explore's allowance over the best earlier attempt, if unnamed
+SUITES = {'backslide': (backslide_suite, BACKSLIDE_FAMILIES, 60),
+          'classic': (evaluation_suite, KINDS, 12)}  # builder, families, default size
+DOMAIN_IDS = range(1, 101)  # valid Fast DDS domains that leave 0 to what is run by hand
 
 
 def ratio(length, shortest):
@@ -39,59 +75,272 @@ def mean(values):
     return sum(finite) / len(finite) if finite else math.nan
 
 
-def evaluate(world_file: Path, out_dir: Path, attempts: int, seed: int) -> dict:
-    """Run one world and return its figures."""
-    run = run_experiment(ExperimentConfig(world=str(world_file), attempts=attempts,
-                                          out_dir=out_dir, seed=seed, quiet=True,
-                                          max_attempt_sim_s=MAX_ATTEMPT_SIM_S))
-    results = run.results
-    shortest = results['shortest_path_m']
-    by_number = {a['attempt']: a for a in results['attempts']}
-    first, last = by_number.get(1, {}), by_number.get(attempts, {})
-    return {'world': results['world'], 'reached1': bool(first.get('reached_goal')),
-            'reached3': bool(last.get('reached_goal')),
-            'ratio1': ratio(first.get('path_length_m'), shortest)
-            if first.get('reached_goal') else math.nan,
-            'ratio3': ratio(last.get('path_length_m'), shortest)
-            if last.get('reached_goal') else math.nan,
-            'ratio_hpf': ratio(results['global_hpf']['path_length_m'], shortest),
-            'collisions': sum(a['collisions'] for a in results['attempts']),
-            'wall_s': run.wall_time_s, 'message': run.message.replace('\n', '; ')}
+def worst(values):
+    """Return the largest of the finite values, NaN when there are none."""
+    finite = [v for v in values if math.isfinite(v)]
+    return max(finite) if finite else math.nan
+
+
+def explore_budget() -> tuple[float, str]:
+    """Return the explore budget and where it came from."""
+    budget = getattr(navigator, 'EXPLORE_BUDGET', None)
+    if budget is None:
+        return DEFAULT_EXPLORE_BUDGET, 'the bench default: the navigator has no EXPLORE_BUDGET'
+    return float(budget), 'navigator.EXPLORE_BUDGET'
+
+
+def judge_attempts(reached: list[bool], lengths: list[float], budget: float | None):
+    """
+    Return per attempt whether it backslid and whether it went over the explore budget.
+
+    ``lengths`` are driven lengths [m] (any value where not reached); ``budget`` is None
+    outside explore mode. Attempt 1 has nothing before it and is never flagged.
+    """
+    backslid, over_budget = [False], [False]
+    for k in range(1, len(reached)):
+        earlier = [lengths[j] for j in range(k) if reached[j]]
+        best = min(earlier) if earlier else None
+        backslid.append(best is not None
+                        and (not reached[k] or lengths[k] > BACKSLIDE_TOLERANCE * best))
+        over_budget.append(best is not None and budget is not None and reached[k]
+                           and lengths[k] > (1.0 + budget) * best)
+    return backslid, over_budget
+
+
+def summarise(results: dict, attempts: int, mode: str, budget: float) -> dict:
+    """Return the figures of one run's results.json data (see recording.assemble_results)."""
+    shortest = results.get('shortest_path_m')
+    by_number = {a['attempt']: a for a in results.get('attempts', [])}
+    reached = [bool(by_number.get(k, {}).get('reached_goal')) for k in range(1, attempts + 1)]
+    lengths = [by_number.get(k, {}).get('path_length_m', math.nan) for k in range(1, attempts + 1)]
+    backslid, over_budget = judge_attempts(reached, lengths,
+                                           budget if mode == 'explore' else None)
+    row = {'shortest_m': shortest,
+           'ratio_hpf': ratio(results.get('global_hpf', {}).get('path_length_m'), shortest),
+           'collisions': sum(a['collisions'] for a in results.get('attempts', []))}
+    for k in range(attempts):
+        row[f'reached{k + 1}'] = reached[k]
+        row[f'length{k + 1}'] = lengths[k] if reached[k] else math.nan
+        row[f'ratio{k + 1}'] = ratio(lengths[k], shortest) if reached[k] else math.nan
+        row[f'backslide{k + 1}'] = backslid[k]
+        row[f'over_budget{k + 1}'] = over_budget[k]
+    row['backslide'] = any(backslid)
+    row['over_budget'] = sum(over_budget)
+    return row
+
+
+def run_one(task: dict) -> dict:
+    """Run one world in one mode and return its row; an error becomes the row's message."""
+    started = time.monotonic()
+    try:
+        run = run_experiment(ExperimentConfig(
+            world=task['world_file'], attempts=task['attempts'], out_dir=Path(task['out_dir']),
+            seed=task['seed'], mode=task['mode'], quiet=True,
+            max_attempt_sim_s=MAX_ATTEMPT_SIM_S))
+        results, message = run.results, run.message
+    except Exception as error:  # one broken run must not end a bench of a hundred
+        results, message = {}, f'{type(error).__name__}: {error}'
+    row = {key: task[key] for key in ('index', 'world', 'family', 'mode', 'radius_m', 'fov_deg',
+                                      'range_m')}
+    row.update(summarise(results, task['attempts'], task['mode'], task['budget']))
+    row['wall_s'] = time.monotonic() - started
+    row['message'] = message.replace('\n', '; ')
+    return row
+
+
+def _start_worker(domains):
+    """Take a DDS domain no other worker has, then let isolate_dds keep it."""
+    os.environ['ROS_DOMAIN_ID'] = str(domains.get())
+    isolate_dds()
+
+
+def run_all(tasks: list[dict], jobs: int):
+    """Yield the rows of the tasks as they finish, in ``jobs`` spawned worker processes."""
+    if jobs == 1:
+        isolate_dds()
+        yield from map(run_one, tasks)
+        return
+    context = multiprocessing.get_context('spawn')
+    domains = context.Queue()
+    # Distinct domains, drawn afresh per bench so that two benches on one machine rarely meet
+    # (their namespaces keep them apart even then); one per worker, and a pool keeps its workers.
+    for domain in random.SystemRandom().sample(DOMAIN_IDS, jobs):
+        domains.put(domain)
+    with context.Pool(jobs, initializer=_start_worker, initargs=(domains,)) as pool:
+        yield from pool.imap_unordered(run_one, tasks)
+
+
+def run_line(row: dict, attempts: int) -> str:
+    """Return the line printed when a run ends."""
+    cells = []
+    for k in range(1, attempts + 1):
+        goal = 'yes' if row[f'reached{k}'] else 'NO'
+        cells.append(f'{k}: {goal:>3} {row[f"ratio{k}"]:5.3f}')
+    flags = [f'{k}' for k in range(2, attempts + 1) if row[f'backslide{k}']]
+    slide = f'BACKSLIDE@{",".join(flags)}' if flags else 'ok'
+    budget = f' over budget x{row["over_budget"]}' if row['over_budget'] else ''
+    return (f"{row['world']:<26} {row['mode']:<12} {'  '.join(cells)}  {slide:<13} "
+            f"coll {row['collisions']:2d}  wall {row['wall_s']:5.1f} s{budget}"
+            + (f"   {row['message']}" if row['message'] else ''))
+
+
+def group_figures(rows: list[dict], attempts: int) -> dict:
+    """Return runs, success and mean ratio per attempt, backslides, worst last ratio, ..."""
+    n = len(rows)
+    figures = {'runs': n, 'backslides': sum(r['backslide'] for r in rows),
+               'over_budget': sum(r['over_budget'] for r in rows),
+               'collisions': sum(r['collisions'] for r in rows),
+               f'worst{attempts}': worst(r[f'ratio{attempts}'] for r in rows)}
+    for k in range(1, attempts + 1):
+        figures[f'success{k}'] = sum(r[f'reached{k}'] for r in rows) / n if n else math.nan
+        figures[f'ratio{k}'] = mean(r[f'ratio{k}'] for r in rows)
+    return figures
+
+
+def family_table(rows: list[dict], families: tuple[str, ...], mode: str, attempts: int) -> str:
+    """Return the table of one mode, one line per family and one for all of them."""
+    ks = range(1, attempts + 1)
+    header = (f"{'family':<10} {'mode':<12} {'runs':>4} "
+              + ' '.join(f'{f"succ{k}":>6}' for k in ks)
+              + f" {'backsl.':>7} {'over b.':>7} "
+              + ' '.join(f'{f"ratio{k}":>6}' for k in ks) + f" {f'worst{attempts}':>6}")
+    lines = [header]
+    groups = [(f, [r for r in rows if r['family'] == f]) for f in families] + [('all', rows)]
+    for family, members in groups:
+        if not members:
+            continue
+        g = group_figures(members, attempts)
+        over = f"{g['over_budget']:7d}" if mode == 'explore' else f"{'-':>7}"
+        lines.append(f"{family:<10} {mode:<12} {g['runs']:4d} "
+                     + ' '.join(f"{g[f'success{k}']:6.2f}" for k in ks)
+                     + f" {g['backslides']:7d} {over} "
+                     + ' '.join(f"{g[f'ratio{k}']:6.3f}" for k in ks)
+                     + f" {g[f'worst{attempts}']:6.3f}")
+    return '\n'.join(lines)
+
+
+def summary_line(rows: list[dict], suite: str, mode: str, attempts: int) -> str:
+    """Return the machine-readable line of one mode."""
+    g = group_figures(rows, attempts)
+    ks = range(1, attempts + 1)
+    return (f'eval_worlds: suite={suite} mode={mode} runs={g["runs"]} '
+            + ' '.join(f'success{k}={g[f"success{k}"]:.2f}' for k in ks)
+            + f' backslides={g["backslides"]} '
+            + ' '.join(f'ratio{k}={g[f"ratio{k}"]:.3f}' for k in ks)
+            + f' worst{attempts}={g[f"worst{attempts}"]:.3f} collisions={g["collisions"]}'
+            + (f' over_budget={g["over_budget"]}' if mode == 'explore' else ''))
+
+
+def classic_table(rows: list[dict], attempts: int) -> str:
+    """Return the table and summary line this bench printed before modes and backslides."""
+    last = attempts
+    lines = [f"{'world':<22} {'goal 1':>6} {f'goal {last}':>6} {'x1':>6} "
+             f"{f'x{last}':>6} {'x hpf':>6} {'coll.':>5} {'wall [s]':>8}"]
+    for row in rows:
+        lines.append(f"{row['world']:<22} {'yes' if row['reached1'] else 'NO':>6} "
+                     f"{'yes' if row[f'reached{last}'] else 'NO':>6} {row['ratio1']:6.3f} "
+                     f"{row[f'ratio{last}']:6.3f} {row['ratio_hpf']:6.3f} "
+                     f"{row['collisions']:5d} {row['wall_s']:8.1f}"
+                     + (f"   {row['message']}" if row['message'] else ''))
+    n = len(rows)
+    lines.append(f'eval_worlds: worlds={n} '
+                 f"success1={sum(r['reached1'] for r in rows) / n:.2f} "
+                 f"success3={sum(r[f'reached{last}'] for r in rows) / n:.2f} "
+                 f"ratio1={mean(r['ratio1'] for r in rows):.3f} "
+                 f"ratio3={mean(r[f'ratio{last}'] for r in rows):.3f} "
+                 f"ratio_hpf={mean(r['ratio_hpf'] for r in rows):.3f} "
+                 f"collisions={sum(r['collisions'] for r in rows)}")
+    return '\n'.join(lines)
+
+
+def write_rows(rows: list[dict], path: Path, suite: str, seed: int) -> Path:
+    """Write the rows as CSV, suite order, full float precision, so that runs can be diffed."""
+    fields = ['suite', 'seed'] + [key for key in rows[0] if key != 'index']
+    with open(path, 'w', newline='') as stream:
+        writer = csv.DictWriter(stream, fieldnames=fields)
+        writer.writeheader()
+        for row in rows:
+            writer.writerow({'suite': suite, 'seed': seed,
+                             **{k: v for k, v in row.items() if k != 'index'}})
+    return path
+
+
+def parse_arguments(argv):
+    """Return the command line's options, checked."""
+    parser = argparse.ArgumentParser(description=__doc__.split('\n\n')[0].strip())
+    parser.add_argument('--suite', choices=sorted(SUITES), default='backslide',
+                        help='world suite (default backslide)')
+    parser.add_argument('--n', type=int, default=None,
+                        help='worlds (default 60 for backslide, 12 for classic)')
+    parser.add_argument('--seed', type=int, default=0, help='suite and experiment seed')
+    parser.add_argument('--attempts', type=int, default=3, help='attempts per world')
+    parser.add_argument('--modes', default=','.join(MODES),
+                        help=f'comma-separated route evolution modes (default {",".join(MODES)})')
+    parser.add_argument('--families', default='',
+                        help='comma-separated families to keep (default all of the suite)')
+    parser.add_argument('--jobs', type=int, default=2, help='worker processes (default 2)')
+    parser.add_argument('--out', type=Path, default=None,
+                        help='folder for the worlds, their results and eval_rows.csv '
+                             '(default: a temp dir)')
+    args = parser.parse_args(argv)
+    _, families, default_n = SUITES[args.suite]
+    args.n = default_n if args.n is None else args.n
+    args.modes = tuple(m for m in args.modes.split(',') if m)
+    args.families = tuple(f for f in args.families.split(',') if f) or families
+    if not args.modes or set(args.modes) - set(MODES):
+        parser.error(f'--modes takes some of {",".join(MODES)}, got {",".join(args.modes)}')
+    if set(args.families) - set(families):
+        parser.error(f'--families takes some of {",".join(families)} for suite {args.suite}')
+    if not 1 <= args.jobs <= len(DOMAIN_IDS):
+        parser.error(f'--jobs must lie in 1 .. {len(DOMAIN_IDS)}')
+    if args.attempts < 1 or args.n < 1:
+        parser.error('--n and --attempts must be at least 1')
+    return args
 
 
 def main(argv=None) -> int:
-    """Run the suite and print the table and the summary line."""
-    parser = argparse.ArgumentParser(description=__doc__.split('\n\n')[0])
-    parser.add_argument('--n', type=int, default=12, help='worlds (default 12)')
-    parser.add_argument('--seed', type=int, default=0, help='suite seed (default 0)')
-    parser.add_argument('--attempts', type=int, default=3, help='attempts per world')
-    parser.add_argument('--out', type=Path, default=None,
-                        help='folder for the worlds and their results (default: a temp dir)')
-    args = parser.parse_args(argv)
-    isolate_dds()
+    """Run the suite in both modes and print the run lines, tables and summary lines."""
+    args = parse_arguments(argv)
+    started = time.monotonic()
     out = args.out or Path(tempfile.mkdtemp(prefix='ehpf_eval_'))
-    rows = []
-    header = (f"{'world':<22} {'goal 1':>6} {f'goal {args.attempts}':>6} {'x1':>6} "
-              f"{f'x{args.attempts}':>6} {'x hpf':>6} {'coll.':>5} {'wall [s]':>8}")
-    print(header)
-    for world in evaluation_suite(args.n, args.seed):
+    budget, budget_source = explore_budget()
+    build, _, _ = SUITES[args.suite]
+    # The whole suite is drawn and then filtered, so a world keeps its name and index.
+    worlds = [w for w in build(args.n, args.seed) if kind_of(w.name) in args.families]
+    tasks = []
+    for index, world in enumerate(worlds):
         world_file = write_world(world, out / f'{world.name}.yaml')
-        row = evaluate(world_file, out / world.name, args.attempts, args.seed)
+        for mode in args.modes:
+            tasks.append({'index': index, 'world': world.name, 'family': kind_of(world.name),
+                          'mode': mode, 'radius_m': world.robot_radius_m,
+                          'fov_deg': round(math.degrees(world.sensor.fov_rad)),
+                          'range_m': world.sensor.range_m, 'world_file': str(world_file),
+                          'out_dir': str(out / f'{world.name}_{mode}'), 'seed': args.seed,
+                          'attempts': args.attempts, 'budget': budget})
+    if 'explore' in args.modes:
+        print(f'explore budget {budget:g} ({budget_source}); backslide beyond '
+              f'{BACKSLIDE_TOLERANCE:g} x the best earlier attempt', flush=True)
+    print(f'{args.suite} suite: {len(worlds)} worlds x {len(args.modes)} modes on '
+          f'{args.jobs} jobs', flush=True)
+    rows = []
+    for row in run_all(tasks, args.jobs):
         rows.append(row)
-        print(f"{row['world']:<22} {'yes' if row['reached1'] else 'NO':>6} "
-              f"{'yes' if row['reached3'] else 'NO':>6} {row['ratio1']:6.3f} "
-              f"{row['ratio3']:6.3f} {row['ratio_hpf']:6.3f} {row['collisions']:5d} "
-              f"{row['wall_s']:8.1f}" + (f"   {row['message']}" if row['message'] else ''),
-              flush=True)
-    n = len(rows)
-    success1 = sum(r['reached1'] for r in rows) / n
-    success3 = sum(r['reached3'] for r in rows) / n
-    print(f'results and figures under {out}')
-    print(f'eval_worlds: worlds={n} success1={success1:.2f} success3={success3:.2f} '
-          f"ratio1={mean(r['ratio1'] for r in rows):.3f} "
-          f"ratio3={mean(r['ratio3'] for r in rows):.3f} "
-          f"ratio_hpf={mean(r['ratio_hpf'] for r in rows):.3f} "
-          f"collisions={sum(r['collisions'] for r in rows)}")
+        print(run_line(row, args.attempts), flush=True)
+    rows.sort(key=lambda r: (r['index'], args.modes.index(r['mode'])))
+    csv_path = write_rows(rows, out / 'eval_rows.csv', args.suite, args.seed)
+    for mode in args.modes:
+        print()
+        print(family_table([r for r in rows if r['mode'] == mode], args.families, mode,
+                           args.attempts))
+    if args.suite == 'classic':
+        for mode in args.modes:
+            print(f'\nclassic table, {mode}:')
+            print(classic_table([r for r in rows if r['mode'] == mode], args.attempts))
+    print(f'\nresults and figures under {out}, rows in {csv_path}')
+    for mode in args.modes:
+        print(summary_line([r for r in rows if r['mode'] == mode], args.suite, mode,
+                           args.attempts))
+    print(f'eval_worlds: wall time {time.monotonic() - started:.0f} s on {args.jobs} jobs')
     return 0
 
 
