@@ -6,8 +6,7 @@
 # optimiser publishes is checked by the planner with the same margins).
 /**:
   ros__parameters:
-    wall_margin_m: 0.1            # [m] beyond the robot radius: local fields keep it, routes prefer it
-    hard_margin_m: 0.06           # [m] no route comes closer
+    hard_margin_m: 0.06           # [m] beyond the robot radius: no route comes closer
     check_margin_m: 0.05          # [m] every route published or followed is checked at it
 simulator:
   ros__parameters:
@@ -30,6 +29,7 @@ planner:
     max_angular_speed_radps: 1.5  # [rad/s]
     mode: explore                 # as the optimiser's (the launch file sets both)
     explore_budget: 0.25          # a bet may cost 25 % more than the best proven length
+    wall_margin_m: 0.1            # [m] beyond the robot radius, kept by local fields
     ga_population: 50             # the paper's
     ga_crossover: 0.7             # the paper's
     ga_mutation: 0.001            # the paper's

@@ -6,10 +6,11 @@ and judge a route on it with the same function (:func:`ehpf_ros.evolution.route_
 :attr:`Clearance.check_margin_m`), so that a route the optimiser publishes is one the planner
 drives, and one the planner refuses is a defect that it reports.
 
-Three margins beyond the robot radius, from the most to the least room:
+Margins beyond the robot radius:
 
 - ``margin_m``: what the local fields of the first attempt keep from sensed walls (the local
-  C-space is inflated by it), and what a route prefers (closer costs extra);
+  C-space is inflated by it, measured from the returns themselves);
+- ``route_margin_m``: what a route prefers (closer costs extra);
 - ``hard_margin_m``: no route the optimiser evolves, and no route the planner replans on its
   map, comes closer (its cells are forbidden);
 - ``check_margin_m``: every route published or accepted is checked against this, a little
@@ -17,15 +18,20 @@ Three margins beyond the robot radius, from the most to the least room:
   routes at the hard limit.
 
 Distances on the map run between cell centres, so each carries up to half a cell diagonal of
-rounding (2.5 cm on the default 5 cm cells): the margins are chosen with that in mind.
+rounding (2.5 cm on the default 5 cm cells), and a route sample and a return lying in two
+cells may be up to a cell diagonal (7 cm) closer than their centres. A hard margin of 0.10 m
+would keep every route 3 cm off what the scans showed, but it shuts the 0.65 m gaps a 0.2 m
+robot drives through in attempt 1 (two_walls): 0.06 m keeps them open, and the preferred
+margin keeps routes away from walls wherever there is room.
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass
 
-WALL_MARGIN_M = 0.10  # [m] local fields keep it from sensed walls; routes prefer it
-HARD_MARGIN_M = 0.06  # [m] no route comes closer than this beyond the radius
+WALL_MARGIN_M = 0.10  # [m] local fields keep it from the sensed returns
+ROUTE_MARGIN_M = 0.10  # [m] routes prefer it (closer costs extra)
+HARD_MARGIN_M = 0.06  # [m] no route comes closer than this beyond the radius (map cells)
 CHECK_MARGIN_M = 0.05  # [m] every published or accepted route is checked at this
 
 
@@ -36,6 +42,7 @@ class Clearance:
     radius_m: float
     margin_m: float = WALL_MARGIN_M
     hard_margin_m: float = HARD_MARGIN_M
+    route_margin_m: float = ROUTE_MARGIN_M
     check_margin_m: float = CHECK_MARGIN_M
 
     def __post_init__(self):

@@ -43,7 +43,7 @@ from deap import base, creator, tools
 from scipy.sparse import csr_matrix
 from scipy.sparse.csgraph import dijkstra
 
-from ehpf_ros.clearance import CHECK_MARGIN_M, HARD_MARGIN_M, WALL_MARGIN_M
+from ehpf_ros.clearance import CHECK_MARGIN_M, HARD_MARGIN_M, ROUTE_MARGIN_M
 from ehpf_ros.sensed_map import SensedMap
 from ehpf_ros.world import path_length
 
@@ -119,7 +119,7 @@ class EvolutionSettings:
     tournament_size: int = 3
     elite: int = 2  # best individuals copied unchanged into the next generation
     max_via_points: int = 40  # interior via points an individual may hold
-    margin_m: float = WALL_MARGIN_M  # [m] preferred clearance beyond the robot radius (soft)
+    margin_m: float = ROUTE_MARGIN_M  # [m] preferred clearance beyond the robot radius (soft)
     hard_margin_m: float = HARD_MARGIN_M  # [m] clearance beyond the radius no route goes below
     near_cost_per_m: float = 1.0  # extra cost per metre closer than radius + margin_m
     safety_weight_m2: float = 0.01  # [m^2] weight of eq. 6's 1 / |r - r_obst| per via point

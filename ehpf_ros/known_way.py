@@ -67,12 +67,12 @@ class ProvenPaths:
 def route_model(sensed: SensedMap, clearance: Clearance, mode: Mode, start_xy,
                 goal_xy) -> RouteCostModel:
     """Return the cost model every route of the planner is planned on (hard margin, prices)."""
-    settings = EvolutionSettings(margin_m=clearance.margin_m,
+    settings = EvolutionSettings(margin_m=clearance.route_margin_m,
                                  hard_margin_m=clearance.hard_margin_m)
     return RouteCostModel(sensed, clearance.radius_m, clearance.hard_margin_m, Mode.parse(mode),
                           settings, endpoints=(np.asarray(start_xy, float),
                                                np.asarray(goal_xy, float)),
-                          margin_m=clearance.margin_m)
+                          margin_m=clearance.route_margin_m)
 
 
 def pulled(path: np.ndarray, model: RouteCostModel) -> np.ndarray:

@@ -77,6 +77,7 @@ EXPECTED_RETURN_SLACK_M = 0.1  # [m] a known wall this far inside the range must
 # (1 + this) times the best proven length: the most a bet may cost, as a fraction.
 EXPLORE_BUDGET = 0.25
 MAX_BETS = 3  # routes through unseen space one attempt takes up at most
+ROUTE_LOOKAHEAD_M = 0.15  # [m] pure pursuit look-ahead along a route (at most the controller's)
 ENCLOSURE_NOISE_M = 0.01  # [m] range noise allowed for before sensed walls count as closed
 ENCLOSURE_SEED_CELLS = 2.0  # the robot (goal) side is the passable cells this near to it
 
@@ -695,8 +696,11 @@ class Navigator:
             self._set(PlannerState.DRIVING, self._driving_text())
             if self._align_with_segment(step, pose):
                 return
-        command = track(pose, self.segment, self.progress, view.clearance(),
-                        self.config.controller)
+        # Pure pursuit cuts inside a curve by up to about the look-ahead: along a driven path,
+        # which passed walls closely, a shorter one keeps to it.
+        controller = replace(self.config.controller, lookahead_m=min(
+            self.config.controller.lookahead_m, ROUTE_LOOKAHEAD_M))
+        command = track(pose, self.segment, self.progress, view.clearance(), controller)
         self.progress = command.progress
         step.command = (command.linear_mps, command.angular_radps)
         if self.state is not PlannerState.DRIVING:

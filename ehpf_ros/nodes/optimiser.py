@@ -88,8 +88,8 @@ SETTINGS = {
                                    0.001, 1.0),
     'ga_max_via_points': Setting(_DEFAULTS.max_via_points,
                                  'most interior via points of a route', 1, 1000),
-    'wall_margin_m': Setting(_DEFAULTS.margin_m, 'preferred clearance beyond the robot radius '
-                             "(the planner's wall_margin_m); closer costs extra [m]", 0.0, 2.0),
+    'margin_m': Setting(_DEFAULTS.margin_m, 'preferred clearance of a route beyond the robot '
+                        'radius; closer costs extra [m]', 0.0, 2.0),
     'hard_margin_m': Setting(_DEFAULTS.hard_margin_m, 'clearance beyond the robot radius no '
                              'route goes below [m] (the planner\'s hard_margin_m)', 0.0, 2.0),
     'check_margin_m': Setting(CHECK_MARGIN_M, 'clearance beyond the robot radius every '
@@ -155,7 +155,7 @@ class Optimiser(Node):
             crossover_probability=value['ga_crossover'],
             mutation_rate_per_bit=value['ga_mutation'],
             mutation_sigma_m=value['ga_mutation_sigma_m'],
-            max_via_points=value['ga_max_via_points'], margin_m=value['wall_margin_m'],
+            max_via_points=value['ga_max_via_points'], margin_m=value['margin_m'],
             hard_margin_m=value['hard_margin_m'],
             unknown_cost_per_m=value['unknown_cost_per_m'],
             safety_weight_m2=value['safety_weight_m2'], attempts_used=value['attempts_used'])

@@ -79,8 +79,7 @@ SETTINGS = {
     'lookahead_m': Setting(_CONTROL.lookahead_m, 'pure pursuit look-ahead distance [m]', 0.02,
                            2.0),
     'wall_margin_m': Setting(WALL_MARGIN_M, 'clearance kept from sensed walls beyond the robot '
-                             'radius by every local field segment, and preferred by routes '
-                             '[m]', 0.0, 0.5),
+                             'radius by every local field segment [m]', 0.0, 0.5),
     'hard_margin_m': Setting(HARD_MARGIN_M, 'clearance beyond the robot radius below which '
                              'no route is planned (the optimiser\'s hard_margin_m) [m]', 0.0,
                              0.5),
