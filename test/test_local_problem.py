@@ -4,8 +4,9 @@ import numpy as np
 import pytest
 
 from ehpf_ros.grid import Grid
-from ehpf_ros.local_problem import (build_local_problem, clean_ranges, FrontierKind, ScanError,
-                                    sweep)
+from ehpf_ros.local_problem import (bridge_invalid, build_local_problem, clean_ranges,
+                                    fill_invalid_returns, FrontierKind, MAX_BRIDGED_INVALID,
+                                    ScanError, sweep)
 from ehpf_ros.physics import cast_rays, WallGeometry
 
 DEGREE = np.pi / 180.0
@@ -64,6 +65,110 @@ def test_nan_beams_sweep_nothing():
     between = (theta > 79.0) & (theta < 101.0) & (d > 0.1)
     assert not (swept.free & between).any()
     assert (swept.free & (d < 1.4) & ~between).sum() > 2000
+
+
+def test_a_short_run_of_nan_beams_sweeps_as_its_neighbours_suggest():
+    """Open space: a few invalid beams sweep to the range, a run one beam longer nothing."""
+    grid = square_grid()
+    c = grid.centres()
+    theta = np.degrees(np.arctan2(c[..., 1], c[..., 0]))
+    d = distance_from_origin(grid)
+    for length, swept_there in ((1, True), (MAX_BRIDGED_INVALID, True),
+                                (MAX_BRIDGED_INVALID + 1, False)):
+        ranges = np.full(360, np.inf)
+        ranges[45:45 + length] = np.nan
+        swept = sweep(grid, (0.0, 0.0), FULL_CIRCLE, ranges, RANGE)
+        inside = (theta > 44.2) & (theta < 44.8 + length) & (d > 0.3) & (d < RANGE - 0.05)
+        assert inside.sum() >= 5
+        if swept_there:
+            assert swept.free[inside].all(), length
+        else:
+            assert not swept.free[inside].any(), length
+        assert swept.hits.shape == (0, 2)  # an invalid beam is never a return
+
+
+def test_a_bridged_run_beside_a_wall_adds_no_return_and_stops_at_the_wall():
+    """Invalid beams between a wall's end and open space sweep no farther than the wall."""
+    grid = square_grid()
+    ranges = scan([[1.0, 0.5, 1.0, 2.0]])  # a wall on the right, its lower end at 28 degrees
+    end = int(np.flatnonzero(np.isfinite(ranges[:90]))[0])  # the lowest beam that hits it
+    run = np.arange(end - 3, end)  # three beams just below the end, which saw nothing
+    assert np.isinf(ranges[run]).all()
+    ranges[run] = np.nan
+    bridged, source = bridge_invalid(FULL_CIRCLE, ranges)
+    assert bridged[run] == pytest.approx([ranges[end]] * 3)  # the shorter neighbour: the wall
+    assert (source[run] == end).all()
+    swept = sweep(grid, (0.0, 0.0), FULL_CIRCLE, ranges, RANGE)
+    assert len(swept.hits) == np.isfinite(ranges).sum()  # no return made up
+    c = grid.centres()
+    theta = np.degrees(np.arctan2(c[..., 1], c[..., 0]))
+    d = distance_from_origin(grid)
+    beyond = (theta > end - 3.8) & (theta < end - 0.2) & (d > ranges[end] + 0.05) \
+        & (d < RANGE - 0.05)
+    assert beyond.sum() > 5 and not swept.free[beyond].any()
+    in_front = (theta > end - 3.8) & (theta < end - 0.2) & (d > 0.2) & (d < ranges[end] - 0.1)
+    assert swept.free[in_front].all()
+    # The free arc below ends at the bridged run, with the wall's lowest return as its end.
+    problem = build_local_problem((0.0, 0.0, 0.0), FULL_CIRCLE, ranges, RANGE, 2 * np.pi, RADIUS)
+    ends = np.vstack([a.obstacle_ends for a in problem.arcs if a.kind is FrontierKind.RIM])
+    lowest = ranges[end] * np.array([np.cos(end * DEGREE), np.sin(end * DEGREE)])
+    assert np.min(np.linalg.norm(ends - lowest, axis=1)) < 1e-9
+
+
+def test_fill_puts_a_run_of_nan_returns_on_the_wall_they_hit():
+    """Invalid beams between two close returns of one wall get that wall's ranges."""
+    ranges = scan([[1.0, -2.0, 1.0, 2.0]])
+    dropped = ranges.copy()
+    dropped[[3, 10, 11, 12, 20, 21, 22, 23, 24, 25]] = np.nan
+    filled = fill_invalid_returns(FULL_CIRCLE, dropped, max_gap_m=2 * RADIUS)
+    assert filled[[3, 10, 11, 12, 20, 21, 22, 23, 24, 25]] == pytest.approx(
+        ranges[[3, 10, 11, 12, 20, 21, 22, 23, 24, 25]], abs=1e-9)
+    # Beyond the longest bridged run, or with no return on one side, they stay invalid.
+    long_run = ranges.copy()
+    run = slice(30, 31 + MAX_BRIDGED_INVALID)
+    long_run[run] = np.nan
+    assert np.isnan(fill_invalid_returns(FULL_CIRCLE, long_run, 2 * RADIUS)[run]).all()
+    open_side = ranges.copy()
+    edge = int(np.flatnonzero(np.isfinite(ranges[:90]))[-1])  # the wall's last return
+    open_side[edge - 1:edge + 1] = np.nan  # the next beam saw nothing
+    filled = fill_invalid_returns(FULL_CIRCLE, open_side, 2 * RADIUS)
+    assert np.isnan(filled[edge - 1:edge + 1]).all()
+
+
+def test_fill_leaves_a_gap_the_robot_fits_through_open():
+    """Invalid beams across a door wider than the robot's diameter are not made a wall."""
+    walls = [[1.0, -2.0, 1.0, -0.25], [1.0, 0.25, 1.0, 2.0]]  # a 0.4 m opening (surfaces)
+    ranges = scan(walls)
+    opening = [i for i in range(-12, 13) if np.isinf(ranges[i])]
+    assert len(opening) >= 5
+    dropped = ranges.copy()
+    dropped[[i % 360 for i in opening]] = np.nan
+    filled = fill_invalid_returns(FULL_CIRCLE, dropped, max_gap_m=2 * RADIUS)
+    assert np.isnan(filled[[i % 360 for i in opening]]).all()
+    narrow = scan([[1.0, -2.0, 1.0, -0.1], [1.0, 0.1, 1.0, 2.0]])  # 0.1 m between surfaces
+    gap = [i % 360 for i in range(-12, 13) if np.isinf(narrow[i])]
+    narrow[gap] = np.nan
+    assert np.isfinite(fill_invalid_returns(FULL_CIRCLE, narrow, 2 * RADIUS)[gap]).all()
+
+
+@pytest.mark.parametrize('dropout', [0.1, 0.3])
+def test_lost_beams_still_leave_the_free_space_and_a_frontier(dropout):
+    """Seeded random invalid beams: each scan keeps its arcs and 90 % of the reachable cells."""
+    walls = [[0.9, -0.8, 0.9, 1.2], [-1.2, -0.6, 0.2, -1.0]]
+    clean = problem_of(walls)
+    ranges = scan(walls)
+    rng = np.random.default_rng(7)
+    for _ in range(20):
+        lost = ranges.copy()
+        lost[rng.random(360) < dropout] = np.nan
+        problem = build_local_problem((0.0, 0.0, 0.0), FULL_CIRCLE, lost, RANGE, 2 * np.pi,
+                                      RADIUS)
+        rims = [a for a in problem.arcs if a.kind is FrontierKind.RIM]
+        assert rims
+        assert problem.reachable.sum() >= 0.9 * clean.reachable.sum()
+        points = sum(len(a.points) for a in rims)
+        assert points >= 0.9 * sum(len(a.points) for a in clean.arcs
+                                   if a.kind is FrontierKind.RIM)
 
 
 def test_cells_behind_a_hit_are_not_swept():
