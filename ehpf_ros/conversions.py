@@ -94,6 +94,28 @@ def scan_angles(msg: LaserScan) -> np.ndarray:
     return msg.angle_min + msg.angle_increment * np.arange(len(msg.ranges))
 
 
+def scan_range_limits(msg: LaserScan) -> tuple[float, float]:
+    """Return (range_min, range_max) [m] of a LaserScan: 0 and inf where not positive finite."""
+    low = msg.range_min if math.isfinite(msg.range_min) and msg.range_min > 0.0 else 0.0
+    high = msg.range_max if math.isfinite(msg.range_max) and msg.range_max > 0.0 else math.inf
+    return float(low), float(high)
+
+
+def scan_increment(msg: LaserScan) -> float:
+    """Return the angle [rad] between neighbouring beams of a LaserScan."""
+    return float(msg.angle_increment)
+
+
+def frame_of(msg) -> str:
+    """Return the frame_id of a stamped message's header."""
+    return msg.header.frame_id
+
+
+def odometry_frames(msg: Odometry) -> tuple[str, str]:
+    """Return (frame_id, child_frame_id) of an Odometry: the odom frame and the base frame."""
+    return msg.header.frame_id, msg.child_frame_id
+
+
 def odometry_message(pose: np.ndarray, velocity: np.ndarray, stamp_s: float,
                      frame_id: str = 'odom', child_frame_id: str = 'base_link') -> Odometry:
     """Return the Odometry of a pose (x, y, yaw) in frame_id and a body velocity (vx, vy, w)."""
@@ -133,6 +155,12 @@ def transform_message(pose: np.ndarray, stamp_s: float, frame_id: str = 'odom',
     msg.transform.translation.x, msg.transform.translation.y = x, y
     msg.transform.rotation = quaternion_from_yaw(yaw)
     return msg
+
+
+def pose_from_transform(msg: TransformStamped) -> np.ndarray:
+    """Return the planar pose (x, y, yaw) of a TransformStamped (child in parent)."""
+    t = msg.transform
+    return np.array([t.translation.x, t.translation.y, yaw_from_quaternion(t.rotation)])
 
 
 def twist_message(vx: float, w: float, vy: float = 0.0) -> Twist:

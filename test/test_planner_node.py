@@ -1,6 +1,7 @@
 """Launch-free tests of the planner node: with the lockstep simulator, and fed bad input."""
 
 import math
+import time
 
 import numpy as np
 import pytest
@@ -16,11 +17,13 @@ from sensor_msgs.msg import LaserScan
 from std_msgs.msg import UInt32
 
 from ehpf_ros import conversions as conv
-from ehpf_ros.nodes.planner import LATCHED, Planner
+from ehpf_ros.frames import compose
+from ehpf_ros.nodes.planner import LATCHED, ODOM_WAIT_S, Planner
 from ehpf_ros.nodes.simulator import Simulator
 from ehpf_ros.physics import beam_angles, beam_increment, cast_rays, WallGeometry
 from ehpf_ros.shortest_path import shortest_path
 from ehpf_ros.status import PlannerState
+from ehpf_ros.world import load_world
 
 pytestmark = pytest.mark.ros
 
@@ -228,7 +231,7 @@ def test_a_scan_without_its_odometry_is_answered_with_zero(rig, spin_until):
     """No odometry of the scan's stamp: after a bounded wait, zero twist and the reason."""
     _, watcher, _, play = bad_input_rig(rig, spin_until)
     assert_refused(watcher, play(2.0, odom=False), PlannerState.INVALID_INPUT,
-                   ['no odometry stamped 2.000'])
+                   ['no odometry for the stamp 2.000 s', 'no odometry yet'])
 
 
 def test_bad_goals_are_refused_and_the_robot_stops(rig, spin_until):
@@ -248,3 +251,167 @@ def test_bad_goals_are_refused_and_the_robot_stops(rig, spin_until):
     assert spin_until(executor, lambda: 'new goal' in watcher.statuses[-1].message, REPLY_S)
     twist = play(3.0)
     assert twist.linear.x != 0.0 or twist.angular.z != 0.0
+
+
+# --- odometry of other instants, frames, the sensor's mount -----------------------------------
+
+def scan_message(world, pose, stamp_s, mount=(0.0, 0.0, 0.0), range_m=None, frame='base_scan'):
+    """Return the LaserScan a laser at ``mount`` on the base at ``pose`` takes at ``stamp_s``."""
+    range_m = world.sensor.range_m if range_m is None else range_m
+    walls = WallGeometry.of(world.segments(include_bounds=True), world.wall_thickness_m / 2)
+    laser = compose(pose, mount)
+    angles = beam_angles(world.sensor)  # in the laser's own frame
+    ranges = cast_rays(laser[:2], angles + laser[2], walls, range_m)
+    return conv.laser_scan_message(ranges, stamp_s, frame, float(angles[0]),
+                                   beam_increment(world.sensor), 0.02, range_m)
+
+
+def odometry(pose, stamp_s, frame='odom'):
+    """Return the Odometry of a pose at rest."""
+    return conv.odometry_message(np.asarray(pose, float), np.zeros(3), stamp_s, frame,
+                                 'base_footprint')
+
+
+def answer(watcher, executor, spin_until, publish):
+    """Publish (a callable), then return the next cmd_vel, or None after REPLY_S."""
+    count = len(watcher.twists)
+    publish()
+    if not spin_until(executor, lambda: len(watcher.twists) > count, REPLY_S):
+        return None
+    return watcher.twists[count]
+
+
+def test_the_scan_pose_is_interpolated_between_odometry_of_other_instants(rig, spin_until):
+    """Odometry 20 ms apart around the scan: the pose used is the blend, not either one."""
+    planner, watcher, executor, _ = bad_input_rig(rig, spin_until)
+    world = planner.world
+    before = np.array(world.start) + (-0.05, 0.0, 0.0)
+    after = np.array(world.start) + (0.05, 0.0, 0.0)
+    watcher.odom_pub.publish(odometry(before, 0.99))
+    watcher.odom_pub.publish(odometry(after, 1.01))
+    spin_until(executor, lambda: len(planner.poses) == 2, REPLY_S)
+    twist = answer(watcher, executor, spin_until,
+                   lambda: watcher.scan_pub.publish(scan_message(world, world.start, 1.0)))
+    assert twist is not None and (twist.linear.x != 0.0 or twist.angular.z != 0.0)
+    status = watcher.statuses[-1]
+    assert status.state is not PlannerState.INVALID_INPUT
+    expected = float(np.linalg.norm(np.array(world.goal) - np.array(world.start[:2])))
+    assert status.distance_to_goal_m == pytest.approx(expected, abs=1e-6)
+
+
+def test_a_scan_ahead_of_the_odometry_waits_for_it(rig, spin_until):
+    """The scan comes first; the next odometry past its stamp lets it be answered at once."""
+    planner, watcher, executor, _ = bad_input_rig(rig, spin_until)
+    world = planner.world
+    watcher.odom_pub.publish(odometry(world.start, 0.98))
+    spin_until(executor, lambda: len(planner.poses) == 1, REPLY_S)
+    count = len(watcher.twists)
+    watcher.scan_pub.publish(scan_message(world, world.start, 1.0))
+    spin_until(executor, lambda: planner._pending is not None, REPLY_S)
+    assert len(watcher.twists) == count  # held: no odometry at or after 1.0 s yet
+    waited_from = time.monotonic()
+    twist = answer(watcher, executor, spin_until,
+                   lambda: watcher.odom_pub.publish(odometry(world.start, 1.02)))
+    assert twist is not None and (twist.linear.x != 0.0 or twist.angular.z != 0.0)
+    assert time.monotonic() - waited_from < ODOM_WAIT_S  # not the bounded wait running out
+    assert watcher.statuses[-1].state is not PlannerState.INVALID_INPUT
+
+
+def test_without_newer_odometry_the_pose_is_extrapolated_a_little_only(rig, spin_until):
+    """After the bounded wait: 30 ms past the odometry drives on, 300 ms past it stops."""
+    planner, watcher, executor, _ = bad_input_rig(rig, spin_until)
+    world = planner.world
+    start = np.array(world.start)
+    for k, stamp in enumerate((0.96, 0.98, 1.0)):
+        watcher.odom_pub.publish(odometry(start + (0.01 * k, 0.0, 0.0), stamp))
+    spin_until(executor, lambda: len(planner.poses) == 3, REPLY_S)
+    twist = answer(watcher, executor, spin_until,
+                   lambda: watcher.scan_pub.publish(scan_message(world, start, 1.03)))
+    assert twist is not None and (twist.linear.x != 0.0 or twist.angular.z != 0.0)
+    moved = start[:2] + (0.035, 0.0)  # 0.5 m/s for 70 ms from the first odometry
+    assert watcher.statuses[-1].distance_to_goal_m == pytest.approx(
+        float(np.linalg.norm(np.array(world.goal) - moved)), abs=1e-6)
+    refused = answer(watcher, executor, spin_until,
+                     lambda: watcher.scan_pub.publish(scan_message(world, start, 1.3)))
+    assert_refused(watcher, refused, PlannerState.INVALID_INPUT,
+                   ['no odometry for the stamp 1.300 s', 'more than the extrapolation allowed'])
+
+
+def test_stale_odometry_stops_the_robot_at_once(rig, spin_until):
+    """A scan stamped beyond odom_timeout_s after the newest odometry: zero twist, say so."""
+    planner, watcher, executor, _ = bad_input_rig(rig, spin_until)
+    world = planner.world
+    watcher.odom_pub.publish(odometry(world.start, 1.0))
+    spin_until(executor, lambda: len(planner.poses) == 1, REPLY_S)
+    waited_from = time.monotonic()
+    twist = answer(watcher, executor, spin_until,
+                   lambda: watcher.scan_pub.publish(scan_message(world, world.start, 2.0)))
+    assert time.monotonic() - waited_from < ODOM_WAIT_S  # refused on arrival, no wait
+    assert_refused(watcher, twist, PlannerState.INVALID_INPUT,
+                   ['odometry is stale', '1.000 s older', 'odom_timeout_s 0.5'])
+
+
+def test_odometry_in_another_frame_is_refused_with_the_reason(rig, spin_until):
+    """Odometry in 'map' for a planner in 'odom': not used, and the scan says why."""
+    planner, watcher, executor, _ = bad_input_rig(rig, spin_until)
+    world = planner.world
+    watcher.odom_pub.publish(odometry(world.start, 1.0, frame='map'))
+    twist = answer(watcher, executor, spin_until,
+                   lambda: watcher.scan_pub.publish(scan_message(world, world.start, 1.0)))
+    assert_refused(watcher, twist, PlannerState.INVALID_INPUT,
+                   ["in frame 'map' ignored", "expected 'odom'"])
+    assert len(planner.poses) == 0
+
+
+def first_projected_point(ros_context, namespace, spin_until, world, pose, scan, **overrides):
+    """Build a planner, give it one odometry and one scan, return its first q_p (x, y)."""
+    executor = SingleThreadedExecutor(context=ros_context)
+    watcher = Watcher(ros_context, namespace)
+    planner = Planner(context=ros_context, namespace=namespace,
+                      parameter_overrides=[Parameter(k, value=v) for k, v in overrides.items()])
+    try:
+        for node in (watcher, planner):
+            executor.add_node(node)
+        assert spin_until(executor, lambda: watcher.scan_pub.get_subscription_count() > 0,
+                          REPLY_S)
+        watcher.odom_pub.publish(odometry(pose, 1.0))
+        spin_until(executor, lambda: len(planner.poses) == 1, REPLY_S)
+        watcher.scan_pub.publish(scan)
+        assert spin_until(executor, lambda: len(watcher.points) > 0, REPLY_S)
+        points = conv.points_from_pose_array(watcher.points[-1])
+        return points[-1], planner.navigator.robot.sensor
+    finally:
+        executor.shutdown()
+        planner.destroy_node()
+        watcher.destroy_node()
+
+
+def test_a_laser_mounted_backwards_and_off_centre_plans_as_one_at_the_centre(
+        ros_context, ros_namespace, spin_until):
+    """The same q_p with the mount given; a different one when the mount is not given."""
+    world = load_world('two_walls')
+    mount = (0.05, -0.03, math.pi)
+    centred, _ = first_projected_point(ros_context, ros_namespace + '_a', spin_until, world,
+                                       world.start, scan_message(world, world.start, 1.0))
+    mounted, sensor = first_projected_point(
+        ros_context, ros_namespace + '_b', spin_until, world, world.start,
+        scan_message(world, world.start, 1.0, mount, frame='laser'),
+        laser_x_m=mount[0], laser_y_m=mount[1], laser_yaw_rad=mount[2])
+    unknown, _ = first_projected_point(
+        ros_context, ros_namespace + '_c', spin_until, world, world.start,
+        scan_message(world, world.start, 1.0, mount, frame='laser'))
+    print(f'\nq_p: centred {centred}, mounted {mounted}, mount not given {unknown}')
+    assert np.linalg.norm(mounted - centred) < 0.15  # the range less the 6 cm offset
+    assert np.linalg.norm(unknown - centred) > 0.5  # the world seen turned round
+    assert sensor.range_m == pytest.approx(world.sensor.range_m - math.hypot(0.05, 0.03))
+
+
+def test_a_shorter_scan_range_than_the_world_files_is_planned_with(
+        ros_context, ros_namespace, spin_until):
+    """A 1 m laser in a 1.5 m world: the planner takes 1 m, and q_p lies within it."""
+    world = load_world('two_walls')
+    point, sensor = first_projected_point(
+        ros_context, ros_namespace, spin_until, world, world.start,
+        scan_message(world, world.start, 1.0, range_m=1.0))
+    assert sensor.range_m == pytest.approx(1.0) and sensor.full_circle
+    assert np.linalg.norm(point - np.array(world.start[:2])) < 1.0

@@ -42,3 +42,14 @@ def declare_settings(node, settings: dict) -> dict:
     for name, setting in settings.items():
         node.declare_parameter(name, setting.default, setting.descriptor())
     return {name: node.get_parameter(name).value for name in settings}
+
+
+# The sensor's pose in the robot's base frame, shared by the nodes that read scans.
+MOUNT_SETTINGS = {
+    'laser_x_m': Setting(0.0, "x of the scan's frame in the base frame (the odometry's "
+                         'child frame), used where TF has no such transform [m]', -5.0, 5.0),
+    'laser_y_m': Setting(0.0, "y of the scan's frame in the base frame, used where TF has no "
+                         'such transform [m]', -5.0, 5.0),
+    'laser_yaw_rad': Setting(0.0, "yaw of the scan's frame in the base frame, used where TF "
+                             'has no such transform [rad]', -3.2, 3.2),
+}

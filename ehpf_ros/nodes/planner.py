@@ -1,16 +1,26 @@
 """
 The ``planner`` node: local harmonic fields on each scan (EHPF's first attempt), then routes.
 
-Subscribes ``odom`` (first, so that the odometry of a scan's instant is in before the scan),
-``scan``, ``goal_pose`` (PoseStamped; without one the goal comes from the ``world`` parameter),
-``ehpf/evolved_path`` and ``ehpf/proven_path`` (Path, latched, from the optimiser). Publishes
-``cmd_vel`` (Twist: exactly one for every scan it processes, zero when stopped, waiting or
-refusing the input), ``ehpf/local_path`` (the current segment), ``ehpf/path`` (the attempt so
-far: the odom poses it drove through), ``ehpf/projected_points`` (this attempt's q_p),
-``ehpf/local_field`` (OccupancyGrid, after each local solve) and ``ehpf/status``
-(DiagnosticArray of a PlannerStatus). Calls the ``reset_service`` (Trigger) between attempts.
+Subscribes ``odom`` (Odometry in ``odom_frame``, at any rate: the pose at a scan's stamp is
+interpolated between the odometry around it, :class:`ehpf_ros.pose_buffer.PoseBuffer`),
+``scan`` (any LaserScan: its own angles and range limits, its sensor where TF or the laser_*
+parameters put it on the base), ``goal_pose`` (PoseStamped; without one the goal comes from
+the ``world`` parameter), ``ehpf/evolved_path`` and ``ehpf/proven_path`` (Path, latched, from
+the optimiser). Publishes ``cmd_vel`` (Twist: exactly one for every scan it processes, zero
+when stopped, waiting or refusing the input), ``ehpf/local_path`` (the current segment),
+``ehpf/path`` (the attempt so far: the poses it drove through), ``ehpf/projected_points``
+(this attempt's q_p), ``ehpf/local_field`` (OccupancyGrid, after each local solve) and
+``ehpf/status`` (DiagnosticArray of a PlannerStatus), all in ``odom_frame``. Calls the
+``reset_service`` (Trigger) between attempts.
 Every decision is taken by :class:`ehpf_ros.navigator.Navigator`, which knows the world's goal,
 robot radius, sensor and bounds, never its walls.
+
+A scan whose odometry has not come yet waits for odometry at or after its stamp (at most
+``ODOM_WAIT_S`` wall seconds, or until a newer scan comes) and is then planned on with a pose
+extrapolated by at most ``max_pose_extrapolation_s``, or refused; a scan stamped more than
+``odom_timeout_s`` after the newest odometry is refused at once (stale odometry). Refused means
+a zero twist and ``invalid_input`` with the reason. Only message stamps are compared, so the
+robot's clock may be simulated or the wall clock, with or without ``/clock``.
 
 Between attempts (attempt k reached the goal, k < ``attempts``) it calls the reset service
 asynchronously and leaves the goal scan unanswered until the response (so a lockstep simulator
@@ -23,11 +33,11 @@ the known way: the best path that reached the goal, and what the scans showed fr
 
 from __future__ import annotations
 
+import dataclasses
 import enum
 import math
 import sys
 import time
-from collections import OrderedDict
 
 from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import PoseArray, PoseStamped, Twist
@@ -42,20 +52,28 @@ from std_srvs.srv import Trigger
 
 from ehpf_ros import conversions
 from ehpf_ros.control import ControllerConfig
+from ehpf_ros.frames import scan_in_base_frame, sensor_of_scan
 from ehpf_ros.local_planner import PlannerConfig
+from ehpf_ros.local_problem import clean_ranges, fill_invalid_returns
 from ehpf_ros.clearance import CHECK_MARGIN_M, HARD_MARGIN_M, WALL_MARGIN_M
 from ehpf_ros.evolution import Mode
 from ehpf_ros.navigator import (EXPLORE_BUDGET, GOAL_TOLERANCE_M, MAX_BETS, Navigator,
                                 NavigatorConfig, PROGRESS_TIMEOUT_S, RobotModel, Step)
-from ehpf_ros.nodes.parameters import declare_settings, Setting
+from ehpf_ros.nodes.parameters import declare_settings, MOUNT_SETTINGS, Setting
 from ehpf_ros.nodes.runner import run
+from ehpf_ros.nodes.transforms import SensorMount
+from ehpf_ros.pose_buffer import MAX_EXTRAPOLATION_S, PoseBuffer
 from ehpf_ros.projection import GAConfig
 from ehpf_ros.status import PlannerState
 from ehpf_ros.world import load_world
 
-ODOM_FRAME = 'odom'
-ODOM_KEPT = 50  # odometry messages kept to match scans by stamp
-ODOM_WAIT_S = 2.0  # [s] wall time a scan waits for the odometry of its stamp
+ODOM_WAIT_S = 2.0  # [s] wall time a scan waits for odometry at or after its stamp
+ODOM_TIMEOUT_S = 0.5  # [s] default of odom_timeout_s
+# Odometry is a sensor stream (best effort matches reliable and best-effort publishers alike),
+# deep enough for a fast odometry while a scan is being planned on.
+ODOM_STREAM = QoSProfile(depth=50, history=HistoryPolicy.KEEP_LAST,
+                         reliability=ReliabilityPolicy.BEST_EFFORT,
+                         durability=DurabilityPolicy.VOLATILE)
 TIMER_PERIOD_S = 0.05  # [s] wall period of the timer that bounds the waits
 LATCHED = QoSProfile(depth=1, history=HistoryPolicy.KEEP_LAST,
                      reliability=ReliabilityPolicy.RELIABLE,
@@ -66,6 +84,16 @@ _CONTROL = ControllerConfig()
 SETTINGS = {
     'world': Setting('two_walls', 'world whose goal, robot radius, sensor and bounds the planner '
                      'takes (never its walls): a name under config/worlds/ or a YAML path'),
+    'odom_frame': Setting('odom', 'frame of the odometry it plans with, of goal_pose and of '
+                          'everything it publishes; the world file\'s goal is taken in it'),
+    'max_pose_extrapolation_s': Setting(MAX_EXTRAPOLATION_S, "how far beyond the odometry "
+                                        "received a scan's pose may be extrapolated, once it "
+                                        'has waited for odometry of its instant [s]', 0.0,
+                                        1.0),
+    'odom_timeout_s': Setting(ODOM_TIMEOUT_S, 'a scan stamped this much later than the newest '
+                              'odometry stops the robot: the odometry is stale [s]', 0.01,
+                              3600.0),
+    **MOUNT_SETTINGS,
     'attempts': Setting(3, 'attempts in all; after reaching the goal the world is reset and the '
                         'next attempt follows the evolved route', 1, 1000),
     'lockstep': Setting(False, 'the simulator runs lockstep: between attempts hold the scans '
@@ -130,6 +158,13 @@ class Planner(Node):
         self.world = load_world(value['world'])
         self.lockstep = value['lockstep']
         self.route_timeout_s = value['route_timeout_s']
+        self.odom_frame = value['odom_frame']
+        self.odom_timeout_s = value['odom_timeout_s']
+        self.poses = PoseBuffer(value['max_pose_extrapolation_s'])
+        self.mount = SensorMount(self, (value['laser_x_m'], value['laser_y_m'],
+                                        value['laser_yaw_rad']))
+        self.base_frame = ''  # the odometry's child frame, once odometry came
+        self._bad_odom = None  # (stamp [s], why) of non-finite odometry newer than the poses
         try:
             mode = Mode.parse(value['mode'])
         except ValueError as error:
@@ -155,7 +190,6 @@ class Planner(Node):
         # Per scan answered by the navigator: (latency [ms], its StageTimes, planned on it).
         self.scan_timings: list[tuple[float, object, bool]] = []
         self.cmd_count = 0
-        self._odoms: OrderedDict[float, np.ndarray] = OrderedDict()  # stamp -> pose
         self._pending = None  # (scan, arrival wall [s]) waiting for its odometry
         self._held = None  # (scan, arrival wall [s]) unanswered between attempts (lockstep)
         self._goal_stamp_s = 0.0
@@ -163,7 +197,7 @@ class Planner(Node):
         self._route = None  # (points (M, 2), stamp [s]) of the last evolved path
 
         # Odometry first: the executor then takes the odometry of an instant before its scan.
-        self.create_subscription(Odometry, 'odom', self._on_odom, 10)
+        self.create_subscription(Odometry, 'odom', self._on_odom, ODOM_STREAM)
         self.create_subscription(LaserScan, 'scan', self._on_scan, qos_profile_sensor_data)
         self.create_subscription(PoseStamped, 'goal_pose', self._on_goal, 10)
         self.create_subscription(Path, 'ehpf/evolved_path', self._on_route, LATCHED)
@@ -175,7 +209,8 @@ class Planner(Node):
         self.field_pub = self.create_publisher(OccupancyGrid, 'ehpf/local_field', 10)
         self.status_pub = self.create_publisher(DiagnosticArray, 'ehpf/status', 10)
         self.reset_client = self.create_client(Trigger, value['reset_service'])
-        # On the steady clock: the waits it bounds are in wall time, whatever use_sim_time.
+        # On the steady clock: the waits it bounds are genuinely wall time (odometry on its way,
+        # the reset service and the optimiser computing), whatever clock the robot runs on.
         self._timer = self.create_timer(TIMER_PERIOD_S, self._on_timer,
                                         clock=RosClock(clock_type=ClockType.STEADY_TIME))
         goal = self.world.goal
@@ -189,14 +224,27 @@ class Planner(Node):
     # --- inputs -------------------------------------------------------------------------
 
     def _on_odom(self, msg: Odometry):
+        frame, child = conversions.odometry_frames(msg)
         stamp_s = conversions.seconds_from_stamp(msg.header.stamp)
-        self._odoms[stamp_s] = conversions.pose_from_odometry(msg)
-        while len(self._odoms) > ODOM_KEPT:
-            self._odoms.popitem(last=False)
-        if self._pending is not None and self._stamp(self._pending[0]) == stamp_s:
+        pose = conversions.pose_from_odometry(msg)
+        if frame not in ('', self.odom_frame):
+            self._bad_odom = (stamp_s, f"odometry at {stamp_s:.3f} s in frame '{frame}' "
+                              f"ignored: expected '{self.odom_frame}' (odom_frame)")
+        elif self.poses.add(stamp_s, pose):
+            self.base_frame = child or self.base_frame
+            self._bad_odom = None
+        else:
+            self._bad_odom = (stamp_s, f'odometry at {stamp_s:.3f} s is not a finite pose '
+                              f'{tuple(pose.tolist())}')
+        if self._pending is not None and self._odom_reached(self._stamp(self._pending[0])):
             scan, arrival = self._pending
             self._pending = None
-            self._process(scan, self._odoms[stamp_s], arrival)
+            self._resolve(scan, arrival)
+
+    def _odom_reached(self, stamp: float) -> bool:
+        """Tell whether odometry at or after ``stamp`` came (a good one, or a bad one)."""
+        return self.poses.newest_s >= stamp or (self._bad_odom is not None
+                                                and self._bad_odom[0] >= stamp)
 
     def _on_scan(self, msg: LaserScan):
         arrival = time.monotonic()
@@ -209,23 +257,47 @@ class Planner(Node):
         self._match(msg, arrival)
 
     def _match(self, msg: LaserScan, arrival: float):
-        """Process a scan with the odometry of its stamp, or keep it until that arrives."""
-        pose = self._odoms.get(self._stamp(msg))
-        if pose is not None:
-            self._process(msg, pose, arrival)
-            return
+        """Process a scan with the pose of its stamp, or keep it until odometry reaches it."""
         if self._pending is not None:
-            self.get_logger().warning(
-                f'dropping the scan of {self._stamp(self._pending[0]):.3f} s: its odometry '
-                'never came and a newer scan did', throttle_duration_sec=5.0)
-        self._pending = (msg, arrival)
+            # A newer scan came first: the one waiting goes on with what there is.
+            scan, waited_since = self._pending
+            self._pending = None
+            self._resolve(scan, waited_since)
+        stamp = self._stamp(msg)
+        if self._odom_reached(stamp):
+            self._resolve(msg, arrival)
+        elif len(self.poses) and stamp - self.poses.newest_s > self.odom_timeout_s:
+            self._refuse(msg, arrival, f'odometry is stale: the newest is '
+                         f'{stamp - self.poses.newest_s:.3f} s older than the scan of '
+                         f'{stamp:.3f} s (odom_timeout_s {self.odom_timeout_s:g} s); stopping')
+        else:
+            self._pending = (msg, arrival)
+
+    def _resolve(self, msg: LaserScan, arrival: float):
+        """Process a scan with its pose from the odometry kept, or refuse it saying why."""
+        stamp = self._stamp(msg)
+        if self._bad_odom is not None and self._bad_odom[0] >= stamp:
+            self._refuse(msg, arrival, f'{self._bad_odom[1]}: scan of {stamp:.3f} s ignored, '
+                         'stopping')
+            return
+        lookup = self.poses.lookup(stamp)
+        if lookup.found:
+            self._process(msg, lookup.pose, arrival)
+        else:
+            self._refuse(msg, arrival, f'{lookup.reason}; stopping')
+
+    def _refuse(self, msg: LaserScan, arrival: float, reason: str):
+        stamp = self._stamp(msg)
+        step = self.navigator.refuse(stamp, reason)
+        self._publish_step(step, stamp)
+        self._publish_command(step.command, arrival)
 
     def _on_goal(self, msg: PoseStamped):
         goal = conversions.goal_from_pose_stamped(msg)
-        if msg.header.frame_id not in ('', ODOM_FRAME):
-            step = self.navigator.refuse(self._now_s(), f"goal_pose in frame "
-                                         f"'{msg.header.frame_id}' refused: expected "
-                                         f"'{ODOM_FRAME}'")
+        frame = conversions.frame_of(msg)
+        if frame not in ('', self.odom_frame):
+            step = self.navigator.refuse(self._now_s(), f"goal_pose in frame '{frame}' refused: "
+                                         f"expected '{self.odom_frame}'")
         else:
             step = self.navigator.set_goal(goal, self._now_s())
         self._publish_step(step, self._now_s())
@@ -243,13 +315,10 @@ class Planner(Node):
     def _on_timer(self):
         now = time.monotonic()
         if self._pending is not None and now - self._pending[1] > ODOM_WAIT_S:
+            # No odometry at or after the scan's instant within the wait: extrapolate, or stop.
             scan, arrival = self._pending
             self._pending = None
-            stamp = self._stamp(scan)
-            step = self.navigator.refuse(stamp, f'no odometry stamped {stamp:.3f} s came '
-                                         f'within {ODOM_WAIT_S:g} s of its scan: stopping')
-            self._publish_step(step, stamp)
-            self._publish_command(step.command, arrival)
+            self._resolve(scan, arrival)
         if now < self._deadline_s:
             return
         if self.phase is Phase.RESETTING:
@@ -266,9 +335,15 @@ class Planner(Node):
 
     def _process(self, msg: LaserScan, pose: np.ndarray, arrival: float):
         stamp = self._stamp(msg)
-        range_min = msg.range_min if math.isfinite(msg.range_min) and msg.range_min > 0 else 0.0
-        step = self.navigator.step(stamp, pose, conversions.declared_scan_angles(msg),
-                                   conversions.ranges_from_scan(msg), range_min)
+        angles, ranges, sensor = self._scan_at_base(msg)
+        if sensor is not None and sensor != self.navigator.robot.sensor:
+            self.get_logger().info(f'the scans show a sensor of {sensor.range_m:.3f} m, field of '
+                                   f'view {math.degrees(sensor.fov_rad):.1f} deg, '
+                                   f'{sensor.beams} beams (world file: '
+                                   f'{self.world.sensor.range_m:g} m, '
+                                   f'{math.degrees(self.world.sensor.fov_rad):g} deg)')
+            self.navigator.robot = dataclasses.replace(self.navigator.robot, sensor=sensor)
+        step = self.navigator.step(stamp, pose, angles, ranges)
         self._publish_step(step, stamp)
         if (step.attempt_ended and self.navigator.state is PlannerState.GOAL_REACHED
                 and self.navigator.more_attempts):
@@ -277,6 +352,30 @@ class Planner(Node):
             return
         self._publish_command(step.command, arrival)
         self.scan_timings.append((self.latencies_ms[-1], step.times, bool(step.plans)))
+
+    def _scan_at_base(self, msg: LaserScan):
+        """
+        Return a scan's beam angles and ranges as seen from the base, and the sensor they show.
+
+        The message's own geometry (angles from angle_min and angle_increment, range limits),
+        cleaned (REP 117), short runs of invalid beams between close returns filled in
+        (:func:`ehpf_ros.local_problem.fill_invalid_returns`), then moved to the base frame by
+        the sensor's mount. A scan whose ranges disagree with its declared angles goes to the
+        navigator as it is, which refuses it and says why (sensor None).
+        """
+        angles = conversions.declared_scan_angles(msg)
+        ranges = conversions.ranges_from_scan(msg)
+        if len(angles) != len(ranges) or len(ranges) == 0:
+            return angles, ranges, None
+        range_min, range_max = conversions.scan_range_limits(msg)
+        sensor_range = min(self.world.sensor.range_m, range_max)
+        ranges = fill_invalid_returns(angles, clean_ranges(ranges, range_min, sensor_range),
+                                      2.0 * self.world.robot_radius_m)
+        mount = self.mount.of(self.base_frame, conversions.frame_of(msg))
+        angles, ranges, _ = scan_in_base_frame(angles, ranges, mount, sensor_range)
+        sensor = sensor_of_scan(self.world.sensor, conversions.scan_increment(msg), len(ranges),
+                                range_max, mount)
+        return angles, ranges, sensor
 
     def _publish_command(self, command, arrival: float):
         self.cmd_pub.publish(conversions.twist_message(*command))
@@ -289,16 +388,16 @@ class Planner(Node):
             if plan.field is not None:
                 grid = plan.field.grid
                 self.field_pub.publish(conversions.field_grid_message(
-                    plan.field.potential, grid.resolution, grid.origin, stamp, ODOM_FRAME))
+                    plan.field.potential, grid.resolution, grid.origin, stamp, self.odom_frame))
         if step.segment is not None:
             self.local_path_pub.publish(conversions.path_message(step.segment, stamp,
-                                                                 ODOM_FRAME))
+                                                                 self.odom_frame))
         if step.statuses:
             # Path and points first: whoever acts on an attempt-ending status finds them in.
             self.path_pub.publish(conversions.path_message(self.navigator.driven_path, stamp,
-                                                           ODOM_FRAME))
+                                                           self.odom_frame))
             self.points_pub.publish(conversions.pose_array_message(
-                self.navigator.projected_points, stamp, ODOM_FRAME))
+                self.navigator.projected_points, stamp, self.odom_frame))
             for status in step.statuses:
                 self.status_pub.publish(conversions.status_message(status))
         logger = self.get_logger()
@@ -371,8 +470,12 @@ class Planner(Node):
         return conversions.seconds_from_stamp(msg.header.stamp)
 
     def _now_s(self) -> float:
-        """Return the simulated time of the last scan used (status stamps follow the scans)."""
-        return self.navigator.last_stamp_s if self.navigator.last_stamp_s is not None else 0.0
+        """Return the stamp of the last scan used, or the node clock's time before any."""
+        # Statuses follow the scans' stamps (the robot's clock); before the first scan the
+        # node's clock (simulated time with use_sim_time) is the only time there is.
+        if self.navigator.last_stamp_s is not None:
+            return self.navigator.last_stamp_s
+        return self.get_clock().now().nanoseconds / 1e9
 
 
 def main(args=None) -> int:
