@@ -113,12 +113,16 @@ class PoseBuffer:
         Keep a pose (x, y, yaw) stamped ``stamp_s``; return False if it was not finite.
 
         Poses may come out of order; one with the stamp of a kept pose replaces it. Poses older
-        than the newest by more than ``keep_s``, and the oldest beyond ``max_poses``, go.
+        than the newest by more than ``keep_s``, and the oldest beyond ``max_poses``, go. A
+        pose that much older than the newest says that time went back (a restarted simulation,
+        a replayed log): the buffer starts again from it.
         """
         pose = np.asarray(pose, dtype=float).reshape(-1)
         stamp_s = float(stamp_s)
         if pose.shape != (3,) or not np.all(np.isfinite(pose)) or not math.isfinite(stamp_s):
             return False
+        if self._stamps and stamp_s < self._stamps[-1] - self.keep_s:
+            self.clear()
         index = bisect.bisect_left(self._stamps, stamp_s)
         if index < len(self._stamps) and self._stamps[index] == stamp_s:
             self._poses[index] = pose

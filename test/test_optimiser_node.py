@@ -11,6 +11,7 @@ from nav_msgs.msg import Odometry, Path
 import numpy as np
 import pytest
 from rcl_interfaces.msg import Log
+from scipy import ndimage
 from rclpy.exceptions import InvalidParameterValueException
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
@@ -22,6 +23,7 @@ from sensor_msgs.msg import LaserScan
 
 from ehpf_ros import conversions as conv
 from ehpf_ros.evolution import Mode, resample, route_is_safe
+from ehpf_ros.frames import compose
 from ehpf_ros.memory import load_memory, Memory, save_memory
 from ehpf_ros.nodes.optimiser import LATCHED, Optimiser
 from ehpf_ros.physics import beam_increment, Lidar, WallGeometry
@@ -372,3 +374,60 @@ def test_an_invalid_mode_or_world_ends_main_with_exit_code_1(parameter, says, tm
     for text in says:
         assert text in done.stderr
     assert not list(tmp_path.iterdir())
+
+
+def mounted_scan(pose, stamp_s, mount):
+    """Return the scan of a laser at ``mount`` (x, y, yaw) on the base at ``pose``."""
+    laser = compose(pose, mount)
+    return conv.laser_scan_message(
+        Drive.lidar.scan(laser), stamp_s, 'laser', float(Drive.lidar.angles[0]),
+        beam_increment(WORLD.sensor), Drive.lidar.range_min_m, Drive.lidar.range_max_m)
+
+
+def test_scans_between_odometry_and_off_centre_build_the_same_map(rig, tmp_path, ros_namespace):
+    """Odometry 20 ms either side of each scan, a laser mounted backwards: the same map."""
+    drive = Drive(LONG_WAY[:4], 0.0)
+    mount = (0.06, 0.02, np.pi)
+    maps = {}
+    for name, overrides in (('paired', {}),
+                            ('mounted', dict(laser_x_m=mount[0], laser_y_m=mount[1],
+                                             laser_yaw_rad=mount[2])),
+                            ('mount unknown', {})):
+        namespace = f'{ros_namespace}_{len(maps)}'
+        optimiser = rig.optimiser(namespace, tmp_path / f'{len(maps)}.json', **overrides)
+        planner = rig.stand_in(namespace)
+        assert rig.spin(planner.connected)
+        for index, (pose, stamp) in enumerate(zip(drive.poses, drive.stamps)):
+            count = optimiser.scans_integrated
+            if name == 'paired':
+                odom, scan = drive.messages(index)
+                planner.odom_pub.publish(odom)
+            else:
+                scan = mounted_scan(pose, float(stamp), mount)
+                planner.scan_pub.publish(scan)  # before any odometry of its instant
+                for offset in (-0.02, 0.02):
+                    planner.odom_pub.publish(conv.odometry_message(
+                        pose, np.zeros(3), float(stamp) + offset, 'odom', 'base_footprint'))
+            if name == 'paired':
+                planner.scan_pub.publish(scan)
+            assert rig.spin(lambda: optimiser.scans_integrated > count)
+        maps[name] = optimiser.memory.sensed_map
+        rig.remove(planner)
+        rig.remove(optimiser)
+
+    def agreement(a, b):
+        """Return the share of a's occupied and free cells that b holds within a cell."""
+        shares = []
+        for mask_a, mask_b in ((a.occupied, b.occupied), (a.free, b.free)):
+            near_b = ndimage.binary_dilation(mask_b, structure=np.ones((3, 3)))
+            shares.append(float((mask_a & near_b).sum() / mask_a.sum()))
+        return shares
+
+    paired = maps['paired']
+    assert paired.occupied.sum() > 100 and paired.free.sum() > 1000
+    occupied, free = agreement(paired, maps['mounted'])
+    print(f'\nmounted laser between odometry: {occupied:.3f} of the occupied cells and '
+          f'{free:.3f} of the free ones as with paired odometry')
+    assert occupied >= 0.95 and free >= 0.95
+    occupied, free = agreement(paired, maps['mount unknown'])
+    assert occupied < 0.5  # the same scans placed without their mount: another map

@@ -85,6 +85,19 @@ def test_old_poses_go_and_bad_ones_are_refused():
     assert buffer.newest_s == pytest.approx(5.98)
 
 
+def test_time_going_back_starts_the_buffer_again():
+    """A restarted simulation stamps from 0 again: its poses are taken, the old ones go."""
+    buffer = PoseBuffer(keep_s=1.0)
+    for k in range(100):
+        buffer.add(40.0 + 0.1 * k, (1.0, 0.0, 0.0))
+    buffer.add(0.0, (5.0, 5.0, 0.0))
+    buffer.add(0.1, (5.0, 5.0, 0.0))
+    assert len(buffer) == 2 and buffer.newest_s == pytest.approx(0.1)
+    assert buffer.lookup(0.05).pose == pytest.approx([5.0, 5.0, 0.0])
+    buffer.add(-0.5, (0.0, 0.0, 0.0))  # late, but within keep_s: kept beside the others
+    assert len(buffer) == 3
+
+
 def test_fifty_hertz_odometry_gives_the_pose_of_ten_hertz_scans_to_a_millimetre():
     """A turning robot: interpolated poses are far closer than the nearest odometry's."""
     buffer = PoseBuffer(keep_s=20.0)

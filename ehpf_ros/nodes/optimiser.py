@@ -1,7 +1,8 @@
 """
 The ``optimiser`` node: remembers every attempt and evolves the route for the next one.
 
-Subscribes ``odom`` then ``scan`` (matched by stamp, to build the sensed map),
+Subscribes ``odom`` and ``scan`` (each scan integrated into the sensed map from the pose of
+its stamp, interpolated between the odometry around it, and its sensor's mount on the base),
 ``ehpf/projected_points`` (PoseArray), ``ehpf/path`` (Path) and ``ehpf/status``
 (DiagnosticArray); publishes ``ehpf/evolved_path`` (Path, transient local, depth 1). From the
 world file it takes only what the robot knows before it moves: start, goal, bounds and its own
@@ -25,7 +26,6 @@ import os
 import re
 import sys
 import time
-from collections import OrderedDict
 from pathlib import Path as FilePath
 
 from diagnostic_msgs.msg import DiagnosticArray
@@ -41,18 +41,20 @@ from ehpf_ros import conversions
 from ehpf_ros.clearance import CHECK_MARGIN_M
 from ehpf_ros.evolution import (Attempt, evolve_route, EvolutionSettings, EvolvedRoute, Mode,
                                 NoSafeRouteError, route_is_safe)
+from ehpf_ros.frames import compose
+from ehpf_ros.local_problem import clean_ranges, fill_invalid_returns
 from ehpf_ros.memory import load_memory, Memory, move_aside, save_memory
-from ehpf_ros.nodes.parameters import declare_settings, Setting
+from ehpf_ros.nodes.parameters import declare_settings, MOUNT_SETTINGS, Setting
 from ehpf_ros.nodes.runner import run
+from ehpf_ros.nodes.transforms import SensorMount
+from ehpf_ros.pose_buffer import MAX_EXTRAPOLATION_S, PoseBuffer
 from ehpf_ros.sensed_map import SensedMap
 from ehpf_ros.status import PlannerState, PlannerStatus
 from ehpf_ros.world import load_world, path_length
 
-ODOM_FRAME = 'odom'
 DEFAULT_MEMORY_FILE = '~/.ros/ehpf_ros/optimiser_{world}_{mode}.json'
 SCAN_QUEUE_DEPTH = 50  # scans (and odoms) queued per subscription, so that none is lost
-ODOMS_KEPT = 200  # recent odometry poses kept for scans that arrive after them
-SCANS_WAITING = 50  # scans kept while their odometry has not arrived
+SCANS_WAITING = 50  # scans kept while no odometry at or after their stamp has arrived
 WARN_EVERY_S = 5.0  # [s] throttle of repeated warnings
 NANOSECONDS_PER_SECOND = 1_000_000_000
 LATCHED = QoSProfile(depth=1, history=HistoryPolicy.KEEP_LAST,
@@ -68,7 +70,13 @@ STATUS_RECORD = re.compile(r'^(?P<state>\w+) attempt (?P<attempt>\d+) at '
 _DEFAULTS = EvolutionSettings()
 SETTINGS = {
     'world': Setting('two_walls', 'world: a name under config/worlds/ or a path to a YAML file '
-                     '(only start, goal, bounds and robot radius are read)'),
+                     '(only start, goal, bounds, robot radius and sensor range are read)'),
+    'odom_frame': Setting('odom', 'frame of the odometry the map is built in and of the routes '
+                          'it publishes (the planner\'s odom_frame)'),
+    'max_pose_extrapolation_s': Setting(MAX_EXTRAPOLATION_S, "how far beyond the odometry "
+                                        "received a scan's pose may be extrapolated when no "
+                                        'later odometry comes [s]', 0.0, 1.0),
+    **MOUNT_SETTINGS,
     'mode': Setting('explore', "route evolution mode: 'explore' (may cross unknown space at "
                     "a price) or 'conservative' (sensed free space only, the paper's)"),
     'memory_file': Setting('', 'path of the memory file; empty means '
@@ -172,8 +180,12 @@ class Optimiser(Node):
 
         self.scans_integrated = 0  # by this node instance
         self.routes_published = 0
-        self._odom_poses: OrderedDict[int, np.ndarray] = OrderedDict()  # stamp [ns] -> pose
-        self._scans_waiting: OrderedDict[int, LaserScan] = OrderedDict()  # for their odom
+        self.odom_frame = value['odom_frame']
+        self.poses = PoseBuffer(value['max_pose_extrapolation_s'])
+        self.mount = SensorMount(self, (value['laser_x_m'], value['laser_y_m'],
+                                        value['laser_yaw_rad']))
+        self.base_frame = ''  # the odometry's child frame, once odometry came
+        self._scans_waiting: list[LaserScan] = []  # in arrival order, for later odometry
         self._path: tuple[int, np.ndarray] | None = None  # latest (stamp [ns], points)
         self._points: tuple[int, np.ndarray] | None = None
         self._pending: tuple[PlannerStatus, int] | None = None  # attempt end being waited on
@@ -247,33 +259,50 @@ class Optimiser(Node):
     # --- the sensed map -------------------------------------------------------------------
 
     def _on_odom(self, msg: Odometry):
-        stamp_ns = conversions.nanoseconds_from_stamp(msg.header.stamp)
-        pose = conversions.pose_from_odometry(msg)
-        self._odom_poses[stamp_ns] = pose
-        while len(self._odom_poses) > ODOMS_KEPT:
-            self._odom_poses.popitem(last=False)
-        scan = self._scans_waiting.pop(stamp_ns, None)
-        if scan is not None:
-            self._integrate(scan, pose)
+        frame, child = conversions.odometry_frames(msg)
+        if frame not in ('', self.odom_frame):
+            self.get_logger().error(f"ignoring odometry in frame '{frame}': expected "
+                                    f"'{self.odom_frame}' (odom_frame)",
+                                    throttle_duration_sec=WARN_EVERY_S)
+            return
+        if not self.poses.add(conversions.seconds_from_stamp(msg.header.stamp),
+                              conversions.pose_from_odometry(msg)):
+            return
+        self.base_frame = child or self.base_frame
+        waiting, self._scans_waiting = self._scans_waiting, []
+        for scan in waiting:
+            if conversions.seconds_from_stamp(scan.header.stamp) <= self.poses.newest_s:
+                self._integrate_at_stamp(scan)
+            else:
+                self._scans_waiting.append(scan)
 
     def _on_scan(self, msg: LaserScan):
-        stamp_ns = conversions.nanoseconds_from_stamp(msg.header.stamp)
-        pose = self._odom_poses.get(stamp_ns)
-        if pose is not None:
-            self._integrate(msg, pose)
+        if conversions.seconds_from_stamp(msg.header.stamp) <= self.poses.newest_s:
+            self._integrate_at_stamp(msg)
             return
-        self._scans_waiting[stamp_ns] = msg
+        self._scans_waiting.append(msg)
         if len(self._scans_waiting) > SCANS_WAITING:
-            dropped, _ = self._scans_waiting.popitem(last=False)
-            self.get_logger().warning(
-                f'no odometry arrived for the scan of {dropped / NANOSECONDS_PER_SECOND:.3f} s:'
-                ' leaving it out of the map', throttle_duration_sec=WARN_EVERY_S)
+            self._integrate_at_stamp(self._scans_waiting.pop(0))  # extrapolated, or left out
+
+    def _integrate_at_stamp(self, msg: LaserScan):
+        """Integrate a scan from the pose of its stamp, or leave it out of the map, saying why."""
+        lookup = self.poses.lookup(conversions.seconds_from_stamp(msg.header.stamp))
+        if lookup.found:
+            self._integrate(msg, lookup.pose)
+        else:
+            self.get_logger().warning(f'{lookup.reason}: leaving the scan out of the map',
+                                      throttle_duration_sec=WARN_EVERY_S)
 
     def _integrate(self, msg: LaserScan, pose: np.ndarray):
-        """Add one scan taken at pose (x, y, yaw) to the map; save every save_every_scans."""
-        angles = pose[2] + conversions.scan_angles(msg)
-        self.memory.sensed_map.add_scan(pose[:2], angles, conversions.ranges_from_scan(msg),
-                                        msg.range_max)
+        """Add one scan taken with the base at pose (x, y, yaw) to the map; save every few."""
+        sensor = compose(pose, self.mount.of(self.base_frame, conversions.frame_of(msg)))
+        angles = conversions.scan_angles(msg)
+        range_min, range_max = conversions.scan_range_limits(msg)
+        range_max = min(range_max, self.world.sensor.range_m)
+        ranges = fill_invalid_returns(angles, clean_ranges(conversions.ranges_from_scan(msg),
+                                                           range_min, range_max),
+                                      2.0 * self.robot_radius_m)
+        self.memory.sensed_map.add_scan(sensor[:2], sensor[2] + angles, ranges, range_max)
         self.scans_integrated += 1
         self._dirty = True
         if self.scans_integrated % self.save_every_scans == 0:
@@ -412,7 +441,7 @@ class Optimiser(Node):
         """Say that no route was evolved for the next attempt: an empty path of that stamp."""
         self.memory.last_route = None
         self.route_pub.publish(conversions.path_message(
-            np.zeros((0, 2)), stamp_ns / NANOSECONDS_PER_SECOND, ODOM_FRAME))
+            np.zeros((0, 2)), stamp_ns / NANOSECONDS_PER_SECOND, self.odom_frame))
         self.routes_published += 1
 
     def _publish_proven(self, stamp_ns: int):
@@ -421,11 +450,11 @@ class Optimiser(Node):
                   if a.reached_goal and len(a.driven_path) > 1]
         if proven:
             self.proven_pub.publish(conversions.path_message(
-                min(proven, key=path_length), stamp_ns / NANOSECONDS_PER_SECOND, ODOM_FRAME))
+                min(proven, key=path_length), stamp_ns / NANOSECONDS_PER_SECOND, self.odom_frame))
 
     def _publish(self, route: EvolvedRoute, stamp_ns: int):
         self.route_pub.publish(conversions.path_message(
-            route.via_points, stamp_ns / NANOSECONDS_PER_SECOND, ODOM_FRAME))
+            route.via_points, stamp_ns / NANOSECONDS_PER_SECOND, self.odom_frame))
         self.routes_published += 1
 
 
