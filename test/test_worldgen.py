@@ -207,7 +207,7 @@ def test_backslide_suite_covers_every_sensor_and_the_radius_range_in_every_famil
     """Each family meets 180, 270 and 360 degrees, radii in both end quarters of 0.15 .. 0.3 m."""
     low, high = RADIUS_RANGE_M
     assert (low, high) == (0.15, 0.30)
-    band = (high - low) / 4
+    band = (high - low) / 4 + 0.005  # a quarter of the range, and the rounding to centimetres
     for family in BACKSLIDE_FAMILIES:
         worlds = of_family(family)
         fovs = {round(math.degrees(w.sensor.fov_rad)) for w in worlds}
