@@ -360,7 +360,7 @@ def test_after_a_restart_the_proven_path_alone_leads_to_the_goal():
 
 
 def bet_world():
-    """A wall across the map with one door high up: attempt 1 finds it; below is unseen."""
+    """Return a world with a wall across it and one door high up: below it stays unseen."""
     return World(name='door_high', bounds=(0.0, 0.0, 10.0, 10.0), wall_thickness_m=0.1,
                  walls=((5.0, 0.0, 5.0, 7.0),), robot_radius_m=0.2,
                  start=(1.5, 5.0, 0.0), goal=(8.5, 5.0),
