@@ -196,7 +196,11 @@ def expected_return(robot: RobotModel, pose, angles_world: np.ndarray,
     Return the distance [m] of the nearest known wall in view within the range, inf if none.
 
     Known walls are the outer walls on the bounds and the cells that earlier scans found
-    occupied. Used to refuse a scan without a single return where one must have come back.
+    occupied. Used to refuse a scan without a single return where one must have come back, so
+    an occupied cell counts only well inside the field of view: the return that marked it lies
+    anywhere in the cell, and a beam must pass through it, so the cell's angular half-width and
+    a beam increment are kept from either edge (a narrow sensor beside a wall it has just
+    turned away from would otherwise be refused for ever, standing still).
     """
     bounds = WallGeometry.of(np.array(_bound_segments(robot.bounds)), robot.wall_thickness_m / 2)
     nearest = float(np.min(cast_rays(np.asarray(pose[:2], float), angles_world, bounds,
@@ -207,8 +211,12 @@ def expected_return(robot: RobotModel, pose, angles_world: np.ndarray,
         distance = np.hypot(offset[:, 0], offset[:, 1])
         bearing = np.arctan2(offset[:, 1], offset[:, 0]) - pose[2]
         bearing = np.mod(bearing + math.pi, 2.0 * math.pi) - math.pi
-        in_view = robot.sensor.full_circle | (np.abs(bearing) <= robot.sensor.fov_rad / 2.0)
-        in_view &= distance <= robot.sensor.range_m
+        half_cell = sensed.grid.resolution * math.sqrt(0.5)
+        slack = (np.arcsin(np.minimum(1.0, half_cell / np.maximum(distance, 1e-9)))
+                 + robot.sensor.fov_rad / max(robot.sensor.beams - 1, 1))
+        in_view = robot.sensor.full_circle | (
+            np.abs(bearing) <= robot.sensor.fov_rad / 2.0 - slack)
+        in_view &= distance <= robot.sensor.range_m - half_cell
         if in_view.any():
             nearest = min(nearest, float(distance[in_view].min()))
     return nearest

@@ -10,8 +10,8 @@ from ehpf_ros.local_problem import clean_ranges
 from ehpf_ros.control import lookahead_point, wrap_angle
 from ehpf_ros.clearance import WALL_MARGIN_M
 from ehpf_ros.evolution import Mode
-from ehpf_ros.navigator import (ALIGN_RAD, goal_enclosed, Navigator, NavigatorConfig, RobotModel,
-                                ScanView)
+from ehpf_ros.navigator import (ALIGN_RAD, expected_return, goal_enclosed, Navigator,
+                                NavigatorConfig, RobotModel, ScanView)
 from ehpf_ros.physics import Lidar, PhysicsWorld, WallGeometry
 from ehpf_ros.sensed_map import SensedMap
 from ehpf_ros.shortest_path import min_clearance, shortest_path
@@ -399,3 +399,20 @@ def test_a_bet_that_cannot_pay_off_is_given_up_where_it_stands():
     assert end.bets == 1 and end.bets_abandoned == 1 and len(end.abandoned_at) == 1
     assert np.linalg.norm(np.subtract(end.abandoned_at[0], world.start[:2])) < 0.3
     assert navigator.path_length_m <= 1.01 * first
+
+
+def test_a_known_wall_at_the_edge_of_a_narrow_view_does_not_call_for_a_return():
+    """A wall 0.36 m off, 89 degrees to the side of a 180 degree sensor: no beam need hit it."""
+    world = load_world('house')  # 180 degrees, 3 m
+    robot = RobotModel(world.robot_radius_m, world.sensor, (0.0, 0.0, 20.0, 20.0), 0.1,
+                       (15.0, 15.0))  # outer walls out of range
+    pose = (10.0, 10.0, 0.0)
+    angles = np.linspace(-math.pi / 2, math.pi / 2, world.sensor.beams) + pose[2]
+    assert expected_return(robot, pose, angles, SensedMap.covering(robot.bounds)) == math.inf
+    for bearing_deg, expected in ((89.0, math.inf), (60.0, 0.36)):
+        sensed = SensedMap.covering(robot.bounds)
+        wall = np.array(pose[:2]) + 0.36 * np.array([math.cos(math.radians(bearing_deg)),
+                                                     math.sin(math.radians(bearing_deg))])
+        cell = sensed.grid.cell_of(wall)
+        sensed.state[cell[0], cell[1]] = 2  # occupied
+        assert expected_return(robot, pose, angles, sensed) == pytest.approx(expected, abs=0.04)
