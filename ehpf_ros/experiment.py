@@ -62,6 +62,9 @@ class ExperimentConfig:
     max_attempt_wall_s: float = DEFAULT_MAX_ATTEMPT_WALL_S
     quiet: bool = False
     ros_args: tuple[str, ...] = ()  # a command line; rcl takes its --ros-args sections
+    # Simulator parameters set on top of the experiment's own (e.g. dropout_probability), so
+    # that a run can show what the nodes make of a noisier sensor; lockstep stays on.
+    simulator_overrides: dict = field(default_factory=dict)
 
 
 @dataclass
@@ -212,7 +215,8 @@ def run_experiment(config: ExperimentConfig) -> ExperimentRun:
         nodes.append(Simulator(**common, parameter_overrides=_parameters({
             'world': world_param, 'lockstep': True, 'real_time_factor': REAL_TIME_FACTOR,
             'lockstep_timeout_s': LOCKSTEP_TIMEOUT_S, 'seed': config.seed,
-            'scan_rate_hz': SCAN_RATE_HZ, 'odom_rate_hz': ODOM_RATE_HZ})))
+            'scan_rate_hz': SCAN_RATE_HZ, 'odom_rate_hz': ODOM_RATE_HZ,
+            **config.simulator_overrides, 'lockstep': True})))
         for node in nodes:
             executor.add_node(node)
         supervisor = Supervisor(config, world, recorder, start_wall_s)
