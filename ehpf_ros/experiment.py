@@ -47,6 +47,8 @@ SPIN_STEP_S = 0.05  # [s] longest wait of one executor turn
 DRAIN_S = 0.3  # [s] wall time spun after the end, for the messages stamped with it
 PROGRESS_EVERY_S = 2.0  # [s] wall time between progress lines
 EXIT_OK, EXIT_FAILED, EXIT_USAGE = 0, 1, 2
+GROUND_TRUTH_TOPIC = 'ground_truth/odom'  # the simulator's true pose, in MAP_FRAME
+MAP_FRAME = 'map'
 
 
 @dataclass(frozen=True)
@@ -205,13 +207,17 @@ def run_experiment(config: ExperimentConfig) -> ExperimentRun:
         common = {'context': context, 'namespace': namespace}
         recorder = Recorder(**common)
         nodes.append(recorder)
-        nodes.append(Optimiser(**common, parameter_overrides=_parameters({
+        # Planner and optimiser take the pose in the world file's frame, where every attempt
+        # starts at the world's start: the simulator's ground truth (its odom goes on across
+        # resets, REP 105, and without TF nothing here would tell them map -> odom).
+        in_map = {'cli_args': ['--ros-args', '-r', f'odom:={GROUND_TRUTH_TOPIC}']}
+        nodes.append(Optimiser(**common, **in_map, parameter_overrides=_parameters({
             'world': world_param, 'mode': config.mode, 'seed': config.seed,
-            'memory_file': str(memory_file), 'use_sim_time': True})))
-        nodes.append(Planner(**common, parameter_overrides=_parameters({
+            'memory_file': str(memory_file), 'use_sim_time': True, 'odom_frame': MAP_FRAME})))
+        nodes.append(Planner(**common, **in_map, parameter_overrides=_parameters({
             'world': world_param, 'attempts': config.attempts, 'lockstep': True,
-            'mode': config.mode,
-            'seed': config.seed, 'use_sim_time': True})))
+            'mode': config.mode, 'seed': config.seed, 'use_sim_time': True,
+            'odom_frame': MAP_FRAME})))
         nodes.append(Simulator(**common, parameter_overrides=_parameters({
             'world': world_param, 'lockstep': True, 'real_time_factor': REAL_TIME_FACTOR,
             'lockstep_timeout_s': LOCKSTEP_TIMEOUT_S, 'seed': config.seed,

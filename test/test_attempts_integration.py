@@ -3,7 +3,9 @@ Three attempts of two_walls through the real simulator, planner and optimiser (i
 
 All in one process on one private context and one SingleThreadedExecutor, the simulator in
 lockstep with a high real-time factor (PROTOCOL.md's experiment set-up); the driven lengths come
-from the simulator's odometry (the ground truth) with ehpf_ros.shortest_path.path_length.
+from the simulator's ground truth (``ground_truth/odom``) with ehpf_ros.world.path_length.
+Planner and optimiser take that ground truth too (the world file's frame, in which every attempt
+starts at the start, as the experiment does).
 """
 
 from diagnostic_msgs.msg import DiagnosticArray
@@ -43,7 +45,7 @@ class Watcher(Node):
         self.collisions = []
         self.ends = {}  # attempt -> (state, stamp [s])
         self.finished = False
-        self.create_subscription(Odometry, 'odom', self._on_odom, DEEP)
+        self.create_subscription(Odometry, 'ground_truth/odom', self._on_odom, DEEP)
         self.create_subscription(UInt32, 'collisions', self._on_collisions, LATCHED)
         self.create_subscription(DiagnosticArray, 'ehpf/status', self._on_status, DEEP)
 
@@ -80,11 +82,14 @@ def run_attempts(context, namespace, mode, memory_file, spin_until):
         return [Parameter(k, value=v) for k, v in values.items()]
 
     watcher = Watcher(context, namespace)
+    in_map = {'cli_args': ['--ros-args', '-r', 'odom:=ground_truth/odom']}
     nodes = [watcher,
-             Optimiser(**common, parameter_overrides=overrides({
-                 'mode': mode, 'memory_file': str(memory_file), 'use_sim_time': True})),
-             Planner(**common, parameter_overrides=overrides({
-                 'attempts': ATTEMPTS, 'lockstep': True, 'use_sim_time': True})),
+             Optimiser(**common, **in_map, parameter_overrides=overrides({
+                 'mode': mode, 'memory_file': str(memory_file), 'use_sim_time': True,
+                 'odom_frame': 'map'})),
+             Planner(**common, **in_map, parameter_overrides=overrides({
+                 'attempts': ATTEMPTS, 'lockstep': True, 'use_sim_time': True,
+                 'odom_frame': 'map'})),
              Simulator(**common, parameter_overrides=overrides({
                  'lockstep': True, 'real_time_factor': 1000.0, 'lockstep_timeout_s': 60.0}))]
     try:

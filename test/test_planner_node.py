@@ -68,7 +68,13 @@ def rig(ros_context, ros_namespace):
     def build(simulator=True, **overrides):
         watcher = Watcher(ros_context, ros_namespace)
         made = [watcher]
-        planner = Planner(context=ros_context, namespace=ros_namespace,
+        # With the simulator, the planner takes its ground truth (the world file's frame, where
+        # a reset puts the robot back at the start), as the experiment and the launch file do.
+        in_map = {}
+        if simulator:
+            in_map = {'cli_args': ['--ros-args', '-r', 'odom:=ground_truth/odom']}
+            overrides.setdefault('odom_frame', 'map')
+        planner = Planner(context=ros_context, namespace=ros_namespace, **in_map,
                           parameter_overrides=[Parameter(k, value=v)
                                                for k, v in overrides.items()])
         made.append(planner)

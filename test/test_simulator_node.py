@@ -21,6 +21,7 @@ from std_srvs.srv import Trigger
 from visualization_msgs.msg import MarkerArray
 
 from ehpf_ros import conversions as conv
+from ehpf_ros.frames import compose
 from ehpf_ros.nodes.simulator import LATCHED, Simulator
 from ehpf_ros.physics import PhysicsWorld
 from ehpf_ros.world import load_world, WorldError
@@ -39,8 +40,10 @@ class Probe(Node):
         self.answer = answer  # scan index -> Twist, or None to stay silent
         self.arrivals = []  # ('odom' | 'scan', stamp [s]) in arrival order
         self.scans, self.odoms, self.clocks, self.collisions, self.walls = [], [], [], [], []
+        self.truths = []  # ground_truth/odom
         self.create_subscription(LaserScan, 'scan', self._on_scan, qos_profile_sensor_data)
         self.create_subscription(Odometry, 'odom', self._on_odom, 10)
+        self.create_subscription(Odometry, 'ground_truth/odom', self.truths.append, 10)
         self.create_subscription(Clock, '/clock', self.clocks.append, 10)
         self.create_subscription(UInt32, 'collisions', self.collisions.append, LATCHED)
         self.create_subscription(MarkerArray, 'walls', self.walls.append, LATCHED)
@@ -61,15 +64,17 @@ class Probe(Node):
         """Return the stamps [s] of the scans received."""
         return [conv.seconds_from_stamp(s.header.stamp) for s in self.scans]
 
-    def odom_at(self, stamp_s):
-        """Return the last odometry received with this stamp, None if none."""
-        same = [o for o in self.odoms if conv.seconds_from_stamp(o.header.stamp) == stamp_s]
+    def odom_at(self, stamp_s, truth=False):
+        """Return the last odometry (or ground truth) received with this stamp, None if none."""
+        same = [o for o in (self.truths if truth else self.odoms)
+                if conv.seconds_from_stamp(o.header.stamp) == stamp_s]
         return same[-1] if same else None
 
     def has_scans(self, count):
-        """Tell whether count scans and the odometry of each have arrived."""
+        """Tell whether count scans and the odometry and ground truth of each have arrived."""
         return (len(self.scans) >= count
-                and all(self.odom_at(t) is not None for t in self.scan_times()))
+                and all(self.odom_at(t) is not None and self.odom_at(t, truth=True) is not None
+                        for t in self.scan_times()))
 
 
 @pytest.fixture
@@ -147,6 +152,11 @@ def test_scan_odom_clock_walls_and_cmd_vel_are_exchanged(rig, spin_until):
     assert clock == sorted(clock) and clock[-1] >= times[-1] - 0.1
     odom = probe.odoms[-1]
     assert (odom.header.frame_id, odom.child_frame_id) == ('odom', 'base_link')
+    # Before any reset odom coincides with the world file's frame: the ground truth is equal.
+    truth = probe.odom_at(conv.seconds_from_stamp(odom.header.stamp), truth=True)
+    assert (truth.header.frame_id, truth.child_frame_id) == ('map', 'base_link')
+    np.testing.assert_array_equal(conv.pose_from_odometry(truth), conv.pose_from_odometry(odom))
+    assert probe.walls[-1].markers[0].header.frame_id == 'map'
     pose = conv.pose_from_odometry(odom)
     heading = np.array([math.cos(world.start[2]), math.sin(world.start[2])])
     moved = float(np.dot(pose[:2] - world.start[:2], heading))
@@ -158,7 +168,12 @@ def test_scan_odom_clock_walls_and_cmd_vel_are_exchanged(rig, spin_until):
 
 
 def test_reset_brings_the_robot_back_to_the_start(rig, spin_until):
-    """After ~/reset the robot is at the start, at rest, in attempt 2 with no collisions."""
+    """
+    After ~/reset the robot is at the start, at rest, in attempt 2 with no collisions.
+
+    The ground truth (map frame) shows the jump back; odom goes on from where it was (REP 105:
+    odom is continuous, map -> odom takes the jump).
+    """
     simulator, probe, executor = rig(answer=forward(0.5), real_time_factor=5.0)
     assert spin_until(executor, lambda: probe.has_scans(10), WAIT_S)
     probe.answer = None
@@ -168,10 +183,22 @@ def test_reset_brings_the_robot_back_to_the_start(rig, spin_until):
     reset_at = float(response.message.split()[-2])
     assert spin_until(executor, lambda: (probe.scan_times()[-1] > reset_at + 0.25
                                          and probe.has_scans(len(probe.scans))), WAIT_S)
-    odom = probe.odom_at(probe.scan_times()[-1])
-    np.testing.assert_allclose(conv.pose_from_odometry(odom), simulator.world.start, atol=1e-6)
-    np.testing.assert_allclose(conv.velocity_from_odometry(odom), 0.0, atol=1e-9)
+    last = probe.scan_times()[-1]
+    truth = probe.odom_at(last, truth=True)
+    np.testing.assert_allclose(conv.pose_from_odometry(truth), simulator.world.start, atol=1e-6)
+    np.testing.assert_allclose(conv.velocity_from_odometry(truth), 0.0, atol=1e-9)
     assert simulator.physics.attempt == 2 and probe.collisions[-1].data == 0
+    # odom: no step between two messages longer than the robot drives in one (0.5 m/s, 0.1 s).
+    stamps = [conv.seconds_from_stamp(o.header.stamp) for o in probe.odoms]
+    poses = np.array([conv.pose_from_odometry(o)[:2] for o in probe.odoms])
+    assert stamps == sorted(stamps) and stamps[0] < reset_at < stamps[-1]
+    assert np.linalg.norm(np.diff(poses, axis=0), axis=1).max() <= 0.5 * 0.1 + 1e-6
+    truths = np.array([conv.pose_from_odometry(o)[:2] for o in probe.truths])
+    jumps = np.linalg.norm(np.diff(truths, axis=0), axis=1)
+    assert jumps.max() > 2.0 * 0.5 * 0.1  # the jump back, farther than a step could drive
+    after = conv.pose_from_odometry(probe.odom_at(last))
+    np.testing.assert_allclose(compose(simulator.map_from_odom, after), simulator.world.start,
+                               atol=1e-6)
 
 
 def test_lockstep_holds_time_until_the_scan_is_answered(rig, spin_until):
@@ -226,8 +253,8 @@ def test_lockstep_reset_while_a_scan_is_out_shows_the_reset_pose(rig, spin_until
     probe.cmd_pub.publish(forward(0.5)(0))
     assert spin_until(executor, lambda: probe.has_scans(out + 1), WAIT_S)
     first_after = probe.scans[out]
-    odom = probe.odom_at(conv.seconds_from_stamp(first_after.header.stamp))
-    np.testing.assert_allclose(conv.pose_from_odometry(odom), simulator.world.start, atol=1e-9)
+    truth = probe.odom_at(conv.seconds_from_stamp(first_after.header.stamp), truth=True)
+    np.testing.assert_allclose(conv.pose_from_odometry(truth), simulator.world.start, atol=1e-9)
 
 
 def test_lockstep_gives_up_waiting_after_its_timeout(rig, spin_until):

@@ -1,7 +1,8 @@
 """
 The experiment's ``recorder`` node: hears simulator and planner, keeps what the report needs.
 
-Subscribes ``odom`` (every message: the ground truth of the driven path), ``collisions``,
+Subscribes ``ground_truth/odom`` (every message: the simulator's true pose in the world file's
+frame, which a reset puts back at the start while ``odom`` goes on), ``collisions``,
 ``ehpf/status``, ``ehpf/projected_points``, ``ehpf/local_path``, ``ehpf/evolved_path``, and,
 during attempt 1 only, ``scan`` (the sensed regions) and ``ehpf/local_field`` (the example field
 of the report). It publishes nothing and never answers a scan, so it cannot change the run.
@@ -46,7 +47,7 @@ class Recorder(Node):
         self.recording = Recording()
         self.last_odom_s = float('-inf')  # [s] stamp of the newest odometry heard
         self.first_end_s: float | None = None  # [s] stamp of the status ending attempt 1
-        self.create_subscription(Odometry, 'odom', self._on_odom, DEEP_RELIABLE)
+        self.create_subscription(Odometry, 'ground_truth/odom', self._on_odom, DEEP_RELIABLE)
         self.create_subscription(UInt32, 'collisions', self._on_collisions, DEEP_RELIABLE)
         self.create_subscription(DiagnosticArray, 'ehpf/status', self._on_status, DEEP_RELIABLE)
         self.create_subscription(PoseArray, 'ehpf/projected_points', self._on_projected,

@@ -1,11 +1,17 @@
 """
 The ``simulator`` node: a pymunk world that publishes LaserScan and Odometry and obeys Twist.
 
-Publishes ``scan`` (LaserScan, frame ``base_scan``), ``odom`` (Odometry ``odom`` ->
-``base_link``; the odom frame is the world frame, so the pose is the true world pose),
-``/clock``, ``walls`` (MarkerArray, latched) and ``collisions`` (UInt32, contacts in this
-attempt); subscribes ``cmd_vel`` (Twist); serves ``~/reset`` (Trigger). Every stamp is simulated
-time, which starts at 0.
+Publishes ``scan`` (LaserScan, frame ``scan_frame``), ``odom`` (Odometry ``odom_frame`` ->
+``base_frame``), ``ground_truth/odom`` (Odometry ``map_frame`` -> ``base_frame``: the true pose
+in the world file's frame), ``/clock``, ``walls`` (MarkerArray in ``map_frame``, latched) and
+``collisions`` (UInt32, contacts in this attempt); subscribes ``cmd_vel`` (Twist); serves
+``~/reset`` (Trigger). Every stamp is simulated time, which starts at 0.
+
+Frames follow REP 105. ``odom`` is continuous: ``~/reset`` puts the robot back at the world's
+start, and the jump shows in the ground truth and in ``map_frame`` -> ``odom_frame`` (identity
+until the first reset), never in ``odom``. Where tf2_ros can be imported the node broadcasts
+``map_frame`` -> ``odom_frame`` -> ``base_frame`` at every odometry instant and the static
+``base_frame`` -> ``scan_frame`` (the lidar sits at the base's centre) on ``/tf_static``.
 
 Simulated time advances in physics steps of ``1 / physics_rate_hz``; at every scan instant the
 node publishes /clock, odom, collisions and then the scan, all with the same stamp. Without
@@ -23,6 +29,7 @@ import time
 
 from geometry_msgs.msg import Twist
 from nav_msgs.msg import Odometry
+import numpy as np
 from rclpy.clock import Clock as RosClock, ClockType
 from rclpy.node import Node
 from rclpy.qos import (DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy,
@@ -34,14 +41,12 @@ from std_srvs.srv import Trigger
 from visualization_msgs.msg import MarkerArray
 
 from ehpf_ros import conversions
+from ehpf_ros.frames import compose, IDENTITY, inverse
 from ehpf_ros.nodes.parameters import declare_settings, Setting
 from ehpf_ros.nodes.runner import run
 from ehpf_ros.physics import beam_increment, DriveLimits, Lidar, PhysicsWorld, WallGeometry
 from ehpf_ros.world import load_world
 
-SCAN_FRAME = 'base_scan'
-ODOM_FRAME = 'odom'
-BASE_FRAME = 'base_link'
 MAX_LAG_WALL_S = 0.25  # [s] wall time of simulation the node catches up on after a stall
 MAX_TICK_S = 0.01  # [s] longest wall period of the stepping timer
 MIN_TICK_S = 0.001  # [s] shortest wall period of the stepping timer
@@ -53,6 +58,10 @@ LATCHED = QoSProfile(depth=1, history=HistoryPolicy.KEEP_LAST,
 
 SETTINGS = {
     'world': Setting('two_walls', 'world: a name under config/worlds/ or a path to a YAML file'),
+    'map_frame': Setting('map', 'frame of the world file: the ground truth and the walls'),
+    'odom_frame': Setting('odom', 'frame of the odometry, continuous across resets (REP 105)'),
+    'base_frame': Setting('base_link', 'frame of the robot, its centre (the odometry\'s child)'),
+    'scan_frame': Setting('base_scan', 'frame of the scans, at the base\'s centre'),
     'physics_rate_hz': Setting(100.0, 'physics steps per simulated second [Hz]', 20.0, 1000.0),
     'scan_rate_hz': Setting(10.0, 'scans per simulated second [Hz]', 0.5, 100.0),
     # Above the scan rate, a consumer that takes one message a topic per executor wait (as
@@ -113,17 +122,19 @@ class Simulator(Node):
         self._started = False
         self._credit_s = 0.0  # [s] simulated time the pacing allows ahead
         self._last_pace_wall_s = time.monotonic()
+        self.map_from_odom = np.array(IDENTITY)  # jumps at each reset; odom does not
 
         self.scan_pub = self.create_publisher(LaserScan, 'scan', qos_profile_sensor_data)
         self.odom_pub = self.create_publisher(Odometry, 'odom', 10)
+        self.truth_pub = self.create_publisher(Odometry, 'ground_truth/odom', 10)
         self.clock_pub = self.create_publisher(Clock, '/clock', 10)
         self.walls_pub = self.create_publisher(MarkerArray, 'walls', LATCHED)
         self.collisions_pub = self.create_publisher(UInt32, 'collisions', LATCHED)
         self.cmd_sub = self.create_subscription(Twist, 'cmd_vel', self._on_cmd_vel, 10)
         self.reset_srv = self.create_service(Trigger, '~/reset', self._on_reset)
-        self.tf_broadcaster = self._make_tf_broadcaster()
+        self.tf_broadcaster = self._make_tf_broadcasters()
         self.walls_pub.publish(conversions.wall_markers(
-            self.physics.segments, self.world.wall_thickness_m, 0.0, ODOM_FRAME))
+            self.physics.segments, self.world.wall_thickness_m, 0.0, self.map_frame))
         self.add_post_set_parameters_callback(self._on_parameters_set)
         self._wall_clock = RosClock(clock_type=ClockType.STEADY_TIME)
         self._timer = self._make_timer()
@@ -137,6 +148,10 @@ class Simulator(Node):
 
     def _read_parameters(self, value: dict):
         self.world_name = value['world']
+        self.map_frame = value['map_frame']
+        self.odom_frame = value['odom_frame']
+        self.base_frame = value['base_frame']
+        self.scan_frame = value['scan_frame']
         self.physics_rate_hz = value['physics_rate_hz']
         self.scan_rate_hz = value['scan_rate_hz']
         self.odom_rate_hz = value['odom_rate_hz']
@@ -242,20 +257,26 @@ class Simulator(Node):
         self.physics.step()
 
     def _publish_instant(self, scan: bool):
-        """Publish /clock and odom (and, at a scan instant, collisions then scan) stamped now."""
+        """Publish /clock, odom, the ground truth (at a scan instant collisions, scan) now."""
         stamp_s = self.physics.time_s
         pose = self.physics.pose
+        odom_pose = compose(inverse(self.map_from_odom), pose)
         self.clock_pub.publish(conversions.clock_message(stamp_s))
         self.odom_pub.publish(conversions.odometry_message(
-            pose, self.physics.velocity, stamp_s, ODOM_FRAME, BASE_FRAME))
+            odom_pose, self.physics.velocity, stamp_s, self.odom_frame, self.base_frame))
+        self.truth_pub.publish(conversions.odometry_message(
+            pose, self.physics.velocity, stamp_s, self.map_frame, self.base_frame))
         if self.tf_broadcaster is not None:
-            self.tf_broadcaster.sendTransform(
-                conversions.transform_message(pose, stamp_s, ODOM_FRAME, BASE_FRAME))
+            self.tf_broadcaster.sendTransform([
+                conversions.transform_message(self.map_from_odom, stamp_s, self.map_frame,
+                                              self.odom_frame),
+                conversions.transform_message(odom_pose, stamp_s, self.odom_frame,
+                                              self.base_frame)])
         if not scan:
             return
         self.collisions_pub.publish(conversions.count_message(self.physics.contacts))
         self.scan_pub.publish(conversions.laser_scan_message(
-            self.lidar.scan(pose), stamp_s, SCAN_FRAME, float(self.lidar.angles[0]),
+            self.lidar.scan(pose), stamp_s, self.scan_frame, float(self.lidar.angles[0]),
             beam_increment(self.world.sensor), self.lidar.range_min_m, self.lidar.range_max_m,
             scan_time=self.scan_period_s))
         self.scans_published += 1
@@ -286,7 +307,10 @@ class Simulator(Node):
             self._advance()
 
     def _on_reset(self, request: Trigger.Request, response: Trigger.Response):
+        # Odometry goes on from where the robot was: the jump is map -> odom's (REP 105).
+        odom_pose = compose(inverse(self.map_from_odom), self.physics.pose)
         attempt = self.physics.reset()
+        self.map_from_odom = compose(self.physics.pose, inverse(odom_pose))
         self._last_command_s = None
         # In lockstep the scan that is out still gets its answer before time goes on (and
         # nothing is published in between), so every later scan shows the reset robot.
@@ -298,14 +322,19 @@ class Simulator(Node):
 
     # --- tf -----------------------------------------------------------------------------
 
-    def _make_tf_broadcaster(self):
+    def _make_tf_broadcasters(self):
+        """Return the TF broadcaster and send the static base -> scan; None without tf2_ros."""
         try:
-            from tf2_ros import TransformBroadcaster
+            from tf2_ros import StaticTransformBroadcaster, TransformBroadcaster
         except ImportError:
             self.get_logger().info(
-                f'tf2_ros cannot be imported here: not broadcasting {ODOM_FRAME} -> '
-                f'{BASE_FRAME} (odom carries the same pose)')
+                f'tf2_ros cannot be imported here: not broadcasting {self.map_frame} -> '
+                f'{self.odom_frame} -> {self.base_frame} -> {self.scan_frame} (odom and '
+                'ground_truth/odom carry the poses, the scans are taken at the base)')
             return None
+        self._static_broadcaster = StaticTransformBroadcaster(self)
+        self._static_broadcaster.sendTransform(conversions.transform_message(
+            IDENTITY, 0.0, self.base_frame, self.scan_frame))
         return TransformBroadcaster(self)
 
 
