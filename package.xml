@@ -11,7 +11,10 @@
   <maintainer email="ehpf-ros@example.org">ehpf_ros developers</maintainer>
   <license>Apache-2.0</license>
 
+  <!-- Run dependencies: every third-party module ehpf_ros/ and launch/ import, by its rosdep
+       key; test/test_package_xml.py keeps this list and the imports the same. -->
   <exec_depend>rclpy</exec_depend>
+  <exec_depend>rcl_interfaces</exec_depend>
   <exec_depend>builtin_interfaces</exec_depend>
   <exec_depend>diagnostic_msgs</exec_depend>
   <exec_depend>geometry_msgs</exec_depend>
@@ -21,17 +24,21 @@
   <exec_depend>std_msgs</exec_depend>
   <exec_depend>std_srvs</exec_depend>
   <exec_depend>visualization_msgs</exec_depend>
+  <exec_depend>ament_index_python</exec_depend>
   <exec_depend>python3-deap</exec_depend>
   <exec_depend>python3-matplotlib</exec_depend>
   <exec_depend>python3-numpy</exec_depend>
   <exec_depend>python3-pymunk-pip</exec_depend>
   <exec_depend>python3-scipy</exec_depend>
+  <exec_depend>python3-shapely</exec_depend>
   <exec_depend>python3-yaml</exec_depend>
-  <!-- Optional: the odom -> base_link transform is broadcast when tf2_ros is importable. -->
+  <!-- Optional: TF (map -> odom -> base_link, base_link -> base_scan; the scan's mount). -->
   <exec_depend>tf2_ros_py</exec_depend>
   <!-- Optional: `ros2 launch ehpf_ros ehpf.launch.py`. -->
   <exec_depend>launch</exec_depend>
   <exec_depend>launch_ros</exec_depend>
+  <!-- Not declared: qdldl, which rosdep has no key for; field.py falls back to SciPy's SuperLU
+       without it (README: pip install qdldl). -->
 
   <test_depend>ament_flake8</test_depend>
   <test_depend>ament_pep257</test_depend>
