@@ -13,6 +13,7 @@ from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import qos_profile_sensor_data
+from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import LaserScan
 from std_msgs.msg import UInt32
 
@@ -421,3 +422,32 @@ def test_a_shorter_scan_range_than_the_world_files_is_planned_with(
         scan_message(world, world.start, 1.0, range_m=1.0))
     assert sensor.range_m == pytest.approx(1.0) and sensor.full_circle
     assert np.linalg.norm(point - np.array(world.start[:2])) < 1.0
+
+
+def test_before_any_scan_the_node_clock_stamps_the_status(ros_context, ros_namespace,
+                                                          spin_until):
+    """use_sim_time: a goal refused before the first scan is stamped with /clock's time."""
+    executor = SingleThreadedExecutor(context=ros_context)
+    watcher = Watcher(ros_context, ros_namespace)
+    clock_pub = watcher.create_publisher(Clock, 'clock', 10)
+    planner = Planner(context=ros_context, namespace=ros_namespace,
+                      cli_args=['--ros-args', '-r', f'/clock:={ros_namespace}/clock'],
+                      parameter_overrides=[Parameter('use_sim_time', value=True)])
+    try:
+        for node in (watcher, planner):
+            executor.add_node(node)
+        assert spin_until(executor, lambda: clock_pub.get_subscription_count() > 0, REPLY_S)
+        clock_pub.publish(conv.clock_message(123.4))
+        assert spin_until(executor,
+                          lambda: planner.get_clock().now().nanoseconds == 123_400_000_000,
+                          REPLY_S)
+        watcher.goal_pub.publish(conv.pose_stamped_message((12.0, 3.0), 0.0))
+        assert spin_until(executor, lambda: watcher.statuses, REPLY_S)
+        status = watcher.statuses[-1]
+        assert status.state is PlannerState.INVALID_INPUT
+        assert 'outside the bounds' in status.message
+        assert status.stamp_s == pytest.approx(123.4)
+    finally:
+        executor.shutdown()
+        planner.destroy_node()
+        watcher.destroy_node()

@@ -191,6 +191,8 @@ class Optimiser(Node):
         self._pending: tuple[PlannerStatus, int] | None = None  # attempt end being waited on
         self._pending_timer = None
         self._dirty = False  # memory changed since the last save
+        # Steady: the wait it times (the planner's last messages of an attempt in transit) is
+        # wall time, whatever clock the robot's stamps come from.
         self._wall_clock = RosClock(clock_type=ClockType.STEADY_TIME)
 
         self.route_pub = self.create_publisher(Path, 'ehpf/evolved_path', LATCHED)
