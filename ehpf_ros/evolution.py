@@ -287,6 +287,8 @@ class RouteCostModel:
         self.step = sensed_map.grid.resolution / 2.0
         unknown = sensed_map.unknown
         forbidden = sensed_map.blocked(robot_radius_m, hard_margin_m)
+        # The distance a sample must keep from the nearest obstacle [m], by the sample's cell.
+        self._limit = np.full(self.grid.shape, robot_radius_m + hard_margin_m)
         if endpoints:
             contact = sensed_map.blocked(robot_radius_m, 0.0)
             centres = self.grid.centres()
@@ -295,13 +297,16 @@ class RouteCostModel:
                 point = np.asarray(point, dtype=float).reshape(2)
                 close = np.linalg.norm(centres - point, axis=-1) <= escape
                 forbidden = np.where(close, contact, forbidden)
+                self._limit[close] = robot_radius_m
+        self._unknown_forbidden = np.zeros_like(unknown)
         if mode is Mode.CONSERVATIVE:
             allowed_unknown = np.zeros_like(unknown)
             for point in endpoints:
                 cell = self.grid.cell_of(np.asarray(point, dtype=float).reshape(2))
                 if self.grid.contains(cell):
                     allowed_unknown[cell[0], cell[1]] = True
-            forbidden = forbidden | (unknown & ~allowed_unknown)
+            self._unknown_forbidden = unknown & ~allowed_unknown
+            forbidden = forbidden | self._unknown_forbidden
         near = sensed_map.blocked(robot_radius_m, hard_margin_m if margin_m is None
                                   else max(margin_m, hard_margin_m))
         self.unknown_price = settings.unknown_cost_per_m if mode is Mode.EXPLORE else 0.0
@@ -311,13 +316,20 @@ class RouteCostModel:
         self._distance = sensed_map.distance_function()
 
     def _lookup(self, points: np.ndarray):
-        """Return (forbidden, unknown, price) per sample point; outside is forbidden."""
+        """
+        Return (forbidden, unknown, price) per sample point; outside is forbidden.
+
+        Nearness to obstacles is measured from the sample itself, not from its cell's centre
+        (which may lie half a cell diagonal away): a route then keeps the hard margin less only
+        the rounding of the obstacles' cells, never twice that.
+        """
         cells = self.grid.cell_of(points)
         inside = self.grid.contains(cells)
         rows = np.where(inside, cells[:, 0], 0)
         cols = np.where(inside, cells[:, 1], 0)
-        return (self.forbidden[rows, cols] | ~inside, self.unknown[rows, cols] & inside,
-                self.price[rows, cols])
+        close = self._distance(points) <= self._limit[rows, cols]
+        return (close | self._unknown_forbidden[rows, cols] | ~inside,
+                self.unknown[rows, cols] & inside, self.price[rows, cols])
 
     def segment_figures(self, starts: np.ndarray, ends: np.ndarray):
         """Return per segment: length [m], unknown [m], priced cost, forbidden [m] (or so)."""

@@ -15,6 +15,8 @@ Points are (x, y) [m] in the world frame; routes are (M, 2) arrays from start to
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import dijkstra
@@ -66,13 +68,21 @@ class ProvenPaths:
 
 def route_model(sensed: SensedMap, clearance: Clearance, mode: Mode, start_xy,
                 goal_xy) -> RouteCostModel:
-    """Return the cost model every route of the planner is planned on (hard margin, prices)."""
-    settings = EvolutionSettings(margin_m=clearance.route_margin_m,
-                                 hard_margin_m=clearance.hard_margin_m)
-    return RouteCostModel(sensed, clearance.radius_m, clearance.hard_margin_m, Mode.parse(mode),
+    """
+    Return the cost model every route the planner plans itself is planned on.
+
+    Cells within the hard margin and half a cell diagonal of an obstacle are forbidden: the map
+    measures between cell centres, so a point of a route may lie that much nearer to an
+    obstacle's centre than its cell does, and the planner drives what it plans at once. (The
+    optimiser's routes are checked at the check margin only, so that they are not refused.)
+    """
+    hard = clearance.hard_margin_m + sensed.grid.resolution * math.sqrt(0.5)
+    settings = EvolutionSettings(margin_m=max(clearance.route_margin_m, hard),
+                                 hard_margin_m=hard)
+    return RouteCostModel(sensed, clearance.radius_m, hard, Mode.parse(mode),
                           settings, endpoints=(np.asarray(start_xy, float),
                                                np.asarray(goal_xy, float)),
-                          margin_m=clearance.route_margin_m)
+                          margin_m=settings.margin_m)
 
 
 def pulled(path: np.ndarray, model: RouteCostModel) -> np.ndarray:

@@ -50,7 +50,7 @@ class RouteRecord:
 
     kind: RouteKind | None = None  # of the route followed now (None: exploring)
     bets: int = 0  # routes through unseen space taken up
-    bets_abandoned: int = 0  # of those, given up for the known way
+    bets_abandoned: int = 0  # of those, given up (blocked or over budget) for the known way
     refused: int = 0  # routes refused by the clearance check
     replans: int = 0  # routes replanned on the way (blocked, stuck or over budget)
     abandoned_at: list[tuple[float, float]] = field(default_factory=list)  # (x, y) [m]
@@ -152,6 +152,14 @@ class RouteFollower:
                              f'{path_length(route):.2f} m) is refused: {reason}; a route the '
                              'planner cannot drive is a defect of the optimiser'))
                 route = None
+        if route is not None and self.proven:
+            known = self.known_route(xy, driven)
+            if known is not None and not self._better_than(route, known):
+                logs.append(('info', f'the evolved route ({path_length(route):.2f} m) is no '
+                             f'better than the known way ({path_length(known):.2f} m)'))
+                self._take(known, xy, 'the known way (shorter than the evolved route)', logs,
+                           RouteKind.PROVEN)
+                return logs
         if route is not None:
             self._take(route, xy, 'the evolved route', logs)
         elif self.proven:
@@ -174,11 +182,13 @@ class RouteFollower:
         model = route_model(self.sensed, self.clearance, Mode.EXPLORE, route[0], route[-1])
         return model.figures(route)['unknown_m']
 
-    def _take(self, route: np.ndarray, xy, what: str, logs: list):
+    def _take(self, route: np.ndarray, xy, what: str, logs: list,
+              kind: RouteKind | None = None):
+        """Follow ``route`` from ``xy``; its kind by the unseen space it crosses, unless given."""
         route = np.array(route, dtype=float)
         route[0] = np.asarray(xy, dtype=float)  # within START_TOLERANCE_M, or planned from here
         unknown = self._unknown_m(route)
-        kind = route_kind(unknown)
+        kind = kind or route_kind(unknown)
         if kind is RouteKind.BET:
             self.record.bets += 1
         self.record.kind = kind
@@ -193,7 +203,7 @@ class RouteFollower:
             self.route, self.record.kind = None, None
             logs.append(('warn', f'{why}, and no known way to the goal: exploring'))
             return False
-        self._take(way, xy, f'the known way ({why})', logs)
+        self._take(way, xy, f'the known way ({why})', logs, RouteKind.PROVEN)
         return True
 
     def known_route(self, xy, driven) -> np.ndarray | None:
@@ -271,7 +281,7 @@ class RouteFollower:
         self.record.bets_abandoned += 1
         self.record.abandoned_at.append((float(xy[0]), float(xy[1])))
         self._take(way, xy, 'the known way (the bet on unseen space went over its budget)',
-                   logs)
+                   logs, RouteKind.PROVEN)
         return logs
 
     def replan(self, xy, driven_m: float, driven, why: str) -> list[tuple[str, str]]:
@@ -292,12 +302,29 @@ class RouteFollower:
             if bet is not None and self._worth_it(bet, known, driven_m):
                 self._take(bet, xy, f'a route replanned on the map ({why})', logs)
                 return logs
+        if self.record.kind is RouteKind.BET:  # the bet ends here, for what is known
+            self.record.bets_abandoned += 1
+            self.record.abandoned_at.append((float(xy[0]), float(xy[1])))
         if known is not None:
-            self._take(known, xy, f'the known way ({why})', logs)
+            self._take(known, xy, f'the known way ({why})', logs, RouteKind.PROVEN)
         else:
             self.route, self.record.kind = None, None
             logs.append(('warn', f'{why}, and the map leaves no route: exploring'))
         return logs
+
+    def _better_than(self, route: np.ndarray, known: np.ndarray) -> bool:
+        """
+        Whether an offered route beats the known way from the start.
+
+        The optimiser plans at the hard margin, where a driven path that passed closer may be
+        no route at all, so its best can be longer than the way already driven: a route over
+        known space must be shorter, a bet worth its price (:meth:`_worth_it`).
+        """
+        route = np.array(route, dtype=float)
+        route[0] = known[0]
+        if route_kind(self._unknown_m(route)) is RouteKind.PROVEN:
+            return path_length(route) < path_length(known) - MIN_GAIN_M
+        return self._worth_it(route, known, 0.0)
 
     def _worth_it(self, bet: np.ndarray, known: np.ndarray | None, driven_m: float) -> bool:
         if known is None:

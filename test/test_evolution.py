@@ -102,7 +102,8 @@ def test_route_is_safe_refuses_sensed_walls_and_in_conservative_mode_unknown_spa
     assert route_is_safe(beside, sensed, RADIUS, Mode.CONSERVATIVE)
     assert route_is_safe(into_unknown, sensed, RADIUS, Mode.EXPLORE)
     assert not route_is_safe(into_unknown, sensed, RADIUS, Mode.CONSERVATIVE)
-    grazing = np.array([[1.0, 0.5], [2.025 - RADIUS - 0.02, 2.0]])  # edge 2 cm from the wall
+    # Its edge 2 cm from the wall midway (an end may be that close: the robot stands there).
+    grazing = np.array([[1.0, 0.5], [2.025 - RADIUS - 0.02, 2.0], [1.0, 3.5]])
     assert not route_is_safe(grazing, sensed, RADIUS, Mode.EXPLORE)
     assert not route_is_safe(np.array([[1.0, 0.5]]), sensed, RADIUS, Mode.EXPLORE)
     assert not route_is_safe(np.array([[1.0, 0.5], [np.nan, 1.0]]), sensed, RADIUS, 'explore')

@@ -8,7 +8,9 @@ import pytest
 from ehpf_ros.local_planner import PlannerConfig, segment_blocked
 from ehpf_ros.local_problem import clean_ranges
 from ehpf_ros.control import lookahead_point, wrap_angle
-from ehpf_ros.clearance import WALL_MARGIN_M
+from ehpf_ros.clearance import Clearance, WALL_MARGIN_M
+from ehpf_ros.known_way import ProvenPaths
+from ehpf_ros.route_following import RouteFollower, RouteKind
 from ehpf_ros.evolution import Mode
 from ehpf_ros.navigator import (ALIGN_RAD, expected_return, goal_enclosed, Navigator,
                                 NavigatorConfig, RobotModel, ScanView)
@@ -360,45 +362,79 @@ def test_after_a_restart_the_proven_path_alone_leads_to_the_goal():
 
 
 def bet_world():
-    """Return a world with a wall across it and one door high up: below it stays unseen."""
-    return World(name='door_high', bounds=(0.0, 0.0, 10.0, 10.0), wall_thickness_m=0.1,
-                 walls=((5.0, 0.0, 5.0, 7.0),), robot_radius_m=0.2,
-                 start=(1.5, 5.0, 0.0), goal=(8.5, 5.0),
+    """Return a world with a wall across it and a door at the top: below it stays unseen."""
+    return World(name='door_high', bounds=(0.0, 0.0, 10.0, 16.0), wall_thickness_m=0.1,
+                 walls=((5.0, 0.0, 5.0, 14.0),), robot_radius_m=0.2,
+                 start=(1.5, 3.0, 0.0), goal=(8.5, 3.0),
                  sensor=load_world('two_walls').sensor)
 
 
+BET = np.array([[1.5, 3.0], [4.0, 1.0], [6.0, 1.0], [8.5, 3.0]])  # through the unseen wall
+
+
+def door_path(world):
+    """Return a collision-free path (every ~5 cm) from start to goal through the far door."""
+    corners = np.array([world.start[:2], [5.0, 15.0], world.goal])
+    return np.vstack([np.linspace(a, b, int(np.linalg.norm(b - a) / 0.05), endpoint=False)
+                      for a, b in zip(corners[:-1], corners[1:])] + [corners[-1:]])
+
+
 @pytest.mark.parametrize('mode', [Mode.EXPLORE, Mode.CONSERVATIVE])
-def test_a_bet_below_the_wall_is_blocked_and_the_known_way_taken(mode):
-    """A route through the unseen bottom of the wall: a bet, blocked, never far over budget."""
+def test_a_bet_below_the_door_is_blocked_and_the_known_way_taken(mode):
+    """The door path proven, nothing sensed: a short bet below, blocked, given up in budget."""
     world = bet_world()
-    navigator, physics = first_attempt(world, route_mode=mode)
-    first = navigator.path_length_m
-    bet = np.array([world.start[:2], [4.0, 2.0], [6.0, 2.0], world.goal])
-    physics, steps = second_attempt(world, navigator, physics, bet)
-    assert navigator.state is PlannerState.GOAL_REACHED and physics.contacts == 0
-    end = steps[-1].statuses[-1]
+    proven = door_path(world)
+    navigator = Navigator(RobotModel.of(world), NavigatorConfig(attempts=2, route_mode=mode))
+    assert navigator.add_proven_path(proven)
+    navigator.attempt = 1
+    physics, steps = second_attempt(world, navigator, PhysicsWorld(world, PHYSICS_DT_S), BET)
+    assert navigator.state is PlannerState.FINISHED and physics.contacts == 0
+    end = steps[-1].statuses[-2]  # the goal, before FINISHED
+    best = path_length(proven)
     if mode is Mode.CONSERVATIVE:  # a route over unseen space is no route for it
         assert end.routes_refused == 1 and end.bets == 0
-        assert navigator.path_length_m <= 1.01 * first
+        assert navigator.path_length_m <= 1.01 * best
     else:
-        assert end.bets >= 1 and end.routes_refused == 0 and navigator.route_replans >= 1
-        assert navigator.path_length_m <= (1.0 + navigator.config.explore_budget) * first + 0.2
+        assert end.routes_refused == 0 and end.bets >= 1
+        assert end.bets_abandoned == 1 and len(end.abandoned_at) == 1
+        assert end.abandoned_at[0][0] < 5.0  # before the wall
+        assert navigator.path_length_m <= (1.0 + navigator.config.explore_budget) * best
 
 
-def test_a_bet_that_cannot_pay_off_is_given_up_where_it_stands():
-    """A bet through unseen space longer than the budget allows: given up at once, marked."""
+def follower_with_a_bet(world, proven):
+    """Return a route follower on an empty map that has taken up BET, ``proven`` known."""
+    paths = ProvenPaths()
+    paths.add(proven)
+    follower = RouteFollower(SensedMap.for_world(world), Clearance(world.robot_radius_m),
+                             paths, world.goal, Mode.EXPLORE, 0.25, 3, ALIGN_RAD)
+    follower.offer(BET)
+    follower.begin(world.start[:2], [world.start[:2]])
+    return follower
+
+
+def test_a_bet_is_given_up_once_the_way_back_and_on_exceeds_the_budget():
+    """Best 25 m, budget 25 %: 3.2 m out and the same back is too much, 0.2 m is not."""
     world = bet_world()
-    navigator, physics = first_attempt(world)
-    first = navigator.path_length_m
-    detour = np.array([world.start[:2], [1.5, 0.6], [9.4, 0.6], [9.4, 9.4], [6.0, 9.4],
-                       world.goal])
-    assert path_length(detour) > 1.5 * first
-    physics, steps = second_attempt(world, navigator, physics, detour)
-    assert navigator.state is PlannerState.GOAL_REACHED and physics.contacts == 0
-    end = steps[-1].statuses[-1]
-    assert end.bets == 1 and end.bets_abandoned == 1 and len(end.abandoned_at) == 1
-    assert np.linalg.norm(np.subtract(end.abandoned_at[0], world.start[:2])) < 0.3
-    assert navigator.path_length_m <= 1.01 * first
+    proven = np.array([world.start[:2], [5.0, 15.0], world.goal])  # 25 m, by the door
+    follower = follower_with_a_bet(world, proven)
+    assert follower.record.kind is RouteKind.BET and follower.record.bets == 1
+    best = follower.proven.best_length_m
+    here = BET[1]  # 3.2 m along the bet; the way back is the bet back to the start
+    driven = np.array([world.start[:2], here])
+    back_and_on = path_length(np.array([here, world.start[:2]])) + best
+    slack = follower.budget_slack_m
+    assert path_length(driven) + back_and_on + slack > 1.25 * best  # so it must be given up
+    way = follower.budget_exceeded(here, path_length(driven), driven, stamp_s=0.0)
+    assert way is not None and path_length(way) == pytest.approx(back_and_on, rel=0.02)
+    # Checked again only after BUDGET_CHECK_S, and not while the sum stays within it.
+    assert follower.budget_exceeded(here, 0.0, driven, stamp_s=0.1) is None
+    near = world.start[:2] + np.array([0.2, 0.0])
+    assert follower.budget_exceeded(near, 0.2, np.array([world.start[:2], near]),
+                                    stamp_s=10.0) is None
+    logs = follower.abandon(here, way)
+    assert follower.record.bets_abandoned == 1 and follower.record.abandoned_at == [
+        (here[0], here[1])]
+    assert follower.record.kind is RouteKind.PROVEN and logs
 
 
 def test_a_known_wall_at_the_edge_of_a_narrow_view_does_not_call_for_a_return():
