@@ -1,0 +1,85 @@
+"""
+Three attempts on the hardest worlds the backslide suite found: no attempt worse than the best.
+
+Each world runs as the nodes run it, without ROS: the planner's navigator on the physics world
+and its lidar, the optimiser's map and route evolution between attempts (its seed per attempt,
+the route it kept), the world reset between attempts. The bounds are the promise, not the
+figures reached: no failure after a success; in CONSERVATIVE mode no attempt longer than the
+best earlier one by more than tracking noise; in EXPLORE mode none beyond the explore budget.
+"""
+
+import math
+
+import pytest
+
+from ehpf_ros.evolution import Attempt, evolve_route, Mode, NoSafeRouteError
+from ehpf_ros.navigator import Navigator, NavigatorConfig, RobotModel
+from ehpf_ros.physics import Lidar, PhysicsWorld, WallGeometry
+from ehpf_ros.sensed_map import SensedMap
+from ehpf_ros.status import PlannerState
+from ehpf_ros.worldgen import backslide_suite
+
+PHYSICS_DT_S = 0.01  # [s] the simulator's default physics step
+STEPS_PER_SCAN = 10  # 10 Hz scans
+MAX_ATTEMPT_S = 400.0  # [s] simulated, as the evaluation bench
+TRACKING_NOISE = 0.01  # conservative: at most 1 % over the best earlier attempt
+HARDEST = ('posts_r18_fov180_1', 'rooms_r15_fov180_2', 'trap_r22_fov270_9',
+           'crossing_r20_fov180_54')
+
+
+def attempts(world, mode: Mode, count: int = 3) -> list[tuple[bool, float, int]]:
+    """Return (reached, length [m], contacts) of each attempt, run as the nodes run them."""
+    physics = PhysicsWorld(world, PHYSICS_DT_S)
+    lidar = Lidar(world.sensor, WallGeometry.of(physics.segments, physics.half_thickness_m))
+    navigator = Navigator(RobotModel.of(world), NavigatorConfig(attempts=count, route_mode=mode))
+    sensed = SensedMap.for_world(world)
+    memory, route, outcomes = [], None, []
+    for k in range(1, count + 1):
+        if k > 1:
+            physics.reset()
+            navigator.wait_for_route(navigator.last_stamp_s)
+            navigator.begin_attempt(None if route is None else route.via_points,
+                                    navigator.last_stamp_s)
+        began, contacts = physics.time_s, physics.contacts
+        while physics.time_s - began < MAX_ATTEMPT_S:
+            pose = physics.pose
+            ranges = lidar.scan(pose)
+            sensed.add_scan(pose[:2], lidar.angles + pose[2], ranges, world.sensor.range_m)
+            step = navigator.step(physics.time_s, pose, lidar.angles, ranges, lidar.range_min_m)
+            if step.attempt_ended:
+                break
+            physics.set_command(*step.command)
+            physics.step(STEPS_PER_SCAN)
+        reached = navigator.state in (PlannerState.GOAL_REACHED, PlannerState.FINISHED)
+        outcomes.append((reached, navigator.path_length_m, physics.contacts - contacts))
+        memory.append(Attempt(navigator.projected_points, navigator.driven_path, reached))
+        try:
+            route = evolve_route(memory, sensed, world.start[:2], world.goal,
+                                 world.robot_radius_m, mode, seed=k, previous=route)
+        except NoSafeRouteError:
+            route = None  # the optimiser publishes an empty route: the known way
+    return outcomes
+
+
+@pytest.fixture(scope='module')
+def hardest():
+    """Return the hardest worlds of the backslide suite, by name."""
+    return {w.name: w for w in backslide_suite(60, 0) if w.name in HARDEST}
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize('mode', [Mode.CONSERVATIVE, Mode.EXPLORE])
+@pytest.mark.parametrize('name', HARDEST)
+def test_no_attempt_is_worse_than_the_best_before_it(hardest, name, mode):
+    """No failure after a success, no contact, no attempt beyond its allowance over the best."""
+    allowance = TRACKING_NOISE if mode is Mode.CONSERVATIVE else \
+        NavigatorConfig().explore_budget
+    best = math.inf
+    for k, (reached, length, contacts) in enumerate(attempts(hardest[name], mode), start=1):
+        assert contacts == 0, f'attempt {k}'
+        if math.isfinite(best):
+            assert reached, f'attempt {k} failed after a success'
+            assert length <= (1.0 + allowance) * best, f'attempt {k}: {length:.2f} m'
+        if reached:
+            best = min(best, length)
+    assert math.isfinite(best)  # every one of these worlds is solved in attempt 1
