@@ -26,7 +26,7 @@ from ehpf_ros.world import load_world
 
 SCAN_STEP_M = 0.25  # [m] travelled between scans of the emulated drive
 REPLAN_GENERATIONS = 15  # generations of a replan mid-attempt (the planner's budget is small)
-TARGET_RATIO = 1.08  # issue 6: attempt 3 at most this times the shortest path (aim 1.03)
+TARGET_RATIO = 1.08  # the target: attempt 3 at most this times the shortest path (aim 1.03)
 
 # Attempt 1 on two_walls: towards the gap above wall 1, back (a dead end it feared), then round
 # the lower end of wall 1 and the lower end of wall 2.

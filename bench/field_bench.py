@@ -1,5 +1,5 @@
 """
-Benchmark of the harmonic field solver against red-black SOR (issue 3, item 6).
+Benchmark of the harmonic field solver against red-black SOR.
 
 Run as ``python bench/field_bench.py``. On open and cluttered square grids of 40, 80, 160 and
 320 cells a side it times ``field.solve_field`` (median of several runs) and a vectorised

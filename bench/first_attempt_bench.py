@@ -1,5 +1,5 @@
 """
-Figures of the offline first attempt (issue 5): lengths against the shortest disk path.
+Figures of the offline first attempt: lengths against the shortest disk path.
 
 Run as ``python bench/first_attempt_bench.py [--no-suite]``. It drives
 :func:`ehpf_ros.local_planner.simulate_first_attempt` on two_walls and house, on two_walls from
@@ -29,7 +29,7 @@ from ehpf_ros.worldgen import evaluation_suite  # noqa: E402
 SHIFTS_M = (-0.05, 0.0, 0.05)  # [m] start moved in x and in y
 TURNS_DEG = (-10.0, 0.0, 10.0)  # [deg] start turned
 SUITE = (16, 0)  # worlds, seed of worldgen.evaluation_suite
-TARGET_RATIO = 1.5  # issue 5 (aim 1.25)
+TARGET_RATIO = 1.5  # the first attempt's target (aim 1.25)
 
 
 def ratio_of(world, label: str) -> float:

@@ -1,5 +1,5 @@
 """
-Benchmark of the planner core (issue 5): where the time from a scan to its segment goes.
+Benchmark of the planner core: where the time from a scan to its segment goes.
 
 Run as ``python bench/planner_bench.py``. It drives the offline first attempt on two_walls once
 (:func:`ehpf_ros.local_planner.simulate_first_attempt`), then replays every scan of it through
@@ -30,7 +30,7 @@ from ehpf_ros.world import load_world  # noqa: E402
 
 WORLD = 'two_walls'
 REPEATS = 5  # replays of the whole attempt
-TARGET_MEDIAN_MS = 10.0  # issue 5: median from a scan to its cmd_vel
+TARGET_MEDIAN_MS = 10.0  # the target: median from a scan to its cmd_vel
 STAGES = ('local_problem_ms', 'projection_ms', 'field_ms', 'descent_ms', 'total_ms')
 
 

@@ -27,7 +27,7 @@ from ehpf_ros.physics import (beam_angles, cast_rays, cast_rays_pymunk, Lidar, P
                               WallGeometry)
 from ehpf_ros.world import load_world
 
-TARGET_RTF = 50.0  # issue 4: headless, 360 beams at 10 Hz, physics at 100 Hz
+TARGET_RTF = 50.0  # the target: headless, 360 beams at 10 Hz, physics at 100 Hz
 PHYSICS_RATE_HZ = 100.0
 SCAN_RATE_HZ = 10.0
 CRUISE_MPS = 0.5  # [m/s]

@@ -1,7 +1,7 @@
 """
 The optimiser's route evolution: from the attempts so far and the sensed map to the next route.
 
-Issue 6, item 1, after the paper's section 2.2.1: remove the repeated and back-and-forth moves
+After the paper's section 2.2.1: remove the repeated and back-and-forth moves
 of an attempt, take straight moves wherever the map allows, smooth the curves, then let a DEAP
 genetic algorithm move the via points (and change their number) to minimise
 

@@ -1,11 +1,10 @@
 """
 One planning step per scan: local problem -> projected point q_p -> local field -> segment.
 
-:func:`plan_step` is what the planner node calls on each scan; :func:`segment_blocked` tells it
-when a newly seen obstacle blocks the segment it is driving, so that it replans early. The
-local boundary value problem is the paper's eq. 3: V = 1 at the robot's cell, V = 0 at q_p's
-cell, homogeneous Neumann on the sensed obstacles and on the frontier (every cell outside the
-free C-space is a wall to the field core).
+:func:`plan_step` plans one scan; the planner's navigator calls :func:`plan_on_problem` on the
+local problems it builds itself. The local boundary value problem is the paper's eq. 3: V = 1
+at the robot's cell, V = 0 at q_p's cell, homogeneous Neumann on the sensed obstacles and on
+the frontier (every cell outside the free C-space is a wall to the field core).
 
 :func:`simulate_first_attempt` runs the paper's first attempt offline, without physics or
 ROS: analytic scans of the world's walls (:func:`ehpf_ros.physics.cast_rays`), the robot moved
@@ -22,8 +21,8 @@ from enum import Enum
 import numpy as np
 
 from ehpf_ros import field
-from ehpf_ros.local_problem import (build_local_problem, FULL_CIRCLE_RAD, line_samples,
-                                    LocalProblem, WALL_MARGIN_M)
+from ehpf_ros.local_problem import (build_local_problem, FULL_CIRCLE_RAD, LocalProblem,
+                                    WALL_MARGIN_M)
 from ehpf_ros.physics import beam_angles, cast_rays, WallGeometry
 from ehpf_ros.projection import (choose_projected_point, GAConfig, KnownGeometry,
                                  ProjectedPoint, ProjectionMethod)
@@ -270,25 +269,6 @@ def way_on_yaw(known_hits, goal_xy, segment: np.ndarray, robot_radius_m: float,
     segment = np.asarray(segment, dtype=float).reshape(-1, 2)
     return KnownGeometry(known_hits, goal_xy, segment, robot_radius_m,
                          bounds=bounds).way_on(segment[-1])
-
-
-def segment_blocked(segment: np.ndarray, problem: LocalProblem) -> bool:
-    """
-    Return whether a newly sensed obstacle blocks the (remaining) segment.
-
-    Blocked when some point of the segment comes closer to a hit of ``problem``'s scan than
-    the robot radius, or than the segment's start already is (a robot brushing a wall may
-    still drive away from it).
-    """
-    points = np.asarray(segment, dtype=float).reshape(-1, 2)
-    if len(points) == 0 or len(problem.hits) == 0:
-        return False
-    samples = np.vstack([line_samples(a, b, problem.grid.resolution)
-                         for a, b in zip(points[:-1], points[1:])]) if len(points) > 1 \
-        else points
-    d = np.linalg.norm(samples[:, None, :] - problem.hits[None, :, :], axis=-1).min(axis=1)
-    limit = min(problem.robot_radius_m, d[0] - problem.grid.resolution / 2)
-    return bool(np.any(d < limit))
 
 
 @dataclass(frozen=True)

@@ -461,7 +461,7 @@ def build_local_problem(pose, angles_body: np.ndarray, ranges: np.ndarray,
     free space keeps only ``shadow_clearance_m`` (default: the robot radius, without the wall
     margin) from it: with the full clearance the passage beside a wall's end, which the robot
     sees only past that end, closes whenever the robot is not in it already. (The node rescans
-    on the way and :func:`ehpf_ros.local_planner.segment_blocked` catches what appears.)
+    on the way and :meth:`ehpf_ros.navigator.ScanView.blocks` catches what appears.)
     """
     angles_body, raw = check_scan(angles_body, ranges)
     ranges = clean_ranges(raw, range_min_m, sensor_range_m)

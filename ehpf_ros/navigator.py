@@ -10,7 +10,7 @@ refuses the input), the statuses to publish, the local fields it solved and log 
 What it knows of the world is what a robot would: its own radius, its sensor, the goal, the
 outer bounds of the workspace (to refuse goals outside them). Never the walls: those it sees.
 
-Per attempt (the paper's section 2.2, issue 5 item 4):
+Attempt 1, and any attempt without a route (the paper's section 2.2):
 
 - on the first scan, on reaching q_p, when a newly seen return blocks the rest of the segment
   (:meth:`ScanView.blocks`), when the goal comes into view, or after ``progress_timeout_s``
@@ -19,19 +19,19 @@ Per attempt (the paper's section 2.2, issue 5 item 4):
   (eq. 3) for the segment (:func:`ehpf_ros.local_planner.plan_on_problem`); q_p is chosen
   with the returns of every scan of the attempt so far
   (:class:`ehpf_ros.local_planner.HitMemory`) and the outer walls, so that the way round
-  what it has already seen counts (issue 7's target ratio);
+  what it has already seen counts;
 - on reaching q_p a narrow (180 degree) sensor first turns towards the way on round what is
   known (:func:`ehpf_ros.local_planner.way_on_yaw`), as the offline first attempt does;
 - between plans it tracks the segment by pure pursuit (:mod:`ehpf_ros.control`);
 - it stops at the goal (GOAL_REACHED), and with UNREACHABLE when no frontier is left or when,
-  before a plan, the walls sensed so far enclose the goal (:func:`goal_enclosed`).
+  before a plan, the walls sensed so far enclose the goal (:func:`goal_enclosed`), unless an
+  earlier attempt reached the goal: then it takes the known way instead.
 
-From attempt 2 on it may follow a route (the optimiser's evolved via points, issue 6 item 3):
-each local field then leads to the farthest via point in view whose stretch of route the scan
-shows reachable; when a newly seen obstacle blocks the route ahead, it replans the route from
-where it stands on the map its own scans have built (:class:`ehpf_ros.sensed_map.SensedMap`,
-:func:`ehpf_ros.evolution.grid_route` string-pulled and smoothed), and falls back to the first
-attempt's behaviour (towards the goal) only when no route is left.
+From attempt 2 on it follows a route (:class:`ehpf_ros.route_following.RouteFollower`): the
+optimiser's evolved one if it passes the clearance check on this map and beats the known way
+(:func:`ehpf_ros.known_way.known_way`), else the known way; it drives the route itself,
+stretch by stretch, and replaces it where a newly seen wall blocks it, where it makes no
+progress, or, for a bet on unseen space, once the bet would exceed its budget.
 
 Poses are (x [m], y [m], yaw [rad]) in the odom (= world) frame; times are simulated seconds.
 """
@@ -285,9 +285,9 @@ class ScanView:
         """
         Return whether a return of this scan blocks the (remaining) segment.
 
-        The rule of :func:`ehpf_ros.local_planner.segment_blocked`, from the returns alone:
-        some point of the segment comes closer to a return than the robot radius, or than
-        the segment's start already is (a robot brushing a wall may still drive away from it).
+        Blocked when some point of the segment comes closer to a return than the robot radius,
+        or than the segment's start already is (a robot brushing a wall may still drive away
+        from it).
         """
         points = np.asarray(segment, dtype=float).reshape(-1, 2)
         if len(points) == 0 or self._tree is None:

@@ -138,19 +138,6 @@ def fitness_eq5(q_s, r, q_g) -> np.ndarray:
             + np.linalg.norm(np.asarray(q_g, float) - r, axis=-1))
 
 
-def fitness_eq6(q_prev, r, q_next, r_obst, obstacle_weight: float = 1.0) -> np.ndarray:
-    """
-    Return eq. 6: |q_prev - r| + |r - q_next| + sum over k of w / |r - r_obst_k|.
-
-    ``r_obst`` holds the obstacle ends of the arc (K, 2), the hit points of the beams that bound
-    the free run on either side: the paper's "obstacles that limit the arc". The term is summed
-    over both ends so that q_p keeps away from each; a full free circle has none. The online
-    planner takes q_next = the goal, since q_{p+1} is not known yet. ``obstacle_weight`` is w
-    [m^2] (1 in the paper, whose eq. 6 adds metres and inverse metres).
-    """
-    return fitness_eq5(q_prev, r, q_next) + obstacle_repulsion(r, r_obst, obstacle_weight)
-
-
 def obstacle_repulsion(r, r_obst, obstacle_weight: float = 1.0) -> np.ndarray:
     """Return eq. 6's safety term, the sum over k of w / |r - r_obst_k|, for each r (..., 2)."""
     r = np.asarray(r, dtype=float)

@@ -1,5 +1,5 @@
 """
-Three attempts of two_walls through the real simulator, planner and optimiser (issue 6).
+Three attempts of two_walls through the real simulator, planner and optimiser.
 
 All in one process on one private context and one SingleThreadedExecutor, the simulator in
 lockstep with a high real-time factor (PROTOCOL.md's experiment set-up); the driven lengths come
@@ -129,5 +129,5 @@ def test_three_attempts_reach_the_goal_and_get_shorter(ros_context, ros_namespac
         # Attempt 3 is the shortest of the three: once the route has converged, attempts 2
         # and 3 drive the same route and tie, so shorter than attempt 1, no longer than 2.
         assert lengths[2] < lengths[0] and lengths[2] <= lengths[1], lengths
-        # Issue 6's target: attempt 3 within 1.08 x the shortest collision-free path.
+        # The target: attempt 3 within 1.08 x the shortest collision-free path.
         assert lengths[2] <= 1.08 * shortest_path(WORLD).length_m, lengths

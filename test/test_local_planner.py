@@ -6,9 +6,9 @@ import numpy as np
 import pytest
 
 from ehpf_ros.local_planner import (HitMemory, plan_on_problem, plan_step, PlannerConfig,
-                                    PlanStatus, remember_hits, segment_blocked,
-                                    simulate_first_attempt)
-from ehpf_ros.local_problem import build_local_problem, line_samples, ScanError
+                                    PlanStatus, remember_hits, simulate_first_attempt)
+from ehpf_ros.local_problem import build_local_problem, clean_ranges, line_samples, ScanError
+from ehpf_ros.navigator import RobotModel, ScanView
 from ehpf_ros.physics import cast_rays, WallGeometry
 from ehpf_ros.projection import ProjectionMethod
 from ehpf_ros.shortest_path import min_clearance, shortest_path
@@ -94,24 +94,24 @@ def test_segments_never_enter_inflated_obstacle_cells(seed):
 
 
 def test_a_newly_seen_wall_blocks_the_segment_and_a_side_wall_does_not():
-    """segment_blocked: a wall across the segment blocks it; one beside it or behind does not."""
+    """A wall across the segment blocks it; one beside it or behind does not."""
     segment = np.array([[0.0, 0.0], [1.2, 0.0]])
-    across = build_local_problem((0, 0, 0), FULL_CIRCLE,
-                                 ranges_among([[0.8, -1.0, 0.8, 1.0]], (0, 0, 0)),
-                                 SENSOR.range_m, SENSOR.fov_rad, RADIUS)
-    assert segment_blocked(segment, across)
-    beside = build_local_problem((0, 0, 0), FULL_CIRCLE,
-                                 ranges_among([[-1.0, 0.5, 1.5, 0.5]], (0, 0, 0)),
-                                 SENSOR.range_m, SENSOR.fov_rad, RADIUS)
-    assert not segment_blocked(segment, beside)  # 0.45 m from the wall's surface
+
+    def view_of(walls):
+        ranges = ranges_among(walls, (0, 0, 0))
+        return ScanView((0.0, 0.0, 0.0), FULL_CIRCLE, ranges,
+                        clean_ranges(ranges, 0.0, SENSOR.range_m), 0.0,
+                        RobotModel(RADIUS, SENSOR, (-5.0, -5.0, 5.0, 5.0), 0.1, (5.0, 0.0)),
+                        PlannerConfig())
+
+    assert view_of([[0.8, -1.0, 0.8, 1.0]]).blocks(segment)
+    assert not view_of([[-1.0, 0.5, 1.5, 0.5]]).blocks(segment)  # 0.45 m from its surface
     # A robot that brushes a wall behind it (touching its surface) may still drive away
     # from that wall, but not into it.
-    brushing = build_local_problem((0, 0, 0), FULL_CIRCLE,
-                                   ranges_among([[-0.25, -1.0, -0.25, 1.0]], (0, 0, 0)),
-                                   SENSOR.range_m, SENSOR.fov_rad, RADIUS)
-    assert brushing.robot_freed
-    assert not segment_blocked(segment, brushing)
-    assert segment_blocked(np.array([[0.0, 0.0], [-0.1, 0.0]]), brushing)
+    brushing = view_of([[-0.25, -1.0, -0.25, 1.0]])
+    assert brushing.problem.robot_freed
+    assert not brushing.blocks(segment)
+    assert brushing.blocks(np.array([[0.0, 0.0], [-0.1, 0.0]]))
 
 
 def test_bad_scans_raise_scan_error_and_an_all_inf_scan_plans():
@@ -155,7 +155,7 @@ def test_two_walls_first_attempt_reaches_the_goal_clear_of_walls(two_walls_attem
           f'(x{ratio:.3f}), {attempt.fields} local fields, '
           f'{attempt.fields_before_goal_in_view} before the goal came into view')
     assert 12.0 < shortest.length_m < 12.3
-    assert ratio <= 1.35  # issue 5: at most 1.5, aim 1.25
+    assert ratio <= 1.35  # the target: at most 1.5, aim 1.25
 
 
 def test_fields_before_the_goal_in_view_are_counted_up_to_the_first_goal_plan(
@@ -208,7 +208,7 @@ def test_two_walls_first_attempts_from_perturbed_starts_all_stay_within_1_3():
     ratios = np.array(ratios)
     print(f'two_walls perturbed starts: {len(ratios)} attempts, ratio min {ratios.min():.3f} '
           f'median {np.median(ratios):.3f} max {ratios.max():.3f}')
-    assert ratios.max() <= 1.35  # issue 5: at most 1.5
+    assert ratios.max() <= 1.35  # the target: at most 1.5
 
 
 def test_remembered_hits_keep_one_point_per_small_cell():

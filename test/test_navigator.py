@@ -5,8 +5,8 @@ import math
 import numpy as np
 import pytest
 
-from ehpf_ros.local_planner import PlannerConfig, segment_blocked
-from ehpf_ros.local_problem import clean_ranges
+from ehpf_ros.local_planner import PlannerConfig
+from ehpf_ros.local_problem import clean_ranges, line_samples
 from ehpf_ros.control import lookahead_point, wrap_angle
 from ehpf_ros.clearance import Clearance, WALL_MARGIN_M
 from ehpf_ros.known_way import ProvenPaths
@@ -212,9 +212,19 @@ def scan_views(world, count, seed):
     return views
 
 
+def blocked_by_brute_force(segment, problem):
+    """Return whether a sample comes closer to a return than the radius or than the start does."""
+    samples = np.vstack([line_samples(a, b, problem.grid.resolution)
+                         for a, b in zip(segment[:-1], segment[1:])])
+    if len(problem.hits) == 0:
+        return False
+    d = np.linalg.norm(samples[:, None, :] - problem.hits[None, :, :], axis=-1).min(axis=1)
+    return bool(np.any(d < min(problem.robot_radius_m, d[0] - problem.grid.resolution / 2)))
+
+
 @pytest.mark.parametrize('name', ['two_walls', 'house'])
 def test_scan_view_answers_as_the_local_problem(name):
-    """Blocked as segment_blocked says; never 'not reachable' where the problem says reachable."""
+    """Blocked as the brute-force rule says; never 'not reachable' where the problem says so."""
     world = load_world(name)
     rng = np.random.default_rng(7)
     blocked = reachable = skipped = 0
@@ -227,7 +237,7 @@ def test_scan_view_answers_as_the_local_problem(name):
         for _ in range(20):
             segment = view.robot_xy + np.cumsum(rng.normal(0.0, 0.4, (4, 2)), axis=0)
             segment = np.vstack([view.robot_xy, segment])
-            assert view.blocks(segment) == segment_blocked(segment, problem)
+            assert view.blocks(segment) == blocked_by_brute_force(segment, problem)
             blocked += view.blocks(segment)
         offsets = rng.uniform(-1.0, 1.0, (200, 2)) * world.sensor.range_m * 1.1
         points = view.robot_xy + offsets

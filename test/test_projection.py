@@ -10,7 +10,7 @@ import pytest
 from ehpf_ros import projection
 from ehpf_ros.local_problem import build_local_problem
 from ehpf_ros.physics import cast_rays, WallGeometry
-from ehpf_ros.projection import (choose_projected_point, fitness_eq5, fitness_eq6, GAConfig,
+from ehpf_ros.projection import (choose_projected_point, fitness_eq5, GAConfig,
                                  ga_minimise, KnownGeometry, ProjectionMethod, visited_penalty,
                                  wall_continuations)
 
@@ -34,16 +34,6 @@ def test_eq5_is_the_length_of_the_route_through_the_via_point():
     assert fitness_eq5((0, 0), (3, 4), (6, 0)) == pytest.approx(10.0)
     values = fitness_eq5((0, 0), np.array([[3, 4], [3, 0]]), (6, 0))
     assert values == pytest.approx([10.0, 6.0])
-
-
-def test_eq6_adds_the_inverse_distance_to_each_obstacle_end():
-    """Eq. 5 plus w / |r - r_obst| summed over the arc's ends."""
-    ends = np.array([[3.0, 5.0], [3.0, 2.0]])  # 1 m and 2 m from r = (3, 4)
-    assert fitness_eq6((0, 0), (3, 4), (6, 0), ends, obstacle_weight=1.0) == \
-        pytest.approx(10.0 + 1.0 + 0.5)
-    assert fitness_eq6((0, 0), (3, 4), (6, 0), ends, obstacle_weight=0.1) == \
-        pytest.approx(10.15)
-    assert fitness_eq6((0, 0), (3, 4), (6, 0), np.zeros((0, 2))) == pytest.approx(10.0)
 
 
 def test_the_visited_penalty_is_a_cone_per_visited_point():
