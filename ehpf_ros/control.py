@@ -13,6 +13,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ehpf_ros.world import wrap_angle
+
 
 @dataclass(frozen=True)
 class ControllerConfig:
@@ -38,11 +40,6 @@ class Command:
     progress: int  # index of the path vertex the robot has passed
     remaining_m: float  # path length from the robot's projection to the end
     done: bool  # the end of the path is reached
-
-
-def wrap_angle(angle: float) -> float:
-    """Wrap an angle to [-pi, pi)."""
-    return (angle + math.pi) % (2.0 * math.pi) - math.pi
 
 
 def project_onto_path(xy: np.ndarray, path: np.ndarray, start: int = 0,

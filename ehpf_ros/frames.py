@@ -13,7 +13,7 @@ import math
 
 import numpy as np
 
-from ehpf_ros.control import wrap_angle
+from ehpf_ros.world import wrap_angle
 from ehpf_ros.world import Sensor
 
 IDENTITY = (0.0, 0.0, 0.0)

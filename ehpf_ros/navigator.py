@@ -47,7 +47,7 @@ from scipy import ndimage
 from scipy.spatial import cKDTree
 
 from ehpf_ros.clearance import CHECK_MARGIN_M, Clearance, HARD_MARGIN_M, WALL_MARGIN_M
-from ehpf_ros.control import ControllerConfig, lookahead_point, track, wrap_angle
+from ehpf_ros.control import ControllerConfig, lookahead_point, track
 from ehpf_ros.evolution import Mode
 from ehpf_ros.known_way import ProvenPaths
 from ehpf_ros.local_planner import (HitMemory, LocalPlan, plan_on_problem, PlannerConfig,
@@ -59,7 +59,7 @@ from ehpf_ros.projection import ProjectionMethod
 from ehpf_ros.route_following import RouteFollower
 from ehpf_ros.sensed_map import SensedMap
 from ehpf_ros.status import PlannerState, PlannerStatus
-from ehpf_ros.world import path_length, Sensor, World
+from ehpf_ros.world import bound_segments, path_length, Sensor, World, wrap_angle
 
 GOAL_TOLERANCE_M = 0.10  # [m] the goal counts as reached this close
 WAYPOINT_TOLERANCE_M = 0.20  # [m] q_p (or a via point) counts as reached this close
@@ -202,7 +202,7 @@ def expected_return(robot: RobotModel, pose, angles_world: np.ndarray,
     a beam increment are kept from either edge (a narrow sensor beside a wall it has just
     turned away from would otherwise be refused for ever, standing still).
     """
-    bounds = WallGeometry.of(np.array(_bound_segments(robot.bounds)), robot.wall_thickness_m / 2)
+    bounds = WallGeometry.of(bound_segments(robot.bounds), robot.wall_thickness_m / 2)
     nearest = float(np.min(cast_rays(np.asarray(pose[:2], float), angles_world, bounds,
                                      robot.sensor.range_m), initial=np.inf))
     occupied = sensed.grid.centre_of(np.argwhere(sensed.occupied))
@@ -220,11 +220,6 @@ def expected_return(robot: RobotModel, pose, angles_world: np.ndarray,
         if in_view.any():
             nearest = min(nearest, float(distance[in_view].min()))
     return nearest
-
-
-def _bound_segments(bounds) -> list[list[float]]:
-    x0, y0, x1, y1 = bounds
-    return [[x0, y0, x1, y0], [x1, y0, x1, y1], [x1, y1, x0, y1], [x0, y1, x0, y0]]
 
 
 class ScanView:

@@ -22,7 +22,7 @@ from enum import IntEnum
 import numpy as np
 import pymunk
 
-from ehpf_ros.world import Sensor, World
+from ehpf_ros.world import Sensor, World, wrap_angle
 
 ROBOT_MASS_KG = 1.0  # [kg]; walls are static, so the mass only scales internal impulses
 COLLISION_SLOP_M = 0.0005  # [m] overlap pymunk tolerates; its default (0.1) is half a robot
@@ -230,11 +230,6 @@ class PhysicsWorld:
 
     def _on_release(self, arbiter: pymunk.Arbiter, space: pymunk.Space, data):
         self._touching.discard(arbiter.shapes[1])
-
-
-def wrap_angle(angle: float) -> float:
-    """Return the angle [rad] wrapped to [-pi, pi)."""
-    return (angle + math.pi) % (2.0 * math.pi) - math.pi
 
 
 def beam_angles(sensor: Sensor) -> np.ndarray:

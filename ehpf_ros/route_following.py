@@ -23,12 +23,12 @@ from enum import Enum
 import numpy as np
 
 from ehpf_ros.clearance import Clearance
-from ehpf_ros.control import project_onto_path, wrap_angle
+from ehpf_ros.control import project_onto_path
 from ehpf_ros.evolution import Mode, route_is_safe
 from ehpf_ros.known_way import known_way, map_route, ProvenPaths, route_model
 from ehpf_ros.local_problem import line_samples
 from ehpf_ros.sensed_map import SensedMap
-from ehpf_ros.world import path_length
+from ehpf_ros.world import path_length, wrap_angle
 
 UNKNOWN_BET_M = 0.05  # [m] a route crossing more unknown space than this is a bet
 START_TOLERANCE_M = 0.5  # [m] an offered route must start this close to the robot

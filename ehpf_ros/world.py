@@ -75,9 +75,7 @@ class World:
 
     def bound_segments(self) -> np.ndarray:
         """Return the four outer walls as an (4, 4) array of x1, y1, x2, y2 [m]."""
-        x0, y0, x1, y1 = self.bounds
-        return np.array([[x0, y0, x1, y0], [x1, y0, x1, y1],
-                         [x1, y1, x0, y1], [x0, y1, x0, y0]], dtype=float)
+        return bound_segments(self.bounds)
 
     def segments(self, include_bounds: bool = True) -> np.ndarray:
         """Return every wall centre line as an (N, 4) array of x1, y1, x2, y2 [m]."""
@@ -88,6 +86,18 @@ class World:
         """Return the distance [m] from each point to the nearest wall surface."""
         return point_segment_distance(np.asarray(points, float).reshape(-1, 2),
                                       self.segments()).min(axis=1) - self.wall_thickness_m / 2
+
+
+def bound_segments(bounds) -> np.ndarray:
+    """Return the outer walls on bounds (xmin, ymin, xmax, ymax) as (4, 4) x1, y1, x2, y2 [m]."""
+    x0, y0, x1, y1 = bounds
+    return np.array([[x0, y0, x1, y0], [x1, y0, x1, y1],
+                     [x1, y1, x0, y1], [x0, y1, x0, y0]], dtype=float)
+
+
+def wrap_angle(angle: float) -> float:
+    """Return the angle [rad] wrapped to [-pi, pi)."""
+    return (angle + math.pi) % (2.0 * math.pi) - math.pi
 
 
 def point_segment_distance(points: np.ndarray, segments: np.ndarray) -> np.ndarray:

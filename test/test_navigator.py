@@ -7,7 +7,7 @@ import pytest
 
 from ehpf_ros.local_planner import PlannerConfig
 from ehpf_ros.local_problem import clean_ranges, line_samples
-from ehpf_ros.control import lookahead_point, wrap_angle
+from ehpf_ros.control import lookahead_point
 from ehpf_ros.clearance import Clearance, WALL_MARGIN_M
 from ehpf_ros.known_way import ProvenPaths
 from ehpf_ros.route_following import RouteFollower, RouteKind
@@ -18,7 +18,7 @@ from ehpf_ros.physics import Lidar, PhysicsWorld, WallGeometry
 from ehpf_ros.sensed_map import SensedMap
 from ehpf_ros.shortest_path import min_clearance, shortest_path
 from ehpf_ros.status import PlannerState
-from ehpf_ros.world import load_world, path_length, World
+from ehpf_ros.world import load_world, path_length, World, wrap_angle
 from ehpf_ros.worldgen import random_world
 
 PHYSICS_DT_S = 0.01  # [s] the simulator's default physics step

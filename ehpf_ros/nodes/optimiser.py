@@ -34,7 +34,6 @@ from nav_msgs.msg import Odometry, Path
 import numpy as np
 from rclpy.clock import Clock as RosClock, ClockType
 from rclpy.node import Node
-from rclpy.qos import (DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy)
 from sensor_msgs.msg import LaserScan
 
 from ehpf_ros import conversions
@@ -45,6 +44,7 @@ from ehpf_ros.frames import compose
 from ehpf_ros.local_problem import clean_ranges, fill_invalid_returns
 from ehpf_ros.memory import load_memory, Memory, move_aside, save_memory
 from ehpf_ros.nodes.parameters import declare_settings, MOUNT_SETTINGS, Setting
+from ehpf_ros.nodes.qos import LATCHED, sensor_stream
 from ehpf_ros.nodes.runner import run
 from ehpf_ros.nodes.transforms import SensorMount
 from ehpf_ros.pose_buffer import MAX_EXTRAPOLATION_S, PoseBuffer
@@ -57,13 +57,8 @@ SCAN_QUEUE_DEPTH = 50  # scans (and odoms) queued per subscription, so that none
 SCANS_WAITING = 50  # scans kept while no odometry at or after their stamp has arrived
 WARN_EVERY_S = 5.0  # [s] throttle of repeated warnings
 NANOSECONDS_PER_SECOND = 1_000_000_000
-LATCHED = QoSProfile(depth=1, history=HistoryPolicy.KEEP_LAST,
-                     reliability=ReliabilityPolicy.RELIABLE,
-                     durability=DurabilityPolicy.TRANSIENT_LOCAL)
 # Sensor QoS (best effort, volatile) with a deeper queue: the optimiser integrates every scan.
-SENSOR_STREAM = QoSProfile(depth=SCAN_QUEUE_DEPTH, history=HistoryPolicy.KEEP_LAST,
-                           reliability=ReliabilityPolicy.BEST_EFFORT,
-                           durability=DurabilityPolicy.VOLATILE)
+SENSOR_STREAM = sensor_stream(SCAN_QUEUE_DEPTH)
 STATUS_RECORD = re.compile(r'^(?P<state>\w+) attempt (?P<attempt>\d+) at '
                            r'(?P<sec>\d+)\.(?P<nanosec>\d{9}) s$')
 

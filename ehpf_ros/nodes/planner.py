@@ -45,8 +45,7 @@ from nav_msgs.msg import OccupancyGrid, Odometry, Path
 import numpy as np
 from rclpy.clock import Clock as RosClock, ClockType
 from rclpy.node import Node
-from rclpy.qos import (DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy,
-                       qos_profile_sensor_data)
+from rclpy.qos import qos_profile_sensor_data
 from sensor_msgs.msg import LaserScan
 from std_srvs.srv import Trigger
 
@@ -60,6 +59,7 @@ from ehpf_ros.evolution import Mode
 from ehpf_ros.navigator import (EXPLORE_BUDGET, GOAL_TOLERANCE_M, MAX_BETS, Navigator,
                                 NavigatorConfig, PROGRESS_TIMEOUT_S, RobotModel, Step)
 from ehpf_ros.nodes.parameters import declare_settings, MOUNT_SETTINGS, Setting
+from ehpf_ros.nodes.qos import LATCHED, sensor_stream
 from ehpf_ros.nodes.runner import run
 from ehpf_ros.nodes.transforms import SensorMount
 from ehpf_ros.pose_buffer import MAX_EXTRAPOLATION_S, PoseBuffer
@@ -71,13 +71,8 @@ ODOM_WAIT_S = 2.0  # [s] wall time a scan waits for odometry at or after its sta
 ODOM_TIMEOUT_S = 0.5  # [s] default of odom_timeout_s
 # Odometry is a sensor stream (best effort matches reliable and best-effort publishers alike),
 # deep enough for a fast odometry while a scan is being planned on.
-ODOM_STREAM = QoSProfile(depth=50, history=HistoryPolicy.KEEP_LAST,
-                         reliability=ReliabilityPolicy.BEST_EFFORT,
-                         durability=DurabilityPolicy.VOLATILE)
+ODOM_STREAM = sensor_stream(50)
 TIMER_PERIOD_S = 0.05  # [s] wall period of the timer that bounds the waits
-LATCHED = QoSProfile(depth=1, history=HistoryPolicy.KEEP_LAST,
-                     reliability=ReliabilityPolicy.RELIABLE,
-                     durability=DurabilityPolicy.TRANSIENT_LOCAL)
 _GA = GAConfig()
 _CONTROL = ControllerConfig()
 

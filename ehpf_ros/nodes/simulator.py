@@ -32,8 +32,7 @@ from nav_msgs.msg import Odometry
 import numpy as np
 from rclpy.clock import Clock as RosClock, ClockType
 from rclpy.node import Node
-from rclpy.qos import (DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy,
-                       qos_profile_sensor_data)
+from rclpy.qos import qos_profile_sensor_data
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import LaserScan
 from std_msgs.msg import UInt32
@@ -43,6 +42,7 @@ from visualization_msgs.msg import MarkerArray
 from ehpf_ros import conversions
 from ehpf_ros.frames import compose, IDENTITY, inverse
 from ehpf_ros.nodes.parameters import declare_settings, Setting
+from ehpf_ros.nodes.qos import LATCHED
 from ehpf_ros.nodes.runner import run
 from ehpf_ros.physics import beam_increment, DriveLimits, Lidar, PhysicsWorld, WallGeometry
 from ehpf_ros.world import load_world
@@ -51,9 +51,6 @@ MAX_LAG_WALL_S = 0.25  # [s] wall time of simulation the node catches up on afte
 MAX_TICK_S = 0.01  # [s] longest wall period of the stepping timer
 MIN_TICK_S = 0.001  # [s] shortest wall period of the stepping timer
 WARN_EVERY_S = 5.0  # [s] throttle of repeated warnings
-LATCHED = QoSProfile(depth=1, history=HistoryPolicy.KEEP_LAST,
-                     reliability=ReliabilityPolicy.RELIABLE,
-                     durability=DurabilityPolicy.TRANSIENT_LOCAL)
 
 
 SETTINGS = {
