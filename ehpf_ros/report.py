@@ -481,7 +481,11 @@ def _draw_table(axes, results: dict):
     axes.axis('off')
     rows = table_rows(results)
     cells = [[_cell(column, row[column]) for column in TABLE_COLUMNS] for row in rows]
-    table = axes.table(cellText=cells, colLabels=TABLE_COLUMNS, loc='center', cellLoc='center')
+    # Each column as wide as its longest text (a route with bets reads longer than a number).
+    chars = [max(len(column), *(len(row[k]) for row in cells)) + 3
+             for k, column in enumerate(TABLE_COLUMNS)]
+    table = axes.table(cellText=cells, colLabels=TABLE_COLUMNS, loc='center', cellLoc='center',
+                       colWidths=[c / sum(chars) for c in chars])
     table.auto_set_font_size(False)
     table.set_fontsize(FONT_SIZE)
     table.scale(1.0, 1.45)
