@@ -17,12 +17,11 @@ Margins beyond the robot radius:
   below the hard margin, so that two maps that differ by a scan do not refuse each other's
   routes at the hard limit.
 
-Distances on the map run between cell centres, so each carries up to half a cell diagonal of
-rounding (2.5 cm on the default 5 cm cells), and a route sample and a return lying in two
-cells may be up to a cell diagonal (7 cm) closer than their centres. A hard margin of 0.10 m
-would keep every route 3 cm off what the scans showed, but it shuts the 0.65 m gaps a 0.2 m
-robot drives through in attempt 1 (two_walls): 0.06 m keeps them open, and the preferred
-margin keeps routes away from walls wherever there is room.
+A route is measured from each of its sample points to the nearest occupied cell's centre; the
+return that marked that cell may lie up to half a cell diagonal (3.5 cm on the default 5 cm
+cells) nearer. A larger hard margin would keep routes further off what the scans showed, but
+it shuts the 0.65 m gaps a 0.2 m robot drives through in attempt 1 (two_walls): 0.06 m keeps
+them open, and the preferred margin keeps routes away from walls wherever there is room.
 """
 
 from __future__ import annotations

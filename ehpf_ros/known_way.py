@@ -71,10 +71,10 @@ def route_model(sensed: SensedMap, clearance: Clearance, mode: Mode, start_xy,
     """
     Return the cost model every route the planner plans itself is planned on.
 
-    Cells within the hard margin and half a cell diagonal of an obstacle are forbidden: the map
-    measures between cell centres, so a point of a route may lie that much nearer to an
-    obstacle's centre than its cell does, and the planner drives what it plans at once. (The
-    optimiser's routes are checked at the check margin only, so that they are not refused.)
+    It keeps half a cell diagonal beyond the hard margin: an obstacle on the map is its cell's
+    centre, and the return that marked it may lie that much nearer, while the planner drives
+    what it plans at once, unchecked by anyone else. (The optimiser's routes are checked at the
+    check margin only, so that they are not refused.)
     """
     hard = clearance.hard_margin_m + sensed.grid.resolution * math.sqrt(0.5)
     settings = EvolutionSettings(margin_m=max(clearance.route_margin_m, hard),

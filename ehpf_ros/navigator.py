@@ -338,6 +338,8 @@ class Navigator:
         self.clearance = Clearance(robot.radius_m, config.planner.wall_margin_m,
                                    config.hard_margin_m, config.check_margin_m)
         self.proven = ProvenPaths()  # driven paths that reached the goal, over all attempts
+        self._route_controller = replace(config.controller, lookahead_m=min(
+            config.controller.lookahead_m, ROUTE_LOOKAHEAD_M))
         self.attempt = 1
         self.state = PlannerState.WAITING
         self.message = 'waiting for the first scan'
@@ -701,9 +703,8 @@ class Navigator:
                 return
         # Pure pursuit cuts inside a curve by up to about the look-ahead: along a driven path,
         # which passed walls closely, a shorter one keeps to it.
-        controller = replace(self.config.controller, lookahead_m=min(
-            self.config.controller.lookahead_m, ROUTE_LOOKAHEAD_M))
-        command = track(pose, self.segment, self.progress, view.clearance(), controller)
+        command = track(pose, self.segment, self.progress, view.clearance(),
+                        self._route_controller)
         self.progress = command.progress
         step.command = (command.linear_mps, command.angular_radps)
         if self.state is not PlannerState.DRIVING:
@@ -876,11 +877,7 @@ class Navigator:
         goal_in_view = is_goal and plan.projected.method is ProjectionMethod.GOAL
         if goal_in_view and self.fields_before_goal_in_view is None:
             self.fields_before_goal_in_view = self.local_fields - (plan.field is not None)
-        self.segment = plan.segment
-        self.segment_to_goal = goal_in_view
-        self.progress = 0
-        self.best_remaining_m = path_length(plan.segment)
-        self.progress_stamp_s = stamp_s
+        self._new_segment(plan.segment, stamp_s, to_goal=goal_in_view)
         self.projected.append(np.array(plan.projected.xy))
         self.visited.append(xy)
         step.segment = plan.segment
