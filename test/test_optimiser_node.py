@@ -1,5 +1,6 @@
 """Launch-free tests of the optimiser node on a private context, fed by a planner stand-in."""
 
+import dataclasses
 import json
 import subprocess
 import sys
@@ -279,6 +280,28 @@ def test_a_restart_mid_run_evolves_the_same_route(rig, ros_namespace, tmp_path):
                                   conv.points_from_path(whole[1]))
     assert restarted.memory.sensed_map == expected_map(planner)
     assert len(restarted.memory.attempts) == 2
+
+
+def test_a_remembered_route_that_fails_the_check_is_not_republished(rig):
+    """On start-up the last route is checked on the remembered map like every route sent."""
+    optimiser, planner = rig.optimiser(), rig.stand_in()
+    sent = rig.attempt(optimiser, planner, Drive(LONG_WAY, 0.0), 1)
+    rig.remove(optimiser)
+    loaded = load_memory(rig.memory_file, 'two_walls', 'explore').memory
+    assert loaded.last_route is not None
+    # Straight from start to goal: through wall 1, which attempt 1 saw.
+    through = np.array([START, GOAL])
+    assert not route_is_safe(through, loaded.sensed_map, WORLD.robot_radius_m, Mode.EXPLORE,
+                             0.05)
+    loaded.last_route = dataclasses.replace(loaded.last_route, via_points=through)
+    save_memory(loaded, rig.memory_file)
+
+    routes = len(planner.routes)
+    restarted = rig.optimiser()
+    rig.spin(lambda: False, 1.0)
+    assert len(planner.routes) == routes and planner.routes[-1] is not None
+    assert restarted.memory.last_route is None
+    assert planner.routes[-1].header == sent.header  # only attempt 1's own answer
 
 
 def test_a_corrupt_memory_file_is_moved_aside_and_reported(rig, ros_context, ros_namespace):

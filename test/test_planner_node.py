@@ -19,7 +19,7 @@ from std_msgs.msg import UInt32
 
 from ehpf_ros import conversions as conv
 from ehpf_ros.frames import compose
-from ehpf_ros.nodes.planner import LATCHED, ODOM_WAIT_S, Planner
+from ehpf_ros.nodes.planner import LATCHED, ODOM_WAIT_S, Phase, Planner
 from ehpf_ros.nodes.simulator import Simulator
 from ehpf_ros.physics import beam_angles, beam_increment, cast_rays, WallGeometry
 from ehpf_ros.shortest_path import shortest_path
@@ -162,6 +162,10 @@ def test_second_attempt_follows_a_published_route(rig, spin_until):
     assert spin_until(executor, lambda: PlannerState.WAITING_FOR_ROUTE in watcher.states(),
                       WAIT_S)
     first_end = [s for s in watcher.statuses if s.state is PlannerState.GOAL_REACHED][0]
+    # A route answering another attempt end (an earlier run's, remembered) is not this one's.
+    watcher.route_pub.publish(conv.path_message(route[::-1], first_end.stamp_s + 50.0))
+    spin_until(executor, lambda: False, 1.0)
+    assert planner.phase is Phase.WAITING_FOR_ROUTE
     watcher.route_pub.publish(conv.path_message(route, first_end.stamp_s))
     assert spin_until(executor, lambda: PlannerState.FINISHED in watcher.states(), WAIT_S)
     spin_until(executor, lambda: False, 0.3)

@@ -12,7 +12,9 @@ wall seconds), records the attempt, evolves a route (:func:`ehpf_ros.evolution.e
 publishes it stamped with the status stamp and saves the memory file atomically. The memory
 (attempts, the attempt in progress, the map, the last route) is also saved every
 ``save_every_scans`` scans and when the node is destroyed, so that a restart loses little; on
-start-up the node loads it and republishes the last route at once for a late planner.
+start-up the node loads it and republishes the last route at once for a late planner, if it still
+passes the safety check on the remembered map, stamped with the attempt end it answers (the
+planner takes a route only for the attempt end of the same stamp).
 
 The memory's ``status`` text records the last attempt end handled, as ``<state> attempt <k> at
 <stamp> s``: a status for attempt k or earlier at that stamp or later repeats it; one with an
@@ -201,11 +203,7 @@ class Optimiser(Node):
 
         stamp_ns = self._last_end[1] if self._last_end is not None else 0
         self._publish_proven(stamp_ns)
-        if self.memory.last_route is not None:
-            self._publish(self.memory.last_route, stamp_ns)
-            self.get_logger().info(
-                f'republished the last evolved route from memory ({len(self.memory.attempts)} '
-                f'attempts, {self.memory.last_route.length_m:.2f} m)')
+        self._republish_last_route(stamp_ns)
         self.get_logger().info(
             f"world '{self.world.name}', mode '{self.mode.value}', memory {self.memory_path}, "
             f'{self.settings.population} x {self.settings.generations} GA, seed {self.seed}')
@@ -433,6 +431,27 @@ class Optimiser(Node):
             f'attempt {status.attempt} ({status.state.value}): evolved a route of '
             f'{route.length_m:.2f} m, {len(route.via_points)} via points, '
             f'{route.crosses_unknown_m:.2f} m unknown, in {elapsed_ms:.0f} ms')
+
+    def _republish_last_route(self, stamp_ns: int):
+        """
+        Publish the remembered route again, for a planner waiting on the attempt end it answers.
+
+        It keeps the stamp of that attempt end, so a planner of another run or attempt does not
+        take it; and it is checked on the remembered map like every route published.
+        """
+        route = self.memory.last_route
+        if route is None:
+            return
+        if not route_is_safe(route.via_points, self.memory.sensed_map, self.robot_radius_m,
+                             self.mode, self.check_margin_m):
+            self.get_logger().error('the last evolved route in memory fails the safety check '
+                                    'on the remembered map: not republished')
+            self.memory.last_route = None
+            return
+        self._publish(route, stamp_ns)
+        self.get_logger().info(
+            f'republished the last evolved route from memory ({len(self.memory.attempts)} '
+            f'attempts, {route.length_m:.2f} m), stamped with the attempt end it answers')
 
     def _publish_none(self, stamp_ns: int):
         """Say that no route was evolved for the next attempt: an empty path of that stamp."""

@@ -25,7 +25,8 @@ robot's clock may be simulated or the wall clock, with or without ``/clock``.
 Between attempts (attempt k reached the goal, k < ``attempts``) it calls the reset service
 asynchronously and leaves the goal scan unanswered until the response (so a lockstep simulator
 holds the world still), then waits at most ``route_timeout_s`` wall seconds for an evolved path
-stamped no earlier than the goal, holding the next scan unanswered in lockstep (answering zero
+stamped with the instant the goal was reached (the optimiser stamps its answer with the status it
+answers, so a route of an earlier run or attempt is never taken for this one), holding the next scan unanswered in lockstep (answering zero
 otherwise). Attempt k + 1 follows that route if it passes the clearance check on the planner's
 own map; an empty path (the optimiser found no route), a refused route or none at all means
 the known way: the best path that reached the goal, and what the scans showed free.
@@ -68,6 +69,8 @@ from ehpf_ros.status import PlannerState
 from ehpf_ros.world import load_world
 
 ODOM_WAIT_S = 2.0  # [s] wall time a scan waits for odometry at or after its stamp
+# [s] stamps this close are one instant: seconds as float64 round a stamp by a nanosecond.
+SAME_INSTANT_S = 1e-6
 ODOM_TIMEOUT_S = 0.5  # [s] default of odom_timeout_s
 # Odometry is a sensor stream (best effort matches reliable and best-effort publishers alike),
 # deep enough for a fast odometry while a scan is being planned on.
@@ -444,9 +447,13 @@ class Planner(Node):
         if self.phase is not Phase.WAITING_FOR_ROUTE or self._route is None:
             return
         points, stamp = self._route
-        if stamp >= self._goal_stamp_s:
+        if abs(stamp - self._goal_stamp_s) <= SAME_INSTANT_S:
             # An empty path says: no evolved route for this attempt (the known way then).
             self._begin_attempt(points if len(points) else None)
+        else:
+            self.get_logger().info(
+                f'a route stamped {stamp:.3f} s is not the answer to this attempt\'s end at '
+                f'{self._goal_stamp_s:.3f} s (an earlier run or attempt): still waiting')
 
     def _begin_attempt(self, route):
         self.phase = Phase.RUNNING
