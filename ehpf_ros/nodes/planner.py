@@ -25,11 +25,12 @@ robot's clock may be simulated or the wall clock, with or without ``/clock``.
 Between attempts (attempt k reached the goal, k < ``attempts``) it calls the reset service
 asynchronously and leaves the goal scan unanswered until the response (so a lockstep simulator
 holds the world still), then waits at most ``route_timeout_s`` wall seconds for an evolved path
-stamped with the instant the goal was reached (the optimiser stamps its answer with the status it
-answers, so a route of an earlier run or attempt is never taken for this one), holding the next scan unanswered in lockstep (answering zero
-otherwise). Attempt k + 1 follows that route if it passes the clearance check on the planner's
-own map; an empty path (the optimiser found no route), a refused route or none at all means
-the known way: the best path that reached the goal, and what the scans showed free.
+stamped with the instant the goal was reached (the optimiser stamps its answer with the status
+it answers, so a route of an earlier run or attempt is never taken for this one), holding the
+next scan unanswered in lockstep (answering zero otherwise). Attempt k + 1 follows that route
+if it passes the clearance check on the planner's own map; an empty path (the optimiser found
+no route), a refused route or none at all means the known way: the best path that reached the
+goal, and what the scans showed free.
 """
 
 from __future__ import annotations
