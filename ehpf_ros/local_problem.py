@@ -27,6 +27,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass, replace
 from enum import Enum
+from typing import Callable
 
 import numpy as np
 from scipy import ndimage
@@ -43,6 +44,10 @@ MAX_WEDGE_INCREMENTS = 1.5
 MAX_BRIDGED_INVALID = 6
 
 
+# What earlier scans showed at some points (P, 2) [m]: (seen free, seen occupied), bool (P,) each.
+Recall = Callable[[np.ndarray], tuple[np.ndarray, np.ndarray]]
+
+
 class ScanError(ValueError):
     """A malformed scan: no beams, or ranges and angles that disagree in length or shape."""
 
@@ -53,6 +58,8 @@ class Swept:
 
     free: np.ndarray  # bool (rows, cols): cells swept by the beams strictly before any hit
     hits: np.ndarray  # float (H, 2): world x, y [m] of every return within the range
+    # bool (rows, cols): cells within the range in a wedge beside an invalid beam left unbridged
+    blind: np.ndarray | None = None
 
 
 def clean_ranges(ranges: np.ndarray, range_min: float, range_max: float) -> np.ndarray:
@@ -234,8 +241,9 @@ def sweep(grid: Grid, origin_xy, angles_world: np.ndarray, ranges: np.ndarray,
     hi = grid.cell_of(np.asarray(origin_xy, float) + range_max) + 1
     lo = np.clip(lo, 0, grid.shape)
     hi = np.clip(hi, 0, grid.shape)
+    blind = np.zeros(grid.shape, dtype=bool)
     if np.any(hi <= lo):
-        return Swept(free, hits)
+        return Swept(free, hits, blind)
     res = grid.resolution
     dx = grid.origin[0] + (np.arange(lo[1], hi[1]) + 0.5) * res - float(origin_xy[0])
     dy = grid.origin[1] + (np.arange(lo[0], hi[0]) + 0.5) * res - float(origin_xy[1])
@@ -248,7 +256,11 @@ def sweep(grid: Grid, origin_xy, angles_world: np.ndarray, ranges: np.ndarray,
     if grid.contains(origin_cell) and np.any(~np.isnan(r)):
         window[origin_cell[0] - lo[0], origin_cell[1] - lo[1]] = True
     free[lo[0]:hi[0], lo[1]:hi[1]] = window
-    return Swept(free, hits)
+    width, increment = typical_increment(start)
+    blind_wedge = ((np.isnan(sorted_r) | np.isnan(np.roll(sorted_r, -1)))
+                   & (width <= MAX_WEDGE_INCREMENTS * increment))
+    blind[lo[0]:hi[0], lo[1]:hi[1]] = blind_wedge[wedge] & ~window & (radius < range_max)
+    return Swept(free, hits, blind)
 
 
 WALL_MARGIN_M = 0.03  # [m] kept between the robot's disk and a sensed wall, beyond its radius
@@ -445,7 +457,8 @@ def build_local_problem(pose, angles_body: np.ndarray, ranges: np.ndarray,
                         resolution: float = 0.05, wall_margin_m: float = WALL_MARGIN_M,
                         range_min_m: float = 0.0,
                         shadow_frontiers: bool = True,
-                        shadow_clearance_m: float | None = None) -> LocalProblem:
+                        shadow_clearance_m: float | None = None,
+                        recall: Recall | None = None) -> LocalProblem:
     """
     Build the local problem of one scan taken at ``pose`` (x, y, yaw).
 
@@ -462,6 +475,11 @@ def build_local_problem(pose, angles_body: np.ndarray, ranges: np.ndarray,
     margin) from it: with the full clearance the passage beside a wall's end, which the robot
     sees only past that end, closes whenever the robot is not in it already. (The node rescans
     on the way and :meth:`ehpf_ros.navigator.ScanView.blocks` catches what appears.)
+
+    ``recall`` tells what earlier scans showed (:data:`Recall`). Where this scan could not look,
+    behind a narrow sensor's field of view and beside invalid beams, the cells they saw free
+    count as sensed and the cells they saw occupied as returns: a 180 degree sensor that has
+    turned away from a door still knows the door. Where this scan did look, it alone counts.
     """
     angles_body, raw = check_scan(angles_body, ranges)
     ranges = clean_ranges(raw, range_min_m, sensor_range_m)
@@ -479,18 +497,27 @@ def build_local_problem(pose, angles_body: np.ndarray, ranges: np.ndarray,
     # never leave the diameter edge it stands on; farther out, unknown space counts as walls.
     centres = grid.centres()
     from_robot = np.hypot(centres[..., 0] - x, centres[..., 1] - y)
-    sensed = swept.free | (from_robot <= robot_radius_m)
-    obstacles = near_points(grid, swept.hits, clearance, among=sensed)
-    # Unswept cells right at a hit are the wall itself, which the exact hit distance above
-    # already keeps the robot clear of; only the rest of the unknown shrinks the free space
-    # (else the half cell the grid loses there closes gaps that the disk fits through).
-    wall = near_points(grid, swept.hits, WALL_CELLS * resolution, among=~sensed)
-    unknown = ~sensed & ~wall & (from_robot > robot_radius_m + clearance)
-    shadow = unknown & (from_robot < sensor_range_m - resolution)
+    in_view = np.ones(grid.shape, dtype=bool)
     if fov_rad < FULL_CIRCLE_RAD:
         bearing = np.arctan2(centres[..., 1] - y, centres[..., 0] - x) - yaw
         bearing = np.mod(bearing + np.pi, 2.0 * np.pi) - np.pi
-        shadow &= np.abs(bearing) < fov_rad / 2.0
+        in_view = np.abs(bearing) < fov_rad / 2.0
+    sensed = swept.free | (from_robot <= robot_radius_m)
+    walls = swept.hits
+    if recall is not None:
+        unseen = ~sensed & (from_robot < sensor_range_m) & (~in_view | swept.blind)
+        seen_free, seen_occupied = recall(centres[unseen])
+        recalled = np.zeros(grid.shape, dtype=bool)
+        recalled[unseen] = seen_free
+        sensed = sensed | recalled
+        walls = np.vstack([walls, centres[unseen][seen_occupied]])
+    obstacles = near_points(grid, walls, clearance, among=sensed)
+    # Unswept cells right at a hit are the wall itself, which the exact hit distance above
+    # already keeps the robot clear of; only the rest of the unknown shrinks the free space
+    # (else the half cell the grid loses there closes gaps that the disk fits through).
+    wall = near_points(grid, walls, WALL_CELLS * resolution, among=~sensed)
+    unknown = ~sensed & ~wall & (from_robot > robot_radius_m + clearance)
+    shadow = unknown & (from_robot < sensor_range_m - resolution) & in_view
     beyond_distance, _ = distance_to_unswept(grid, ~(unknown & ~shadow))
     shadow_distance, nearest_shadow = distance_to_unswept(grid, ~shadow)
     if shadow_clearance_m is None:

@@ -53,7 +53,8 @@ from ehpf_ros.known_way import ProvenPaths
 from ehpf_ros.local_planner import (HitMemory, LocalPlan, plan_on_problem, PlannerConfig,
                                     PlanStatus, StageTimes, way_on_yaw)
 from ehpf_ros.local_problem import (build_local_problem, check_scan, clean_ranges, hit_points,
-                                    line_samples, LocalProblem, MAX_WEDGE_INCREMENTS, ScanError)
+                                    line_samples, LocalProblem, MAX_WEDGE_INCREMENTS, Recall,
+                                    ScanError)
 from ehpf_ros.physics import cast_rays, WallGeometry
 from ehpf_ros.projection import ProjectionMethod
 from ehpf_ros.route_following import RouteFollower
@@ -234,8 +235,10 @@ class ScanView:
     """
 
     def __init__(self, pose, angles_body: np.ndarray, ranges: np.ndarray, cleaned: np.ndarray,
-                 range_min_m: float, robot: RobotModel, config: PlannerConfig):
+                 range_min_m: float, robot: RobotModel, config: PlannerConfig,
+                 recall: Recall | None = None):
         self.pose = pose
+        self.recall = recall  # what earlier scans showed (build_local_problem)
         self.robot_xy = np.array(pose[:2], dtype=float)
         self.angles_world = angles_body + pose[2]
         self.cleaned = cleaned
@@ -261,7 +264,8 @@ class ScanView:
             self._problem = build_local_problem(
                 pose, angles_body, ranges, self.robot.sensor.range_m, self.robot.sensor.fov_rad,
                 self.robot.radius_m, self.config.resolution_m, self.config.wall_margin_m,
-                range_min_m, self.config.shadow_frontiers, self.config.shadow_clearance_m)
+                range_min_m, self.config.shadow_frontiers, self.config.shadow_clearance_m,
+                self.recall)
             self.build_ms = (time.perf_counter() - started) * 1e3
         return self._problem
 
@@ -303,8 +307,8 @@ class ScanView:
         inside a wedge between two adjacent beams that both reach past it
         (:func:`ehpf_ros.local_problem.sweep`). So, allowing for the half cell diagonal between
         a point and its cell centre, a point beyond the range, or one that no beam at most a
-        wedge and a half off its bearing reaches, is not reachable. True means: build the
-        problem and ask it.
+        wedge and a half off its bearing reaches, is not reachable, unless earlier scans saw it
+        free (``recall``). True means: build the problem and ask it.
         """
         slack = self.config.resolution_m * math.sqrt(0.5)
         offset = np.asarray(point, dtype=float).reshape(2) - self.robot_xy
@@ -313,6 +317,8 @@ class ScanView:
             return True
         if distance >= self.robot.sensor.range_m + slack:
             return False
+        if self.recall is not None and self.recall(np.reshape(point, (1, 2)))[0][0]:
+            return True
         start = np.sort(np.mod(self.angles_world, 2.0 * math.pi))
         width = np.mod(np.roll(start, -1) - start, 2.0 * math.pi)
         increment = float(np.median(width[width > 0.0])) if np.any(width > 0.0) else math.pi
@@ -583,7 +589,7 @@ class Navigator:
             return self.refuse(stamp_s, f'scan at {stamp_s:.3f} s refused: no valid beam among '
                                f'the {len(cleaned)} of the scan (all NaN); stopping')
         view = ScanView(pose, angles_body, ranges, cleaned, range_min_m, self.robot,
-                        self.config.planner)
+                        self.config.planner, recall=self.sensed.recall)
         if len(view.hits) == 0:
             nearest = expected_return(self.robot, pose, view.angles_world, self.sensed)
             if nearest < self.robot.sensor.range_m - EXPECTED_RETURN_SLACK_M:

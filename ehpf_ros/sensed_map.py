@@ -200,6 +200,11 @@ class SensedMap:
         result[inside] = self.state[cells[inside][:, 0], cells[inside][:, 1]]
         return result
 
+    def recall(self, points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Return whether each (x, y) point was seen free, and whether occupied (outside: so)."""
+        state = self.state_at(points)
+        return state == CellState.FREE, state == CellState.OCCUPIED
+
     def counts(self) -> dict[str, int]:
         """Return the number of cells in each state, by lower-case state name."""
         values = np.bincount(self.state.ravel(), minlength=len(CellState))

@@ -49,12 +49,7 @@ def test_lost_beams_still_reach_the_goal_clear_of_the_walls(tmp_path, clean_leng
           f'{record["local_fields"]} local fields')
     assert record['reached_goal'], record['message']
     assert record['collisions'] == 0
-    if (world, dropout) != ('house', 0.3):
-        assert ratio <= LENGTH_SLACK
-    # Not house at 0.3: its 180 degree sensor sees the foot of a wall beside a door only at
-    # the edge of its view, the lost beams there leave a gap in the remembered walls, and the
-    # way on it then looks along leads into a dead end (1.18 x). The planner's choices there
-    # are as sensitive with clean scans to a start shifted by 10 cm; that is its own matter.
+    assert ratio <= LENGTH_SLACK
 
 
 @pytest.mark.parametrize('world', ['two_walls', 'house'])

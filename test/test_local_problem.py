@@ -320,3 +320,44 @@ def test_bad_scans_raise_scan_error():
     open_disc = build_local_problem((0, 0, 0), FULL_CIRCLE, np.full(360, np.inf), RANGE,
                                     2 * np.pi, RADIUS)
     assert len(open_disc.arcs) == 1
+
+
+def recall_of(occupied_where):
+    """Return a recall (build_local_problem) that saw every point free but those it marks."""
+    def recall(points):
+        occupied = occupied_where(np.asarray(points, dtype=float))
+        return ~occupied, occupied
+    return recall
+
+
+def test_earlier_scans_fill_in_behind_a_narrow_view():
+    """A 180 degree scan facing east sees nothing west; earlier scans that did are recalled."""
+    half = np.radians(np.arange(-90.0, 90.5, 1.0))
+    open_east = np.full(len(half), np.inf)
+    west = np.array([[-1.0, 0.0], [-0.8, 0.6]])
+    alone = build_local_problem((0.0, 0.0, 0.0), half, open_east, RANGE, np.pi, RADIUS)
+    assert not alone.is_reachable(west).any()
+    seen = build_local_problem((0.0, 0.0, 0.0), half, open_east, RANGE, np.pi, RADIUS,
+                               recall=recall_of(lambda p: np.zeros(len(p), dtype=bool)))
+    assert seen.is_reachable(west).all()
+    # A wall seen earlier at x = -0.6: kept clear of by the clearance, and not passed.
+    walled = build_local_problem((0.0, 0.0, 0.0), half, open_east, RANGE, np.pi, RADIUS,
+                                 recall=recall_of(lambda p: np.abs(p[:, 0] + 0.6) < 0.03))
+    assert not walled.is_reachable(np.vstack([west, [[-0.6 + RADIUS, 0.0]]])).any()
+    assert walled.is_reachable(np.array([[-0.6 + walled.clearance_m + 0.1, 0.0]])).all()
+    # Where this scan looked, it alone counts: a wall recalled there is not in the problem.
+    ahead = build_local_problem((0.0, 0.0, 0.0), half, open_east, RANGE, np.pi, RADIUS,
+                                recall=recall_of(lambda p: np.abs(p[:, 0] - 0.6) < 0.03))
+    assert ahead.is_reachable(np.array([[1.0, 0.0]])).all()
+
+
+def test_earlier_scans_fill_in_beside_a_long_run_of_invalid_beams():
+    """Twenty lost beams leave a wedge unknown; cells earlier scans saw free count as sensed."""
+    ranges = np.full(360, np.inf)
+    ranges[80:100] = np.nan  # about +90 degrees: north
+    north = np.array([[0.0, 1.2]])
+    alone = build_local_problem((0.0, 0.0, 0.0), FULL_CIRCLE, ranges, RANGE, 2 * np.pi, RADIUS)
+    assert not alone.is_reachable(north).any()
+    seen = build_local_problem((0.0, 0.0, 0.0), FULL_CIRCLE, ranges, RANGE, 2 * np.pi, RADIUS,
+                               recall=recall_of(lambda p: np.zeros(len(p), dtype=bool)))
+    assert seen.is_reachable(north).all()
