@@ -65,8 +65,9 @@ def laser_scan_message(ranges: np.ndarray, stamp_s: float, frame_id: str, angle_
     """
     Return a LaserScan of ``ranges`` [m], beam i at ``angle_min + i * angle_increment``.
 
-    +inf means no return within range and NaN an invalid reading (REP 117); they pass as they
-    are. All beams are taken at the same instant (``time_increment`` 0).
+    -inf means too close to measure, +inf no return within range and NaN an invalid reading
+    (REP 117); they pass as they are. All beams are taken at the same instant
+    (``time_increment`` 0).
     """
     ranges = np.asarray(ranges, dtype=np.float32)
     msg = LaserScan()
@@ -85,7 +86,7 @@ def laser_scan_message(ranges: np.ndarray, stamp_s: float, frame_id: str, angle_
 
 
 def ranges_from_scan(msg: LaserScan) -> np.ndarray:
-    """Return the ranges [m] of a LaserScan as a float64 array (inf and NaN kept)."""
+    """Return the ranges [m] of a LaserScan as a float64 array (-inf, +inf and NaN kept)."""
     return np.asarray(msg.ranges, dtype=float)
 
 

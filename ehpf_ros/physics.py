@@ -28,7 +28,7 @@ ROBOT_MASS_KG = 1.0  # [kg]; walls are static, so the mass only scales internal 
 COLLISION_SLOP_M = 0.0005  # [m] overlap pymunk tolerates; its default (0.1) is half a robot
 MAX_TRAVEL_PER_SUBSTEP_M = 0.002  # [m] a pymunk step moves the robot at most this far, which
 #                                  bounds how deep it can enter a wall before the solver acts
-RANGE_MIN_M = 0.02  # [m] nearest range the lidar reports
+RANGE_MIN_M = 0.02  # [m] nearest range the lidar measures; nearer reads -inf
 
 
 class CollisionType(IntEnum):
@@ -341,9 +341,11 @@ class Lidar:
     """
     A planar lidar at the robot's centre: the world's range, field of view and beam count.
 
-    ``noise_std_m`` adds seeded Gaussian noise to every return (clipped to the range limits);
-    ``dropout_probability`` turns a beam into NaN (an invalid reading, REP 117). Both may be
-    changed between scans; the random stream depends only on ``seed`` and the scan count.
+    Readings follow REP 117 (:func:`reported_ranges`): ``-inf`` nearer than ``range_min_m``,
+    ``+inf`` no return up to the range. ``noise_std_m`` adds seeded Gaussian noise to every
+    return, which may push it out of those limits; ``dropout_probability`` turns a beam into NaN
+    (an invalid reading). Both may be changed between scans; the random stream depends only on
+    ``seed`` and the scan count.
     """
 
     def __init__(self, sensor: Sensor, walls: WallGeometry, noise_std_m: float = 0.0,
@@ -370,7 +372,22 @@ class Lidar:
         dropped = self._rng.random(ranges.shape) < self.dropout_probability
         if self.noise_std_m > 0.0:
             hit = np.isfinite(ranges)
-            ranges[hit] = np.clip(ranges[hit] + self.noise_std_m * noise[hit],
-                                  self.range_min_m, self.sensor.range_m)
+            ranges[hit] += self.noise_std_m * noise[hit]
+        ranges = reported_ranges(ranges, self.range_min_m, self.sensor.range_m)
         ranges[dropped] = np.nan
         return ranges
+
+
+def reported_ranges(distances: np.ndarray, range_min_m: float, range_max_m: float) -> np.ndarray:
+    """
+    Return distances [m] as a lidar reports them by REP 117: -inf, +inf, NaN kept.
+
+    A distance below ``range_min_m`` is ``-inf`` (something is there, too close to measure) and
+    one beyond ``range_max_m`` is ``+inf`` (no return within range). Clipped to the limits
+    instead, they would be returns at distances nothing was measured at: a reading of
+    ``range_min`` is a wall touching the sensor to every consumer.
+    """
+    ranges = np.array(distances, dtype=float)
+    ranges[ranges < range_min_m] = -np.inf
+    ranges[ranges > range_max_m] = np.inf
+    return ranges

@@ -7,7 +7,7 @@ import pytest
 
 from ehpf_ros.physics import (
     beam_angles, beam_increment, cast_rays, cast_rays_pymunk, DriveLimits, Lidar,
-    limit_velocity, PhysicsWorld, WallGeometry, wrap_angle)
+    limit_velocity, PhysicsWorld, reported_ranges, WallGeometry, wrap_angle)
 from ehpf_ros.world import load_world, parse_world, Sensor
 
 HALF = 0.05  # half the wall thickness of the test worlds [m]
@@ -167,15 +167,28 @@ def test_noise_and_dropout_are_seeded_and_have_the_asked_statistics():
     assert not np.array_equal(noisy.scan(pose), first)  # the stream moves on
 
 
-def test_noise_keeps_inf_and_stays_within_the_range_limits():
-    """Noise never turns a no-return into a return, nor pushes a return past range_max."""
-    world = box_world(width=20.0, height=20.0, start=(10.0, 1.0, 0.0), sensor_range=1.5)
+def test_noise_keeps_inf_and_reports_readings_past_the_limits_by_rep_117():
+    """Noise never turns a no-return into a return; past the limits it reads -inf or +inf."""
+    world = box_world(width=20.0, height=20.0, start=(10.0, 1.0, 0.0), sensor_range=1.5,
+                      beams=3600)
     lidar = lidar_of(world, noise_std_m=0.5, seed=1)
     clean = lidar_of(world).scan(np.array([10.0, 1.0, 0.0]))
     ranges = lidar.scan(np.array([10.0, 1.0, 0.0]))
-    np.testing.assert_array_equal(np.isinf(ranges), np.isinf(clean))
+    assert np.all(np.isposinf(ranges[np.isposinf(clean)]))
     finite = ranges[np.isfinite(ranges)]
     assert finite.min() >= lidar.range_min_m and finite.max() <= 1.5
+    # The beams that hit the wall 0.95 m below: noise of 0.5 m takes some below range_min
+    # (too close to measure: -inf) and some beyond 1.5 m (no return: +inf), none onto a limit.
+    hit = np.isfinite(clean)
+    assert np.sum(np.isneginf(ranges[hit])) >= 10 and np.sum(np.isposinf(ranges[hit])) >= 10
+    assert not np.any(np.isin(finite, [lidar.range_min_m, 1.5]))
+
+
+def test_reported_ranges_follow_rep_117():
+    """Below range_min -inf, beyond range_max +inf, at the limits and NaN as they are."""
+    reported = reported_ranges([-0.3, 0.01, 0.02, 0.7, 1.5, 1.6, np.inf, np.nan], 0.02, 1.5)
+    np.testing.assert_array_equal(reported, [-np.inf, -np.inf, 0.02, 0.7, 1.5, np.inf, np.inf,
+                                             np.nan])
 
 
 def test_limit_velocity_clips_speed_then_acceleration():
