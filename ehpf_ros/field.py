@@ -36,14 +36,14 @@ Solver choice, measured on the 2-core machines (bench/field_bench.py prints the 
   grid (320x320 free: ~0.8 s against ~0.15 s cluttered), where SuperLU with geometric nested
   dissection would be ~2x faster; no planner grid is like that, so it is not special-cased.
 * Without qdldl (e.g. a colcon workspace that has only Debian's python3-scipy) the module falls
-  back to SuperLU in symmetric mode with MMD_AT_PLUS_A (the best SuperLU ordering measured) and
-  says so once in the log.
+  back to SuperLU in symmetric mode with MMD_AT_PLUS_A (the best SuperLU ordering measured);
+  :func:`solver_notice` says so, for the caller to log where its log goes (a node's to /rosout:
+  this module logs nothing itself, as it knows nothing of ROS).
 """
 
 from __future__ import annotations
 
 import enum
-import logging
 import math
 import threading
 import time
@@ -61,8 +61,6 @@ try:
     import qdldl
 except ImportError:  # pragma: no cover - depends on the installation
     qdldl = None
-
-LOG = logging.getLogger(__name__)
 
 REUSE_MAX_CELLS = 128 * 128  # grids up to this many cells reuse a per-shape symbolic factorisation
 CACHE_SHAPES = 4  # how many grid shapes keep a factorisation object
@@ -306,7 +304,14 @@ def nested_dissection_order(rows: int, cols: int, leaf: int = 4) -> np.ndarray:
 
 _PATTERNS: OrderedDict[tuple[int, int], _FullGridPattern] = OrderedDict()
 _PATTERNS_LOCK = threading.Lock()
-_FALLBACK_SAID = False
+
+
+def solver_notice() -> str | None:
+    """Return what a user should be told about the sparse solver in use; None when all is well."""
+    if qdldl is None:
+        return ('qdldl is not installed: harmonic fields are solved with SuperLU, about 3x '
+                'slower (pip install qdldl for the fast path)')
+    return None
 
 
 def _pattern(shape: tuple[int, int]) -> _FullGridPattern:
@@ -352,11 +357,6 @@ def _reduced(shape, unknown, diagonal, right, up, rhs):
 
 
 def _solve_superlu(shape, unknown, diagonal, right, up, rhs) -> np.ndarray:
-    global _FALLBACK_SAID
-    if not _FALLBACK_SAID:
-        LOG.warning('qdldl is not installed: harmonic fields are solved with SuperLU, '
-                    'about 3x slower (pip install qdldl for the fast path)')
-        _FALLBACK_SAID = True
     upper, b, where = _reduced(shape, unknown, diagonal, right, up, rhs)
     full = (upper + sp.triu(upper, k=1).T).tocsc()
     lu = spla.splu(full, permc_spec='MMD_AT_PLUS_A', diag_pivot_thresh=0.0,

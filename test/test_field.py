@@ -1,6 +1,7 @@
 """Tests of ehpf_ros.field: the discrete Laplace solve and the descent."""
 
 import importlib.util
+import logging
 import math
 from pathlib import Path
 
@@ -277,6 +278,19 @@ def test_superlu_fallback_gives_the_same_field(monkeypatch):
     slow = solve_field(grid, sources, sinks)
     assert np.array_equal(fast.valid, slow.valid)
     assert np.max(np.abs(fast.potential[fast.valid] - slow.potential[slow.valid])) < 1e-12
+
+
+def test_the_fallback_is_told_to_the_caller_not_logged(monkeypatch, caplog):
+    """Without qdldl solver_notice names SuperLU for the caller to log; field.py logs nothing."""
+    monkeypatch.setattr(field_module, 'qdldl', object())  # as if installed
+    assert field_module.solver_notice() is None
+    grid, sources, sinks = cluttered(30, 9)
+    monkeypatch.setattr(field_module, 'qdldl', None)
+    with caplog.at_level(logging.DEBUG):
+        solve_field(grid, sources, sinks)
+    assert caplog.records == []
+    assert 'SuperLU' in field_module.solver_notice()
+    assert 'qdldl' in field_module.solver_notice()
 
 
 def test_large_grids_use_the_reduced_factorisation(monkeypatch):

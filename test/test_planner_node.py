@@ -12,12 +12,15 @@ from nav_msgs.msg import OccupancyGrid, Odometry, Path
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
-from rclpy.qos import qos_profile_sensor_data
+from rcl_interfaces.msg import Log
+from rclpy.qos import (DurabilityPolicy, HistoryPolicy, qos_profile_sensor_data, QoSProfile,
+                       ReliabilityPolicy)
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import LaserScan
 from std_msgs.msg import UInt32
 
 from ehpf_ros import conversions as conv
+from ehpf_ros import field
 from ehpf_ros.frames import compose
 from ehpf_ros.nodes.planner import LATCHED, ODOM_WAIT_S, Phase, Planner
 from ehpf_ros.nodes.simulator import Simulator
@@ -455,3 +458,32 @@ def test_before_any_scan_the_node_clock_stamps_the_status(ros_context, ros_names
         executor.shutdown()
         planner.destroy_node()
         watcher.destroy_node()
+
+
+def rosout_listener(context, namespace, executor):
+    """Return a node on the executor and the /rosout messages it receives (past ones too)."""
+    logs = []
+    listener = Node('log_listener', context=context, namespace=namespace)
+    # /rosout is transient local: what was said before this subscription still comes.
+    listener.create_subscription(Log, '/rosout', logs.append, QoSProfile(
+        depth=1000, history=HistoryPolicy.KEEP_LAST, reliability=ReliabilityPolicy.RELIABLE,
+        durability=DurabilityPolicy.TRANSIENT_LOCAL))
+    executor.add_node(listener)
+    return listener, logs
+
+
+def test_a_missing_fast_field_solver_is_said_on_rosout(rig, spin_until, monkeypatch,
+                                                       ros_context, ros_namespace):
+    """Without qdldl the planner's own logger says that fields are solved with SuperLU."""
+    monkeypatch.setattr(field, 'qdldl', None)
+    planner, _, executor = rig(simulator=False)
+    listener, logs = rosout_listener(ros_context, ros_namespace, executor)
+    try:
+        def said():
+            return [m for m in logs
+                    if m.name == planner.get_logger().name and 'SuperLU' in m.msg]
+        assert spin_until(executor, said, REPLY_S)
+        assert said()[0].level == Log.WARN and 'qdldl' in said()[0].msg
+    finally:
+        executor.remove_node(listener)
+        listener.destroy_node()

@@ -58,6 +58,7 @@ from ehpf_ros.local_planner import PlannerConfig
 from ehpf_ros.local_problem import clean_ranges, fill_invalid_returns
 from ehpf_ros.clearance import CHECK_MARGIN_M, HARD_MARGIN_M, WALL_MARGIN_M
 from ehpf_ros.evolution import Mode
+from ehpf_ros.field import solver_notice
 from ehpf_ros.navigator import (EXPLORE_BUDGET, GOAL_TOLERANCE_M, MAX_BETS, Navigator,
                                 NavigatorConfig, PROGRESS_TIMEOUT_S, RobotModel, Step)
 from ehpf_ros.nodes.parameters import declare_settings, MOUNT_SETTINGS, Setting
@@ -219,6 +220,10 @@ class Planner(Node):
             f'{value["attempts"]} attempts{", lockstep" if self.lockstep else ""}')
         if self.navigator.goal is None:
             self.get_logger().error(self.navigator.message)
+        # The field solver is the planner's, but only a node's logger reaches /rosout.
+        notice = solver_notice()
+        if notice is not None:
+            self.get_logger().warning(notice)
 
     # --- inputs -------------------------------------------------------------------------
 
