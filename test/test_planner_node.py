@@ -487,3 +487,13 @@ def test_a_missing_fast_field_solver_is_said_on_rosout(rig, spin_until, monkeypa
     finally:
         executor.remove_node(listener)
         listener.destroy_node()
+
+
+@pytest.mark.parametrize('lockstep, reliability', [
+    (True, ReliabilityPolicy.RELIABLE), (False, ReliabilityPolicy.BEST_EFFORT)])
+def test_in_lockstep_the_scans_are_taken_reliably(rig, lockstep, reliability):
+    """In lockstep no scan may be lost (the simulator waits for its answer); else best effort."""
+    planner, _, _ = rig(simulator=False, lockstep=lockstep)
+    subscribed = [info for info in planner.get_subscriptions_info_by_topic(
+        planner.resolve_topic_name('scan')) if info.node_name == 'planner']
+    assert [info.qos_profile.reliability for info in subscribed] == [reliability]

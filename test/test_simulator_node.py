@@ -13,7 +13,7 @@ from rclpy.exceptions import InvalidParameterValueException
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
-from rclpy.qos import qos_profile_sensor_data
+from rclpy.qos import qos_profile_sensor_data, QoSProfile, ReliabilityPolicy
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import LaserScan
 from std_msgs.msg import UInt32
@@ -35,13 +35,13 @@ WAIT_S = 20.0  # [s] generous bound of every wait
 class Probe(Node):
     """The other side: records what the simulator publishes, sends cmd_vel, calls reset."""
 
-    def __init__(self, context, namespace, answer=None):
+    def __init__(self, context, namespace, answer=None, scan_qos=qos_profile_sensor_data):
         super().__init__('probe', context=context, namespace=namespace)
         self.answer = answer  # scan index -> Twist, or None to stay silent
         self.arrivals = []  # ('odom' | 'scan', stamp [s]) in arrival order
         self.scans, self.odoms, self.clocks, self.collisions, self.walls = [], [], [], [], []
         self.truths = []  # ground_truth/odom
-        self.create_subscription(LaserScan, 'scan', self._on_scan, qos_profile_sensor_data)
+        self.create_subscription(LaserScan, 'scan', self._on_scan, scan_qos)
         self.create_subscription(Odometry, 'odom', self._on_odom, 10)
         self.create_subscription(Odometry, 'ground_truth/odom', self.truths.append, 10)
         self.create_subscription(Clock, '/clock', self.clocks.append, 10)
@@ -83,8 +83,8 @@ def rig(ros_context, ros_namespace):
     nodes = []
     executor = SingleThreadedExecutor(context=ros_context)
 
-    def build(answer=None, **overrides):
-        probe = Probe(ros_context, ros_namespace, answer)
+    def build(answer=None, scan_qos=qos_profile_sensor_data, **overrides):
+        probe = Probe(ros_context, ros_namespace, answer, scan_qos)
         simulator = Simulator(context=ros_context, namespace=ros_namespace,
                               parameter_overrides=[Parameter(k, value=v)
                                                    for k, v in overrides.items()])
@@ -221,6 +221,17 @@ def test_lockstep_holds_time_until_the_scan_is_answered(rig, spin_until):
     np.testing.assert_allclose(times, 0.1 * np.arange(len(times)), atol=1e-9)
     assert simulator.scans_published == len(times)
     assert simulator.physics.time_s == pytest.approx(times[-1], abs=1e-12)
+
+
+def test_lockstep_scans_reach_a_reliable_subscriber(rig, spin_until):
+    """Scans are offered reliably: a consumer that must lose none subscribes so and is served."""
+    simulator, probe, executor = rig(answer=forward(0.3), lockstep=True, real_time_factor=1000.0,
+                                     scan_qos=QoSProfile(
+                                         depth=5, reliability=ReliabilityPolicy.RELIABLE))
+    offered = simulator.get_publishers_info_by_topic(simulator.scan_pub.topic_name)
+    assert [info.qos_profile.reliability for info in offered] == [ReliabilityPolicy.RELIABLE]
+    assert spin_until(executor, lambda: probe.has_scans(10), WAIT_S)
+    np.testing.assert_allclose(probe.scan_times()[:10], 0.1 * np.arange(10), atol=1e-9)
 
 
 def test_lockstep_run_is_the_pure_physics_of_its_commands(rig, spin_until):

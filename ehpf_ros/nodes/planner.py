@@ -4,14 +4,14 @@ The ``planner`` node: local harmonic fields on each scan (EHPF's first attempt),
 Subscribes ``odom`` (Odometry in ``odom_frame``, at any rate: the pose at a scan's stamp is
 interpolated between the odometry around it, :class:`ehpf_ros.pose_buffer.PoseBuffer`),
 ``scan`` (any LaserScan: its own angles and range limits, its sensor where TF or the laser_*
-parameters put it on the base), ``goal_pose`` (PoseStamped; without one the goal comes from
-the ``world`` parameter), ``ehpf/evolved_path`` and ``ehpf/proven_path`` (Path, latched, from
-the optimiser). Publishes ``cmd_vel`` (Twist: exactly one for every scan it processes, zero
-when stopped, waiting or refusing the input), ``ehpf/local_path`` (the current segment),
-``ehpf/path`` (the attempt so far: the poses it drove through), ``ehpf/projected_points``
-(this attempt's q_p), ``ehpf/local_field`` (OccupancyGrid, after each local solve) and
-``ehpf/status`` (DiagnosticArray of a PlannerStatus), all in ``odom_frame``. Calls the
-``reset_service`` (Trigger) between attempts.
+parameters put it on the base; best effort, reliable in ``lockstep``), ``goal_pose``
+(PoseStamped; without one the goal comes from the ``world`` parameter), ``ehpf/evolved_path``
+and ``ehpf/proven_path`` (Path, latched, from the optimiser). Publishes ``cmd_vel`` (Twist:
+exactly one for every scan it processes, zero when stopped, waiting or refusing the input),
+``ehpf/local_path`` (the current segment), ``ehpf/path`` (the attempt so far: the poses it
+drove through), ``ehpf/projected_points`` (this attempt's q_p), ``ehpf/local_field``
+(OccupancyGrid, after each local solve) and ``ehpf/status`` (DiagnosticArray of a
+PlannerStatus), all in ``odom_frame``. Calls the ``reset_service`` (Trigger) between attempts.
 Every decision is taken by :class:`ehpf_ros.navigator.Navigator`, which knows the world's goal,
 robot radius, sensor and bounds, never its walls.
 
@@ -47,7 +47,6 @@ from nav_msgs.msg import OccupancyGrid, Odometry, Path
 import numpy as np
 from rclpy.clock import Clock as RosClock, ClockType
 from rclpy.node import Node
-from rclpy.qos import qos_profile_sensor_data
 from sensor_msgs.msg import LaserScan
 from std_srvs.srv import Trigger
 
@@ -96,8 +95,9 @@ SETTINGS = {
     **MOUNT_SETTINGS,
     'attempts': Setting(3, 'attempts in all; after reaching the goal the world is reset and the '
                         'next attempt follows the evolved route', 1, 1000),
-    'lockstep': Setting(False, 'the simulator runs lockstep: between attempts hold the scans '
-                        'unanswered so that its time stands still'),
+    'lockstep': Setting(False, 'the simulator runs lockstep: take the scans reliably (it waits '
+                        'for the answer to each) and between attempts hold them unanswered so '
+                        'that its time stands still'),
     'goal_tolerance_m': Setting(GOAL_TOLERANCE_M, 'distance to the goal at which it counts as '
                                 'reached [m]', 0.01, 2.0),
     'max_linear_speed_mps': Setting(_CONTROL.max_linear_mps, 'largest forward speed commanded '
@@ -198,7 +198,10 @@ class Planner(Node):
 
         # Odometry first: the executor then takes the odometry of an instant before its scan.
         self.create_subscription(Odometry, 'odom', self._on_odom, ODOM_STREAM)
-        self.create_subscription(LaserScan, 'scan', self._on_scan, qos_profile_sensor_data)
+        # In lockstep the simulator waits for the answer to every scan: reliable, so that a
+        # lost scan is sent again by DDS rather than stalling it (it publishes reliably).
+        self.create_subscription(LaserScan, 'scan', self._on_scan,
+                                 sensor_stream(reliable=self.lockstep))
         self.create_subscription(PoseStamped, 'goal_pose', self._on_goal, 10)
         self.create_subscription(Path, 'ehpf/evolved_path', self._on_route, LATCHED)
         self.create_subscription(Path, 'ehpf/proven_path', self._on_proven, LATCHED)

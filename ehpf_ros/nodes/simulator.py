@@ -18,7 +18,10 @@ node publishes /clock, odom, collisions and then the scan, all with the same sta
 ``lockstep`` simulated time follows the wall clock times ``real_time_factor``. With ``lockstep``
 it stops after each scan until a ``cmd_vel`` arrives (at most ``lockstep_timeout_s`` wall
 seconds), so that a run is a pure function of the commands and not of the machine's load;
-``real_time_factor`` then only caps the speed.
+``real_time_factor`` then only caps the speed. Scans are published reliably (REP 2003's
+publisher side), so that a consumer that subscribes reliably, as the planner does in lockstep,
+gets every scan: the DDS layer sends a lost one again, and lockstep never waits on a scan that
+never came.
 """
 
 from __future__ import annotations
@@ -32,7 +35,6 @@ from nav_msgs.msg import Odometry
 import numpy as np
 from rclpy.clock import Clock as RosClock, ClockType
 from rclpy.node import Node
-from rclpy.qos import qos_profile_sensor_data
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import LaserScan
 from std_msgs.msg import UInt32
@@ -42,7 +44,7 @@ from visualization_msgs.msg import MarkerArray
 from ehpf_ros import conversions
 from ehpf_ros.frames import compose, IDENTITY, inverse
 from ehpf_ros.nodes.parameters import declare_settings, Setting
-from ehpf_ros.nodes.qos import LATCHED
+from ehpf_ros.nodes.qos import LATCHED, SENSOR_SOURCE
 from ehpf_ros.nodes.runner import run
 from ehpf_ros.physics import beam_increment, DriveLimits, Lidar, PhysicsWorld, WallGeometry
 from ehpf_ros.world import load_world
@@ -121,7 +123,12 @@ class Simulator(Node):
         self._last_pace_wall_s = time.monotonic()
         self.map_from_odom = np.array(IDENTITY)  # jumps at each reset; odom does not
 
-        self.scan_pub = self.create_publisher(LaserScan, 'scan', qos_profile_sensor_data)
+        # Reliable, as lockstep wants every scan to reach the planner, and as a reliable
+        # link carries Gazebo's lockstep with a flight controller. Sending a scan again after
+        # a wait instead would break lockstep: a Twist does not say which scan it answers, so
+        # a late answer to the first copy would release the next scan, and the planner stops
+        # the robot on a copy (not newer than the scan before).
+        self.scan_pub = self.create_publisher(LaserScan, 'scan', SENSOR_SOURCE)
         self.odom_pub = self.create_publisher(Odometry, 'odom', 10)
         self.truth_pub = self.create_publisher(Odometry, 'ground_truth/odom', 10)
         self.clock_pub = self.create_publisher(Clock, '/clock', 10)
