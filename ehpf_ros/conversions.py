@@ -19,7 +19,7 @@ from geometry_msgs.msg import (Point, Pose, PoseArray, PoseStamped, Quaternion,
 from nav_msgs.msg import OccupancyGrid, Odometry, Path
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import LaserScan
-from std_msgs.msg import UInt32
+from std_msgs.msg import Bool, UInt32
 from visualization_msgs.msg import Marker, MarkerArray
 
 from ehpf_ros.status import PlannerState, PlannerStatus, STATUS_NAME
@@ -185,6 +185,11 @@ def twist_is_finite(msg: Twist) -> bool:
 def count_message(count: int) -> UInt32:
     """Return a UInt32 of a count."""
     return UInt32(data=int(count))
+
+
+def flag_message(value: bool) -> Bool:
+    """Return a Bool of a setting that is on or off."""
+    return Bool(data=bool(value))
 
 
 def wall_markers(segments: np.ndarray, thickness_m: float, stamp_s: float,
@@ -359,6 +364,11 @@ def status_from_message(msg: DiagnosticArray) -> PlannerStatus | None:
 def count_from_message(msg: UInt32) -> int:
     """Return the count carried by a UInt32."""
     return int(msg.data)
+
+
+def flag_from_message(msg: Bool) -> bool:
+    """Return the setting carried by a Bool."""
+    return bool(msg.data)
 
 
 def field_grid_geometry(msg: OccupancyGrid) -> tuple[float, tuple[float, float]]:

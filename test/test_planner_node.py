@@ -69,7 +69,7 @@ def rig(ros_context, ros_namespace):
     nodes = []
     executor = SingleThreadedExecutor(context=ros_context)
 
-    def build(simulator=True, **overrides):
+    def build(simulator=True, simulator_lockstep=True, **overrides):
         watcher = Watcher(ros_context, ros_namespace)
         made = [watcher]
         # With the simulator, the planner takes its ground truth (the world file's frame, where
@@ -86,7 +86,8 @@ def rig(ros_context, ros_namespace):
             same_world = [Parameter('world', value=overrides['world'])] \
                 if 'world' in overrides else []
             sim = Simulator(context=ros_context, namespace=ros_namespace,
-                            parameter_overrides=[Parameter('lockstep', value=True),
+                            parameter_overrides=[Parameter('lockstep',
+                                                           value=simulator_lockstep),
                                                  Parameter('real_time_factor', value=1000.0),
                                                  Parameter('lockstep_timeout_s', value=30.0),
                                                  *same_world])
@@ -497,3 +498,27 @@ def test_in_lockstep_the_scans_are_taken_reliably(rig, lockstep, reliability):
     subscribed = [info for info in planner.get_subscriptions_info_by_topic(
         planner.resolve_topic_name('scan')) if info.node_name == 'planner']
     assert [info.qos_profile.reliability for info in subscribed] == [reliability]
+
+
+@pytest.mark.parametrize('planner_lockstep, simulator_lockstep', [
+    (False, True), (True, False), (True, True)])
+def test_a_lockstep_setting_other_than_the_simulators_is_reported(
+        rig, spin_until, ros_context, ros_namespace, planner_lockstep, simulator_lockstep):
+    """The simulator's latched lockstep is compared: a mismatch is an error on /rosout."""
+    planner, _, executor = rig(lockstep=planner_lockstep, simulator_lockstep=simulator_lockstep)
+    listener, logs = rosout_listener(ros_context, ros_namespace, executor)
+    try:
+        assert spin_until(executor, lambda: planner.simulator_lockstep is not None, REPLY_S)
+        assert planner.simulator_lockstep is simulator_lockstep
+        if planner_lockstep == simulator_lockstep:
+            assert planner.lockstep_mismatch == ''
+            return
+        mismatch = planner.lockstep_mismatch
+        assert (f'simulator runs with lockstep {simulator_lockstep} but this planner with '
+                f'lockstep {planner_lockstep}') in mismatch
+        assert 'set the same lockstep on both' in mismatch
+        assert spin_until(executor, lambda: [m for m in logs if m.msg == mismatch], REPLY_S)
+        assert [m.level for m in logs if m.msg == mismatch] == [Log.ERROR]
+    finally:
+        executor.remove_node(listener)
+        listener.destroy_node()

@@ -16,7 +16,7 @@ from rclpy.parameter import Parameter
 from rclpy.qos import qos_profile_sensor_data, QoSProfile, ReliabilityPolicy
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import LaserScan
-from std_msgs.msg import UInt32
+from std_msgs.msg import Bool, UInt32
 from std_srvs.srv import Trigger
 from visualization_msgs.msg import MarkerArray
 
@@ -47,6 +47,8 @@ class Probe(Node):
         self.create_subscription(Clock, '/clock', self.clocks.append, 10)
         self.create_subscription(UInt32, 'collisions', self.collisions.append, LATCHED)
         self.create_subscription(MarkerArray, 'walls', self.walls.append, LATCHED)
+        self.lockstep = []  # the simulator's lockstep setting, as it says it
+        self.create_subscription(Bool, 'simulator/lockstep', self.lockstep.append, LATCHED)
         self.cmd_pub = self.create_publisher(Twist, 'cmd_vel', 10)
         self.reset_client = self.create_client(Trigger, 'simulator/reset')
 
@@ -232,6 +234,15 @@ def test_lockstep_scans_reach_a_reliable_subscriber(rig, spin_until):
     assert [info.qos_profile.reliability for info in offered] == [ReliabilityPolicy.RELIABLE]
     assert spin_until(executor, lambda: probe.has_scans(10), WAIT_S)
     np.testing.assert_allclose(probe.scan_times()[:10], 0.1 * np.arange(10), atol=1e-9)
+
+
+@pytest.mark.parametrize('lockstep', [True, False])
+def test_the_lockstep_setting_is_published_latched(rig, spin_until, lockstep):
+    """~/lockstep says the setting once, latched, for a planner to compare with its own."""
+    _, probe, executor = rig(lockstep=lockstep, real_time_factor=5.0)
+    assert spin_until(executor, lambda: probe.lockstep, WAIT_S)
+    spin_until(executor, lambda: False, 0.3)
+    assert [conv.flag_from_message(m) for m in probe.lockstep] == [lockstep]
 
 
 def test_lockstep_run_is_the_pure_physics_of_its_commands(rig, spin_until):

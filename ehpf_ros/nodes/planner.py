@@ -5,8 +5,10 @@ Subscribes ``odom`` (Odometry in ``odom_frame``, at any rate: the pose at a scan
 interpolated between the odometry around it, :class:`ehpf_ros.pose_buffer.PoseBuffer`),
 ``scan`` (any LaserScan: its own angles and range limits, its sensor where TF or the laser_*
 parameters put it on the base; best effort, reliable in ``lockstep``), ``goal_pose``
-(PoseStamped; without one the goal comes from the ``world`` parameter), ``ehpf/evolved_path``
-and ``ehpf/proven_path`` (Path, latched, from the optimiser). Publishes ``cmd_vel`` (Twist:
+(PoseStamped; without one the goal comes from the ``world`` parameter), ``ehpf/evolved_path``,
+``ehpf/proven_path`` (Path, latched, from the optimiser) and ``simulator/lockstep``
+(Bool, latched: the simulator's ``lockstep``; one that differs from its own is logged as an
+error, saying what goes wrong, and kept in ``lockstep_mismatch``). Publishes ``cmd_vel`` (Twist:
 exactly one for every scan it processes, zero when stopped, waiting or refusing the input),
 ``ehpf/local_path`` (the current segment), ``ehpf/path`` (the attempt so far: the poses it
 drove through), ``ehpf/projected_points`` (this attempt's q_p), ``ehpf/local_field``
@@ -48,6 +50,7 @@ import numpy as np
 from rclpy.clock import Clock as RosClock, ClockType
 from rclpy.node import Node
 from sensor_msgs.msg import LaserScan
+from std_msgs.msg import Bool
 from std_srvs.srv import Trigger
 
 from ehpf_ros import conversions
@@ -195,6 +198,8 @@ class Planner(Node):
         self._goal_stamp_s = 0.0
         self._deadline_s = math.inf  # wall [s] that bounds the current wait
         self._route = None  # (points (M, 2), stamp [s]) of the last evolved path
+        self.simulator_lockstep: bool | None = None  # as the simulator says, once it has
+        self.lockstep_mismatch = ''  # why the two lockstep settings disagree; '' if they do not
 
         # Odometry first: the executor then takes the odometry of an instant before its scan.
         self.create_subscription(Odometry, 'odom', self._on_odom, ODOM_STREAM)
@@ -205,6 +210,8 @@ class Planner(Node):
         self.create_subscription(PoseStamped, 'goal_pose', self._on_goal, 10)
         self.create_subscription(Path, 'ehpf/evolved_path', self._on_route, LATCHED)
         self.create_subscription(Path, 'ehpf/proven_path', self._on_proven, LATCHED)
+        self.create_subscription(Bool, 'simulator/lockstep', self._on_simulator_lockstep,
+                                 LATCHED)
         self.cmd_pub = self.create_publisher(Twist, 'cmd_vel', 10)
         self.local_path_pub = self.create_publisher(Path, 'ehpf/local_path', 10)
         self.path_pub = self.create_publisher(Path, 'ehpf/path', 10)
@@ -318,6 +325,25 @@ class Planner(Node):
         """Keep the optimiser's best proven path: the known way survives a planner restart."""
         if self.navigator.add_proven_path(conversions.points_from_path(msg)):
             self.get_logger().info(f'proven path of {len(msg.poses)} poses from the optimiser')
+
+    def _on_simulator_lockstep(self, msg: Bool):
+        """Compare the simulator's lockstep with this planner's; say what a mismatch breaks."""
+        self.simulator_lockstep = conversions.flag_from_message(msg)
+        if self.simulator_lockstep == self.lockstep:
+            self.lockstep_mismatch = ''
+            return
+        if self.simulator_lockstep:
+            effect = ('this planner takes the scans best effort, so a lost one holds simulated '
+                      'time for lockstep_timeout_s, and it answers them between attempts, so '
+                      'time runs on while the world is reset and the route evolved: results '
+                      "depend on the machine's load")
+        else:
+            effect = ('this planner holds its scans unanswered between attempts, which does not '
+                      'stop a simulator that is not waiting: its time runs on')
+        self.lockstep_mismatch = (
+            f'the simulator runs with lockstep {self.simulator_lockstep} but this planner with '
+            f'lockstep {self.lockstep}: {effect}; set the same lockstep on both')
+        self.get_logger().error(self.lockstep_mismatch)
 
     def _on_timer(self):
         now = time.monotonic()

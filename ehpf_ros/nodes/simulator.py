@@ -4,8 +4,9 @@ The ``simulator`` node: a pymunk world that publishes LaserScan and Odometry and
 Publishes ``scan`` (LaserScan, frame ``scan_frame``), ``odom`` (Odometry ``odom_frame`` ->
 ``base_frame``), ``ground_truth/odom`` (Odometry ``map_frame`` -> ``base_frame``: the true pose
 in the world file's frame), ``/clock``, ``walls`` (MarkerArray in ``map_frame``, latched) and
-``collisions`` (UInt32, contacts in this attempt); subscribes ``cmd_vel`` (Twist); serves
-``~/reset`` (Trigger). Every stamp is simulated time, which starts at 0.
+``collisions`` (UInt32, contacts in this attempt) and ``~/lockstep`` (Bool, latched: the
+``lockstep`` parameter, for the planner to check that it agrees); subscribes ``cmd_vel``
+(Twist); serves ``~/reset`` (Trigger). Every stamp is simulated time, which starts at 0.
 
 Frames follow REP 105. ``odom`` is continuous: ``~/reset`` puts the robot back at the world's
 start, and the jump shows in the ground truth and in ``map_frame`` -> ``odom_frame`` (identity
@@ -37,7 +38,7 @@ from rclpy.clock import Clock as RosClock, ClockType
 from rclpy.node import Node
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import LaserScan
-from std_msgs.msg import UInt32
+from std_msgs.msg import Bool, UInt32
 from std_srvs.srv import Trigger
 from visualization_msgs.msg import MarkerArray
 
@@ -134,11 +135,15 @@ class Simulator(Node):
         self.clock_pub = self.create_publisher(Clock, '/clock', 10)
         self.walls_pub = self.create_publisher(MarkerArray, 'walls', LATCHED)
         self.collisions_pub = self.create_publisher(UInt32, 'collisions', LATCHED)
+        # Latched: planner and simulator each take lockstep as a parameter, and a planner
+        # started at any time learns the simulator's and says so if the two disagree.
+        self.lockstep_pub = self.create_publisher(Bool, '~/lockstep', LATCHED)
         self.cmd_sub = self.create_subscription(Twist, 'cmd_vel', self._on_cmd_vel, 10)
         self.reset_srv = self.create_service(Trigger, '~/reset', self._on_reset)
         self.tf_broadcaster = self._make_tf_broadcasters()
         self.walls_pub.publish(conversions.wall_markers(
             self.physics.segments, self.world.wall_thickness_m, 0.0, self.map_frame))
+        self.lockstep_pub.publish(conversions.flag_message(self.lockstep))
         self.add_post_set_parameters_callback(self._on_parameters_set)
         self._wall_clock = RosClock(clock_type=ClockType.STEADY_TIME)
         self._timer = self._make_timer()
