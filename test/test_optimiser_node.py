@@ -26,7 +26,8 @@ from ehpf_ros import conversions as conv
 from ehpf_ros.evolution import Mode, resample, route_is_safe
 from ehpf_ros.frames import compose
 from ehpf_ros.memory import load_memory, Memory, save_memory
-from ehpf_ros.nodes.optimiser import LATCHED, Optimiser
+from ehpf_ros.nodes.optimiser import LATCHED, Optimiser, SCANS_WAITING
+from ehpf_ros.nodes.qos import SENSOR_SOURCE
 from ehpf_ros.physics import beam_increment, Lidar, WallGeometry
 from ehpf_ros.sensed_map import SensedMap
 from ehpf_ros.status import PlannerState, PlannerStatus
@@ -454,3 +455,43 @@ def test_scans_between_odometry_and_off_centre_build_the_same_map(rig, tmp_path,
     assert occupied >= 0.95 and free >= 0.95
     occupied, free = agreement(paired, maps['mount unknown'])
     assert occupied < 0.5  # the same scans placed without their mount: another map
+
+
+def test_a_scan_that_finds_no_pose_is_left_out_and_counted(rig):
+    """Scans far ahead of the odometry wait; past SCANS_WAITING the oldest is counted out."""
+    optimiser, planner = rig.optimiser(), rig.stand_in()
+    assert rig.spin(planner.connected)
+    drive = Drive(LONG_WAY, 0.0)
+    odom, _ = drive.messages(0)
+    planner.odom_pub.publish(odom)
+    assert rig.spin(lambda: len(optimiser.poses))
+    # 1 s and more after the only odometry: beyond max_pose_extrapolation_s (0.1 s).
+    _, scan = drive.messages(1)
+    for k in range(SCANS_WAITING + 1):
+        scan.header.stamp = conv.stamp_from_seconds(1.0 + 0.1 * k)
+        planner.scan_pub.publish(scan)
+        rig.spin(lambda: False, 0.01)  # a burst beyond the queue's depth would lose some
+    assert rig.spin(lambda: optimiser.scans_left_out == 1)
+    rig.spin(lambda: False, 0.3)
+    assert optimiser.scans_left_out == 1 and optimiser.scans_integrated == 0
+    assert optimiser.memory.sensed_map.counts()['occupied'] == 0
+
+
+def test_scans_are_taken_best_effort_and_heard_from_either_kind_of_publisher(
+        rig, ros_context, ros_namespace):
+    """A best-effort subscription: a reliable publisher (the simulator's) and a best-effort one."""
+    optimiser = rig.optimiser()
+    subscribed = [info for info in optimiser.get_subscriptions_info_by_topic(
+        optimiser.resolve_topic_name('scan')) if info.node_name == 'optimiser']
+    assert [info.qos_profile.reliability for info in subscribed] == [
+        ReliabilityPolicy.BEST_EFFORT]
+    drive = Drive(LONG_WAY, 0.0)
+    source = rig.add(Node('reliable_source', context=ros_context, namespace=ros_namespace))
+    reliable = source.create_publisher(LaserScan, 'scan', SENSOR_SOURCE)
+    planner = rig.stand_in()
+    assert rig.spin(lambda: planner.connected() and reliable.get_subscription_count() > 0)
+    for index, publisher in enumerate((planner.scan_pub, reliable)):
+        odom, scan = drive.messages(index)
+        planner.odom_pub.publish(odom)
+        publisher.publish(scan)
+        assert rig.spin(lambda: optimiser.scans_integrated == index + 1)

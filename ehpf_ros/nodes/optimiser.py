@@ -1,20 +1,27 @@
 """
 The ``optimiser`` node: remembers every attempt and evolves the route for the next one.
 
-Subscribes ``odom`` and ``scan`` (each scan integrated into the sensed map from the pose of
-its stamp, interpolated between the odometry around it, and its sensor's mount on the base),
-``ehpf/projected_points`` (PoseArray), ``ehpf/path`` (Path) and ``ehpf/status``
-(DiagnosticArray); publishes ``ehpf/evolved_path`` (Path, transient local, depth 1). From the
-world file it takes only what the robot knows before it moves: start, goal, bounds and its own
-radius, never the walls. On a status that ends attempt k (once per k) it waits for the path and
-projected points of that instant (stamp >= the status stamp, at most ``attempt_data_timeout_s``
-wall seconds), records the attempt, evolves a route (:func:`ehpf_ros.evolution.evolve_route`),
-publishes it stamped with the status stamp and saves the memory file atomically. The memory
-(attempts, the attempt in progress, the map, the last route) is also saved every
-``save_every_scans`` scans and when the node is destroyed, so that a restart loses little; on
-start-up the node loads it and republishes the last route at once for a late planner, if it still
-passes the safety check on the remembered map, stamped with the attempt end it answers (the
-planner takes a route only for the attempt end of the same stamp).
+Subscribes ``odom`` and ``scan`` (both best effort), ``ehpf/projected_points`` (PoseArray),
+``ehpf/path`` (Path) and ``ehpf/status`` (DiagnosticArray); publishes ``ehpf/evolved_path``
+(Path, transient local, depth 1). From the world file it takes only what the robot knows before
+it moves: start, goal, bounds and its own radius, never the walls. On a status that ends attempt
+k (once per k) it waits for the path and projected points of that instant (stamp >= the status
+stamp, at most ``attempt_data_timeout_s`` wall seconds), records the attempt, evolves a route
+(:func:`ehpf_ros.evolution.evolve_route`), publishes it stamped with the status stamp and saves
+the memory file atomically. The memory (attempts, the attempt in progress, the map, the last
+route) is also saved every ``save_every_scans`` scans and when the node is destroyed, so that a
+restart loses little; on start-up the node loads it and republishes the last route at once for
+a late planner, if it still passes the safety check on the remembered map, stamped with the
+attempt end it answers (the planner takes a route only for the attempt end of the same stamp).
+
+Each scan that arrives goes into the sensed map from the pose of its stamp (interpolated between
+the odometry around it) and its sensor's mount on the base. One newer than the odometry waits
+for odometry at or after its stamp; when more than ``SCANS_WAITING`` wait, the oldest is placed
+with a pose extrapolated by at most ``max_pose_extrapolation_s`` or, failing that, left out
+(counted in ``scans_left_out`` and logged). A scan lost on the way never arrives: the
+subscription is best effort, as REP 2003 has sensor subscribers take it, so that a best-effort
+driver is heard too (a reliable subscription would match none). A map of many overlapping scans
+needs no particular one: what only a lost scan saw stays unknown until another scan sees it.
 
 The memory's ``status`` text records the last attempt end handled, as ``<state> attempt <k> at
 <stamp> s``: a status for attempt k or earlier at that stamp or later repeats it; one with an
@@ -55,11 +62,13 @@ from ehpf_ros.status import PlannerState, PlannerStatus
 from ehpf_ros.world import load_world, path_length
 
 DEFAULT_MEMORY_FILE = '~/.ros/ehpf_ros/optimiser_{world}_{mode}.json'
-SCAN_QUEUE_DEPTH = 50  # scans (and odoms) queued per subscription, so that none is lost
+# Scans (and odoms) queued per subscription while a route is evolved: 5 s at 10 Hz; beyond
+# that the oldest are dropped.
+SCAN_QUEUE_DEPTH = 50
 SCANS_WAITING = 50  # scans kept while no odometry at or after their stamp has arrived
 WARN_EVERY_S = 5.0  # [s] throttle of repeated warnings
 NANOSECONDS_PER_SECOND = 1_000_000_000
-# Sensor QoS (best effort, volatile) with a deeper queue: the optimiser integrates every scan.
+# Best effort (the module docstring says why), with a deeper queue than a sensor's.
 SENSOR_STREAM = sensor_stream(SCAN_QUEUE_DEPTH)
 STATUS_RECORD = re.compile(r'^(?P<state>\w+) attempt (?P<attempt>\d+) at '
                            r'(?P<sec>\d+)\.(?P<nanosec>\d{9}) s$')
@@ -176,6 +185,7 @@ class Optimiser(Node):
         self._last_end = parse_status_record(self.memory.status)
 
         self.scans_integrated = 0  # by this node instance
+        self.scans_left_out = 0  # arrived, but without a pose for their stamp
         self.routes_published = 0
         self.odom_frame = value['odom_frame']
         self.poses = PoseBuffer(value['max_pose_extrapolation_s'])
@@ -285,7 +295,9 @@ class Optimiser(Node):
         if lookup.found:
             self._integrate(msg, lookup.pose)
         else:
-            self.get_logger().warning(f'{lookup.reason}: leaving the scan out of the map',
+            self.scans_left_out += 1
+            self.get_logger().warning(f'{lookup.reason}: leaving the scan out of the map '
+                                      f'({self.scans_left_out} left out so far)',
                                       throttle_duration_sec=WARN_EVERY_S)
 
     def _integrate(self, msg: LaserScan, pose: np.ndarray):
