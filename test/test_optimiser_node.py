@@ -2,6 +2,7 @@
 
 import dataclasses
 import json
+import shutil
 import subprocess
 import sys
 from pathlib import Path as FilePath
@@ -26,7 +27,8 @@ from ehpf_ros import conversions as conv
 from ehpf_ros.evolution import Mode, resample, route_is_safe
 from ehpf_ros.frames import compose
 from ehpf_ros.memory import load_memory, Memory, save_memory
-from ehpf_ros.nodes.optimiser import LATCHED, Optimiser, SCANS_WAITING
+from ehpf_ros.nodes import optimiser as optimiser_module
+from ehpf_ros.nodes.optimiser import EVOLVING, LATCHED, Optimiser, SCANS_WAITING
 from ehpf_ros.nodes.qos import SENSOR_SOURCE
 from ehpf_ros.physics import beam_increment, Lidar, WallGeometry
 from ehpf_ros.sensed_map import SensedMap
@@ -281,6 +283,40 @@ def test_a_restart_mid_run_evolves_the_same_route(rig, ros_namespace, tmp_path):
                                   conv.points_from_path(whole[1]))
     assert restarted.memory.sensed_map == expected_map(planner)
     assert len(restarted.memory.attempts) == 2
+
+
+def test_a_kill_while_evolving_loses_neither_the_attempt_nor_its_route(
+        rig, ros_namespace, tmp_path, monkeypatch):
+    """The file a kill -9 leaves mid-evolution holds the attempt; restarted, the same route."""
+    drive = Drive(LONG_WAY, 0.0)
+    whole_ns = f'{ros_namespace}_whole'
+    optimiser, planner = rig.optimiser(whole_ns, tmp_path / 'whole.json'), rig.stand_in(whole_ns)
+    whole = rig.attempt(optimiser, planner, drive, 1)
+
+    killed = tmp_path / 'killed.json'
+    evolve = optimiser_module.evolve_route
+
+    def copy_then_evolve(*args, **kwargs):
+        shutil.copy(rig.memory_file, killed)  # what a kill -9 during the evolution leaves
+        return evolve(*args, **kwargs)
+    monkeypatch.setattr(optimiser_module, 'evolve_route', copy_then_evolve)
+    rig.attempt(rig.optimiser(), rig.stand_in(), drive, 1)
+    monkeypatch.setattr(optimiser_module, 'evolve_route', evolve)
+    left = load_memory(killed, 'two_walls', 'explore').memory
+    assert len(left.attempts) == 1 and left.status.endswith(EVOLVING)
+    np.testing.assert_array_equal(left.attempts[0].driven_path, resample(LONG_WAY, 0.05))
+
+    restarted_ns = f'{ros_namespace}_restarted'
+    planner = rig.stand_in(restarted_ns)
+    restarted = rig.optimiser(restarted_ns, killed)
+    assert rig.spin(lambda: planner.routes)
+    rig.spin(lambda: False, 0.3)
+    assert len(planner.routes) == 1 and planner.routes[0].header == whole.header
+    np.testing.assert_array_equal(conv.points_from_path(planner.routes[0]),
+                                  conv.points_from_path(whole))
+    saved = load_memory(killed, 'two_walls', 'explore').memory
+    assert saved.status == restarted.memory.status and not saved.status.endswith(EVOLVING)
+    np.testing.assert_array_equal(saved.last_route.via_points, conv.points_from_path(whole))
 
 
 def test_a_remembered_route_that_fails_the_check_is_not_republished(rig):

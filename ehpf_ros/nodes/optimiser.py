@@ -9,10 +9,18 @@ k (once per k) it waits for the path and projected points of that instant (stamp
 stamp, at most ``attempt_data_timeout_s`` wall seconds), records the attempt, evolves a route
 (:func:`ehpf_ros.evolution.evolve_route`), publishes it stamped with the status stamp and saves
 the memory file atomically. The memory (attempts, the attempt in progress, the map, the last
-route) is also saved every ``save_every_scans`` scans and when the node is destroyed, so that a
-restart loses little; on start-up the node loads it and republishes the last route at once for
-a late planner, if it still passes the safety check on the remembered map, stamped with the
-attempt end it answers (the planner takes a route only for the attempt end of the same stamp).
+route) is also saved every ``save_every_scans`` integrated scans and when the node is destroyed.
+On start-up the node loads it and republishes the last route at once for a late planner, if it
+still passes the safety check on the remembered map, stamped with the attempt end it answers
+(the planner takes a route only for the attempt end of the same stamp).
+
+A stop that saves nothing (kill -9, a power cut) loses what came after the last save, and no
+more: fewer than ``save_every_scans`` integrated scans of the map (with the scans still queued
+or waiting for odometry), the path and projected points of the attempt in progress received
+since (the planner sends both whole with every status, so a planner that runs on makes them
+good), and an attempt end that was still waiting for them (at most ``attempt_data_timeout_s``).
+An attempt, once recorded, is saved before its route is evolved, marked so in the status text;
+a node started from that file evolves the route again (the same route: same memory and seed).
 
 Each scan that arrives goes into the sensed map from the pose of its stamp (interpolated between
 the odometry around it) and its sensor's mount on the base. One newer than the odometry waits
@@ -24,9 +32,10 @@ driver is heard too (a reliable subscription would match none). A map of many ov
 needs no particular one: what only a lost scan saw stays unknown until another scan sees it.
 
 The memory's ``status`` text records the last attempt end handled, as ``<state> attempt <k> at
-<stamp> s``: a status for attempt k or earlier at that stamp or later repeats it; one with an
-earlier stamp or a lower attempt number means a new run (the whole system restarted), whose
-attempts are added to the same memory.
+<stamp> s`` (followed by ``, evolving its route`` until that route is evolved): a status for
+attempt k or earlier at that stamp or later repeats it; one with an earlier stamp or a lower
+attempt number means a new run (the whole system restarted), whose attempts are added to the
+same memory.
 """
 
 from __future__ import annotations
@@ -36,6 +45,7 @@ import re
 import sys
 import time
 from pathlib import Path as FilePath
+from typing import NamedTuple
 
 from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import PoseArray
@@ -70,8 +80,11 @@ WARN_EVERY_S = 5.0  # [s] throttle of repeated warnings
 NANOSECONDS_PER_SECOND = 1_000_000_000
 # Best effort (the module docstring says why), with a deeper queue than a sensor's.
 SENSOR_STREAM = sensor_stream(SCAN_QUEUE_DEPTH)
+EVOLVING = ', evolving its route'  # ends the status text while that route is not evolved
 STATUS_RECORD = re.compile(r'^(?P<state>\w+) attempt (?P<attempt>\d+) at '
-                           r'(?P<sec>\d+)\.(?P<nanosec>\d{9}) s$')
+                           r'(?P<sec>\d+)\.(?P<nanosec>\d{9}) s'
+                           f'(?P<evolving>{re.escape(EVOLVING)})?$')
+RESUME_DELAY_S = 1e-3  # [s] wall time from start-up to evolving a route a stop interrupted
 
 _DEFAULTS = EvolutionSettings()
 SETTINGS = {
@@ -116,8 +129,9 @@ SETTINGS = {
     'attempts_used': Setting(_DEFAULTS.attempts_used, 'most recent attempts the evolution is '
                              'seeded from', 1, 1000),
     'map_resolution_m': Setting(0.05, 'cell size of the sensed map [m]', 0.01, 1.0),
-    'save_every_scans': Setting(20, 'save the memory file after this many integrated scans',
-                                1, 1000000),
+    'save_every_scans': Setting(20, 'save the memory file after this many integrated scans '
+                                '(a kill -9 loses fewer scans of the map than this)', 1,
+                                1000000),
     'attempt_data_timeout_s': Setting(2.0, 'wall seconds to wait, after an attempt-ending '
                                       'status, for the path and projected points of its '
                                       'stamp before evolving with what has arrived [s]',
@@ -131,19 +145,34 @@ def default_memory_file(world_name: str, mode: Mode) -> FilePath:
         DEFAULT_MEMORY_FILE.format(world=world_name, mode=mode.value)))
 
 
-def status_record(status: PlannerStatus, stamp_ns: int) -> str:
+class StatusRecord(NamedTuple):
+    """An attempt end as the memory's status text records it (the module docstring)."""
+
+    state: PlannerState
+    attempt: int
+    stamp_ns: int
+    evolving: bool  # recorded, but its route not evolved yet
+
+
+def status_record(status: PlannerStatus, stamp_ns: int, evolving: bool = False) -> str:
     """Return the memory's status text of a handled attempt end (the module docstring)."""
     sec, nanosec = divmod(stamp_ns, NANOSECONDS_PER_SECOND)
-    return f'{status.state.value} attempt {status.attempt} at {sec}.{nanosec:09d} s'
+    return (f'{status.state.value} attempt {status.attempt} at {sec}.{nanosec:09d} s'
+            + (EVOLVING if evolving else ''))
 
 
-def parse_status_record(text: str) -> tuple[int, int] | None:
-    """Return (attempt, stamp [ns]) of a :func:`status_record` text, None for other text."""
+def parse_status_record(text: str) -> StatusRecord | None:
+    """Return the attempt end of a :func:`status_record` text, None for other text."""
     match = STATUS_RECORD.match(text)
     if match is None:
         return None
-    return (int(match['attempt']),
-            int(match['sec']) * NANOSECONDS_PER_SECOND + int(match['nanosec']))
+    try:
+        state = PlannerState(match['state'])
+    except ValueError:
+        return None
+    return StatusRecord(state, int(match['attempt']),
+                        int(match['sec']) * NANOSECONDS_PER_SECOND + int(match['nanosec']),
+                        match['evolving'] is not None)
 
 
 class Optimiser(Node):
@@ -181,8 +210,9 @@ class Optimiser(Node):
                             else default_memory_file(self.world.name, self.mode))
         self.memory = self._load_memory(SensedMap.for_world(self.world,
                                                             value['map_resolution_m']))
+        record = parse_status_record(self.memory.status)
         # The last attempt end handled: (attempt, stamp [ns]), None before the first.
-        self._last_end = parse_status_record(self.memory.status)
+        self._last_end = None if record is None else (record.attempt, record.stamp_ns)
 
         self.scans_integrated = 0  # by this node instance
         self.scans_left_out = 0  # arrived, but without a pose for their stamp
@@ -197,6 +227,7 @@ class Optimiser(Node):
         self._points: tuple[int, np.ndarray] | None = None
         self._pending: tuple[PlannerStatus, int] | None = None  # attempt end being waited on
         self._pending_timer = None
+        self._resume_timer = None  # evolves a route that a stop of the node interrupted
         self._dirty = False  # memory changed since the last save
         # Steady: the wait it times (the planner's last messages of an attempt in transit) is
         # wall time, whatever clock the robot's stamps come from.
@@ -213,7 +244,14 @@ class Optimiser(Node):
 
         stamp_ns = self._last_end[1] if self._last_end is not None else 0
         self._publish_proven(stamp_ns)
-        self._republish_last_route(stamp_ns)
+        if record is not None and record.evolving:
+            # Stopped while evolving that attempt's route: evolve it again (the same memory
+            # and seed give the same route), once spinning, as a constructor must not block.
+            # The route in memory is the attempt before's, no answer to this one.
+            self._resume_timer = self.create_timer(RESUME_DELAY_S, self._resume_evolution,
+                                                   clock=self._wall_clock)
+        else:
+            self._republish_last_route(stamp_ns)
         self.get_logger().info(
             f"world '{self.world.name}', mode '{self.mode.value}', memory {self.memory_path}, "
             f'{self.settings.population} x {self.settings.generations} GA, seed {self.seed}')
@@ -406,14 +444,37 @@ class Optimiser(Node):
         attempt = self._attempt_so_far(status.state is PlannerState.GOAL_REACHED)
         self.memory.attempts.append(attempt)
         self.memory.current = None
-        self.memory.status = status_record(status, stamp_ns)
         self._last_end = (status.attempt, stamp_ns)
         self._path = self._points = None
+        # On disk before the route is evolved (seconds of GA): a stop of the node in between
+        # loses no attempt, and the mark makes the restarted node evolve that route.
+        self.memory.status = status_record(status, stamp_ns, evolving=True)
         self._dirty = True
+        self.save()
+        self._publish_proven(stamp_ns)
+        self._evolve_and_save(status, stamp_ns)
+
+    def _resume_evolution(self):
+        """Evolve, publish and save the route of the attempt end the memory marks unevolved."""
+        self._resume_timer.cancel()
+        self.destroy_timer(self._resume_timer)
+        self._resume_timer = None
+        record = parse_status_record(self.memory.status)
+        if record is None or not record.evolving:
+            return  # a status of a new run came first and was handled
+        self.get_logger().warning(
+            f'the node stopped while evolving the route after attempt {record.attempt} at '
+            f'{record.stamp_ns / NANOSECONDS_PER_SECOND:.3f} s: evolving it again')
+        self._evolve_and_save(PlannerStatus(record.state, record.attempt,
+                                            record.stamp_ns / NANOSECONDS_PER_SECOND),
+                              record.stamp_ns)
+
+    def _evolve_and_save(self, status: PlannerStatus, stamp_ns: int):
         try:
-            self._publish_proven(stamp_ns)
             self._evolve(status, stamp_ns)
         finally:
+            self.memory.status = status_record(status, stamp_ns)
+            self._dirty = True
             self.save()
 
     def _evolve(self, status: PlannerStatus, stamp_ns: int):
