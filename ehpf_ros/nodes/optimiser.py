@@ -446,8 +446,9 @@ class Optimiser(Node):
         self.memory.current = None
         self._last_end = (status.attempt, stamp_ns)
         self._path = self._points = None
-        # On disk before the route is evolved (seconds of GA): a stop of the node in between
-        # loses no attempt, and the mark makes the restarted node evolve that route.
+        # On disk before the route is evolved (the GA takes most of a second): a stop of the
+        # node in between loses no attempt, and the mark makes the restarted node evolve that
+        # route.
         self.memory.status = status_record(status, stamp_ns, evolving=True)
         self._dirty = True
         self.save()
