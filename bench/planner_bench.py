@@ -6,15 +6,20 @@ Run as ``python bench/planner_bench.py``. It drives the offline first attempt on
 :func:`ehpf_ros.local_planner.plan_step` several times with the same pose, ranges and visited
 points, and prints the median and 95th percentile of each stage: local problem, projection (the
 goal test, the line of sight and the GAs), field solve and descent. It does so for the paper's
-GA and for the exhaustive table minimum that gives the same answers, beside the issue's target
-(median <= 10 ms from scan to segment). The node's own overhead (messages, controller) is not
-in these figures. The last line is machine-readable. ``--node`` times the planner node instead,
+GA and for the exhaustive choice among the beams' frontier positions, beside the target (median
+<= 10 ms from scan to segment). Then it drives attempt 1 with the GAs and with the exhaustive
+choice on two_walls, house and 18 suite worlds (:func:`ga_versus_exhaustive`): what the GAs,
+which search between the beams, gain in length and clearance and cost in milliseconds. The
+node's own overhead (messages, controller) is not in the stage figures. The last line is
+machine-readable. ``--node`` times the planner node instead,
 from a scan's arrival to its cmd_vel (:func:`node_main`).
 """
 
 from __future__ import annotations
 
+import math
 import sys
+import time
 from dataclasses import replace
 from pathlib import Path
 
@@ -24,13 +29,23 @@ sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
 from ehpf_ros.local_planner import (plan_step, PlannerConfig, remember_hits,  # noqa: E402
                                     scan_at, simulate_first_attempt)
-from ehpf_ros.physics import WallGeometry  # noqa: E402
-from ehpf_ros.shortest_path import shortest_path  # noqa: E402
+from ehpf_ros.navigator import (Navigator, NavigatorConfig, RobotModel,  # noqa: E402
+                                WALL_MARGIN_M)
+from ehpf_ros.physics import Lidar, PhysicsWorld, WallGeometry  # noqa: E402
+from ehpf_ros.projection import GAConfig  # noqa: E402
+from ehpf_ros.shortest_path import min_clearance, shortest_path  # noqa: E402
+from ehpf_ros.status import PlannerState  # noqa: E402
 from ehpf_ros.world import load_world  # noqa: E402
+from ehpf_ros.worldgen import backslide_suite  # noqa: E402
 
 WORLD = 'two_walls'
 REPEATS = 5  # replays of the whole attempt
 TARGET_MEDIAN_MS = 10.0  # the target: median from a scan to its cmd_vel
+PHYSICS_DT_S = 0.01  # [s] the simulator's default physics step
+STEPS_PER_SCAN = 10  # 10 Hz scans
+MAX_ATTEMPT_S = 400.0  # [s] simulated, as the evaluation bench
+GA_SUITE_WORLDS = 18  # three of each family of the backslide suite
+GA_SUITE_SEED = 1  # not the evaluation bench's seed
 STAGES = ('local_problem_ms', 'projection_ms', 'field_ms', 'descent_ms', 'total_ms')
 
 
@@ -93,7 +108,83 @@ def main() -> int:
           f'exhaustive_median_ms={summary["exhaustive"]:.2f} '
           f'target_median_ms={TARGET_MEDIAN_MS:.1f} '
           f'ratio={attempt.length_m / shortest:.3f} fields={attempt.fields}')
+    means = ga_versus_exhaustive()
+    print(f'planner_bench: ga_mean_ratio={means["ga"]:.3f} '
+          f'exhaustive_mean_ratio={means["exhaustive"]:.3f}')
     return 0
+
+
+def drive_first_attempt(world, ga: GAConfig):
+    """
+    Drive attempt 1 as the planner node does (its navigator, the physics world, 10 Hz scans).
+
+    Returns (reached, length [m], least clearance [m], median ms of the scans that planned).
+    """
+    physics = PhysicsWorld(world, PHYSICS_DT_S)
+    lidar = Lidar(world.sensor, WallGeometry.of(physics.segments, physics.half_thickness_m))
+    navigator = Navigator(RobotModel.of(world), NavigatorConfig(
+        attempts=1, planner=PlannerConfig(wall_margin_m=WALL_MARGIN_M, ga=ga)))
+    planning_ms = []
+    reached = False
+    while physics.time_s < MAX_ATTEMPT_S:
+        pose = physics.pose
+        ranges = lidar.scan(pose)
+        started = time.perf_counter()
+        step = navigator.step(physics.time_s, pose, lidar.angles, ranges, lidar.range_min_m)
+        if step.plans:
+            planning_ms.append((time.perf_counter() - started) * 1e3)
+        if step.attempt_ended:
+            reached = any(s.state is PlannerState.GOAL_REACHED for s in step.statuses)
+            break
+        physics.set_command(*step.command)
+        physics.step(STEPS_PER_SCAN)
+    path = navigator.driven_path
+    return (reached, navigator.path_length_m, min_clearance(world, path),
+            float(np.median(planning_ms)) if planning_ms else 0.0)
+
+
+def ga_versus_exhaustive() -> dict[str, float]:
+    """
+    Print attempt 1 with the q_p GAs against the exhaustive choice among the beams; return means.
+
+    On two_walls, house and :data:`GA_SUITE_WORLDS` worlds of ``backslide_suite(.., seed 1)``
+    (every family, every sensor), each driven by the navigator the node runs. The GAs search
+    between the beams (eq. 5 over a quadrant's arcs, eq. 6 along the chosen arc); exhaustive
+    takes the best beam. Per world: length over the shortest path, least clearance, median
+    time of the scans that planned.
+    """
+    worlds = [load_world('two_walls'), load_world('house'),
+              *backslide_suite(GA_SUITE_WORLDS, GA_SUITE_SEED)]
+    variants = (('ga', GAConfig()), ('exhaustive', GAConfig(exhaustive=True)))
+    print(f'\nga versus exhaustive: attempt 1, {len(worlds)} worlds (two_walls, house, '
+          f'backslide_suite({GA_SUITE_WORLDS}, seed {GA_SUITE_SEED}))')
+    print(f'{"world":<26}' + ''.join(f'{name + " " + col:>18}' for name, _ in variants
+                                     for col in ('ratio', 'clear [m]', 'plan ms')))
+    rows = {name: [] for name, _ in variants}
+    for world in worlds:
+        shortest = shortest_path(world).length_m
+        line = f'{world.name:<26}'
+        for name, ga in variants:
+            reached, length, clearance, ms = drive_first_attempt(world, ga)
+            ratio = length / shortest if reached else math.inf
+            rows[name].append((ratio, clearance, ms))
+            line += f'{ratio:>18.3f}{clearance:>18.3f}{ms:>18.1f}'
+        print(line, flush=True)
+    means = {}
+    for name, _ in variants:
+        values = np.array(rows[name])
+        done = np.isfinite(values[:, 0])
+        means[name] = float(values[done, 0].mean())
+        print(f'{name:<12} reached {int(done.sum())}/{len(values)}, mean ratio '
+              f'{values[done, 0].mean():.3f}, mean least clearance {values[:, 1].mean():.3f} m, '
+              f'median plan {np.median(values[:, 2]):.1f} ms')
+    both = np.isfinite(np.array(rows['ga'])[:, 0]) & np.isfinite(
+        np.array(rows['exhaustive'])[:, 0])
+    diff = np.array(rows['ga'])[both, 0] - np.array(rows['exhaustive'])[both, 0]
+    print(f'ga - exhaustive ratio where both reached ({int(both.sum())} worlds): mean '
+          f'{diff.mean():+.3f}, ga shorter in {int((diff < -1e-3).sum())}, longer in '
+          f'{int((diff > 1e-3).sum())}')
+    return means
 
 
 def node_main() -> int:

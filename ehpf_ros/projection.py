@@ -9,8 +9,13 @@ frontier positions there (fitness eq. 5), the best quadrant's via point picks an
 second GA moves q_p along that arc (fitness eq. 6) away from the obstacles that bound it.
 
 The GAs follow the paper's Matlab toolbox set-up: 50 individuals, crossover 0.7, mutation
-0.001, each individual a bit string that encodes one of the frontier positions (50 per arc,
-whatever its size). Fitness values are looked up in a table computed once per GA with numpy;
+0.001 per bit, bit-string individuals, the population started on the free points of the
+frontier. What they search is continuous: a 16-bit gene is a position along the frontier (the
+free arcs of a quadrant for eq. 5, the chosen arc for eq. 6), anywhere between the beams, not
+only at them (:class:`FrontierLine`). The beams' own positions, which a scan can enumerate,
+are the exhaustive baseline (``GAConfig.exhaustive``). Fitness at a position between two beams
+takes the way on to the goal interpolated between theirs (it changes by at most the distance
+moved) and the distance from the robot, the visited penalty and eq. 6's safety term exactly.
 DEAP does the selection, crossover and mutation. Its operators draw from the global ``random``
 module, so each GA seeds it from :attr:`GAConfig.seed` and restores its state afterwards.
 
@@ -68,6 +73,10 @@ MOVES = ((0, 1), (1, 0), (1, 1), (1, -1), (1, 2), (2, 1), (1, -2), (2, -1))
 IMPASSABLE_M = 1e9  # [m] the length given to a move through a blocked cell: never taken
 NEIGHBOURHOOD = np.array([(dr, dc) for dr in (-1, 0, 1) for dc in (-1, 0, 1)])
 
+GENE_BITS = 16  # bits of a position gene: 65 536 positions along a frontier of a few metres
+PIECE_GAP_CELLS = 2.5  # arc positions farther apart than this many cells have a gap between
+UNREACHABLE_COST_M = 1e6  # [m] the fitness added where a position between beams is not free
+
 if not hasattr(creator, 'EhpfFitnessMin'):
     creator.create('EhpfFitnessMin', base.Fitness, weights=(-1.0,))
 if not hasattr(creator, 'EhpfViaPoint'):
@@ -88,12 +97,12 @@ class GAConfig:
     """
     Parameters of the two genetic searches and of the fitness terms.
 
-    ``mutation`` is the per-bit flip probability. A GA stops after ``generations``, or earlier
-    once the best fitness has not improved for ``stall_generations`` (as Matlab's StallGenLimit).
-    ``positions_as_population`` starts the population on the frontier positions themselves, as
-    the paper does ("uses as the population all free points of the boundary"), one individual
-    per position up to the population size and random bit strings for the rest; otherwise all
-    start random.
+    ``mutation`` is the per-bit flip probability of a :data:`GENE_BITS`-bit position gene. A GA
+    stops after ``generations``, or earlier once the best fitness has not improved for
+    ``stall_generations`` (as Matlab's StallGenLimit). The population starts on the frontier
+    positions themselves, as the paper does ("uses as the population all free points of the
+    boundary"): on ``population`` of them spread evenly (all of them when there are fewer, and
+    random genes for the rest); the generations then search between them.
     ``obstacle_weight`` [m^2] scales the paper's 1/|r - r_obst| term of eq. 6 (1 in the paper);
     ``visited_weight`` [m] and ``visited_radius_m`` shape :func:`visited_penalty`; the radius
     defaults to the problem's usable radius (one step), so the whole way back is penalised.
@@ -101,9 +110,8 @@ class GAConfig:
     keep the robot from turning back for nothing, and the way on may well lead back past where
     it has been (out of a dead end): ``visited_weight_known`` replaces ``visited_weight`` then,
     small enough not to block that way and enough to break cycles among near-equal choices.
-    ``exhaustive`` takes the exact minimum of each fitness table instead of running the GA: the
-    tables hold only 50 positions per arc, so this gives the GA's answer at a fraction of its
-    cost; the paper's GA stays the default.
+    ``exhaustive`` takes the least fitness among the beams' own frontier positions instead of
+    running the GAs (the baseline of ``bench/planner_bench.py``).
     """
 
     population: int = 50
@@ -111,9 +119,7 @@ class GAConfig:
     mutation: float = 0.001
     generations: int = 20
     seed: int = 0
-    positions_per_arc: int = 50
-    stall_generations: int = 1
-    positions_as_population: bool = True
+    stall_generations: int = 5
     obstacle_weight: float = 0.1  # [m^2]
     visited_weight: float = 3.0  # [m]
     visited_weight_known: float = 1.0  # [m], instead, when the known geometry is looked at
@@ -426,50 +432,82 @@ def wall_continuations(problem: LocalProblem, length_m: float = WALL_RUN_M) -> n
     return np.vstack(points) if points else np.zeros((0, 2))
 
 
-def arc_positions(points: np.ndarray, count: int) -> np.ndarray:
-    """Return ``count`` positions spread evenly (by index) over an arc's points, ends kept."""
-    index = np.rint(np.linspace(0, len(points) - 1, count)).astype(int)
-    return points[index]
-
-
-def ga_minimise(table: np.ndarray, config: GAConfig, stream: int) -> int:
+class FrontierLine:
     """
-    Return the index of the position that a DEAP GA finds best in a table of fitness values.
+    Frontier positions as one line, parametrised by ``u`` in [0, 1] along its length.
 
-    Individuals are bit strings (DEAP individuals) decoding to an index into ``table``; DEAP's
-    tournament selection, one-point crossover and bit-flip mutation breed them, the best so far
-    kept (elitism). With ``config.positions_as_population`` (the paper's population: the
-    frontier positions themselves) the GA starts with one individual per position, so that up
-    to ``config.population`` positions the best of the table is in it from the start and the
-    generations only confirm it; with more positions they search between them. Made cheap for
-    several GAs per scan: the fitness table is computed once (by the caller, with numpy), the
-    whole population is evaluated in one call (its bits decoded to table indices by one matrix
-    product), and no individual is created or cloned after the first generation (offspring
-    are plain lists that DEAP's operators accept and that replace the population's bits in
-    place; DEAP's ``toolbox.clone`` would deep-copy each). The GA stops after
-    ``config.generations``, or once the best has not improved for ``config.stall_generations``.
-    ``stream`` separates the random streams of different GAs of one planning step, so that
-    each is reproducible. With ``config.exhaustive`` the exact
-    minimum is returned without a GA.
+    ``points`` (P, 2) [m] are the beams' positions in order, ``owner`` (P,) the arc of each,
+    ``values`` (P,) a fitness term known only at them. Two consecutive positions of one arc at
+    most ``max_gap_m`` apart are joined: between them the line runs straight and the values are
+    interpolated. Elsewhere (another arc, or positions left out between them as unreachable) it
+    jumps: the stretch between the two stands for the nearer of them.
     """
-    n = len(table)
-    if n == 1:
-        return 0
-    if config.exhaustive:
-        return int(np.argmin(table))
-    bits = max(2, math.ceil(math.log2(n)))
+
+    def __init__(self, points: np.ndarray, owner: np.ndarray, values: np.ndarray,
+                 max_gap_m: float):
+        self.points = np.asarray(points, dtype=float).reshape(-1, 2)
+        self.owner = np.asarray(owner)
+        self.values = np.asarray(values, dtype=float)
+        steps = np.linalg.norm(np.diff(self.points, axis=0), axis=1)
+        self.joined = (self.owner[1:] == self.owner[:-1]) & (steps <= max_gap_m)
+        # A jump counts as one typical step, so that both its ends get their share of u.
+        typical = float(np.median(steps[self.joined])) if self.joined.any() else 1.0
+        self.cumulative = np.concatenate([[0.0], np.cumsum(np.where(self.joined, steps,
+                                                                    typical))])
+
+    def __len__(self) -> int:
+        """Return the number of beam positions on the line."""
+        return len(self.points)
+
+    def u_of_positions(self) -> np.ndarray:
+        """Return the parameter u of each beam position."""
+        total = self.cumulative[-1]
+        return self.cumulative / total if total > 0.0 else np.zeros(len(self.points))
+
+    def at(self, u) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Return the points (N, 2), interpolated values (N,) and owners (N,) at each u (N,)."""
+        u = np.clip(np.asarray(u, dtype=float).reshape(-1), 0.0, 1.0)
+        if len(self.points) == 1:
+            n = len(u)
+            return np.repeat(self.points, n, axis=0), np.repeat(self.values, n), \
+                np.repeat(self.owner, n)
+        length = u * self.cumulative[-1]
+        k = np.clip(np.searchsorted(self.cumulative, length, side='right') - 1, 0,
+                    len(self.points) - 2)
+        t = (length - self.cumulative[k]) / (self.cumulative[k + 1] - self.cumulative[k])
+        t = np.where(self.joined[k], t, np.rint(t))  # a jump: the nearer end
+        points = self.points[k] + t[:, None] * (self.points[k + 1] - self.points[k])
+        values = self.values[k] + t * (self.values[k + 1] - self.values[k])
+        return points, values, np.where(t < 0.5, self.owner[k], self.owner[k + 1])
+
+
+def ga_minimise(fitness, seeds_u: np.ndarray, config: GAConfig, stream: int) -> float:
+    """
+    Return the position u in [0, 1] that a DEAP GA finds best for ``fitness``.
+
+    ``fitness`` maps an array of u (N,) to values (N,) in one call. Individuals are bit strings
+    of :data:`GENE_BITS` bits, a position u = code / (2^bits - 1); DEAP's tournament selection,
+    one-point crossover and bit-flip mutation breed them, the best so far kept (elitism). The
+    population starts on ``seeds_u`` (the beam positions, as the paper's population), spread
+    evenly when there are more than ``config.population``, random genes for the rest. Made cheap
+    for several GAs per scan: the population is evaluated in one call (its bits decoded by one
+    matrix product), and no individual is created or cloned after the first generation
+    (offspring are plain lists that DEAP's operators accept and that replace the population's
+    bits in place). It stops after ``config.generations``, or once the best has not improved
+    for ``config.stall_generations``. ``stream`` separates the random streams of the GAs of
+    one planning step, so that each is reproducible.
+    """
+    bits = GENE_BITS
     place_values = 2 ** np.arange(bits - 1, -1, -1)
-    scale = n / 2 ** bits
-    values = np.asarray(table, dtype=float)
+    top = float(2 ** bits - 1)
 
     def decode(individuals) -> np.ndarray:
-        codes = np.asarray(individuals, dtype=np.int64).reshape(-1, bits) @ place_values
-        return np.minimum(n - 1, (codes * scale).astype(np.int64))
+        return (np.asarray(individuals, dtype=np.int64).reshape(-1, bits) @ place_values) / top
 
     def evaluate(individuals):
-        if individuals:
-            for individual, value in zip(individuals, values[decode(individuals)].tolist()):
-                individual.fitness.values = (value,)
+        for individual, value in zip(individuals, np.asarray(
+                fitness(decode(individuals)), dtype=float).tolist()):
+            individual.fitness.values = (value,)
 
     def fittest(individuals):  # tools.selBest(individuals, 1)[0] without the sort
         return max(individuals, key=attrgetter('fitness'))
@@ -477,12 +515,11 @@ def ga_minimise(table: np.ndarray, config: GAConfig, stream: int) -> int:
     saved = random.getstate()
     random.seed(config.seed * 1_000_003 + stream)
     try:
-        codes = []
-        if config.positions_as_population:
-            # The paper's population is the free frontier positions themselves: one individual
-            # on each (spread evenly when there are more positions than individuals).
-            seeds = np.rint(np.linspace(0, n - 1, min(n, config.population))).astype(np.int64)
-            codes = np.ceil(seeds / scale - 1e-9).astype(np.int64).tolist()  # decode: seeds
+        seeds_u = np.asarray(seeds_u, dtype=float).reshape(-1)
+        if len(seeds_u) > config.population:
+            seeds_u = seeds_u[np.rint(np.linspace(0, len(seeds_u) - 1,
+                                                  config.population)).astype(int)]
+        codes = np.rint(seeds_u * top).astype(np.int64).tolist()
         population = [creator.EhpfViaPoint((code >> shift) & 1
                                            for shift in range(bits - 1, -1, -1))
                       for code in codes]
@@ -493,8 +530,6 @@ def ga_minimise(table: np.ndarray, config: GAConfig, stream: int) -> int:
         best, best_fitness = champion[:], champion.fitness.values[0]
         stall = 0
         for _ in range(config.generations):
-            # The offspring are plain lists (DEAP's operators take any mutable sequence); they
-            # replace the population's bits in place, so no individual is created or cloned.
             offspring = [individual[:] for individual in
                          tools.selTournament(population, len(population), TOURNAMENT_SIZE)]
             for k in range(0, len(offspring) - 1, 2):
@@ -514,9 +549,33 @@ def ga_minimise(table: np.ndarray, config: GAConfig, stream: int) -> int:
                 stall += 1
                 if stall >= config.stall_generations:
                     break
-        return int(decode([best])[0])
+        return float(decode([best])[0])
     finally:
         random.setstate(saved)
+
+
+def search_line(line: FrontierLine, exact_terms, problem: LocalProblem, config: GAConfig,
+                stream: int) -> tuple[np.ndarray, float, int]:
+    """
+    Return the best point of a frontier line, its fitness and its arc: by GA, or exhaustively.
+
+    Fitness is the line's interpolated values plus ``exact_terms`` (points (N, 2) -> (N,)),
+    and :data:`UNREACHABLE_COST_M` where a point between two beams is not a reachable cell.
+    ``config.exhaustive`` takes the least among the beams' own positions.
+    """
+    if config.exhaustive or len(line) == 1:
+        table = line.values + exact_terms(line.points)
+        pick = int(np.argmin(table))
+        return line.points[pick], float(table[pick]), int(line.owner[pick])
+
+    def fitness(u):
+        points, values, _ = line.at(u)
+        unreachable = np.where(problem.is_reachable(points), 0.0, UNREACHABLE_COST_M)
+        return values + exact_terms(points) + unreachable
+
+    u = ga_minimise(fitness, line.u_of_positions(), config, stream)
+    points, _, owner = line.at([u])
+    return points[0], float(fitness(np.array([u]))[0]), int(owner[0])
 
 
 def quadrant_of(robot_xy, points: np.ndarray) -> np.ndarray:
@@ -597,44 +656,48 @@ def choose_projected_point(problem: LocalProblem, goal_xy, visited_xy, config: G
     if not usable:
         return None
 
-    positions = [arc_positions(problem.arcs[i].points, config.positions_per_arc) for i in usable]
-    owner = np.concatenate([np.full(len(p), i) for i, p in zip(usable, positions)])
-    positions = np.vstack(positions)
-    to_goal = np.linalg.norm(goal - positions, axis=1)
-    if known is not None:
-        detour = known.cost_to_goal(positions)
-        if np.isfinite(detour).any():  # else the known obstacles seal the goal off: eq. 5
-            to_goal = np.minimum(detour, SEALED_COST_M)
-    from_robot = np.linalg.norm(positions - robot, axis=1)
-    fitness = from_robot + to_goal + penalty(positions)  # eq. 5 (+ the visited penalty)
+    positions = np.vstack([problem.arcs[i].points for i in usable])
+    owner = np.concatenate([np.full(len(problem.arcs[i].points), i) for i in usable])
+
+    def way_on(points):
+        to_goal = np.linalg.norm(goal - points, axis=1)
+        if known is not None:
+            detour = known.cost_to_goal(points)
+            if np.isfinite(detour).any():  # else the known obstacles seal the goal off: eq. 5
+                to_goal = np.minimum(detour, SEALED_COST_M)
+        return to_goal
+
+    def eq5_terms(points):  # eq. 5's first term, and the visited penalty
+        return np.linalg.norm(points - robot, axis=1) + penalty(points)
+
+    max_gap = PIECE_GAP_CELLS * problem.grid.resolution
+    to_goal = way_on(positions)
     quadrant = quadrant_of(robot, positions)
-    best = None  # (fitness, position index)
+    best = None  # (fitness, arc index)
     for q in range(4):
         members = np.flatnonzero(quadrant == q)
         if len(members) == 0:
             continue
-        table = fitness[members]
-        pick = ga_minimise(table, config, stream=q)
-        if best is None or table[pick] < best[0]:
-            best = (float(table[pick]), members[pick])
-    arc_index = int(owner[best[1]])
+        line = FrontierLine(positions[members], owner[members], to_goal[members], max_gap)
+        _, value, arc_index = search_line(line, eq5_terms, problem, config, stream=q)
+        if best is None or value < best[0]:
+            best = (value, arc_index)
+    arc_index = best[1]
     arc = problem.arcs[arc_index]
-    along = arc_positions(arc.points, config.positions_per_arc)
-    along_to_goal = np.linalg.norm(goal - along, axis=1)
-    if known is not None and np.isfinite(known.cost_to_goal(along)).any():
-        along_to_goal = np.minimum(known.cost_to_goal(along), SEALED_COST_M)
-    table = (np.linalg.norm(along - robot, axis=1) + along_to_goal  # eq. 6
-             + obstacle_repulsion(along, arc.obstacle_ends, config.obstacle_weight)
-             + penalty(along))
-    chosen = ga_minimise(table, config, stream=4)
-    xy = along[chosen]
+
+    def eq6_terms(points):  # eq. 6: eq. 5's terms and the safety term
+        return eq5_terms(points) + obstacle_repulsion(points, arc.obstacle_ends,
+                                                      config.obstacle_weight)
+
+    line = FrontierLine(arc.points, np.full(len(arc.points), arc_index), way_on(arc.points),
+                        max_gap)
+    xy, value, _ = search_line(line, eq6_terms, problem, config, stream=4)
     if known is not None:
         closer = approach_point(problem, known, penalty,
                                 best[0] - APPROACH_GAIN * problem.usable_radius_m)
         if closer is not None:
             return closer
-    return ProjectedPoint((float(xy[0]), float(xy[1])), ProjectionMethod.GA, arc_index,
-                          float(table[chosen]))
+    return ProjectedPoint((float(xy[0]), float(xy[1])), ProjectionMethod.GA, arc_index, value)
 
 
 def approach_point(problem: LocalProblem, known: KnownGeometry, penalty,

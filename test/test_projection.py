@@ -10,7 +10,7 @@ import pytest
 from ehpf_ros import projection
 from ehpf_ros.local_problem import build_local_problem
 from ehpf_ros.physics import cast_rays, WallGeometry
-from ehpf_ros.projection import (choose_projected_point, fitness_eq5, GAConfig,
+from ehpf_ros.projection import (choose_projected_point, fitness_eq5, FrontierLine, GAConfig,
                                  ga_minimise, KnownGeometry, ProjectionMethod, visited_penalty,
                                  wall_continuations)
 
@@ -45,22 +45,78 @@ def test_the_visited_penalty_is_a_cone_per_visited_point():
     assert visited_penalty((0.5, 0.0), NO_VISITS, 2.0, 1.0) == 0.0
 
 
-def test_the_ga_finds_the_minimum_of_a_smooth_table_reproducibly():
+def test_the_ga_finds_the_minimum_of_a_smooth_function_reproducibly():
     """
-    A V-shaped table of 100 positions: the GA returns its bottom, the same for one seed.
+    A V-shaped fitness of u seeded on ten positions: the GA goes on to its bottom between them.
 
-    With more positions than individuals the population starts on every other position, and
-    the GA may stop one position off the bottom.
+    The same seed gives the same answer, and the global random stream is restored.
     """
-    table = np.abs(np.arange(100) - 37.0)
+    def fitness(u):
+        return np.abs(np.asarray(u) - 0.3712)
+
+    seeds = np.linspace(0.0, 1.0, 10)  # the nearest is 0.333, 0.038 off
     config = GAConfig(seed=5)
-    assert abs(ga_minimise(table, config, stream=0) - 37) <= 1
-    assert ga_minimise(table[:50], config, stream=0) == 37  # one individual per position
-    assert ga_minimise(table, config, stream=0) == ga_minimise(table, config, stream=0)
-    assert ga_minimise(table, GAConfig(exhaustive=True), stream=0) == 37
+    found = ga_minimise(fitness, seeds, config, stream=0)
+    assert abs(found - 0.3712) < 0.005
+    assert found == ga_minimise(fitness, seeds, config, stream=0)
     before = random.getstate()
-    ga_minimise(table, config, stream=1)
-    assert random.getstate() == before  # the global stream is restored
+    ga_minimise(fitness, seeds, config, stream=1)
+    assert random.getstate() == before
+
+
+def test_a_frontier_line_runs_straight_between_beams_and_jumps_across_gaps():
+    """Joined positions interpolate point and value; across a gap or arcs it takes an end."""
+    points = np.array([[0.0, 1.0], [0.1, 1.0], [0.2, 1.0], [0.9, 1.0], [1.0, 1.0]])
+    line = FrontierLine(points, np.array([0, 0, 0, 0, 1]), np.arange(5.0), max_gap_m=0.15)
+    assert line.joined.tolist() == [True, True, False, False]
+    u = line.u_of_positions()
+    np.testing.assert_allclose(line.at(u)[0], points)
+    middle, value, owner = line.at([(u[0] + u[1]) / 2])
+    np.testing.assert_allclose(middle, [[0.05, 1.0]])
+    assert value == pytest.approx([0.5]) and owner.tolist() == [0]
+    across, _, _ = line.at([u[2] + 0.3 * (u[3] - u[2])])
+    np.testing.assert_allclose(across, [points[2]])  # the nearer end of the gap
+    assert line.at([u[3] + 0.8 * (u[4] - u[3])])[2].tolist() == [1]
+
+
+def frontier_case(rng, spacing_rad):
+    """Return (robot, goal, a frontier line, its exact eq. 5) of a random arc and goal."""
+    count = int(rng.integers(3, 40))
+    bearing = rng.uniform(-np.pi, np.pi) + spacing_rad * np.arange(count)
+    arc = 1.2 * np.stack([np.cos(bearing), np.sin(bearing)], axis=1)
+    goal = rng.uniform(3.0, 8.0) * np.array([np.cos(g := rng.uniform(-np.pi, np.pi)),
+                                             np.sin(g)])
+    line = FrontierLine(arc, np.zeros(count, dtype=int), np.linalg.norm(goal - arc, axis=1),
+                        max_gap_m=1.0)
+
+    def fitness(u):
+        points, _, _ = line.at(u)
+        return fitness_eq5((0.0, 0.0), points, goal)
+    return line, fitness
+
+
+def test_the_ga_searches_between_the_beams_and_its_parameters_count():
+    """
+    Random arcs with beams 10 degrees apart: the GA beats the best beam wherever it can.
+
+    Exhaustive over the beams is the baseline; the GA, started on them, ends no worse on every
+    arc and better on most. A GA of 4 individuals and 2 generations does measurably worse
+    than the paper's 50 and 20: population and generations have an effect.
+    """
+    rng = np.random.default_rng(3)
+    gains, small_gains = [], []
+    for stream in range(40):
+        line, fitness = frontier_case(rng, np.radians(10.0))
+        beams = float(fitness(line.u_of_positions()).min())
+        found = float(fitness([ga_minimise(fitness, line.u_of_positions(), GAConfig(),
+                                           stream)])[0])
+        small = float(fitness([ga_minimise(fitness, line.u_of_positions(),
+                                           GAConfig(population=4, generations=2), stream)])[0])
+        assert found <= beams + 1e-4  # a 16-bit gene lies within 1 / 65535 of the beam
+        gains.append(beams - found)
+        small_gains.append(beams - small)
+    assert np.mean(np.array(gains) > 1e-4) > 0.5
+    assert np.mean(gains) > 1.5 * np.mean(small_gains)
 
 
 def test_the_goal_in_view_is_the_projected_point():
@@ -189,35 +245,3 @@ def test_the_known_geometry_keeps_the_line_of_sight_only_if_its_way_on_is_clear(
                                     known_hits=earlier)
     assert chosen.method is ProjectionMethod.GA
     assert abs(chosen.xy[1]) > 0.8  # heading for an end of the known wall
-
-
-def random_arc_tables(seed, count, most_positions):
-    """Return eq. 5 tables (+ a visited penalty) of random arcs of 2..most_positions points."""
-    rng = np.random.default_rng(seed)
-    tables = []
-    for _ in range(count):
-        count = int(rng.integers(2, most_positions + 1))
-        bearing = rng.uniform(-np.pi, np.pi) + np.linspace(0.0, rng.uniform(0.2, np.pi / 2), count)
-        arc = 1.2 * np.stack([np.cos(bearing), np.sin(bearing)], axis=1)
-        goal = rng.uniform(3.0, 8.0) * np.array([np.cos(g := rng.uniform(-np.pi, np.pi)),
-                                                 np.sin(g)])
-        visited = rng.uniform(-1.5, 1.5, (int(rng.integers(0, 4)), 2))
-        tables.append(fitness_eq5((0.0, 0.0), arc, goal)
-                      + visited_penalty(arc, visited, 1.0, 1.2))
-    return tables
-
-
-def test_the_ga_finds_the_exhaustive_optimum_on_random_arcs():
-    """
-    The default GA against exhaustive=True on seeded random arcs.
-
-    Up to 50 positions (one arc, the paper's 50 per arc) it finds the exact optimum every time;
-    with more (several arcs in one quadrant) it is within half a centimetre of it.
-    """
-    config = GAConfig(seed=11)
-    for stream, table in enumerate(random_arc_tables(1, 60, 50)):
-        exact = ga_minimise(table, GAConfig(exhaustive=True), stream)
-        assert table[ga_minimise(table, config, stream)] == table[exact]
-    gaps = [table[ga_minimise(table, config, stream)] - table.min()
-            for stream, table in enumerate(random_arc_tables(2, 60, 150))]
-    assert max(gaps) < 0.005
