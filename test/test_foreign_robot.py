@@ -17,8 +17,8 @@ fast; every test runs at 1, so the stamps are wall-clock stamps. (At 2 the plann
 time would cost the robot twice its own time: harsher than the conditions asked for, and on a
 busy machine its lengths then spread as far as the bound.)
 The bounds are the task's own: the goal,
-no contact, and a length within 10 % of the lockstep first attempt's (14.72 m) with the
-simulator's sensor at the base's centre, answered with no delay.
+no contact, and a length within 10 % of the lockstep first attempt's with the simulator's sensor
+at the base's centre, answered with no delay (run here once, through the experiment core).
 """
 
 import math
@@ -37,6 +37,7 @@ from rclpy.qos import qos_profile_sensor_data
 from sensor_msgs.msg import LaserScan
 
 from ehpf_ros import conversions as conv
+from ehpf_ros.experiment import ExperimentConfig, run_experiment
 from ehpf_ros.frames import compose
 from ehpf_ros.nodes.planner import Planner
 from ehpf_ros.physics import cast_rays, WallGeometry
@@ -45,7 +46,6 @@ from ehpf_ros.world import load_world, path_length
 
 pytestmark = [pytest.mark.ros, pytest.mark.slow]
 
-LOCKSTEP_FIRST_ATTEMPT_M = 14.72  # [m] two_walls attempt 1 through the lockstep simulator
 LENGTH_SLACK = 1.10  # the foreign robot drives at most 10 % more
 MAX_ROBOT_TIME_S = 150.0  # [s] of the robot's own time an attempt may take
 STEP_S = 0.005  # [s] the robot's integration step (its own time)
@@ -230,16 +230,26 @@ def drive_the_foreign_robot(ros_context, namespace, spin_until, **robot):
     return foreign, watcher.end(), planner, watcher
 
 
-def check_run(foreign, end, planner, watcher, label):
+@pytest.fixture(scope='module')
+def lockstep_length_m(tmp_path_factory):
+    """Return two_walls attempt 1's length [m] through the lockstep simulator and the nodes."""
+    run = run_experiment(ExperimentConfig(world='two_walls', attempts=1, seed=0, quiet=True,
+                                          out_dir=tmp_path_factory.mktemp('lockstep')))
+    record = run.results['attempts'][0]
+    assert record['reached_goal'], run.message
+    return record['path_length_m']
+
+
+def check_run(foreign, end, planner, watcher, label, lockstep_m):
     """Print the run's figures and assert the goal, no contact and the length bound."""
     assert end is not None, f'no end within {MAX_ROBOT_TIME_S:g} s: {watcher.statuses[-1:]}'
     path = foreign.path_until(end.stamp_s)
     length = path_length(path)
     refused = [s.message for s in watcher.statuses
                if s is not None and s.state is PlannerState.INVALID_INPUT]
-    ratio = length / LOCKSTEP_FIRST_ATTEMPT_M
+    ratio = length / lockstep_m
     print(f'\n{label}: {end.state.value}, {length:.2f} m ({ratio:.3f} x the lockstep '
-          f'{LOCKSTEP_FIRST_ATTEMPT_M} m), {foreign.contacts} contacts, clearance '
+          f'{lockstep_m:.2f} m), {foreign.contacts} contacts, clearance '
           f'{foreign.min_clearance_m:.3f} m, {end.local_fields} local fields, '
           f'{foreign.scans_sent}/{foreign.scans_taken} scans delivered, {planner.cmd_count} '
           f'cmd_vel, {len(refused)} refused statuses, robot time '
@@ -248,28 +258,30 @@ def check_run(foreign, end, planner, watcher, label):
     assert end.state is PlannerState.GOAL_REACHED, end.message
     assert np.linalg.norm(path[-1] - np.array(foreign.world.goal)) <= 0.15
     assert foreign.contacts == 0
-    assert length <= LENGTH_SLACK * LOCKSTEP_FIRST_ATTEMPT_M
+    assert length <= LENGTH_SLACK * lockstep_m
     # Every scan delivered was answered (the last one may be on its way).
     assert foreign.scans_sent - planner.cmd_count in (0, 1)
 
 
 def test_wall_clock_stamps_50_hz_odometry_and_30_ms_late_scans(
-        ros_context, ros_namespace, spin_until):
-    """Real time, wall-clock stamps, no /clock: the goal, no contact, within 10 % of 14.72 m."""
+        ros_context, ros_namespace, spin_until, lockstep_length_m):
+    """Real time, wall-clock stamps, no /clock: the goal, no contact, within 10 % of lockstep."""
     check_run(*drive_the_foreign_robot(ros_context, ros_namespace, spin_until, speedup=1.0,
                                        latency_s=0.03),
-              'foreign robot, 30 ms latency, real time')
+              'foreign robot, 30 ms latency, real time', lockstep_length_m)
 
 
-def test_a_fifth_of_the_scans_never_arrive(ros_context, ros_namespace, spin_until):
+def test_a_fifth_of_the_scans_never_arrive(ros_context, ros_namespace, spin_until,
+                                           lockstep_length_m):
     """20 % of the scans dropped (seeded): the robot drives on its last command meanwhile."""
     check_run(*drive_the_foreign_robot(ros_context, ros_namespace, spin_until, speedup=1.0,
                                        latency_s=0.03, drop_fraction=0.2, seed=4),
-              'foreign robot, 20 % of the scans dropped, real time')
+              'foreign robot, 20 % of the scans dropped, real time', lockstep_length_m)
 
 
-def test_scans_delivered_100_ms_after_they_were_taken(ros_context, ros_namespace, spin_until):
+def test_scans_delivered_100_ms_after_they_were_taken(ros_context, ros_namespace, spin_until,
+                                                      lockstep_length_m):
     """Each scan a whole scan period late: planned on from the pose of its own instant."""
     check_run(*drive_the_foreign_robot(ros_context, ros_namespace, spin_until, speedup=1.0,
                                        latency_s=0.1),
-              'foreign robot, 100 ms latency, real time')
+              'foreign robot, 100 ms latency, real time', lockstep_length_m)
