@@ -78,6 +78,9 @@ EXPECTED_RETURN_SLACK_M = 0.1  # [m] a known wall this far inside the range must
 # (1 + this) times the best proven length: the most a bet may cost, as a fraction.
 EXPLORE_BUDGET = 0.25
 MAX_BETS = 3  # routes through unseen space one attempt takes up at most
+# [m] of eq. 6 a plan at the hard margin must save to be taken over one at the wall margin:
+# about a robot's width, so that only a way on, not a few centimetres, is worth the clearance.
+NARROW_GAIN_M = 0.5
 ROUTE_LOOKAHEAD_M = 0.15  # [m] pure pursuit look-ahead along a route (at most the controller's)
 ENCLOSURE_NOISE_M = 0.01  # [m] range noise allowed for before sensed walls count as closed
 ENCLOSURE_SEED_CELLS = 2.0  # the robot (goal) side is the passable cells this near to it
@@ -268,6 +271,14 @@ class ScanView:
                 self.recall)
             self.build_ms = (time.perf_counter() - started) * 1e3
         return self._problem
+
+    def problem_with_margin(self, wall_margin_m: float) -> LocalProblem:
+        """Return the scan's local problem with another wall margin [m] (built on each call)."""
+        pose, angles_body, ranges, range_min_m = self._build
+        return build_local_problem(
+            pose, angles_body, ranges, self.robot.sensor.range_m, self.robot.sensor.fov_rad,
+            self.robot.radius_m, self.config.resolution_m, wall_margin_m, range_min_m,
+            self.config.shadow_frontiers, self.config.shadow_clearance_m, self.recall)
 
     def hit_distance(self, points) -> np.ndarray:
         """Return the distance [m] of each (x, y) point to the nearest return (inf if none)."""
@@ -669,7 +680,7 @@ class Navigator:
                                   'by sensed walls: no way through known or unknown space from '
                                   f'({xy[0]:.2f}, {xy[1]:.2f}): unreachable, stopped')
                 return
-            if not self._plan(step, stamp_s, pose, view.problem, why):
+            if not self._plan(step, stamp_s, pose, view, why):
                 return
             if self._align_with_segment(step, pose):
                 return
@@ -836,8 +847,19 @@ class Navigator:
                 and view.may_be_reachable(self.goal)
                 and bool(view.problem.is_reachable(self.goal[None])[0]))
 
-    def _plan(self, step: Step, stamp_s: float, pose, problem: LocalProblem, why: str) -> bool:
-        """Solve a local field for a new segment; return False if the robot must stand."""
+    def _plan(self, step: Step, stamp_s: float, pose, view: ScanView, why: str) -> bool:
+        """
+        Solve a local field for a new segment; return False if the robot must stand.
+
+        The wall margin is a cost, not a wall. Where the plan at the wall margin is a detour
+        (q_p not by the goal or the line of sight) or finds no way on (after turning to look,
+        for a narrow sensor), the scan is planned on again at the hard margin, the least
+        clearance the routes keep too; that plan is taken where it alone has a way on, where
+        its q_p saves more than :data:`NARROW_GAIN_M` of eq. 6, or where the plan at the wall
+        margin only gets closer to a passage (APPROACH) that the hard margin shows open to a
+        frontier or the goal at no greater cost (a narrow way).
+        """
+        problem = view.problem
         xy = np.array(pose[:2])
         target, is_goal = self.goal, True
         excluded = arcs_near(problem, np.array(self.dead_ends), STUCK_RADIUS_M)
@@ -858,11 +880,34 @@ class Navigator:
             self.dead_ends = []
             plan = plan_with(())
         step.plans.append(plan)
+        turn_first = not self.robot.sensor.full_circle and \
+            (self.turns + 1) * self.robot.sensor.fov_rad <= 2.0 * math.pi + 1e-9
+        narrow_margin = self.clearance.hard_margin_m
+        detour = plan.status is not PlanStatus.SEGMENT or plan.projected.method not in (
+            ProjectionMethod.GOAL, ProjectionMethod.LINE_OF_SIGHT)
+        if (detour and not (plan.status is not PlanStatus.SEGMENT and turn_first)
+                and narrow_margin < self.config.planner.wall_margin_m):
+            wide_open = view.problem_with_margin(narrow_margin)
+            narrow = plan_on_problem(wide_open, target, visited,
+                                     replace(self.config.planner, wall_margin_m=narrow_margin),
+                                     arcs_near(wide_open, np.array(self.dead_ends),
+                                               STUCK_RADIUS_M),
+                                     self.known.points, self.robot.bounds)
+            if narrow.status is PlanStatus.SEGMENT and (
+                    plan.status is not PlanStatus.SEGMENT
+                    or narrow.projected.fitness < plan.projected.fitness - NARROW_GAIN_M
+                    or (plan.projected.method is ProjectionMethod.APPROACH
+                        and narrow.projected.method is not ProjectionMethod.APPROACH
+                        and narrow.projected.fitness <= plan.projected.fitness)):
+                step.plans.append(narrow)
+                plan = narrow
+                step.logs.append(('info', f'a narrow way, at the hard margin {narrow_margin:g} '
+                                  f'm (the wall margin {self.config.planner.wall_margin_m:g} m '
+                                  'leaves no way on, or a longer one)'))
         step.times = plan.times
         self.local_fields += sum(p.field is not None for p in step.plans)
         if plan.status is not PlanStatus.SEGMENT:
-            if not self.robot.sensor.full_circle and \
-                    (self.turns + 1) * self.robot.sensor.fov_rad <= 2.0 * math.pi + 1e-9:
+            if turn_first:
                 self.turns += 1
                 self.turn_to = wrap_angle(pose[2] + self.robot.sensor.fov_rad)
                 self.segment = None

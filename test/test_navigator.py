@@ -287,6 +287,29 @@ def test_a_boxed_goal_is_found_unreachable_and_the_robot_stops():
     assert navigator.state is PlannerState.UNREACHABLE
 
 
+def test_a_way_narrower_than_the_wall_margin_is_taken_at_the_hard_margin():
+    """
+    The boxed goal's only door is 0.56 m: under 2 (r + wall margin), over 2 (r + hard margin).
+
+    The margin is a cost: the robot goes in at the hard margin, without a contact, and says so.
+    With the hard margin raised to the wall margin the door stays shut to it.
+    """
+    world = boxed_goal(0.56)
+    config = NavigatorConfig(attempts=1)
+    radius = world.robot_radius_m
+    assert 2 * (radius + config.hard_margin_m) < 0.56 < 2 * (radius + WALL_MARGIN_M)
+    navigator = Navigator(RobotModel.of(world), config)
+    physics, steps = drive(world, navigator, max_s=120.0)
+    assert navigator.state is PlannerState.FINISHED, navigator.message
+    assert physics.contacts == 0
+    assert any('a narrow way' in text for step in steps for _, text in step.logs)
+    shut = Navigator(RobotModel.of(world), NavigatorConfig(attempts=1,
+                                                           hard_margin_m=WALL_MARGIN_M))
+    physics, _ = drive(world, shut, max_s=120.0)
+    assert shut.state is not PlannerState.FINISHED
+    assert physics.contacts == 0
+
+
 def test_goal_enclosed_closes_gaps_narrower_than_the_robot_only():
     """On the fully sensed box: closed; a gap of 2 r stays open, one of r does not."""
     def sensed_box(gap_m):
