@@ -119,7 +119,7 @@ class GAConfig:
     mutation: float = 0.001
     generations: int = 20
     seed: int = 0
-    stall_generations: int = 5
+    stall_generations: int = 2
     obstacle_weight: float = 0.1  # [m^2]
     visited_weight: float = 3.0  # [m]
     visited_weight_known: float = 1.0  # [m], instead, when the known geometry is looked at
