@@ -30,6 +30,15 @@ PACKAGE = 'ehpf_ros'
 WORLD_SUFFIX = '.yaml'
 REQUIRED_KEYS = ('name', 'bounds', 'wall_thickness', 'walls', 'robot', 'start', 'goal', 'sensor')
 OPTIONAL_KEYS = ('rooms',)
+# Limits beyond which no node can hold the world: the planner's and the optimiser's maps cover
+# the bounds at 5 cm (2000 x 2000 cells at most), a local field covers the sensor's disk, and
+# the simulated lidar casts every beam against every wall.
+MAX_WORLD_SIDE_M = 100.0  # [m] largest side of the bounds
+MAX_SENSOR_RANGE_M = 30.0  # [m] largest sensor range (a local field of 1200 x 1200 cells)
+MAX_BEAMS = 100_000  # most beams of a sensor
+# [m] smallest robot radius, wall thickness, wall length and sensor range: below it the physics
+# has a robot without moment of inertia, and nothing is larger than rounding.
+MIN_SIZE_M = 1e-3
 
 
 class WorldError(ValueError):
@@ -175,7 +184,10 @@ def parse_world(data: Any, source: str = '<memory>') -> World:
     xmin, ymin, xmax, ymax = check.numbers('bounds', data['bounds'], 4)
     if not (xmax > xmin and ymax > ymin):
         check.fail('bounds', f'need xmin < xmax and ymin < ymax, got {data["bounds"]}')
-    thickness = check.positive('wall_thickness', data['wall_thickness'])
+    if not (xmax - xmin <= MAX_WORLD_SIDE_M and ymax - ymin <= MAX_WORLD_SIDE_M):
+        check.fail('bounds', f'span {xmax - xmin:g} m x {ymax - ymin:g} m: at most '
+                   f'{MAX_WORLD_SIDE_M:g} m a side')
+    thickness = check.size('wall_thickness', data['wall_thickness'])
     if not isinstance(data['walls'], list):
         check.fail('walls', 'must be a list of [x1, y1, x2, y2]')
     walls = []
@@ -183,20 +195,31 @@ def parse_world(data: Any, source: str = '<memory>') -> World:
         x1, y1, x2, y2 = check.numbers(f'walls[{i}]', wall, 4)
         if math.hypot(x2 - x1, y2 - y1) <= 0.0:
             check.fail(f'walls[{i}]', 'has zero length')
+        if math.hypot(x2 - x1, y2 - y1) < MIN_SIZE_M:
+            check.fail(f'walls[{i}]', f'is shorter than {MIN_SIZE_M:g} m')
+        if not (xmin <= min(x1, x2) and max(x1, x2) <= xmax
+                and ymin <= min(y1, y2) and max(y1, y2) <= ymax):
+            check.fail(f'walls[{i}]', f'{[x1, y1, x2, y2]} leaves the bounds '
+                       f'{(xmin, ymin, xmax, ymax)}')
         walls.append((x1, y1, x2, y2))
     robot = check.mapping('robot', data['robot'], ('radius',))
-    radius = check.positive('robot.radius', robot['radius'])
+    radius = check.size('robot.radius', robot['radius'])
     sx, sy, syaw_deg = check.numbers('start', data['start'], 3)
     gx, gy = check.numbers('goal', data['goal'], 2)
     sensor = check.mapping('sensor', data['sensor'], ('range', 'fov_deg', 'beams'))
-    sensor_range = check.positive('sensor.range', sensor['range'])
+    sensor_range = check.size('sensor.range', sensor['range'])
+    if sensor_range > MAX_SENSOR_RANGE_M:
+        check.fail('sensor.range', f'must be at most {MAX_SENSOR_RANGE_M:g} m, got '
+                   f'{sensor_range:g}')
     fov_deg = check.positive('sensor.fov_deg', sensor['fov_deg'])
     if fov_deg > 360.0:
         check.fail('sensor.fov_deg', f'must be at most 360, got {fov_deg}')
     beams = sensor['beams']
-    if isinstance(beams, bool) or not isinstance(beams, int) or beams < 2:
-        check.fail('sensor.beams', f'must be an integer of at least 2, got {beams!r}')
+    if isinstance(beams, bool) or not isinstance(beams, int) or not 2 <= beams <= MAX_BEAMS:
+        check.fail('sensor.beams', f'must be an integer from 2 to {MAX_BEAMS}, got {beams!r}')
     rooms = []
+    if not isinstance(data.get('rooms') or [], list):
+        check.fail('rooms', f"must be a list of {{name, rect}}, got {data['rooms']!r}")
     for i, room in enumerate(data.get('rooms') or []):
         room = check.mapping(f'rooms[{i}]', room, ('name', 'rect'))
         rooms.append(Room(str(room['name']), check.numbers(f'rooms[{i}].rect', room['rect'], 4)))
@@ -210,7 +233,7 @@ def parse_world(data: Any, source: str = '<memory>') -> World:
         if not (xmin < x < xmax and ymin < y < ymax):
             check.fail(key, f'({x}, {y}) lies outside the bounds {world.bounds}')
         clearance = float(world.clearance(np.array([x, y]))[0])
-        if clearance < radius:
+        if not clearance >= radius:
             check.fail(key, f'({x}, {y}) is {clearance:.3f} m from a wall surface, closer '
                        f'than the robot radius {radius} m')
     return world
@@ -241,6 +264,12 @@ class _Checker:
         number = self.number(key, value)
         if number <= 0.0:
             self.fail(key, f'must be positive, got {number}')
+        return number
+
+    def size(self, key: str, value: Any) -> float:
+        number = self.positive(key, value)
+        if number < MIN_SIZE_M:
+            self.fail(key, f'must be at least {MIN_SIZE_M:g} m, got {number:g}')
         return number
 
     def mapping(self, key: str, value: Any, required: tuple[str, ...]) -> dict:
