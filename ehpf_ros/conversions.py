@@ -25,10 +25,18 @@ from visualization_msgs.msg import Marker, MarkerArray
 from ehpf_ros.status import PlannerState, PlannerStatus, STATUS_NAME
 
 NANOSECONDS_PER_SECOND = 1_000_000_000
+STAMP_SECONDS = (-2 ** 31, 2 ** 31 - 1)  # builtin_interfaces/Time.sec is an int32
+# Most beams a LaserScan may declare by its angles: ten times the most a world's sensor has,
+# so that a scan with a wrong declaration is refused with its count, yet the angles of a
+# declaration such as increment 1e-45 rad are never allocated.
+MAX_DECLARED_BEAMS = 1_000_000
 
 
 def stamp_from_seconds(seconds: float) -> Time:
-    """Return the stamp of a time in seconds (rounded to the nanosecond)."""
+    """Return the stamp of a time in seconds (rounded to the nanosecond); ValueError if none."""
+    if not (math.isfinite(seconds) and STAMP_SECONDS[0] <= seconds < STAMP_SECONDS[1] + 1):
+        raise ValueError(f'no builtin_interfaces/Time for {seconds!r} s: a stamp needs a '
+                         f'finite time in [{STAMP_SECONDS[0]}, {STAMP_SECONDS[1] + 1}) s')
     nanoseconds = round(seconds * NANOSECONDS_PER_SECOND)
     sec, nanosec = divmod(nanoseconds, NANOSECONDS_PER_SECOND)
     return Time(sec=sec, nanosec=nanosec)
@@ -377,15 +385,33 @@ def field_grid_geometry(msg: OccupancyGrid) -> tuple[float, tuple[float, float]]
                                         float(msg.info.origin.position.y))
 
 
+def declared_beam_count(msg: LaserScan) -> int | None:
+    """
+    Return how many beams a LaserScan declares by angle_min, angle_max and angle_increment.
+
+    None where the declaration gives no usable count: a non-finite angle or increment, a zero
+    increment, angle_max on the wrong side of angle_min, or more than
+    :data:`MAX_DECLARED_BEAMS` beams.
+    """
+    limits = (msg.angle_min, msg.angle_max, msg.angle_increment)
+    if not all(math.isfinite(v) for v in limits) or msg.angle_increment == 0.0:
+        return None
+    with np.errstate(over='ignore'):
+        steps = (np.float64(msg.angle_max) - msg.angle_min) / msg.angle_increment
+    if not (math.isfinite(steps) and -0.5 <= steps < MAX_DECLARED_BEAMS - 0.5):
+        return None
+    return int(round(steps)) + 1
+
+
 def declared_scan_angles(msg: LaserScan) -> np.ndarray:
     """
     Return the beam angles [rad] that a LaserScan declares by angle_min, angle_max, increment.
 
     Unlike :func:`scan_angles` they do not follow the number of ranges, so that a scan whose
-    ranges disagree with its angles can be told apart (empty for a zero or non-finite increment).
+    ranges disagree with its angles can be told apart (empty where
+    :func:`declared_beam_count` gives no count).
     """
-    limits = (msg.angle_min, msg.angle_max, msg.angle_increment)
-    if not all(math.isfinite(v) for v in limits) or msg.angle_increment == 0.0:
+    count = declared_beam_count(msg)
+    if count is None:
         return np.zeros(0)
-    count = int(round((msg.angle_max - msg.angle_min) / msg.angle_increment)) + 1
-    return msg.angle_min + msg.angle_increment * np.arange(max(count, 0))
+    return msg.angle_min + msg.angle_increment * np.arange(count)

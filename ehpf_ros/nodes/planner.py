@@ -368,6 +368,12 @@ class Planner(Node):
 
     def _process(self, msg: LaserScan, pose: np.ndarray, arrival: float):
         stamp = self._stamp(msg)
+        if conversions.declared_beam_count(msg) is None:
+            self._refuse(msg, arrival, f'scan at {stamp:.3f} s refused: angle_min '
+                         f'{msg.angle_min:g}, angle_max {msg.angle_max:g} and angle_increment '
+                         f'{msg.angle_increment:g} rad declare no beams for its '
+                         f'{len(msg.ranges)} ranges; stopping')
+            return
         angles, ranges, sensor = self._scan_at_base(msg)
         if sensor is not None and sensor != self.navigator.robot.sensor:
             self.get_logger().info(f'the scans show a sensor of {sensor.range_m:.3f} m, field of '
