@@ -147,11 +147,13 @@ def available_worlds() -> list[str]:
 def resolve_world_path(name_or_path: str | Path) -> Path:
     """Return the file of a world given by name (shipped world) or by path."""
     candidate = Path(name_or_path).expanduser()
-    if candidate.is_file():
-        return candidate
     shipped = worlds_dir() / (str(name_or_path) + WORLD_SUFFIX)
-    if shipped.is_file():
-        return shipped
+    for path in (candidate, shipped):
+        try:
+            if path.is_file():
+                return path
+        except OSError:  # a name the file system cannot even look up (too long, say)
+            continue
     raise WorldError(f"world '{name_or_path}': no such file, and not one of the shipped worlds "
                      f"{available_worlds()} in {worlds_dir()}")
 

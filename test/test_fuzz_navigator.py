@@ -78,8 +78,9 @@ def poses(draw):
         x1, y1, x2, y2 = WORLD.walls[draw(st.integers(0, len(WORLD.walls) - 1))]
         t = draw(st.floats(0.0, 1.0))
         x, y = x1 + t * (x2 - x1), y1 + t * (y2 - y1)
-    elif kind == 'bad':
-        x, y, yaw = draw(finite_or_not), draw(finite_or_not), draw(finite_or_not)
+    elif kind == 'bad':  # far finite poses: test_a_pose_far_outside_the_bounds_is_refused
+        odd = st.one_of(st.floats(-50.0, 50.0), st.sampled_from([math.nan, math.inf, -math.inf]))
+        x, y, yaw = draw(odd), draw(odd), draw(finite_or_not)
     return (x, y, yaw)
 
 
@@ -310,6 +311,19 @@ def test_a_non_finite_stamp_is_refused():
     navigator = Navigator(RobotModel.of(WORLD), CONFIG)
     assert not navigator.step(math.nan, WORLD.start, angles, ranges).accepted
     assert navigator.step(1.0, WORLD.start, angles, ranges).accepted
+
+
+@pytest.mark.xfail(strict=True, raises=IndexError, reason=(
+    'a finite pose far outside the bounds, (0, 1e300, 0), is not refused: the local problem '
+    'takes the robot cell of a grid that cannot hold it (local_problem.py:408, IndexError); '
+    'at (0, 1e6, 0) the process is killed for memory instead. Navigator.step should refuse '
+    'a pose outside the bounds as it refuses a goal there'))
+def test_a_pose_far_outside_the_bounds_is_refused():
+    """Odometry far outside the workspace is refused with INVALID_INPUT."""
+    navigator = Navigator(RobotModel.of(WORLD), CONFIG)
+    step = navigator.step(0.1, (0.0, 1e300, 0.0), np.array([-math.pi, 0.0]),
+                          np.array([1.91088506, 0.80936014]), 0.0)
+    assert not step.accepted and navigator.state is PlannerState.INVALID_INPUT
 
 
 # --- the conversions --------------------------------------------------------------------

@@ -11,6 +11,7 @@ from __future__ import annotations
 import dataclasses
 
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
+from rclpy.exceptions import InvalidParameterTypeException, ParameterUninitializedException
 
 
 @dataclasses.dataclass(frozen=True)
@@ -38,9 +39,20 @@ class Setting:
 
 
 def declare_settings(node, settings: dict) -> dict:
-    """Declare every setting on ``node`` and return {name: value} as read once at start-up."""
+    """
+    Declare every setting on ``node`` and return {name: value} as read once at start-up.
+
+    An override of the wrong type (or an empty one) raises ValueError naming the parameter and
+    the type its default has, so that a node's ``main`` refuses to start as for a value out of
+    range (rclpy's InvalidParameterValueException), instead of dying of a traceback.
+    """
     for name, setting in settings.items():
-        node.declare_parameter(name, setting.default, setting.descriptor())
+        try:
+            node.declare_parameter(name, setting.default, setting.descriptor())
+        except (InvalidParameterTypeException, ParameterUninitializedException) as error:
+            raise ValueError(f'parameter {name} must be of type '
+                             f'{type(setting.default).__name__} (default '
+                             f'{setting.default!r}): {error}') from None
     return {name: node.get_parameter(name).value for name in settings}
 
 

@@ -48,6 +48,7 @@ from geometry_msgs.msg import PoseArray, PoseStamped, Twist
 from nav_msgs.msg import OccupancyGrid, Odometry, Path
 import numpy as np
 from rclpy.clock import Clock as RosClock, ClockType
+from rclpy.exceptions import InvalidServiceNameException
 from rclpy.node import Node
 from sensor_msgs.msg import LaserScan
 from std_msgs.msg import Bool
@@ -218,7 +219,10 @@ class Planner(Node):
         self.points_pub = self.create_publisher(PoseArray, 'ehpf/projected_points', 10)
         self.field_pub = self.create_publisher(OccupancyGrid, 'ehpf/local_field', 10)
         self.status_pub = self.create_publisher(DiagnosticArray, 'ehpf/status', 10)
-        self.reset_client = self.create_client(Trigger, value['reset_service'])
+        try:
+            self.reset_client = self.create_client(Trigger, value['reset_service'])
+        except InvalidServiceNameException as error:
+            raise ValueError(f'parameter reset_service: {error}') from None
         # On the steady clock: the waits it bounds are genuinely wall time (odometry on its way,
         # the reset service and the optimiser computing), whatever clock the robot runs on.
         self._timer = self.create_timer(TIMER_PERIOD_S, self._on_timer,
