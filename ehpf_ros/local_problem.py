@@ -66,13 +66,16 @@ def clean_ranges(ranges: np.ndarray, range_min: float, range_max: float) -> np.n
     """
     Return the ranges with REP 117 meanings made explicit: NaN invalid, +inf no return.
 
-    NaN, negative and below-``range_min`` readings become NaN (invalid: nothing is known along
-    that beam); ``+inf`` and readings at or beyond ``range_max`` become ``+inf`` (the beam saw
-    nothing up to its range). Every other reading is a return at that distance [m].
+    NaN, negative, ``-inf`` (REP 117: too close to measure) and below-``range_min`` readings
+    become NaN (invalid: nothing is known along that beam; the sensor sits within the robot, so
+    a point too close to measure is no wall to plan round); ``+inf`` and readings at or beyond
+    ``range_max`` become ``+inf`` (the beam saw nothing up to its range). Every other reading
+    is a return at that distance [m].
     """
     r = np.array(ranges, dtype=float, copy=True).reshape(-1)
     with np.errstate(invalid='ignore'):
-        invalid = np.isnan(r) | (r < max(range_min, 0.0)) | (r == -np.inf)
+        low = range_min if range_min > 0.0 else 0.0  # a NaN limit: the physical one
+        invalid = np.isnan(r) | (r < low) | (r == -np.inf)
         no_return = ~invalid & (r >= range_max)
     r[invalid] = np.nan
     r[no_return] = np.inf

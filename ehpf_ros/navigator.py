@@ -81,6 +81,8 @@ MAX_BETS = 3  # routes through unseen space one attempt takes up at most
 # [m] of eq. 6 a plan at the hard margin must save to be taken over one at the wall margin:
 # about a robot's width, so that only a way on, not a few centimetres, is worth the clearance.
 NARROW_GAIN_M = 0.5
+# [m] odometry this far outside the workspace bounds is a fault (the outer walls lie on them)
+POSE_BOUNDS_SLACK_M = 1.0
 ROUTE_LOOKAHEAD_M = 0.15  # [m] pure pursuit look-ahead along a route (at most the controller's)
 ENCLOSURE_NOISE_M = 0.01  # [m] range noise allowed for before sensed walls count as closed
 ENCLOSURE_SEED_CELLS = 2.0  # the robot (goal) side is the passable cells this near to it
@@ -575,11 +577,15 @@ class Navigator:
         Answer one scan taken at ``pose`` at simulated time ``stamp_s`` with one command.
 
         Refused, with INVALID_INPUT, a log line and a zero command, but never raising: a scan
-        not newer than the last one used, a non-finite pose, a malformed scan (no beams,
-        lengths that disagree, no valid beam), and a scan without a single return where a
-        known wall lies in view within the range.
+        with a non-finite stamp or not newer than the last one used, a non-finite pose or one
+        more than :data:`POSE_BOUNDS_SLACK_M` outside the bounds, a malformed scan (no beams,
+        lengths that disagree, beams in fewer than two directions, no valid beam), and a scan
+        without a single return where a known wall lies in view within the range.
         """
         stamp_s = float(stamp_s)
+        if not math.isfinite(stamp_s):
+            return self.refuse(self.last_stamp_s or 0.0, f'scan stamped {stamp_s} s: not a '
+                               'finite time; ignored, stopping')
         if self.last_stamp_s is not None and not stamp_s > self.last_stamp_s:
             return self.refuse(stamp_s, f'scan stamped {stamp_s:.3f} s is not newer than the '
                                f'last one used ({self.last_stamp_s:.3f} s): ignored, stopping')
@@ -590,11 +596,20 @@ class Navigator:
         if len(pose) != 3 or not all(math.isfinite(v) for v in pose):
             return self.refuse(stamp_s, f'odometry at {stamp_s:.3f} s is not a finite pose '
                                f'{pose}: scan ignored, stopping')
+        xmin, ymin, xmax, ymax = self.robot.bounds
+        if not (xmin - POSE_BOUNDS_SLACK_M <= pose[0] <= xmax + POSE_BOUNDS_SLACK_M
+                and ymin - POSE_BOUNDS_SLACK_M <= pose[1] <= ymax + POSE_BOUNDS_SLACK_M):
+            return self.refuse(stamp_s, f'odometry at {stamp_s:.3f} s puts the robot at '
+                               f'({pose[0]:.6g}, {pose[1]:.6g}), outside the workspace '
+                               f'{self.robot.bounds}: scan ignored, stopping')
         started = time.perf_counter()
         try:
             angles_body, ranges = check_scan(angles_body, ranges)
         except ScanError as error:
             return self.refuse(stamp_s, f'scan at {stamp_s:.3f} s refused: {error}; stopping')
+        if len(np.unique(np.mod(angles_body, 2.0 * math.pi))) < 2:
+            return self.refuse(stamp_s, f'scan at {stamp_s:.3f} s refused: its beams span no '
+                               'field of view (fewer than two directions); stopping')
         cleaned = clean_ranges(ranges, range_min_m, self.robot.sensor.range_m)
         if np.isnan(cleaned).all():
             return self.refuse(stamp_s, f'scan at {stamp_s:.3f} s refused: no valid beam among '

@@ -273,13 +273,8 @@ def test_refusals_are_checked():
     assert '359 ranges for 360' in navigator.message
 
 
-# Bugs the fuzzing found in modules these tests may not change; each test holds the exact
-# failing input and passes once the bug is fixed (strict: then the xfail mark must go).
+# Bugs the fuzzing found, each with its exact failing input.
 
-@pytest.mark.xfail(strict=True, raises=IndexError, reason=(
-    'a scan whose beams all look in one world direction (angles [0, 0], ranges [inf, inf] at '
-    "two_walls' start) gives a zero-length frontier arc; projection.py divides by its zero "
-    'length (q_p = NaN) and local_planner.solve_segment indexes the grid with the NaN cell'))
 def test_a_scan_in_one_direction_is_refused():
     """Beams that all share one direction span no field of view: refused, not planned on."""
     navigator = Navigator(RobotModel.of(WORLD), CONFIG)
@@ -289,20 +284,15 @@ def test_a_scan_in_one_direction_is_refused():
     assert not step.accepted and navigator.state is PlannerState.INVALID_INPUT
 
 
-@pytest.mark.xfail(strict=True, reason=(
-    'clean_ranges takes max(range_min, 0.0), which is NaN for a NaN range_min, so no reading '
-    'is below it: a range of -1e300 m is kept as a return (local_problem.py)'))
 def test_a_nan_range_min_keeps_negative_readings_as_returns():
     """A negative reading is invalid whatever range_min says: the scan has no valid beam."""
     navigator = Navigator(RobotModel.of(WORLD), CONFIG)
-    step = navigator.step(0.1, WORLD.start, np.array([-math.pi / 2]), np.array([-1e300]),
-                          math.nan)
+    # The fuzzed input had one beam; two, so that the scan spans a field of view.
+    step = navigator.step(0.1, WORLD.start, np.array([-math.pi / 2, 0.0]),
+                          np.array([-1e300, -1e300]), math.nan)
     assert not step.accepted and 'no valid beam' in navigator.message
 
 
-@pytest.mark.xfail(strict=True, reason=(
-    'Navigator.step accepts a NaN (or inf) stamp as the first one and keeps it as '
-    'last_stamp_s, so every later scan is refused as not newer, for ever (navigator.py)'))
 def test_a_non_finite_stamp_is_refused():
     """A scan stamped NaN is refused; the next, properly stamped, is used."""
     angles = np.linspace(-math.pi, math.pi, 360, endpoint=False)
@@ -313,11 +303,6 @@ def test_a_non_finite_stamp_is_refused():
     assert navigator.step(1.0, WORLD.start, angles, ranges).accepted
 
 
-@pytest.mark.xfail(strict=True, raises=IndexError, reason=(
-    'a finite pose far outside the bounds, (0, 1e300, 0), is not refused: the local problem '
-    'takes the robot cell of a grid that cannot hold it (local_problem.py:408, IndexError); '
-    'at (0, 1e6, 0) the process is killed for memory instead. Navigator.step should refuse '
-    'a pose outside the bounds as it refuses a goal there'))
 def test_a_pose_far_outside_the_bounds_is_refused():
     """Odometry far outside the workspace is refused with INVALID_INPUT."""
     navigator = Navigator(RobotModel.of(WORLD), CONFIG)

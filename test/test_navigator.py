@@ -110,12 +110,19 @@ def test_a_new_segment_far_off_the_heading_is_turned_to_first():
             assert step.command[0] > 0.0
 
 
-def test_next_attempt_follows_a_given_route(two_walls):
-    """Attempt 2 along the shortest route (0.1 m off the walls): near its length, no contact."""
-    world, navigator, physics, _ = two_walls
+def test_next_attempt_follows_a_given_route():
+    """
+    Attempt 2 along the shortest route (0.1 m off the walls): near its length, no contact.
+
+    A navigator with no attempt before, so no known way to weigh the route against (that
+    weighing is route_following's, tested there): the route is followed as given.
+    """
+    world = load_world('two_walls')
+    navigator = Navigator(RobotModel.of(world), NavigatorConfig(attempts=2))
+    physics = PhysicsWorld(world, PHYSICS_DT_S)
     route = shortest_path(world, extra_clearance_m=0.1).path
-    physics.reset()
-    begun = navigator.begin_attempt(route, navigator.last_stamp_s)
+    navigator.wait_for_route(0.0)
+    begun = navigator.begin_attempt(route, 0.0)
     assert begun.statuses[-1].state is PlannerState.PLANNING
     assert 'following an evolved route' in begun.statuses[-1].message
     physics, steps = drive(world, navigator, physics, max_s=physics.time_s + 100.0)
@@ -289,15 +296,18 @@ def test_a_boxed_goal_is_found_unreachable_and_the_robot_stops():
 
 def test_a_way_narrower_than_the_wall_margin_is_taken_at_the_hard_margin():
     """
-    The boxed goal's only door is 0.56 m: under 2 (r + wall margin), over 2 (r + hard margin).
+    The boxed goal's only door is 0.58 m: under 2 (r + wall margin) = 0.60 m, over
+    2 (r + hard margin) = 0.52 m by a cell of the 5 cm grid (a narrower excess is below the
+    grid's resolution, and whether a channel of free cells opens depends on where it falls).
 
     The margin is a cost: the robot goes in at the hard margin, without a contact, and says so.
     With the hard margin raised to the wall margin the door stays shut to it.
     """
-    world = boxed_goal(0.56)
+    door = 0.58
+    world = boxed_goal(door)
     config = NavigatorConfig(attempts=1)
     radius = world.robot_radius_m
-    assert 2 * (radius + config.hard_margin_m) < 0.56 < 2 * (radius + WALL_MARGIN_M)
+    assert 2 * (radius + config.hard_margin_m) + 0.05 < door < 2 * (radius + WALL_MARGIN_M)
     navigator = Navigator(RobotModel.of(world), config)
     physics, steps = drive(world, navigator, max_s=120.0)
     assert navigator.state is PlannerState.FINISHED, navigator.message
