@@ -368,6 +368,7 @@ class Navigator:
         self.scans_used = 0  # accepted scans, over all attempts
         self.problems_built = 0  # of those, the scans whose full local problem was built
         self._status_stamp_s = -math.inf
+        self.bets_lost = 0  # bets given up over the attempts so far (RouteFollower)
         self._start_attempt(None)
         refusal = self._goal_problem(np.asarray(robot.goal, dtype=float))
         if refusal:
@@ -484,7 +485,8 @@ class Navigator:
             self.sensed, self.clearance, self.proven,
             self.goal if self.goal is not None else self.robot.goal, self.config.route_mode,
             self.config.explore_budget, self.config.max_bets,
-            joint if joint is not None else math.pi, self.config.controller.max_linear_mps)
+            joint if joint is not None else math.pi, self.config.controller.max_linear_mps,
+            self.bets_lost)
         self.follower.offer(route)
 
     def _refuse_goal(self, reason: str):
@@ -508,6 +510,7 @@ class Navigator:
         else:
             if self.goal is None or not np.allclose(goal, self.goal):
                 self.proven = ProvenPaths()  # they led to another goal
+                self.bets_lost = 0
             self.goal = goal
             self.segment, self.turn_to = None, None
             self._start_following(None)
@@ -543,6 +546,7 @@ class Navigator:
                 step.logs.append(('warn', f'ignoring an evolved route of {len(route)} points '
                                   'that is not a finite polyline'))
                 route = None
+        self.bets_lost += self.follower.record.bets_abandoned
         self.attempt += 1
         self.goal = np.asarray(self.robot.goal if self.goal is None else self.goal, float)
         self._start_attempt(route)

@@ -35,6 +35,7 @@ START_TOLERANCE_M = 0.5  # [m] an offered route must start this close to the rob
 JOINT_TOLERANCE_M = 0.06  # [m] a stretch's last via point counts as reached this close
 BUDGET_CHECK_S = 0.5  # [s] simulated time between two looks at a bet's budget
 MIN_GAIN_M = 0.05  # [m] a new bet must cost this much less than the known way
+MAX_LOST_BETS = 1  # bets given up in a run after which its later attempts take none
 
 
 class RouteKind(Enum):
@@ -106,8 +107,10 @@ class RouteFollower:
 
     def __init__(self, sensed: SensedMap, clearance: Clearance, proven: ProvenPaths, goal,
                  mode: Mode, explore_budget: float, max_bets: int, joint_rad: float,
-                 max_speed_mps: float = 0.5):
+                 max_speed_mps: float = 0.5, bets_lost_before: int = 0):
         self.sensed = sensed
+        # Bets given up in earlier attempts of this run: after one, no more bets (see begin).
+        self.bets_lost_before = bets_lost_before
         self.clearance = clearance
         self.proven = proven
         self.goal = np.asarray(goal, dtype=float)
@@ -152,6 +155,12 @@ class RouteFollower:
                              f'{path_length(route):.2f} m) is refused: {reason}; a route the '
                              'planner cannot drive is a defect of the optimiser'))
                 route = None
+        if route is not None and self.proven and self._no_more_bets() \
+                and route_kind(self._unknown_m(route)) is RouteKind.BET:
+            logs.append(('info', f'the evolved route ({path_length(route):.2f} m) bets on unseen '
+                         f'space, and {self.bets_lost_before} bet(s) of earlier attempts were '
+                         'given up: the known way'))
+            route = None
         if route is not None and self.proven:
             known = self.known_route(xy, driven)
             if known is not None and not self._better_than(route, known):
@@ -297,7 +306,7 @@ class RouteFollower:
         self.record.replans += 1
         known = self.known_route(xy, driven)
         if self.mode is Mode.EXPLORE and not self.record.bets_abandoned \
-                and self.record.bets < self.max_bets:
+                and self.record.bets < self.max_bets and not self._no_more_bets():
             bet = map_route(self.sensed, self.clearance, xy, self.goal, Mode.EXPLORE)
             if bet is not None and self._worth_it(bet, known, driven_m):
                 self._take(bet, xy, f'a route replanned on the map ({why})', logs)
@@ -311,6 +320,17 @@ class RouteFollower:
             self.route, self.record.kind = None, None
             logs.append(('warn', f'{why}, and the map leaves no route: exploring'))
         return logs
+
+    def _no_more_bets(self) -> bool:
+        """
+        Whether a bet given up in an earlier attempt of this run rules out further bets.
+
+        A bet is given up where the unseen space turned out longer than hoped; the next
+        evolved route bets again on what is still unseen next to it, and lost the same way
+        (a rooms world drove 1.53, 1.52, then 1.89 x the shortest path). Once lost, the run
+        keeps to what it knows, which never backslides.
+        """
+        return self.bets_lost_before >= MAX_LOST_BETS
 
     def _better_than(self, route: np.ndarray, known: np.ndarray) -> bool:
         """
