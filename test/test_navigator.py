@@ -480,6 +480,25 @@ def test_a_bet_is_given_up_once_the_way_back_and_on_exceeds_the_budget():
     assert follower.record.kind is RouteKind.PROVEN and logs
 
 
+def test_after_a_bet_given_up_the_next_attempts_keep_to_the_known_way():
+    """A bet lost in an earlier attempt: the same offer is declined, replans take no bet."""
+    world = bet_world()
+    proven = np.array([world.start[:2], [5.0, 15.0], world.goal])
+    paths = ProvenPaths()
+    paths.add(proven)
+    for lost, kind in ((0, RouteKind.BET), (1, RouteKind.PROVEN)):
+        follower = RouteFollower(SensedMap.for_world(world), Clearance(world.robot_radius_m),
+                                 paths, world.goal, Mode.EXPLORE, 0.25, 3, ALIGN_RAD,
+                                 bets_lost_before=lost)
+        follower.offer(BET)
+        logs = follower.begin(world.start[:2], [world.start[:2]])
+        assert follower.record.kind is kind and follower.record.bets == (lost == 0)
+        if lost:
+            assert any('were given up' in text for _, text in logs)
+            follower.replan(world.start[:2], 0.0, [world.start[:2]], 'stuck')
+            assert follower.record.bets == 0 and follower.record.kind is RouteKind.PROVEN
+
+
 def test_a_known_wall_at_the_edge_of_a_narrow_view_does_not_call_for_a_return():
     """A wall 0.36 m off, 89 degrees to the side of a 180 degree sensor: no beam need hit it."""
     world = load_world('house')  # 180 degrees, 3 m
