@@ -158,7 +158,7 @@ def ga_versus_exhaustive() -> dict[str, float]:
     variants = (('ga', GAConfig()), ('exhaustive', GAConfig(exhaustive=True)))
     print(f'\nga versus exhaustive: attempt 1, {len(worlds)} worlds (two_walls, house, '
           f'backslide_suite({GA_SUITE_WORLDS}, seed {GA_SUITE_SEED}))')
-    print(f'{"world":<26}' + ''.join(f'{name + " " + col:>18}' for name, _ in variants
+    print(f'{"world":<26}' + ''.join(f'{name + " " + col:>22}' for name, _ in variants
                                      for col in ('ratio', 'clear [m]', 'plan ms')))
     rows = {name: [] for name, _ in variants}
     for world in worlds:
@@ -168,7 +168,7 @@ def ga_versus_exhaustive() -> dict[str, float]:
             reached, length, clearance, ms = drive_first_attempt(world, ga)
             ratio = length / shortest if reached else math.inf
             rows[name].append((ratio, clearance, ms))
-            line += f'{ratio:>18.3f}{clearance:>18.3f}{ms:>18.1f}'
+            line += f'{ratio:>22.3f}{clearance:>22.3f}{ms:>22.1f}'
         print(line, flush=True)
     means = {}
     for name, _ in variants:
