@@ -296,9 +296,11 @@ def test_a_boxed_goal_is_found_unreachable_and_the_robot_stops():
 
 def test_a_way_narrower_than_the_wall_margin_is_taken_at_the_hard_margin():
     """
-    The boxed goal's only door is 0.58 m: under 2 (r + wall margin) = 0.60 m, over
-    2 (r + hard margin) = 0.52 m by a cell of the 5 cm grid (a narrower excess is below the
-    grid's resolution, and whether a channel of free cells opens depends on where it falls).
+    The boxed goal's only door, 0.58 m, is under 2 (r + wall margin) and over 2 (r + hard).
+
+    2 (r + wall margin) = 0.60 m; 2 (r + hard margin) = 0.52 m, exceeded by a cell of the 5 cm
+    grid (a narrower excess is below the grid's resolution, and whether a channel of free
+    cells opens depends on where it falls).
 
     The margin is a cost: the robot goes in at the hard margin, without a contact, and says so.
     With the hard margin raised to the wall margin the door stays shut to it.

@@ -177,9 +177,14 @@ def test_second_attempt_follows_a_published_route(rig, spin_until):
     assert [s.attempt for s in ends] == [1, 2]
     assert watcher.collisions[-1].data == 0
     route_length = float(np.linalg.norm(np.diff(route, axis=0), axis=1).sum())
-    print(f'\nattempt 2 along a {route_length:.2f} m route: {ends[1].path_length_m:.2f} m, '
-          f'{ends[1].local_fields} local fields')
-    assert ends[1].path_length_m <= 1.1 * route_length
+    print(f'\nattempt 2 given a {route_length:.2f} m route: {ends[1].route_kind}, '
+          f'{ends[1].path_length_m:.2f} m, {ends[1].local_fields} local fields')
+    # The route crosses space attempt 1 may not have seen: a bet, followed where it is worth
+    # its price against the known way (route_following), else the known way, no longer than
+    # attempt 1 and then pulled tight.
+    assert ends[1].local_fields == 0 and ends[1].route_kind in ('bet', 'proven')
+    taken = route_length if ends[1].route_kind == 'bet' else ends[0].path_length_m
+    assert ends[1].path_length_m <= 1.1 * taken
     assert ends[1].path_length_m < ends[0].path_length_m
 
 
