@@ -30,6 +30,7 @@ pytestmark = pytest.mark.ros
 
 ROOT = Path(__file__).resolve().parent.parent
 WAIT_S = 20.0  # [s] generous bound of every wait
+RECORD_DEPTH = 1000  # messages a probe subscription queues
 
 
 class Probe(Node):
@@ -42,8 +43,11 @@ class Probe(Node):
         self.scans, self.odoms, self.clocks, self.collisions, self.walls = [], [], [], [], []
         self.truths = []  # ground_truth/odom
         self.create_subscription(LaserScan, 'scan', self._on_scan, scan_qos)
-        self.create_subscription(Odometry, 'odom', self._on_odom, 10)
-        self.create_subscription(Odometry, 'ground_truth/odom', self.truths.append, 10)
+        # Deep queues: it records every message, and at 5 x real time odometry comes at 250 Hz,
+        # more than a queue of 10 holds while the executor is busy on a loaded machine (a lost
+        # odometry left has_scans waiting for ever).
+        self.create_subscription(Odometry, 'odom', self._on_odom, RECORD_DEPTH)
+        self.create_subscription(Odometry, 'ground_truth/odom', self.truths.append, RECORD_DEPTH)
         self.create_subscription(Clock, '/clock', self.clocks.append, 10)
         self.create_subscription(UInt32, 'collisions', self.collisions.append, LATCHED)
         self.create_subscription(MarkerArray, 'walls', self.walls.append, LATCHED)
