@@ -12,6 +12,20 @@ import tempfile
 import time
 
 import pytest
+from hypothesis import HealthCheck, settings
+
+# Hypothesis profiles of the fuzz tests, chosen by EHPF_HYPOTHESIS_PROFILE:
+#   ci (the default): few examples, derandomised (the same on every run), so CI is reproducible;
+#   long: at least 2000 examples per test, randomised, for a fuzzing run by hand, e.g.
+#     EHPF_HYPOTHESIS_PROFILE=long .venv/bin/python -m pytest test/test_fuzz_world.py
+# No example database is written: a failure prints its example and the @reproduce_failure
+# blob, and is kept as an explicit @example.
+settings.register_profile('ci', max_examples=50, deadline=None, derandomize=True,
+                          database=None, print_blob=True,
+                          suppress_health_check=[HealthCheck.too_slow])
+settings.register_profile('long', max_examples=2000, deadline=None, database=None,
+                          print_blob=True, suppress_health_check=[HealthCheck.too_slow])
+settings.load_profile(os.environ.get('EHPF_HYPOTHESIS_PROFILE', 'ci'))
 
 # Valid Fast DDS domain ids on Linux are 0..101 and 215..232; 1..100 leaves 0 (the default) to
 # whatever a developer runs by hand. The process id keeps parallel runs apart.

@@ -10,26 +10,17 @@ robot with INVALID_INPUT and a message saying why. The conversions of :mod:`ehpf
 that turn LaserScan, Odometry, Twist, Path and PoseStamped into arrays take degenerate messages
 without raising.
 
-Profiles, chosen by the environment variable ``EHPF_HYPOTHESIS_PROFILE``:
-
-``ci`` (the default)
-    few examples, derandomised (the same examples on every run), so CI is reproducible;
-``long``
-    at least 2000 examples per test, randomised, for a fuzzing run by hand, e.g.
-    ``EHPF_HYPOTHESIS_PROFILE=long .venv/bin/python -m pytest test/test_fuzz_navigator.py``.
-
-No example database is written (``database=None``): a failure prints its example and the
-``@reproduce_failure`` blob, and is kept as an explicit ``@example``.
+Hypothesis runs the profile ``EHPF_HYPOTHESIS_PROFILE`` names (``ci`` by default,
+or ``long``), registered in ``conftest.py``.
 """
 
 import array
 import math
-import os
 
 import numpy as np
 import pytest
 from geometry_msgs.msg import PoseStamped, Twist
-from hypothesis import example, given, HealthCheck, settings, strategies as st
+from hypothesis import example, given, settings, strategies as st
 from nav_msgs.msg import Odometry, Path
 from sensor_msgs.msg import LaserScan
 
@@ -39,12 +30,6 @@ from ehpf_ros.physics import cast_rays, WallGeometry
 from ehpf_ros.status import PlannerState
 from ehpf_ros.world import load_world
 
-settings.register_profile('ci', max_examples=50, deadline=None, derandomize=True,
-                          database=None, print_blob=True,
-                          suppress_health_check=[HealthCheck.too_slow])
-settings.register_profile('long', max_examples=2000, deadline=None, database=None,
-                          print_blob=True, suppress_health_check=[HealthCheck.too_slow])
-settings.load_profile(os.environ.get('EHPF_HYPOTHESIS_PROFILE', 'ci'))
 
 WORLD = load_world('two_walls')
 WALLS = WallGeometry.of(WORLD.segments(include_bounds=True), WORLD.wall_thickness_m / 2)

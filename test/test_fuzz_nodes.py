@@ -9,20 +9,19 @@ unsuccessful result with a reason, the value unchanged, the node still working).
 (b) The planner fed LaserScan, Odometry, goal PoseStamped and Path messages with NaN, inf,
 mismatched lengths and huge sizes over DDS answers every scan with a finite Twist.
 
-Profiles, chosen by the environment variable ``EHPF_HYPOTHESIS_PROFILE`` as in the other fuzz
-modules: ``ci`` (the default, derandomised) and ``long``; the examples of these tests are a
+Hypothesis profiles, chosen by ``EHPF_HYPOTHESIS_PROFILE`` and registered in ``conftest.py``
+(``ci``, the default, derandomised, and ``long``); the examples of these tests are a
 tenth of the profile's (they start nodes and wait for DDS), every wait is bounded.
 """
 
 import math
-import os
 import tempfile
 from pathlib import Path as FilePath
 
 import numpy as np
 import pytest
 from geometry_msgs.msg import PoseStamped, Twist
-from hypothesis import example, given, HealthCheck, settings, strategies as st
+from hypothesis import example, given, settings, strategies as st
 from nav_msgs.msg import Odometry, Path
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
@@ -38,12 +37,6 @@ from ehpf_ros.physics import beam_angles, beam_increment, cast_rays, WallGeometr
 from ehpf_ros.status import PlannerState
 from ehpf_ros.world import load_world
 
-settings.register_profile('ci', max_examples=50, deadline=None, derandomize=True,
-                          database=None, print_blob=True,
-                          suppress_health_check=[HealthCheck.too_slow])
-settings.register_profile('long', max_examples=2000, deadline=None, database=None,
-                          print_blob=True, suppress_health_check=[HealthCheck.too_slow])
-settings.load_profile(os.environ.get('EHPF_HYPOTHESIS_PROFILE', 'ci'))
 ROS_EXAMPLES = max(5, settings.default.max_examples // 10)
 
 pytestmark = pytest.mark.ros

@@ -7,27 +7,18 @@ missing and unknown keys) and feeds it to :func:`ehpf_ros.world.parse_world`, an
 YAML file to :func:`ehpf_ros.world.load_world`. A world that is accepted must build the
 physics world, its lidar and a navigator; :mod:`ehpf_ros.worldgen` output round-trips.
 
-Profiles, chosen by the environment variable ``EHPF_HYPOTHESIS_PROFILE``:
-
-``ci`` (the default)
-    few examples, derandomised (the same examples on every run), so CI is reproducible;
-``long``
-    at least 2000 examples per test, randomised, for a fuzzing run by hand, e.g.
-    ``EHPF_HYPOTHESIS_PROFILE=long .venv/bin/python -m pytest test/test_fuzz_world.py``.
-
-No example database is written (``database=None``): a failure prints its example and the
-``@reproduce_failure`` blob, and is kept as an explicit ``@example``.
+Hypothesis runs the profile ``EHPF_HYPOTHESIS_PROFILE`` names (``ci`` by default,
+or ``long``), registered in ``conftest.py``.
 """
 
 import math
-import os
 import tempfile
 from pathlib import Path
 
 import numpy as np
 import pytest
 import yaml
-from hypothesis import example, given, HealthCheck, settings, strategies as st
+from hypothesis import example, given, settings, strategies as st
 
 from ehpf_ros.navigator import Navigator, RobotModel
 from ehpf_ros.physics import Lidar, PhysicsWorld, WallGeometry
@@ -35,12 +26,6 @@ from ehpf_ros.world import (load_world, MAX_BEAMS, MAX_SENSOR_RANGE_M, MAX_WORLD
                             parse_world, World, WorldError)
 from ehpf_ros.worldgen import ALL_KINDS, random_world, world_to_dict, write_world
 
-settings.register_profile('ci', max_examples=50, deadline=None, derandomize=True,
-                          database=None, print_blob=True,
-                          suppress_health_check=[HealthCheck.too_slow])
-settings.register_profile('long', max_examples=2000, deadline=None, database=None,
-                          print_blob=True, suppress_health_check=[HealthCheck.too_slow])
-settings.load_profile(os.environ.get('EHPF_HYPOTHESIS_PROFILE', 'ci'))
 
 BASE = {
     'name': 'fuzz',
