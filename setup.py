@@ -37,7 +37,7 @@ setup(
     entry_points={
         'console_scripts': [
             'simulator = ehpf_ros.nodes.simulator:main',
-            'experiment = ehpf_ros.experiment:main',
+            'experiment = ehpf_ros.evaluation.experiment:main',
             'optimiser = ehpf_ros.nodes.optimiser:main',
             'planner = ehpf_ros.nodes.planner:main',
         ],

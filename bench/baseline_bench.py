@@ -1,17 +1,17 @@
 """
 EHPF's first attempt beside the usual way: optimistic replanning on the attempt's own map.
 
-For every world of the seeded backslide suite (:func:`ehpf_ros.worldgen.backslide_suite`:
+For every world of the seeded backslide suite (:func:`ehpf_ros.world.worldgen.backslide_suite`:
 crossing walls, post fields, rooms, U traps, zig-zag corridors, far doors; sensors of 180 to
 360 degrees, radii 0.15 to 0.3 m) and for the paper's two_walls and house (family ``paper``),
-it drives attempt 1 of the navigator (:class:`ehpf_ros.navigator.Navigator`, one attempt) and
-attempt 1 of the baseline (:class:`ehpf_ros.baseline.OptimisticReplanner`: shortest path on
-the map so far with unknown cells taken as free, replanned as the scans show walls), each as
-the nodes drive it: the physics world at 10 ms steps, a lidar scan every 10 steps (10 Hz), the
+it drives attempt 1 of the navigator (:class:`ehpf_ros.planning.navigator.Navigator`, one attempt)
+and attempt 1 of the baseline (:class:`ehpf_ros.evaluation.baseline.OptimisticReplanner`: shortest
+path on the map so far with unknown cells taken as free, replanned as the scans show walls), each
+as the nodes drive it: the physics world at 10 ms steps, a lidar scan every 10 steps (10 Hz), the
 command applied until the next scan, at most 400 simulated seconds. A planner's *ratio* is the
 length it drove (along the scan poses) over the exact shortest path for the disk
-(:func:`ehpf_ros.shortest_path.shortest_path`); it can fall a little below 1, as the goal
-counts as reached 0.1 m before it. Contacts are the physics world's; each world's line also
+(:func:`ehpf_ros.evaluation.shortest_path.shortest_path`); it can fall a little below 1, as the
+goal counts as reached 0.1 m before it. Contacts are the physics world's; each world's line also
 gives the least clearance along the driven path (a planner that passes walls closer drives
 less).
 
@@ -37,13 +37,13 @@ import math
 import sys
 import time
 
-from ehpf_ros.baseline import OptimisticReplanner
-from ehpf_ros.navigator import Navigator, NavigatorConfig, RobotModel
-from ehpf_ros.physics import Lidar, PhysicsWorld, WallGeometry
-from ehpf_ros.shortest_path import min_clearance, shortest_path
-from ehpf_ros.status import PlannerState
-from ehpf_ros.world import load_world, path_length
-from ehpf_ros.worldgen import backslide_suite, BACKSLIDE_FAMILIES, kind_of
+from ehpf_ros.evaluation.baseline import OptimisticReplanner
+from ehpf_ros.evaluation.shortest_path import min_clearance, shortest_path
+from ehpf_ros.planning.navigator import Navigator, NavigatorConfig, RobotModel
+from ehpf_ros.planning.status import PlannerState
+from ehpf_ros.sim.physics import Lidar, PhysicsWorld, WallGeometry
+from ehpf_ros.world.model import load_world, path_length
+from ehpf_ros.world.worldgen import BACKSLIDE_FAMILIES, backslide_suite, kind_of
 
 PHYSICS_DT_S = 0.01  # [s] the simulator's default physics step
 STEPS_PER_SCAN = 10  # physics steps per scan: 10 Hz scans

@@ -1,10 +1,10 @@
 """
 Evaluation on seeded random worlds never seen before, each attempt against the best before it.
 
-Runs the experiment core (:func:`ehpf_ros.experiment.run_experiment`: the nodes in one process,
-the simulator in lockstep, so that a run is a pure function of world, mode and seed) for every
-world and mode of a suite, in ``--jobs`` worker processes, each on a DDS domain of its own. It
-prints
+Runs the experiment core (:func:`ehpf_ros.evaluation.experiment.run_experiment`: the nodes in one
+process, the simulator in lockstep, so that a run is a pure function of world, mode and seed) for
+every world and mode of a suite, in ``--jobs`` worker processes, each on a DDS domain of its own.
+It prints
 
 * one line per run as it ends: world, mode, for every attempt goal yes/NO and its length over
   the exact shortest path for the disk, the backslide flag, collisions and wall seconds;
@@ -26,10 +26,10 @@ mode an attempt longer than (1 + explore budget) x that best earlier attempt is 
 the budget is the navigator's ``EXPLORE_BUDGET`` where it has one, else DEFAULT_EXPLORE_BUDGET,
 and the bench says which.
 
-Suites: ``backslide`` (:func:`ehpf_ros.worldgen.backslide_suite`: crossing walls, post fields,
-rooms, U traps, zig-zag corridors, far doors; sensors of 180 to 360 degrees, radii 0.15 to 0.3 m;
-60 worlds by default) and ``classic`` (:func:`ehpf_ros.worldgen.evaluation_suite`: clutter,
-traps, gaps, rooms with two_walls' robot and sensor; 12 by default)::
+Suites: ``backslide`` (:func:`ehpf_ros.world.worldgen.backslide_suite`: crossing walls, post
+fields, rooms, U traps, zig-zag corridors, far doors; sensors of 180 to 360 degrees, radii 0.15 to
+0.3 m; 60 worlds by default) and ``classic`` (:func:`ehpf_ros.world.worldgen.evaluation_suite`:
+clutter, traps, gaps, rooms with two_walls' robot and sensor; 12 by default)::
 
     .venv/bin/python bench/eval_worlds.py [--suite backslide|classic] [--n N] [--seed 0]
         [--attempts 3] [--modes explore,conservative] [--families posts,trap] [--jobs 2]
@@ -49,10 +49,10 @@ import sys
 import tempfile
 import time
 
-from ehpf_ros import navigator
-from ehpf_ros.experiment import ExperimentConfig, isolate_dds, MODES, run_experiment
-from ehpf_ros.worldgen import (backslide_suite, BACKSLIDE_FAMILIES, evaluation_suite, kind_of,
-                               KINDS, write_world)
+from ehpf_ros.evaluation.experiment import ExperimentConfig, isolate_dds, MODES, run_experiment
+from ehpf_ros.planning import navigator
+from ehpf_ros.world.worldgen import (BACKSLIDE_FAMILIES, backslide_suite, evaluation_suite,
+                                     kind_of, KINDS, write_world)
 
 MAX_ATTEMPT_SIM_S = 400.0  # [s]
 BACKSLIDE_TOLERANCE = 1.05  # a later attempt may drive this much over the best earlier one

@@ -3,7 +3,7 @@ Route evolution on two_walls: route lengths against the shortest disk path, and 
 
 Attempt 1 is a synthetic path that wanders towards a dead end and then goes round the long
 way; the map is what a 1.5 m, 360 beam lidar sees along it (the analytic ray caster of
-ehpf_ros.physics). Attempts 2 and 3 are emulated: the robot follows the evolved route exactly,
+ehpf_ros.sim.physics). Attempts 2 and 3 are emulated: the robot follows the evolved route exactly,
 scanning every ``SCAN_STEP_M``, and when a newly seen wall makes the rest of the route unsafe it
 evolves a new route from where it stands (as the planner replans). Run:
 
@@ -17,12 +17,12 @@ import time
 
 import numpy as np
 
-from ehpf_ros.evolution import (Attempt, EvolutionSettings, evolve_route, Mode,
-                                path_length, resample, route_is_safe)
-from ehpf_ros.physics import beam_angles, cast_rays, WallGeometry
-from ehpf_ros.sensed_map import SensedMap
-from ehpf_ros.shortest_path import min_clearance, shortest_path
-from ehpf_ros.world import load_world
+from ehpf_ros.evaluation.shortest_path import min_clearance, shortest_path
+from ehpf_ros.learning.evolution import (Attempt, EvolutionSettings, evolve_route, Mode,
+                                         path_length, resample, route_is_safe)
+from ehpf_ros.learning.sensed_map import SensedMap
+from ehpf_ros.sim.physics import beam_angles, cast_rays, WallGeometry
+from ehpf_ros.world.model import load_world
 
 SCAN_STEP_M = 0.25  # [m] travelled between scans of the emulated drive
 REPLAN_GENERATIONS = 15  # generations of a replan mid-attempt (the planner's budget is small)

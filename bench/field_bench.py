@@ -19,10 +19,10 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
-from ehpf_ros.field import ObstacleCondition, solve_field  # noqa: E402
-from ehpf_ros.global_planner import plan_global  # noqa: E402
-from ehpf_ros.grid import Grid  # noqa: E402
-from ehpf_ros.world import load_world  # noqa: E402
+from ehpf_ros.field.global_field import plan_global  # noqa: E402
+from ehpf_ros.field.harmonic import ObstacleCondition, solve_field  # noqa: E402
+from ehpf_ros.world.grid import Grid  # noqa: E402
+from ehpf_ros.world.model import load_world  # noqa: E402
 
 SIZES = (40, 80, 160, 320)  # [cells a side]
 RESOLUTION = 0.05  # [m/cell]

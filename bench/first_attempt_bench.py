@@ -2,12 +2,12 @@
 Figures of the offline first attempt: lengths against the shortest disk path.
 
 Run as ``python bench/first_attempt_bench.py [--no-suite]``. It drives
-:func:`ehpf_ros.local_planner.simulate_first_attempt` on two_walls and house, on two_walls from
-27 perturbed starts (5 cm in x and y, 10 degrees in yaw), and on the seeded random worlds of
+:func:`ehpf_ros.planning.local_planner.simulate_first_attempt` on two_walls and house, on two_walls
+from 27 perturbed starts (5 cm in x and y, 10 degrees in yaw), and on the seeded random worlds of
 ``worldgen.evaluation_suite(16, 0)``, and prints per run the ratio to the exact shortest disk
-path (:func:`ehpf_ros.shortest_path.shortest_path`), the local fields (all, and before the goal
-came into view) and the least clearance, then the distributions. A run that does not reach the
-goal, or touches a wall, counts as ratio inf. The last line is machine-readable.
+path (:func:`ehpf_ros.evaluation.shortest_path.shortest_path`), the local fields (all, and before
+the goal came into view) and the least clearance, then the distributions. A run that does not reach
+the goal, or touches a wall, counts as ratio inf. The last line is machine-readable.
 """
 
 from __future__ import annotations
@@ -21,10 +21,10 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
-from ehpf_ros.local_planner import simulate_first_attempt  # noqa: E402
-from ehpf_ros.shortest_path import min_clearance, shortest_path  # noqa: E402
-from ehpf_ros.world import load_world  # noqa: E402
-from ehpf_ros.worldgen import evaluation_suite  # noqa: E402
+from ehpf_ros.evaluation.shortest_path import min_clearance, shortest_path  # noqa: E402
+from ehpf_ros.planning.local_planner import simulate_first_attempt  # noqa: E402
+from ehpf_ros.world.model import load_world  # noqa: E402
+from ehpf_ros.world.worldgen import evaluation_suite  # noqa: E402
 
 SHIFTS_M = (-0.05, 0.0, 0.05)  # [m] start moved in x and in y
 TURNS_DEG = (-10.0, 0.0, 10.0)  # [deg] start turned

@@ -2,10 +2,11 @@
 Benchmark of the planner core: where the time from a scan to its segment goes.
 
 Run as ``python bench/planner_bench.py``. It drives the offline first attempt on two_walls once
-(:func:`ehpf_ros.local_planner.simulate_first_attempt`), then replays every scan of it through
-:func:`ehpf_ros.local_planner.plan_step` several times with the same pose, ranges and visited
-points, and prints the median and 95th percentile of each stage: local problem, projection (the
-goal test, the line of sight and the GAs), field solve and descent. It does so for the paper's
+(:func:`ehpf_ros.planning.local_planner.simulate_first_attempt`), then replays every scan of it
+through
+:func:`ehpf_ros.planning.local_planner.plan_step` several times with the same pose, ranges and
+visited points, and prints the median and 95th percentile of each stage: local problem, projection
+(the goal test, the line of sight and the GAs), field solve and descent. It does so for the paper's
 GA and for the exhaustive choice among the beams' frontier positions, beside the target (median
 <= 10 ms from scan to segment). Then it drives attempt 1 with the GAs and with the exhaustive
 choice on two_walls, house and 18 suite worlds (:func:`ga_versus_exhaustive`): what the GAs,
@@ -27,16 +28,16 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
-from ehpf_ros.local_planner import (plan_step, PlannerConfig, remember_hits,  # noqa: E402
-                                    scan_at, simulate_first_attempt)
-from ehpf_ros.navigator import (Navigator, NavigatorConfig, RobotModel,  # noqa: E402
-                                WALL_MARGIN_M)
-from ehpf_ros.physics import Lidar, PhysicsWorld, WallGeometry  # noqa: E402
-from ehpf_ros.projection import GAConfig  # noqa: E402
-from ehpf_ros.shortest_path import min_clearance, shortest_path  # noqa: E402
-from ehpf_ros.status import PlannerState  # noqa: E402
-from ehpf_ros.world import load_world  # noqa: E402
-from ehpf_ros.worldgen import backslide_suite  # noqa: E402
+from ehpf_ros.evaluation.shortest_path import min_clearance, shortest_path  # noqa: E402
+from ehpf_ros.planning.local_planner import (  # noqa: E402
+    plan_step, PlannerConfig, remember_hits, scan_at, simulate_first_attempt)
+from ehpf_ros.planning.navigator import (  # noqa: E402
+    Navigator, NavigatorConfig, RobotModel, WALL_MARGIN_M)
+from ehpf_ros.planning.projection import GAConfig  # noqa: E402
+from ehpf_ros.planning.status import PlannerState  # noqa: E402
+from ehpf_ros.sim.physics import Lidar, PhysicsWorld, WallGeometry  # noqa: E402
+from ehpf_ros.world.model import load_world  # noqa: E402
+from ehpf_ros.world.worldgen import backslide_suite  # noqa: E402
 
 WORLD = 'two_walls'
 REPEATS = 5  # replays of the whole attempt
@@ -195,7 +196,7 @@ def node_main() -> int:
     node on one private context and executor for the first attempt on two_walls; the node
     times every scan it answers (wall clock), and the navigator splits that into local problem
     (the scan's own reading on every scan; the full local problem only on the scans that plan
-    or may see the goal, see :class:`ehpf_ros.navigator.ScanView`), projection (GA and the
+    or may see the goal, see :class:`ehpf_ros.planning.navigator.ScanView`), projection (GA and the
     known geometry), field and descent (on the scans that plan).
     """
     import rclpy
@@ -205,7 +206,7 @@ def node_main() -> int:
 
     from ehpf_ros.nodes.planner import Planner
     from ehpf_ros.nodes.simulator import Simulator
-    from ehpf_ros.status import PlannerState
+    from ehpf_ros.planning.status import PlannerState
 
     context = Context()
     rclpy.init(context=context)

@@ -23,9 +23,9 @@ import timeit
 
 import numpy as np
 
-from ehpf_ros.physics import (beam_angles, cast_rays, cast_rays_pymunk, Lidar, PhysicsWorld,
-                              WallGeometry)
-from ehpf_ros.world import load_world
+from ehpf_ros.sim.physics import (beam_angles, cast_rays, cast_rays_pymunk, Lidar, PhysicsWorld,
+                                  WallGeometry)
+from ehpf_ros.world.model import load_world
 
 TARGET_RTF = 50.0  # the target: headless, 360 beams at 10 Hz, physics at 100 Hz
 PHYSICS_RATE_HZ = 100.0
@@ -73,7 +73,7 @@ def node_lockstep_rtf(sim_seconds: float) -> float:
     from geometry_msgs.msg import Twist
     from sensor_msgs.msg import LaserScan
 
-    from ehpf_ros import conversions
+    from ehpf_ros.nodes import conversions
     from ehpf_ros.nodes.simulator import Simulator
 
     context = Context()

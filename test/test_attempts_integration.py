@@ -3,7 +3,7 @@ Three attempts of two_walls through the real simulator, planner and optimiser.
 
 All in one process on one private context and one SingleThreadedExecutor, the simulator in
 lockstep with a high real-time factor (PROTOCOL.md's experiment set-up); the driven lengths come
-from the simulator's ground truth (``ground_truth/odom``) with ehpf_ros.world.path_length.
+from the simulator's ground truth (``ground_truth/odom``) with ehpf_ros.world.model.path_length.
 Planner and optimiser take that ground truth too (the world file's frame, in which every attempt
 starts at the start, as the experiment does).
 """
@@ -18,12 +18,12 @@ from rclpy.parameter import Parameter
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from std_msgs.msg import UInt32
 
-from ehpf_ros import conversions as conv
+from ehpf_ros.evaluation.shortest_path import min_clearance, shortest_path
+from ehpf_ros.nodes import conversions as conv
 from ehpf_ros.nodes.optimiser import Optimiser
 from ehpf_ros.nodes.simulator import LATCHED, Simulator
-from ehpf_ros.shortest_path import min_clearance, shortest_path
-from ehpf_ros.status import PlannerState
-from ehpf_ros.world import load_world, path_length
+from ehpf_ros.planning.status import PlannerState
+from ehpf_ros.world.model import load_world, path_length
 
 pytestmark = pytest.mark.ros
 # The planner node lands separately; until it does, this file skips.

@@ -6,14 +6,14 @@ import math
 import numpy as np
 import pytest
 
-from ehpf_ros.baseline import OptimisticReplanner
-from ehpf_ros.clearance import HARD_MARGIN_M, ROUTE_MARGIN_M
-from ehpf_ros.local_planner import RESOLUTION_M
-from ehpf_ros.navigator import RobotModel
-from ehpf_ros.physics import Lidar, PhysicsWorld, WallGeometry
-from ehpf_ros.shortest_path import min_clearance, shortest_path
-from ehpf_ros.status import PlannerState
-from ehpf_ros.world import load_world, path_length, World
+from ehpf_ros.evaluation.baseline import OptimisticReplanner
+from ehpf_ros.evaluation.shortest_path import min_clearance, shortest_path
+from ehpf_ros.learning.clearance import HARD_MARGIN_M, ROUTE_MARGIN_M
+from ehpf_ros.planning.local_planner import RESOLUTION_M
+from ehpf_ros.planning.navigator import RobotModel
+from ehpf_ros.planning.status import PlannerState
+from ehpf_ros.sim.physics import Lidar, PhysicsWorld, WallGeometry
+from ehpf_ros.world.model import load_world, path_length, World
 
 PHYSICS_DT_S = 0.01  # [s] the simulator's default physics step
 STEPS_PER_SCAN = 10  # 10 Hz scans, as the simulator

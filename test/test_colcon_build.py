@@ -81,7 +81,7 @@ def test_installed_package_finds_its_worlds(install_tree):
     """From the install tree, the world loader finds worlds in share/ via the ament index."""
     site = next((install_tree / 'lib').glob('python3*/site-packages'))
     env = dict(os.environ, AMENT_PREFIX_PATH=str(install_tree), PYTHONPATH=str(site))
-    code = 'from ehpf_ros.world import worlds_dir, load_world; ' \
+    code = 'from ehpf_ros.world.model import worlds_dir, load_world; ' \
            'print(worlds_dir()); print(load_world("two_walls").name)'
     result = subprocess.run([sys.executable, '-c', code], env=env, capture_output=True,
                             text=True, timeout=60, cwd=install_tree)

@@ -5,8 +5,8 @@ import math
 import numpy as np
 import pytest
 
-from ehpf_ros.control import ControllerConfig, project_onto_path, track
-from ehpf_ros.world import wrap_angle
+from ehpf_ros.planning.control import ControllerConfig, project_onto_path, track
+from ehpf_ros.world.model import wrap_angle
 
 DT = 0.05  # [s]
 

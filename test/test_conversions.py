@@ -1,4 +1,4 @@
-"""Tests of ehpf_ros.conversions: every field written is read back, REP 103 / 117 kept."""
+"""Tests of ehpf_ros.nodes.conversions: every field written is read back, REP 103 / 117 kept."""
 
 import math
 
@@ -7,8 +7,8 @@ import pytest
 from geometry_msgs.msg import Twist
 from visualization_msgs.msg import Marker
 
-from ehpf_ros import conversions as conv
-from ehpf_ros.status import PlannerState, PlannerStatus
+from ehpf_ros.nodes import conversions as conv
+from ehpf_ros.planning.status import PlannerState, PlannerStatus
 
 
 @pytest.mark.parametrize('seconds, sec, nanosec', [

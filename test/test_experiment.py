@@ -18,12 +18,12 @@ import numpy as np
 import pytest
 import yaml
 
-from ehpf_ros.experiment import ExperimentConfig, Supervisor
-from ehpf_ros.recording import EndReason, Recording
-from ehpf_ros.report import validate_results
-from ehpf_ros.shortest_path import min_clearance
-from ehpf_ros.status import PlannerState, PlannerStatus
-from ehpf_ros.world import load_world, path_length
+from ehpf_ros.evaluation.experiment import ExperimentConfig, Supervisor
+from ehpf_ros.evaluation.recording import EndReason, Recording
+from ehpf_ros.evaluation.report import validate_results
+from ehpf_ros.evaluation.shortest_path import min_clearance
+from ehpf_ros.planning.status import PlannerState, PlannerStatus
+from ehpf_ros.world.model import load_world, path_length
 
 END_TO_END = [pytest.mark.slow, pytest.mark.ros,
               pytest.mark.skipif(importlib.util.find_spec('ehpf_ros.nodes.planner') is None,
@@ -43,11 +43,11 @@ def end_to_end(test):
 
 
 def start_experiment(out_dir, world='two_walls', attempts=2, seed=0, extra=(), domain=None):
-    """Start ``python -m ehpf_ros.experiment`` and return the Popen (stdout, stderr piped)."""
+    """Start ``python -m ehpf_ros.evaluation.experiment``; return its Popen (pipes out, err)."""
     env = dict(os.environ)
     if domain is not None:
         env['ROS_DOMAIN_ID'] = str(domain)
-    command = [sys.executable, '-m', 'ehpf_ros.experiment', '--world', str(world),
+    command = [sys.executable, '-m', 'ehpf_ros.evaluation.experiment', '--world', str(world),
                '--attempts', str(attempts), '--seed', str(seed), '--out', str(out_dir),
                '--quiet', *extra]
     return subprocess.Popen(command, env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE,

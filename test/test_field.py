@@ -1,4 +1,4 @@
-"""Tests of ehpf_ros.field: the discrete Laplace solve and the descent."""
+"""Tests of ehpf_ros.field.harmonic: the discrete Laplace solve and the descent."""
 
 import importlib.util
 import logging
@@ -8,9 +8,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from ehpf_ros import field as field_module
-from ehpf_ros.field import ObstacleCondition, descend, potential_at, solve_field
-from ehpf_ros.grid import Grid
+from ehpf_ros.field import harmonic as field_module
+from ehpf_ros.field.harmonic import descend, ObstacleCondition, potential_at, solve_field
+from ehpf_ros.world.grid import Grid
 
 RES = 0.05  # [m/cell]
 NEIGHBOURS = ((0, 1), (1, 0), (0, -1), (-1, 0))

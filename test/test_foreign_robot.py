@@ -36,13 +36,13 @@ from rclpy.parameter import Parameter
 from rclpy.qos import qos_profile_sensor_data
 from sensor_msgs.msg import LaserScan
 
-from ehpf_ros import conversions as conv
-from ehpf_ros.experiment import ExperimentConfig, run_experiment
-from ehpf_ros.frames import compose
+from ehpf_ros.evaluation.experiment import ExperimentConfig, run_experiment
+from ehpf_ros.nodes import conversions as conv
 from ehpf_ros.nodes.planner import Planner
-from ehpf_ros.physics import cast_rays, WallGeometry
-from ehpf_ros.status import PlannerState
-from ehpf_ros.world import load_world, path_length
+from ehpf_ros.planning.status import PlannerState
+from ehpf_ros.sim.physics import cast_rays, WallGeometry
+from ehpf_ros.world.frames import compose
+from ehpf_ros.world.model import load_world, path_length
 
 pytestmark = [pytest.mark.ros, pytest.mark.slow]
 

@@ -5,8 +5,8 @@ import math
 import numpy as np
 import pytest
 
-from ehpf_ros.frames import compose, inverse, is_identity, scan_in_base_frame, sensor_of_scan
-from ehpf_ros.world import Sensor
+from ehpf_ros.world.frames import compose, inverse, is_identity, scan_in_base_frame, sensor_of_scan
+from ehpf_ros.world.model import Sensor
 
 
 def test_compose_and_inverse():

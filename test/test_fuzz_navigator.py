@@ -1,14 +1,14 @@
 """
 Fuzzing the planner's inputs without ROS: the Navigator and the message conversions.
 
-Hypothesis drives :class:`ehpf_ros.navigator.Navigator` with sequences of scans (NaN, +inf,
--inf, negative and zero ranges, beam angles that disagree with the ranges, 0 to 100 000 beams),
-poses with NaN and inf, stamps out of order, and goals inside walls, outside the bounds or not
-finite (:meth:`Navigator.set_goal`). Whatever comes, a step never raises, its command is a
+Hypothesis drives :class:`ehpf_ros.planning.navigator.Navigator` with sequences of scans (NaN,
++inf, -inf, negative and zero ranges, beam angles that disagree with the ranges, 0 to 100 000
+beams), poses with NaN and inf, stamps out of order, and goals inside walls, outside the bounds or
+not finite (:meth:`Navigator.set_goal`). Whatever comes, a step never raises, its command is a
 finite (linear, angular) pair within the controller's limits, and a refused input stops the
-robot with INVALID_INPUT and a message saying why. The conversions of :mod:`ehpf_ros.conversions`
-that turn LaserScan, Odometry, Twist, Path and PoseStamped into arrays take degenerate messages
-without raising.
+robot with INVALID_INPUT and a message saying why. The conversions of
+:mod:`ehpf_ros.nodes.conversions` that turn LaserScan, Odometry, Twist, Path and PoseStamped into
+arrays take degenerate messages without raising.
 
 Hypothesis runs the profile ``EHPF_HYPOTHESIS_PROFILE`` names (``ci`` by default,
 or ``long``), registered in ``conftest.py``.
@@ -24,11 +24,11 @@ from hypothesis import example, given, settings, strategies as st
 from nav_msgs.msg import Odometry, Path
 from sensor_msgs.msg import LaserScan
 
-from ehpf_ros import conversions as conv
-from ehpf_ros.navigator import Navigator, NavigatorConfig, RobotModel
-from ehpf_ros.physics import cast_rays, WallGeometry
-from ehpf_ros.status import PlannerState
-from ehpf_ros.world import load_world
+from ehpf_ros.nodes import conversions as conv
+from ehpf_ros.planning.navigator import Navigator, NavigatorConfig, RobotModel
+from ehpf_ros.planning.status import PlannerState
+from ehpf_ros.sim.physics import cast_rays, WallGeometry
+from ehpf_ros.world.model import load_world
 
 
 WORLD = load_world('two_walls')

@@ -29,13 +29,12 @@ from rclpy.parameter import Parameter
 from rclpy.qos import qos_profile_sensor_data
 from sensor_msgs.msg import LaserScan
 
-from ehpf_ros import conversions as conv
-from ehpf_ros.nodes import optimiser, planner, simulator
+from ehpf_ros.nodes import conversions as conv, optimiser, planner, simulator
 from ehpf_ros.nodes.planner import LATCHED, Planner
 from ehpf_ros.nodes.runner import STARTUP_ERRORS
-from ehpf_ros.physics import beam_angles, beam_increment, cast_rays, WallGeometry
-from ehpf_ros.status import PlannerState
-from ehpf_ros.world import load_world
+from ehpf_ros.planning.status import PlannerState
+from ehpf_ros.sim.physics import beam_angles, beam_increment, cast_rays, WallGeometry
+from ehpf_ros.world.model import load_world
 
 ROS_EXAMPLES = max(5, settings.default.max_examples // 10)
 

@@ -1,12 +1,12 @@
-"""Tests of ehpf_ros.global_planner: Masoud's full-knowledge baseline."""
+"""Tests of ehpf_ros.field.global_field: Masoud's full-knowledge baseline."""
 
 import numpy as np
 import pytest
 
-from ehpf_ros.field import ObstacleCondition
-from ehpf_ros.global_planner import configuration_grid, densify, plan_global
-from ehpf_ros.grid import world_grid
-from ehpf_ros.world import load_world
+from ehpf_ros.field.global_field import configuration_grid, densify, plan_global
+from ehpf_ros.field.harmonic import ObstacleCondition
+from ehpf_ros.world.grid import world_grid
+from ehpf_ros.world.model import load_world
 
 
 @pytest.fixture(scope='module')

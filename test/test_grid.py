@@ -1,10 +1,10 @@
-"""Tests of ehpf_ros.grid: geometry, rasterised walls, inflation."""
+"""Tests of ehpf_ros.world.grid: geometry, rasterised walls, inflation."""
 
 import numpy as np
 import pytest
 
-from ehpf_ros.grid import Grid, inflate, rasterise_segments, world_grid
-from ehpf_ros.world import load_world
+from ehpf_ros.world.grid import Grid, inflate, rasterise_segments, world_grid
+from ehpf_ros.world.model import load_world
 
 
 def test_covering_shape_and_world_cell_round_trip():

@@ -12,7 +12,7 @@ from pathlib import Path
 
 import pytest
 
-from ehpf_ros.experiment import ExperimentConfig, run_experiment
+from ehpf_ros.evaluation.experiment import ExperimentConfig, run_experiment
 
 pytestmark = [pytest.mark.ros, pytest.mark.slow]
 

@@ -3,13 +3,13 @@
 import numpy as np
 import pytest
 
-from ehpf_ros.clearance import Clearance
-from ehpf_ros.evolution import Mode, route_is_safe
-from ehpf_ros.known_way import known_way, map_route, ProvenPaths
-from ehpf_ros.physics import Lidar, WallGeometry
-from ehpf_ros.sensed_map import SensedMap
-from ehpf_ros.shortest_path import min_clearance, shortest_path
-from ehpf_ros.world import load_world, path_length, point_segment_distance
+from ehpf_ros.evaluation.shortest_path import min_clearance, shortest_path
+from ehpf_ros.learning.clearance import Clearance
+from ehpf_ros.learning.evolution import Mode, route_is_safe
+from ehpf_ros.learning.known_way import known_way, map_route, ProvenPaths
+from ehpf_ros.learning.sensed_map import SensedMap
+from ehpf_ros.sim.physics import Lidar, WallGeometry
+from ehpf_ros.world.model import load_world, path_length, point_segment_distance
 
 
 def distance_to_polyline(points, polyline):

@@ -12,12 +12,12 @@ import math
 
 import pytest
 
-from ehpf_ros.evolution import Attempt, evolve_route, Mode, NoSafeRouteError
-from ehpf_ros.navigator import Navigator, NavigatorConfig, RobotModel
-from ehpf_ros.physics import Lidar, PhysicsWorld, WallGeometry
-from ehpf_ros.sensed_map import SensedMap
-from ehpf_ros.status import PlannerState
-from ehpf_ros.worldgen import backslide_suite
+from ehpf_ros.learning.evolution import Attempt, evolve_route, Mode, NoSafeRouteError
+from ehpf_ros.learning.sensed_map import SensedMap
+from ehpf_ros.planning.navigator import Navigator, NavigatorConfig, RobotModel
+from ehpf_ros.planning.status import PlannerState
+from ehpf_ros.sim.physics import Lidar, PhysicsWorld, WallGeometry
+from ehpf_ros.world.worldgen import backslide_suite
 
 PHYSICS_DT_S = 0.01  # [s] the simulator's default physics step
 STEPS_PER_SCAN = 10  # 10 Hz scans

@@ -5,14 +5,15 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
-from ehpf_ros.local_planner import (HitMemory, plan_on_problem, plan_step, PlannerConfig,
-                                    PlanStatus, remember_hits, simulate_first_attempt)
-from ehpf_ros.local_problem import build_local_problem, clean_ranges, line_samples, ScanError
-from ehpf_ros.navigator import RobotModel, ScanView
-from ehpf_ros.physics import cast_rays, WallGeometry
-from ehpf_ros.projection import ProjectionMethod
-from ehpf_ros.shortest_path import min_clearance, shortest_path
-from ehpf_ros.world import load_world, Sensor
+from ehpf_ros.evaluation.shortest_path import min_clearance, shortest_path
+from ehpf_ros.planning.local_planner import (HitMemory, plan_on_problem, plan_step, PlannerConfig,
+                                             PlanStatus, remember_hits, simulate_first_attempt)
+from ehpf_ros.planning.local_problem import (build_local_problem, clean_ranges, line_samples,
+                                             ScanError)
+from ehpf_ros.planning.navigator import RobotModel, ScanView
+from ehpf_ros.planning.projection import ProjectionMethod
+from ehpf_ros.sim.physics import cast_rays, WallGeometry
+from ehpf_ros.world.model import load_world, Sensor
 
 FULL_CIRCLE = np.arange(360) * np.pi / 180.0
 SENSOR = Sensor(range_m=1.5, fov_rad=2 * np.pi, beams=360)

@@ -3,11 +3,11 @@
 import numpy as np
 import pytest
 
-from ehpf_ros.grid import Grid
-from ehpf_ros.local_problem import (bridge_invalid, build_local_problem, clean_ranges,
-                                    fill_invalid_returns, FrontierKind, MAX_BRIDGED_INVALID,
-                                    ScanError, sweep)
-from ehpf_ros.physics import cast_rays, WallGeometry
+from ehpf_ros.planning.local_problem import (bridge_invalid, build_local_problem, clean_ranges,
+                                             fill_invalid_returns, FrontierKind,
+                                             MAX_BRIDGED_INVALID, ScanError, sweep)
+from ehpf_ros.sim.physics import cast_rays, WallGeometry
+from ehpf_ros.world.grid import Grid
 
 DEGREE = np.pi / 180.0
 FULL_CIRCLE = np.arange(360) * DEGREE  # 360 beams, 1 degree apart

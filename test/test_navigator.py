@@ -5,21 +5,21 @@ import math
 import numpy as np
 import pytest
 
-from ehpf_ros.local_planner import PlannerConfig
-from ehpf_ros.local_problem import clean_ranges, line_samples
-from ehpf_ros.control import lookahead_point
-from ehpf_ros.clearance import Clearance, WALL_MARGIN_M
-from ehpf_ros.known_way import ProvenPaths
-from ehpf_ros.route_following import RouteFollower, RouteKind
-from ehpf_ros.evolution import Mode
-from ehpf_ros.navigator import (ALIGN_RAD, expected_return, goal_enclosed, Navigator,
-                                NavigatorConfig, RobotModel, ScanView)
-from ehpf_ros.physics import Lidar, PhysicsWorld, WallGeometry
-from ehpf_ros.sensed_map import SensedMap
-from ehpf_ros.shortest_path import min_clearance, shortest_path
-from ehpf_ros.status import PlannerState
-from ehpf_ros.world import load_world, path_length, World, wrap_angle
-from ehpf_ros.worldgen import random_world
+from ehpf_ros.evaluation.shortest_path import min_clearance, shortest_path
+from ehpf_ros.learning.clearance import Clearance, WALL_MARGIN_M
+from ehpf_ros.learning.evolution import Mode
+from ehpf_ros.learning.known_way import ProvenPaths
+from ehpf_ros.learning.sensed_map import SensedMap
+from ehpf_ros.planning.control import lookahead_point
+from ehpf_ros.planning.local_planner import PlannerConfig
+from ehpf_ros.planning.local_problem import clean_ranges, line_samples
+from ehpf_ros.planning.navigator import (ALIGN_RAD, expected_return, goal_enclosed, Navigator,
+                                         NavigatorConfig, RobotModel, ScanView)
+from ehpf_ros.planning.route_following import RouteFollower, RouteKind
+from ehpf_ros.planning.status import PlannerState
+from ehpf_ros.sim.physics import Lidar, PhysicsWorld, WallGeometry
+from ehpf_ros.world.model import load_world, path_length, World, wrap_angle
+from ehpf_ros.world.worldgen import random_world
 
 PHYSICS_DT_S = 0.01  # [s] the simulator's default physics step
 STEPS_PER_SCAN = 10  # 10 Hz scans, as the simulator

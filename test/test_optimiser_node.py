@@ -23,17 +23,16 @@ from rclpy.qos import (DurabilityPolicy, HistoryPolicy, QoSProfile, qos_profile_
 from rclpy.serialization import deserialize_message, serialize_message
 from sensor_msgs.msg import LaserScan
 
-from ehpf_ros import conversions as conv
-from ehpf_ros.evolution import Mode, resample, route_is_safe
-from ehpf_ros.frames import compose
-from ehpf_ros.memory import load_memory, Memory, save_memory
-from ehpf_ros.nodes import optimiser as optimiser_module
+from ehpf_ros.learning.evolution import Mode, resample, route_is_safe
+from ehpf_ros.learning.memory import load_memory, Memory, save_memory
+from ehpf_ros.learning.sensed_map import SensedMap
+from ehpf_ros.nodes import conversions as conv, optimiser as optimiser_module
 from ehpf_ros.nodes.optimiser import EVOLVING, LATCHED, Optimiser, SCANS_WAITING
 from ehpf_ros.nodes.qos import SENSOR_SOURCE
-from ehpf_ros.physics import beam_increment, Lidar, WallGeometry
-from ehpf_ros.sensed_map import SensedMap
-from ehpf_ros.status import PlannerState, PlannerStatus
-from ehpf_ros.world import load_world, path_length
+from ehpf_ros.planning.status import PlannerState, PlannerStatus
+from ehpf_ros.sim.physics import beam_increment, Lidar, WallGeometry
+from ehpf_ros.world.frames import compose
+from ehpf_ros.world.model import load_world, path_length
 
 pytestmark = pytest.mark.ros
 

@@ -1,14 +1,14 @@
-"""Tests of ehpf_ros.physics: the lidar against analytic distances, the drive, the contacts."""
+"""Tests of ehpf_ros.sim.physics: the lidar against analytic distances, the drive, the contacts."""
 
 import math
 
 import numpy as np
 import pytest
 
-from ehpf_ros.physics import (
-    beam_angles, beam_increment, cast_rays, cast_rays_pymunk, DriveLimits, Lidar,
-    limit_velocity, PhysicsWorld, reported_ranges, WallGeometry, wrap_angle)
-from ehpf_ros.world import load_world, parse_world, Sensor
+from ehpf_ros.sim.physics import (beam_angles, beam_increment, cast_rays, cast_rays_pymunk,
+                                  DriveLimits, Lidar, limit_velocity, PhysicsWorld,
+                                  reported_ranges, WallGeometry, wrap_angle)
+from ehpf_ros.world.model import load_world, parse_world, Sensor
 
 HALF = 0.05  # half the wall thickness of the test worlds [m]
 DT = 0.01  # [s]

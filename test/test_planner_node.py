@@ -19,15 +19,15 @@ from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import LaserScan
 from std_msgs.msg import UInt32
 
-from ehpf_ros import conversions as conv
-from ehpf_ros import field
-from ehpf_ros.frames import compose
+from ehpf_ros.evaluation.shortest_path import shortest_path
+from ehpf_ros.field import harmonic as field
+from ehpf_ros.nodes import conversions as conv
 from ehpf_ros.nodes.planner import LATCHED, ODOM_WAIT_S, Phase, Planner
 from ehpf_ros.nodes.simulator import Simulator
-from ehpf_ros.physics import beam_angles, beam_increment, cast_rays, WallGeometry
-from ehpf_ros.shortest_path import shortest_path
-from ehpf_ros.status import PlannerState
-from ehpf_ros.world import load_world
+from ehpf_ros.planning.status import PlannerState
+from ehpf_ros.sim.physics import beam_angles, beam_increment, cast_rays, WallGeometry
+from ehpf_ros.world.frames import compose
+from ehpf_ros.world.model import load_world
 
 pytestmark = pytest.mark.ros
 

@@ -5,7 +5,7 @@ import math
 import numpy as np
 import pytest
 
-from ehpf_ros.pose_buffer import (interpolate_pose, LookupFailure, PoseBuffer)
+from ehpf_ros.nodes.pose_buffer import interpolate_pose, LookupFailure, PoseBuffer
 
 
 def unicycle(t, speed=0.5, turn=0.4):

@@ -7,12 +7,12 @@ import warnings
 import numpy as np
 import pytest
 
-from ehpf_ros import projection
-from ehpf_ros.local_problem import build_local_problem
-from ehpf_ros.physics import cast_rays, WallGeometry
-from ehpf_ros.projection import (choose_projected_point, fitness_eq5, FrontierLine, GAConfig,
-                                 ga_minimise, KnownGeometry, ProjectionMethod, visited_penalty,
-                                 wall_continuations)
+from ehpf_ros.planning import projection
+from ehpf_ros.planning.local_problem import build_local_problem
+from ehpf_ros.planning.projection import (choose_projected_point, fitness_eq5, FrontierLine,
+                                          ga_minimise, GAConfig, KnownGeometry, ProjectionMethod,
+                                          visited_penalty, wall_continuations)
+from ehpf_ros.sim.physics import cast_rays, WallGeometry
 
 FULL_CIRCLE = np.arange(360) * np.pi / 180.0
 RANGE = 1.5  # [m]

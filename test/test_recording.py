@@ -6,15 +6,16 @@ import numpy as np
 import pytest
 import shapely
 
-from ehpf_ros.recording import (assemble_results, attempt_collisions, attempt_ends,
-                                attempt_of_stamps, attempt_path, AttemptOutcome, beam_ends,
-                                chosen_by_search, distinct_segments, EndReason,
-                                failure_message, LocalField, OUTLINE_TOLERANCE_M, Recording,
-                                route_followed, Scan, sensed_region, simplified_outlines)
-from ehpf_ros.report import validate_results
-from ehpf_ros.shortest_path import min_clearance
-from ehpf_ros.status import PlannerState, PlannerStatus
-from ehpf_ros.world import load_world, path_length
+from ehpf_ros.evaluation.recording import (assemble_results, attempt_collisions, attempt_ends,
+                                           attempt_of_stamps, attempt_path, AttemptOutcome,
+                                           beam_ends, chosen_by_search, distinct_segments,
+                                           EndReason, failure_message, LocalField,
+                                           OUTLINE_TOLERANCE_M, Recording, route_followed, Scan,
+                                           sensed_region, simplified_outlines)
+from ehpf_ros.evaluation.report import validate_results
+from ehpf_ros.evaluation.shortest_path import min_clearance
+from ehpf_ros.planning.status import PlannerState, PlannerStatus
+from ehpf_ros.world.model import load_world, path_length
 
 SPEED_MPS = 0.5  # [m/s]
 RATE_HZ = 10.0  # [Hz] odometry and scans

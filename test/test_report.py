@@ -7,9 +7,9 @@ import numpy as np
 import pytest
 import shapely
 
-from ehpf_ros.report import draw_report, format_table, table_rows, validate_results
-from ehpf_ros.shortest_path import min_clearance, shortest_path
-from ehpf_ros.world import load_world, path_length
+from ehpf_ros.evaluation.report import draw_report, format_table, table_rows, validate_results
+from ehpf_ros.evaluation.shortest_path import min_clearance, shortest_path
+from ehpf_ros.world.model import load_world, path_length
 
 PNG_SIGNATURE = b'\x89PNG\r\n\x1a\n'
 STEP_M = 0.1  # [m] spacing of the recorded poses (the issue asks for >= 10 per metre)

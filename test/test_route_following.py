@@ -5,8 +5,8 @@ import math
 import numpy as np
 import pytest
 
-from ehpf_ros.route_following import (over_budget, route_kind, RouteKind, stretch_end,
-                                      stretch_from, UNKNOWN_BET_M)
+from ehpf_ros.planning.route_following import (over_budget, route_kind, RouteKind, stretch_end,
+                                               stretch_from, UNKNOWN_BET_M)
 
 TWENTY_DEGREES = math.radians(20.0)
 

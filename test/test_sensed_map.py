@@ -6,9 +6,9 @@ import math
 import numpy as np
 import pytest
 
-from ehpf_ros.physics import beam_angles, cast_rays, WallGeometry
-from ehpf_ros.sensed_map import CellState, SensedMap
-from ehpf_ros.world import parse_world, point_segment_distance
+from ehpf_ros.learning.sensed_map import CellState, SensedMap
+from ehpf_ros.sim.physics import beam_angles, cast_rays, WallGeometry
+from ehpf_ros.world.model import parse_world, point_segment_distance
 
 RESOLUTION = 0.05  # [m/cell]
 

@@ -7,10 +7,10 @@ import pytest
 from scipy.sparse import csr_matrix
 from scipy.sparse.csgraph import dijkstra
 
-from ehpf_ros.grid import world_grid
-from ehpf_ros.shortest_path import (min_clearance, NoPathError, segment_segment_distance,
-                                    shortest_path)
-from ehpf_ros.world import load_world, parse_world, path_length, point_segment_distance
+from ehpf_ros.evaluation.shortest_path import (min_clearance, NoPathError,
+                                               segment_segment_distance, shortest_path)
+from ehpf_ros.world.grid import world_grid
+from ehpf_ros.world.model import load_world, parse_world, path_length, point_segment_distance
 
 GRID_RESOLUTION = 0.05  # [m/cell] of the reference grid planner
 OCTILE_EXCESS = 1.0 / math.cos(math.pi / 8)  # an 8-connected path is at most this much longer

@@ -20,11 +20,11 @@ from std_msgs.msg import Bool, UInt32
 from std_srvs.srv import Trigger
 from visualization_msgs.msg import MarkerArray
 
-from ehpf_ros import conversions as conv
-from ehpf_ros.frames import compose
+from ehpf_ros.nodes import conversions as conv
 from ehpf_ros.nodes.simulator import LATCHED, Simulator
-from ehpf_ros.physics import PhysicsWorld
-from ehpf_ros.world import load_world, WorldError
+from ehpf_ros.sim.physics import PhysicsWorld
+from ehpf_ros.world.frames import compose
+from ehpf_ros.world.model import load_world, WorldError
 
 pytestmark = pytest.mark.ros
 

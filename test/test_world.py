@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 import yaml
 
-from ehpf_ros.world import available_worlds, load_world, parse_world, WorldError
+from ehpf_ros.world.model import available_worlds, load_world, parse_world, WorldError
 
 TWO_WALLS = {
     'name': 'two_walls', 'bounds': [0.0, 0.0, 10.0, 9.5], 'wall_thickness': 0.1,

@@ -7,8 +7,8 @@ Subscribes ``odom`` and ``scan`` (both best effort), ``ehpf/projected_points`` (
 it moves: start, goal, bounds and its own radius, never the walls. On a status that ends attempt
 k (once per k) it waits for the path and projected points of that instant (stamp >= the status
 stamp, at most ``attempt_data_timeout_s`` wall seconds), records the attempt, evolves a route
-(:func:`ehpf_ros.evolution.evolve_route`), publishes it stamped with the status stamp and saves
-the memory file atomically. The memory (attempts, the attempt in progress, the map, the last
+(:func:`ehpf_ros.learning.evolution.evolve_route`), publishes it stamped with the status stamp and
+saves the memory file atomically. The memory (attempts, the attempt in progress, the map, the last
 route) is also saved every ``save_every_scans`` integrated scans and when the node is destroyed.
 On start-up the node loads it and republishes the last route at once for a late planner, if it
 still passes the safety check on the remembered map, stamped with the attempt end it answers
@@ -55,21 +55,21 @@ from rclpy.clock import Clock as RosClock, ClockType
 from rclpy.node import Node
 from sensor_msgs.msg import LaserScan
 
-from ehpf_ros import conversions
-from ehpf_ros.clearance import CHECK_MARGIN_M
-from ehpf_ros.evolution import (Attempt, evolve_route, EvolutionSettings, EvolvedRoute, Mode,
-                                NoSafeRouteError, route_is_safe)
-from ehpf_ros.frames import compose
-from ehpf_ros.local_problem import clean_ranges, fill_invalid_returns
-from ehpf_ros.memory import load_memory, Memory, move_aside, save_memory
+from ehpf_ros.learning.clearance import CHECK_MARGIN_M
+from ehpf_ros.learning.evolution import (Attempt, EvolutionSettings, evolve_route, EvolvedRoute,
+                                         Mode, NoSafeRouteError, route_is_safe)
+from ehpf_ros.learning.memory import load_memory, Memory, move_aside, save_memory
+from ehpf_ros.learning.sensed_map import SensedMap
+from ehpf_ros.nodes import conversions
 from ehpf_ros.nodes.parameters import declare_settings, MOUNT_SETTINGS, Setting
+from ehpf_ros.nodes.pose_buffer import MAX_EXTRAPOLATION_S, PoseBuffer
 from ehpf_ros.nodes.qos import LATCHED, sensor_stream
 from ehpf_ros.nodes.runner import run
 from ehpf_ros.nodes.transforms import SensorMount
-from ehpf_ros.pose_buffer import MAX_EXTRAPOLATION_S, PoseBuffer
-from ehpf_ros.sensed_map import SensedMap
-from ehpf_ros.status import PlannerState, PlannerStatus
-from ehpf_ros.world import load_world, path_length
+from ehpf_ros.planning.local_problem import clean_ranges, fill_invalid_returns
+from ehpf_ros.planning.status import PlannerState, PlannerStatus
+from ehpf_ros.world.frames import compose
+from ehpf_ros.world.model import load_world, path_length
 
 DEFAULT_MEMORY_FILE = '~/.ros/ehpf_ros/optimiser_{world}_{mode}.json'
 # Scans (and odoms) queued per subscription while a route is evolved: 5 s at 10 Hz; beyond

@@ -2,7 +2,7 @@
 The ``planner`` node: local harmonic fields on each scan (EHPF's first attempt), then routes.
 
 Subscribes ``odom`` (Odometry in ``odom_frame``, at any rate: the pose at a scan's stamp is
-interpolated between the odometry around it, :class:`ehpf_ros.pose_buffer.PoseBuffer`),
+interpolated between the odometry around it, :class:`ehpf_ros.nodes.pose_buffer.PoseBuffer`),
 ``scan`` (any LaserScan: its own angles and range limits, its sensor where TF or the laser_*
 parameters put it on the base; best effort, reliable in ``lockstep``), ``goal_pose``
 (PoseStamped; without one the goal comes from the ``world`` parameter), ``ehpf/evolved_path``,
@@ -14,8 +14,8 @@ exactly one for every scan it processes, zero when stopped, waiting or refusing 
 drove through), ``ehpf/projected_points`` (this attempt's q_p), ``ehpf/local_field``
 (OccupancyGrid, after each local solve) and ``ehpf/status`` (DiagnosticArray of a
 PlannerStatus), all in ``odom_frame``. Calls the ``reset_service`` (Trigger) between attempts.
-Every decision is taken by :class:`ehpf_ros.navigator.Navigator`, which knows the world's goal,
-robot radius, sensor and bounds, never its walls.
+Every decision is taken by :class:`ehpf_ros.planning.navigator.Navigator`, which knows the world's
+goal, robot radius, sensor and bounds, never its walls.
 
 A scan whose odometry has not come yet waits for odometry at or after its stamp (at most
 ``ODOM_WAIT_S`` wall seconds, or until a newer scan comes) and is then planned on with a pose
@@ -54,24 +54,24 @@ from sensor_msgs.msg import LaserScan
 from std_msgs.msg import Bool
 from std_srvs.srv import Trigger
 
-from ehpf_ros import conversions
-from ehpf_ros.control import ControllerConfig
-from ehpf_ros.frames import scan_in_base_frame, sensor_of_scan
-from ehpf_ros.local_planner import PlannerConfig
-from ehpf_ros.local_problem import clean_ranges, fill_invalid_returns
-from ehpf_ros.clearance import CHECK_MARGIN_M, HARD_MARGIN_M, WALL_MARGIN_M
-from ehpf_ros.evolution import Mode
-from ehpf_ros.field import solver_notice
-from ehpf_ros.navigator import (EXPLORE_BUDGET, GOAL_TOLERANCE_M, MAX_BETS, Navigator,
-                                NavigatorConfig, PROGRESS_TIMEOUT_S, RobotModel, Step)
+from ehpf_ros.field.harmonic import solver_notice
+from ehpf_ros.learning.clearance import CHECK_MARGIN_M, HARD_MARGIN_M, WALL_MARGIN_M
+from ehpf_ros.learning.evolution import Mode
+from ehpf_ros.nodes import conversions
 from ehpf_ros.nodes.parameters import declare_settings, MOUNT_SETTINGS, Setting
+from ehpf_ros.nodes.pose_buffer import MAX_EXTRAPOLATION_S, PoseBuffer
 from ehpf_ros.nodes.qos import LATCHED, sensor_stream
 from ehpf_ros.nodes.runner import run
 from ehpf_ros.nodes.transforms import SensorMount
-from ehpf_ros.pose_buffer import MAX_EXTRAPOLATION_S, PoseBuffer
-from ehpf_ros.projection import GAConfig
-from ehpf_ros.status import PlannerState
-from ehpf_ros.world import load_world
+from ehpf_ros.planning.control import ControllerConfig
+from ehpf_ros.planning.local_planner import PlannerConfig
+from ehpf_ros.planning.local_problem import clean_ranges, fill_invalid_returns
+from ehpf_ros.planning.navigator import (EXPLORE_BUDGET, GOAL_TOLERANCE_M, MAX_BETS, Navigator,
+                                         NavigatorConfig, PROGRESS_TIMEOUT_S, RobotModel, Step)
+from ehpf_ros.planning.projection import GAConfig
+from ehpf_ros.planning.status import PlannerState
+from ehpf_ros.world.frames import scan_in_base_frame, sensor_of_scan
+from ehpf_ros.world.model import load_world
 
 ODOM_WAIT_S = 2.0  # [s] wall time a scan waits for odometry at or after its stamp
 # [s] stamps this close are one instant: seconds as float64 round a stamp by a nanosecond.
@@ -402,9 +402,9 @@ class Planner(Node):
 
         The message's own geometry (angles from angle_min and angle_increment, range limits),
         cleaned (REP 117), short runs of invalid beams between close returns filled in
-        (:func:`ehpf_ros.local_problem.fill_invalid_returns`), then moved to the base frame by
-        the sensor's mount. A scan whose ranges disagree with its declared angles goes to the
-        navigator as it is, which refuses it and says why (sensor None).
+        (:func:`ehpf_ros.planning.local_problem.fill_invalid_returns`), then moved to the base
+        frame by the sensor's mount. A scan whose ranges disagree with its declared angles goes to
+        the navigator as it is, which refuses it and says why (sensor None).
         """
         angles = conversions.declared_scan_angles(msg)
         ranges = conversions.ranges_from_scan(msg)

@@ -6,8 +6,8 @@ frame, which a reset puts back at the start while ``odom`` goes on), ``collision
 ``ehpf/status``, ``ehpf/projected_points``, ``ehpf/local_path``, ``ehpf/evolved_path``, and,
 during attempt 1 only, ``scan`` (the sensed regions) and ``ehpf/local_field`` (the example field
 of the report). It publishes nothing and never answers a scan, so it cannot change the run.
-Messages are converted and appended to a :class:`ehpf_ros.recording.Recording`; turning that into
-results is ROS-free (recording.py).
+Messages are converted and appended to a :class:`ehpf_ros.evaluation.recording.Recording`; turning
+that into results is ROS-free (recording.py).
 """
 
 from __future__ import annotations
@@ -23,8 +23,8 @@ from rclpy.qos import (DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityP
 from sensor_msgs.msg import LaserScan
 from std_msgs.msg import UInt32
 
-from ehpf_ros import conversions
-from ehpf_ros.recording import LocalField, Recording, Scan
+from ehpf_ros.evaluation.recording import LocalField, Recording, Scan
+from ehpf_ros.nodes import conversions
 
 # Deep and reliable: in lockstep nothing is lost at the source, and rclpy takes one message per
 # topic per executor wait, so a burst must wait in the queue rather than be dropped.

@@ -42,13 +42,13 @@ from std_msgs.msg import Bool, UInt32
 from std_srvs.srv import Trigger
 from visualization_msgs.msg import MarkerArray
 
-from ehpf_ros import conversions
-from ehpf_ros.frames import compose, IDENTITY, inverse
+from ehpf_ros.nodes import conversions
 from ehpf_ros.nodes.parameters import declare_settings, Setting
 from ehpf_ros.nodes.qos import LATCHED, SENSOR_SOURCE
 from ehpf_ros.nodes.runner import run
-from ehpf_ros.physics import beam_increment, DriveLimits, Lidar, PhysicsWorld, WallGeometry
-from ehpf_ros.world import load_world
+from ehpf_ros.sim.physics import beam_increment, DriveLimits, Lidar, PhysicsWorld, WallGeometry
+from ehpf_ros.world.frames import compose, IDENTITY, inverse
+from ehpf_ros.world.model import load_world
 
 MAX_LAG_WALL_S = 0.25  # [s] wall time of simulation the node catches up on after a stall
 MAX_TICK_S = 0.01  # [s] longest wall period of the stepping timer

@@ -12,7 +12,7 @@ from __future__ import annotations
 import numpy as np
 from rclpy.time import Time
 
-from ehpf_ros import conversions
+from ehpf_ros.nodes import conversions
 
 
 class SensorMount:

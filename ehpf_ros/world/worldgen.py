@@ -2,12 +2,13 @@
 Seeded random worlds for evaluation beyond the two scenarios of the paper.
 
 Every world is drawn as the mapping of a world file and passed through
-:func:`ehpf_ros.world.parse_world`, so it obeys the same validation as the shipped worlds. A draw
-whose goal the disk robot cannot reach (:func:`ehpf_ros.shortest_path.shortest_path`), or whose
-start or goal sits too near a wall, is thrown away and drawn again from the next sub-seed, so that
-``random_world(seed, kind, sensor, radius_m)`` is a pure function of its arguments. Every margin
-that keeps a passage or a pose clear is counted beyond the robot radius of the world drawn, so a
-larger robot gets wider gaps and doors.
+:func:`ehpf_ros.world.model.parse_world`, so it obeys the same validation as the shipped worlds. A
+draw whose goal the disk robot cannot reach
+(:func:`ehpf_ros.evaluation.shortest_path.shortest_path`), or whose start or goal sits too near a
+wall, is thrown away and drawn again from the next sub-seed, so that ``random_world(seed, kind,
+sensor, radius_m)`` is a pure function of its arguments. Every margin that keeps a passage or a
+pose clear is counted beyond the robot radius of the world drawn, so a larger robot gets wider gaps
+and doors.
 
 Kinds (all in a 10 m x 10 m box, start and goal on opposite sides):
 
@@ -55,8 +56,8 @@ from typing import Callable
 import numpy as np
 import yaml
 
-from ehpf_ros.shortest_path import NoPathError, shortest_path
-from ehpf_ros.world import parse_world, point_segment_distance, World, WorldError
+from ehpf_ros.evaluation.shortest_path import NoPathError, shortest_path
+from ehpf_ros.world.model import parse_world, point_segment_distance, World, WorldError
 
 KINDS = ('clutter', 'trap', 'gaps', 'rooms')  # the classic kinds, evaluation_suite's mix
 NEW_KINDS = ('crossing', 'posts', 'zigzag', 'far_door')
@@ -216,7 +217,7 @@ def write_world(world: World, path: str | Path) -> Path:
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     text = yaml.safe_dump(world_to_dict(world), sort_keys=False, default_flow_style=None)
-    path.write_text(f'# A random world from ehpf_ros.worldgen, {world.source}\n' + text)
+    path.write_text(f'# A random world from ehpf_ros.world.worldgen, {world.source}\n' + text)
     return path
 
 

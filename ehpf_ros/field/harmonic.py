@@ -55,7 +55,7 @@ import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 from scipy import ndimage
 
-from ehpf_ros.grid import Grid
+from ehpf_ros.world.grid import Grid
 
 try:
     import qdldl

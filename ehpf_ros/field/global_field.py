@@ -14,9 +14,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ehpf_ros.field import HarmonicField, ObstacleCondition, descend, solve_field
-from ehpf_ros.grid import DEFAULT_RESOLUTION, Grid, rasterise_segments
-from ehpf_ros.world import path_length, World
+from ehpf_ros.field.harmonic import descend, HarmonicField, ObstacleCondition, solve_field
+from ehpf_ros.world.grid import DEFAULT_RESOLUTION, Grid, rasterise_segments
+from ehpf_ros.world.model import path_length, World
 
 
 @dataclass(frozen=True)

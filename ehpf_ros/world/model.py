@@ -136,7 +136,7 @@ def worlds_dir() -> Path:
     except (ImportError, LookupError, OSError):
         # No ament index (a venv), or this package is not in it: use the source tree.
         pass
-    return Path(__file__).resolve().parent.parent / 'config' / 'worlds'
+    return Path(__file__).resolve().parents[2] / 'config' / 'worlds'
 
 
 def available_worlds() -> list[str]:

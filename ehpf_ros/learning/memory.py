@@ -3,7 +3,7 @@ What the optimiser retains across attempts and restarts, and its memory file.
 
 The file is JSON, tagged ``"format": "ehpf_ros.optimiser_memory"`` with an integer
 ``"version"``; points are lists of [x, y] in metres, the sensed map is
-:meth:`ehpf_ros.sensed_map.SensedMap.to_dict`. Floats are written with Python's shortest
+:meth:`ehpf_ros.learning.sensed_map.SensedMap.to_dict`. Floats are written with Python's shortest
 round-trip repr, so a save followed by a load gives back equal arrays, bit for bit (and so the
 same evolved route after a restart).
 
@@ -31,8 +31,8 @@ from typing import Any, NamedTuple
 
 import numpy as np
 
-from ehpf_ros.evolution import Attempt, EvolvedRoute, Mode
-from ehpf_ros.sensed_map import SensedMap
+from ehpf_ros.learning.evolution import Attempt, EvolvedRoute, Mode
+from ehpf_ros.learning.sensed_map import SensedMap
 
 FORMAT_TAG = 'ehpf_ros.optimiser_memory'
 FORMAT_VERSION = 1

@@ -20,7 +20,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ehpf_ros.world import wrap_angle
+from ehpf_ros.world.model import wrap_angle
 
 MAX_EXTRAPOLATION_S = 0.1  # [s] a pose is extrapolated at most this far beyond the poses kept
 KEEP_S = 5.0  # [s] poses older than the newest by more than this are dropped

@@ -33,7 +33,7 @@ from scipy.sparse.csgraph import dijkstra
 from shapely.geometry import Polygon, box
 from shapely.geometry.polygon import orient
 
-from ehpf_ros.world import point_segment_distance, World
+from ehpf_ros.world.model import point_segment_distance, World
 
 QUAD_SEGS = 8  # segments per quarter circle of a round cap
 SAFETY_MARGIN_M = 1e-5  # [m] added to the inflation so that float rounding never touches a wall

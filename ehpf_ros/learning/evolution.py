@@ -43,9 +43,9 @@ from deap import base, creator, tools
 from scipy.sparse import csr_matrix
 from scipy.sparse.csgraph import dijkstra
 
-from ehpf_ros.clearance import CHECK_MARGIN_M, HARD_MARGIN_M, ROUTE_MARGIN_M
-from ehpf_ros.sensed_map import SensedMap
-from ehpf_ros.world import path_length
+from ehpf_ros.learning.clearance import CHECK_MARGIN_M, HARD_MARGIN_M, ROUTE_MARGIN_M
+from ehpf_ros.learning.sensed_map import SensedMap
+from ehpf_ros.world.model import path_length
 
 MIN_CLEARANCE_M = CHECK_MARGIN_M  # [m] robot edge to sensed obstacle every route keeps
 INFEASIBLE_COST = 1.0e3  # added to the cost of a route that crosses a forbidden cell

@@ -45,8 +45,8 @@ from scipy import ndimage
 from scipy.sparse import coo_matrix, csr_matrix
 from scipy.sparse.csgraph import dijkstra
 
-from ehpf_ros.grid import Grid
-from ehpf_ros.local_problem import FrontierKind, LocalProblem, near_points
+from ehpf_ros.planning.local_problem import FrontierKind, LocalProblem, near_points
+from ehpf_ros.world.grid import Grid
 
 QUADRANT_RAD = math.pi / 2.0
 TOURNAMENT_SIZE = 2  # binary tournaments

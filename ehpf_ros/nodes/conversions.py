@@ -22,7 +22,7 @@ from sensor_msgs.msg import LaserScan
 from std_msgs.msg import Bool, UInt32
 from visualization_msgs.msg import Marker, MarkerArray
 
-from ehpf_ros.status import PlannerState, PlannerStatus, STATUS_NAME
+from ehpf_ros.planning.status import PlannerState, PlannerStatus, STATUS_NAME
 
 NANOSECONDS_PER_SECOND = 1_000_000_000
 STAMP_SECONDS = (-2 ** 31, 2 ** 31 - 1)  # builtin_interfaces/Time.sec is an int32

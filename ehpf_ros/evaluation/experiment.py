@@ -25,11 +25,11 @@ import secrets
 import sys
 import time
 
-from ehpf_ros.recording import (AttemptEnd, AttemptOutcome, assemble_results, EndReason,
-                                failure_message)
-from ehpf_ros.report import draw_report, format_table, validate_results
-from ehpf_ros.status import PlannerState
-from ehpf_ros.world import load_world, World, WorldError
+from ehpf_ros.evaluation.recording import (assemble_results, AttemptEnd, AttemptOutcome, EndReason,
+                                           failure_message)
+from ehpf_ros.evaluation.report import draw_report, format_table, validate_results
+from ehpf_ros.planning.status import PlannerState
+from ehpf_ros.world.model import load_world, World, WorldError
 
 MODES = ('explore', 'conservative')
 MEMORY_FILE = 'optimiser_memory.json'  # in the output folder

@@ -15,7 +15,7 @@ from dataclasses import dataclass, replace
 import numpy as np
 from scipy import ndimage
 
-from ehpf_ros.world import World, point_segment_distance
+from ehpf_ros.world.model import point_segment_distance, World
 
 DEFAULT_RESOLUTION = 0.05  # [m/cell], the global planner's default
 

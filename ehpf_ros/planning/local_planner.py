@@ -7,7 +7,7 @@ at the robot's cell, V = 0 at q_p's cell, homogeneous Neumann on the sensed obst
 the frontier (every cell outside the free C-space is a wall to the field core).
 
 :func:`simulate_first_attempt` runs the paper's first attempt offline, without physics or
-ROS: analytic scans of the world's walls (:func:`ehpf_ros.physics.cast_rays`), the robot moved
+ROS: analytic scans of the world's walls (:func:`ehpf_ros.sim.physics.cast_rays`), the robot moved
 exactly along each segment to q_p, a new scan there, until the goal.
 """
 
@@ -20,13 +20,13 @@ from enum import Enum
 
 import numpy as np
 
-from ehpf_ros import field
-from ehpf_ros.local_problem import (build_local_problem, FULL_CIRCLE_RAD, LocalProblem,
-                                    WALL_MARGIN_M)
-from ehpf_ros.physics import beam_angles, cast_rays, WallGeometry
-from ehpf_ros.projection import (choose_projected_point, GAConfig, KnownGeometry,
-                                 ProjectedPoint, ProjectionMethod)
-from ehpf_ros.world import path_length, Sensor, World
+from ehpf_ros.field import harmonic as field
+from ehpf_ros.planning.local_problem import (build_local_problem, FULL_CIRCLE_RAD, LocalProblem,
+                                             WALL_MARGIN_M)
+from ehpf_ros.planning.projection import (choose_projected_point, GAConfig, KnownGeometry,
+                                          ProjectedPoint, ProjectionMethod)
+from ehpf_ros.sim.physics import beam_angles, cast_rays, WallGeometry
+from ehpf_ros.world.model import path_length, Sensor, World
 
 RESOLUTION_M = 0.05  # [m/cell] of the local grids
 HIT_MEMORY_RESOLUTION_M = 0.025  # [m] returns of an attempt closer than this are kept once
@@ -49,7 +49,7 @@ class PlannerConfig:
     ``straighten`` replaces stretches of the descended streamline by straight lines wherever
     those stay in the reachable free C-space (streamlines from a point source curve; the straight
     chord is shorter and just as safe). ``shadow_frontiers`` adds frontier arcs facing shadows
-    inside the range (:func:`ehpf_ros.local_problem.shadow_arcs`) to the paper's rim arcs.
+    inside the range (:func:`ehpf_ros.planning.local_problem.shadow_arcs`) to the paper's rim arcs.
     """
 
     resolution_m: float = RESOLUTION_M
@@ -157,12 +157,13 @@ def plan_step(pose, angles_body: np.ndarray, ranges: np.ndarray, sensor: Sensor,
     """
     Plan the next segment from one scan taken at ``pose`` (x, y, yaw).
 
-    Raises :class:`ehpf_ros.local_problem.ScanError` for a malformed scan (no beams, lengths
-    that disagree, no valid beam) or a non-finite pose. ``visited_xy`` are the points already
-    visited this attempt; ``excluded_arcs`` are frontier arcs of this scan not to be chosen;
-    ``known_hits`` are the returns of the earlier scans of this attempt (:func:`remember_hits`),
-    for the look at the known geometry in :func:`ehpf_ros.projection.choose_projected_point`,
-    and ``bounds`` (xmin, ymin, xmax, ymax) [m] the outer walls it may assume.
+    Raises :class:`ehpf_ros.planning.local_problem.ScanError` for a malformed scan (no beams,
+    lengths that disagree, no valid beam) or a non-finite pose. ``visited_xy`` are the points
+    already visited this attempt; ``excluded_arcs`` are frontier arcs of this scan not to be
+    chosen; ``known_hits`` are the returns of the earlier scans of this attempt
+    (:func:`remember_hits`), for the look at the known geometry in
+    :func:`ehpf_ros.planning.projection.choose_projected_point`, and ``bounds`` (xmin, ymin, xmax,
+    ymax) [m] the outer walls it may assume.
     """
     started = time.perf_counter()
     problem = build_local_problem(pose, angles_body, ranges, sensor.range_m, sensor.fov_rad,
@@ -182,7 +183,7 @@ def plan_on_problem(problem: LocalProblem, goal_xy, visited_xy=(),
 
     The second half of :func:`plan_step` (the arguments mean the same), for a caller that
     builds the local problem itself and only on the scans that need one (the navigator's
-    :class:`ehpf_ros.navigator.ScanView`); ``problem_ms`` is what building it cost.
+    :class:`ehpf_ros.planning.navigator.ScanView`); ``problem_ms`` is what building it cost.
     """
     started = time.perf_counter()
     visited = np.asarray(visited_xy, dtype=float).reshape(-1, 2)
@@ -262,9 +263,10 @@ def way_on_yaw(known_hits, goal_xy, segment: np.ndarray, robot_radius_m: float,
     """
     Return the yaw [rad] a narrow sensor should look in at the end of a segment.
 
-    Along the way on round what is known (:meth:`ehpf_ros.projection.KnownGeometry.way_on`),
-    not back the way the last stretch happened to come (the door the robot stands in, the wall
-    it passed). ``known_hits`` are the returns seen so far, ``bounds`` the outer walls.
+    Along the way on round what is known
+    (:meth:`ehpf_ros.planning.projection.KnownGeometry.way_on`), not back the way the last stretch
+    happened to come (the door the robot stands in, the wall it passed). ``known_hits`` are the
+    returns seen so far, ``bounds`` the outer walls.
     """
     segment = np.asarray(segment, dtype=float).reshape(-1, 2)
     return KnownGeometry(known_hits, goal_xy, segment, robot_radius_m,

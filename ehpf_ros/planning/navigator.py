@@ -16,20 +16,20 @@ Attempt 1, and any attempt without a route (the paper's section 2.2):
   (:meth:`ScanView.blocks`), when the goal comes into view, or after ``progress_timeout_s``
   simulated seconds without progress along it (STUCK: the frontiers near that q_p are
   excluded), it builds the local problem of the scan, chooses q_p and solves the local field
-  (eq. 3) for the segment (:func:`ehpf_ros.local_planner.plan_on_problem`); q_p is chosen
+  (eq. 3) for the segment (:func:`ehpf_ros.planning.local_planner.plan_on_problem`); q_p is chosen
   with the returns of every scan of the attempt so far
-  (:class:`ehpf_ros.local_planner.HitMemory`) and the outer walls, so that the way round
+  (:class:`ehpf_ros.planning.local_planner.HitMemory`) and the outer walls, so that the way round
   what it has already seen counts;
 - on reaching q_p a narrow (180 degree) sensor first turns towards the way on round what is
-  known (:func:`ehpf_ros.local_planner.way_on_yaw`), as the offline first attempt does;
-- between plans it tracks the segment by pure pursuit (:mod:`ehpf_ros.control`);
+  known (:func:`ehpf_ros.planning.local_planner.way_on_yaw`), as the offline first attempt does;
+- between plans it tracks the segment by pure pursuit (:mod:`ehpf_ros.planning.control`);
 - it stops at the goal (GOAL_REACHED), and with UNREACHABLE when no frontier is left or when,
   before a plan, the walls sensed so far enclose the goal (:func:`goal_enclosed`), unless an
   earlier attempt reached the goal: then it takes the known way instead.
 
-From attempt 2 on it follows a route (:class:`ehpf_ros.route_following.RouteFollower`): the
-optimiser's evolved one if it passes the clearance check on this map and beats the known way
-(:func:`ehpf_ros.known_way.known_way`), else the known way; it drives the route itself,
+From attempt 2 on it follows a route (:class:`ehpf_ros.planning.route_following.RouteFollower`):
+the optimiser's evolved one if it passes the clearance check on this map and beats the known way
+(:func:`ehpf_ros.learning.known_way.known_way`), else the known way; it drives the route itself,
 stretch by stretch, and replaces it where a newly seen wall blocks it, where it makes no
 progress, or, for a bet on unseen space, once the bet would exceed its budget.
 
@@ -46,21 +46,21 @@ import numpy as np
 from scipy import ndimage
 from scipy.spatial import cKDTree
 
-from ehpf_ros.clearance import CHECK_MARGIN_M, Clearance, HARD_MARGIN_M, WALL_MARGIN_M
-from ehpf_ros.control import ControllerConfig, lookahead_point, track
-from ehpf_ros.evolution import Mode
-from ehpf_ros.known_way import ProvenPaths
-from ehpf_ros.local_planner import (HitMemory, LocalPlan, plan_on_problem, PlannerConfig,
-                                    PlanStatus, StageTimes, way_on_yaw)
-from ehpf_ros.local_problem import (build_local_problem, check_scan, clean_ranges, hit_points,
-                                    line_samples, LocalProblem, MAX_WEDGE_INCREMENTS, Recall,
-                                    ScanError)
-from ehpf_ros.physics import cast_rays, WallGeometry
-from ehpf_ros.projection import ProjectionMethod
-from ehpf_ros.route_following import RouteFollower
-from ehpf_ros.sensed_map import SensedMap
-from ehpf_ros.status import PlannerState, PlannerStatus
-from ehpf_ros.world import bound_segments, path_length, Sensor, World, wrap_angle
+from ehpf_ros.learning.clearance import CHECK_MARGIN_M, Clearance, HARD_MARGIN_M, WALL_MARGIN_M
+from ehpf_ros.learning.evolution import Mode
+from ehpf_ros.learning.known_way import ProvenPaths
+from ehpf_ros.learning.sensed_map import SensedMap
+from ehpf_ros.planning.control import ControllerConfig, lookahead_point, track
+from ehpf_ros.planning.local_planner import (HitMemory, LocalPlan, plan_on_problem, PlannerConfig,
+                                             PlanStatus, StageTimes, way_on_yaw)
+from ehpf_ros.planning.local_problem import (build_local_problem, check_scan, clean_ranges,
+                                             hit_points, line_samples, LocalProblem,
+                                             MAX_WEDGE_INCREMENTS, Recall, ScanError)
+from ehpf_ros.planning.projection import ProjectionMethod
+from ehpf_ros.planning.route_following import RouteFollower
+from ehpf_ros.planning.status import PlannerState, PlannerStatus
+from ehpf_ros.sim.physics import cast_rays, WallGeometry
+from ehpf_ros.world.model import bound_segments, path_length, Sensor, World, wrap_angle
 
 GOAL_TOLERANCE_M = 0.10  # [m] the goal counts as reached this close
 WAYPOINT_TOLERANCE_M = 0.20  # [m] q_p (or a via point) counts as reached this close
@@ -119,8 +119,8 @@ class NavigatorConfig:
     max_local_fields: int = MAX_LOCAL_FIELDS
     # The optimiser's mode: whether a route may cross unseen space (EXPLORE bets on it).
     route_mode: Mode = Mode.EXPLORE
-    hard_margin_m: float = HARD_MARGIN_M  # [m] see ehpf_ros.clearance
-    check_margin_m: float = CHECK_MARGIN_M  # [m] see ehpf_ros.clearance
+    hard_margin_m: float = HARD_MARGIN_M  # [m] see ehpf_ros.learning.clearance
+    check_margin_m: float = CHECK_MARGIN_M  # [m] see ehpf_ros.learning.clearance
     explore_budget: float = EXPLORE_BUDGET  # fraction of the best proven length
     max_bets: int = MAX_BETS
     replan_in_view: bool = True  # replan as soon as the goal (a later via point) is in view
@@ -235,8 +235,8 @@ class ScanView:
     Most scans only track the segment: whether a new return blocks it, how near the walls are,
     whether the goal (a later via point) may have come into view. The returns alone answer
     those (:meth:`blocks`, :meth:`clearance`, :meth:`may_be_reachable`); the full local problem
-    (:func:`ehpf_ros.local_problem.build_local_problem`, most of a tracking scan's time) is
-    built on the first use of :attr:`problem`, and :attr:`build_ms` says what it cost.
+    (:func:`ehpf_ros.planning.local_problem.build_local_problem`, most of a tracking scan's time)
+    is built on the first use of :attr:`problem`, and :attr:`build_ms` says what it cost.
     """
 
     def __init__(self, pose, angles_body: np.ndarray, ranges: np.ndarray, cleaned: np.ndarray,
@@ -318,9 +318,9 @@ class ScanView:
 
         Reachable cells are sensed: the robot's own disk, or swept cells, whose centre lies
         inside a wedge between two adjacent beams that both reach past it
-        (:func:`ehpf_ros.local_problem.sweep`). So, allowing for the half cell diagonal between
-        a point and its cell centre, a point beyond the range, or one that no beam at most a
-        wedge and a half off its bearing reaches, is not reachable, unless earlier scans saw it
+        (:func:`ehpf_ros.planning.local_problem.sweep`). So, allowing for the half cell diagonal
+        between a point and its cell centre, a point beyond the range, or one that no beam at most
+        a wedge and a half off its bearing reaches, is not reachable, unless earlier scans saw it
         free (``recall``). True means: build the problem and ask it.
         """
         slack = self.config.resolution_m * math.sqrt(0.5)
@@ -811,7 +811,7 @@ class Navigator:
         """
         At q_p, turn a narrow sensor towards the way on round what is known; True if turning.
 
-        As the offline first attempt does (:func:`ehpf_ros.local_planner.way_on_yaw`): the
+        As the offline first attempt does (:func:`ehpf_ros.planning.local_planner.way_on_yaw`): the
         next scan then looks where the known geometry says the way goes, not back the way
         the last stretch of the segment happened to come. Not while following a route, whose
         via points say where to go.

@@ -40,7 +40,7 @@ from matplotlib.lines import Line2D
 from matplotlib.patches import Circle, Patch, PathPatch
 from matplotlib.path import Path as MplPath
 
-from ehpf_ros.world import World
+from ehpf_ros.world.model import World
 
 # Schema: key -> kind; kinds are 'str', 'int', 'bool', 'number', 'number?' (may be null),
 # 'points' (a list of [x, y]), 'list' and 'dict'.

@@ -2,9 +2,9 @@
 Following a route of via points: what kind of route it is, and the stretch to drive next.
 
 From attempt 2 on the planner follows a route: the optimiser's evolved one, or the way it knows
-(:func:`ehpf_ros.known_way.known_way`). It drives the route itself, stretch by stretch, since
-the route was planned and checked on the sensed map with the same clearance model
-(:mod:`ehpf_ros.clearance`): inflating the walls again for a local field would refuse the
+(:func:`ehpf_ros.learning.known_way.known_way`). It drives the route itself, stretch by stretch,
+since the route was planned and checked on the sensed map with the same clearance model
+(:mod:`ehpf_ros.learning.clearance`): inflating the walls again for a local field would refuse the
 narrow passages the route was allowed through. A stretch runs from the robot through the next
 via points up to the first joint sharper than the turn-on-the-spot angle, so the robot turns
 at such a joint instead of cutting its corner.
@@ -22,13 +22,13 @@ from enum import Enum
 
 import numpy as np
 
-from ehpf_ros.clearance import Clearance
-from ehpf_ros.control import project_onto_path
-from ehpf_ros.evolution import Mode, route_is_safe
-from ehpf_ros.known_way import known_way, map_route, ProvenPaths, route_model
-from ehpf_ros.local_problem import line_samples
-from ehpf_ros.sensed_map import SensedMap
-from ehpf_ros.world import path_length, wrap_angle
+from ehpf_ros.learning.clearance import Clearance
+from ehpf_ros.learning.evolution import Mode, route_is_safe
+from ehpf_ros.learning.known_way import known_way, map_route, ProvenPaths, route_model
+from ehpf_ros.learning.sensed_map import SensedMap
+from ehpf_ros.planning.control import project_onto_path
+from ehpf_ros.planning.local_problem import line_samples
+from ehpf_ros.world.model import path_length, wrap_angle
 
 UNKNOWN_BET_M = 0.05  # [m] a route crossing more unknown space than this is a bet
 START_TOLERANCE_M = 0.5  # [m] an offered route must start this close to the robot
@@ -248,8 +248,8 @@ class RouteFollower:
         """
         Whether a return of this scan blocks the route ahead.
 
-        Blocked by contact anywhere (:meth:`ehpf_ros.navigator.ScanView.blocks`), and within
-        the hard margin where the route crossed space that was unseen when it was taken up:
+        Blocked by contact anywhere (:meth:`ehpf_ros.planning.navigator.ScanView.blocks`), and
+        within the hard margin where the route crossed space that was unseen when it was taken up:
         the rest of it was checked on the map already.
         """
         ahead = self.ahead(xy)

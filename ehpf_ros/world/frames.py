@@ -13,8 +13,7 @@ import math
 
 import numpy as np
 
-from ehpf_ros.world import wrap_angle
-from ehpf_ros.world import Sensor
+from ehpf_ros.world.model import Sensor, wrap_angle
 
 IDENTITY = (0.0, 0.0, 0.0)
 FULL_CIRCLE_SLACK_RAD = 1e-4  # [rad] a scan spanning 2 pi less this is a full circle

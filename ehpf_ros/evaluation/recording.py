@@ -19,10 +19,10 @@ import time
 import numpy as np
 import shapely
 
-from ehpf_ros.global_planner import plan_global
-from ehpf_ros.shortest_path import min_clearance, NoPathError, shortest_path
-from ehpf_ros.status import PlannerState, PlannerStatus
-from ehpf_ros.world import path_length, World
+from ehpf_ros.evaluation.shortest_path import min_clearance, NoPathError, shortest_path
+from ehpf_ros.field.global_field import plan_global
+from ehpf_ros.planning.status import PlannerState, PlannerStatus
+from ehpf_ros.world.model import path_length, World
 
 DECIMALS = 4  # coordinates in results.json are rounded to 0.1 mm; the measures use those
 LINE_OF_SIGHT_TOLERANCE_M = 0.1  # [m] a q_p this near the robot-goal ray was not the GA's

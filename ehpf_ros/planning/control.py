@@ -13,7 +13,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ehpf_ros.world import wrap_angle
+from ehpf_ros.world.model import wrap_angle
 
 
 @dataclass(frozen=True)

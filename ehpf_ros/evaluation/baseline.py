@@ -9,14 +9,15 @@ assumed. D* Lite repairs the previous search incrementally; here the search is s
 again, which gives the same path. :class:`OptimisticReplanner` does this with the parts the
 navigator uses, so that a comparison measures the planning and nothing else:
 
-- the map is a :class:`ehpf_ros.sensed_map.SensedMap` built from every scan of the attempt;
-- the path is the cheapest 8-connected cell path (:func:`ehpf_ros.evolution.grid_route`,
+- the map is a :class:`ehpf_ros.learning.sensed_map.SensedMap` built from every scan of the
+  attempt;
+- the path is the cheapest 8-connected cell path (:func:`ehpf_ros.learning.evolution.grid_route`,
   Dijkstra) priced by the clearance model every route the navigator plans itself is planned
-  on (:func:`ehpf_ros.known_way.route_model`: cells nearer than the robot radius plus the hard
-  margin of :mod:`ehpf_ros.clearance` and half a cell diagonal forbidden, cells within the
-  preferred route margin priced extra), except that an unknown cell costs what a free one
-  does; the cell path is then pulled straight along lines of sight
-  (:func:`ehpf_ros.evolution.shortcut`);
+  on (:func:`ehpf_ros.learning.known_way.route_model`: cells nearer than the robot radius plus the
+  hard margin of :mod:`ehpf_ros.learning.clearance` and half a cell diagonal forbidden, cells
+  within the preferred route margin priced extra), except that an unknown cell costs what a free
+  one does; the cell path is then pulled straight along lines of sight
+  (:func:`ehpf_ros.learning.evolution.shortcut`);
 - where the hard margin closes every way (a gap wider than the disk but narrower than the
   margins on both sides allow), the path is planned without it, keeping only the map's
   rounding beyond the radius, and planned again on every scan until the margin is back;
@@ -44,16 +45,17 @@ from dataclasses import dataclass, field as dataclass_field, replace
 
 import numpy as np
 
-from ehpf_ros.clearance import CHECK_MARGIN_M, Clearance, HARD_MARGIN_M, ROUTE_MARGIN_M
-from ehpf_ros.control import ControllerConfig, lookahead_point, track
-from ehpf_ros.evolution import EvolutionSettings, grid_route, Mode, RouteCostModel, shortcut
-from ehpf_ros.local_planner import RESOLUTION_M
-from ehpf_ros.local_problem import check_scan, clean_ranges, hit_points, ScanError
-from ehpf_ros.navigator import (GOAL_TOLERANCE_M, ROUTE_ALIGN_RAD, ROUTE_LOOKAHEAD_M, RobotModel,
-                                Step, TURN_TOLERANCE_RAD)
-from ehpf_ros.sensed_map import SensedMap
-from ehpf_ros.status import PlannerState
-from ehpf_ros.world import path_length, wrap_angle
+from ehpf_ros.learning.clearance import CHECK_MARGIN_M, Clearance, HARD_MARGIN_M, ROUTE_MARGIN_M
+from ehpf_ros.learning.evolution import (EvolutionSettings, grid_route, Mode, RouteCostModel,
+                                         shortcut)
+from ehpf_ros.learning.sensed_map import SensedMap
+from ehpf_ros.planning.control import ControllerConfig, lookahead_point, track
+from ehpf_ros.planning.local_planner import RESOLUTION_M
+from ehpf_ros.planning.local_problem import check_scan, clean_ranges, hit_points, ScanError
+from ehpf_ros.planning.navigator import (GOAL_TOLERANCE_M, RobotModel, ROUTE_ALIGN_RAD,
+                                         ROUTE_LOOKAHEAD_M, Step, TURN_TOLERANCE_RAD)
+from ehpf_ros.planning.status import PlannerState
+from ehpf_ros.world.model import path_length, wrap_angle
 
 MIN_PATH_STEP_M = 1e-3  # [m] a pose this close to the last one is not added to the path
 PRICE_SLACK = 1e-9  # relative rise of the remaining path's price that is only float rounding
@@ -83,7 +85,7 @@ def optimistic_model(sensed: SensedMap, clearance: Clearance, start_xy,
     """
     Return the navigator's route cost model with unknown cells priced as free ones.
 
-    The margins are those of :func:`ehpf_ros.known_way.route_model`: half a cell diagonal
+    The margins are those of :func:`ehpf_ros.learning.known_way.route_model`: half a cell diagonal
     beyond the hard margin is forbidden, since an obstacle on the map is its cell's centre and
     the return that marked it may lie that much nearer.
     """
@@ -112,9 +114,10 @@ class OptimisticReplanner:
     """
     The usual first attempt, one scan at a time (see the module docstring).
 
-    :meth:`step` has the contract of :meth:`ehpf_ros.navigator.Navigator.step`: one scan and
-    the pose of its instant in, a :class:`ehpf_ros.navigator.Step` out whose ``command`` is
-    the twist and whose ``attempt_ended`` says the attempt is over; :attr:`state` and
+    :meth:`step` has the contract of :meth:`ehpf_ros.planning.navigator.Navigator.step`: one scan
+    and the pose of its instant in, a :class:`ehpf_ros.planning.navigator.Step` out whose
+    ``command`` is the twist and whose ``attempt_ended`` says the attempt is over; :attr:`state`
+    and
     :attr:`message` say how. So one drive loop runs either.
     """
 

@@ -33,7 +33,7 @@ import numpy as np
 from scipy import ndimage
 from scipy.spatial import cKDTree
 
-from ehpf_ros.grid import Grid
+from ehpf_ros.world.grid import Grid
 
 # A gap between two angularly adjacent beams wider than this many typical beam increments is
 # outside the field of view (the back of a 180 degree sensor), not a wedge that was swept.
@@ -477,7 +477,7 @@ def build_local_problem(pose, angles_body: np.ndarray, ranges: np.ndarray,
     free space keeps only ``shadow_clearance_m`` (default: the robot radius, without the wall
     margin) from it: with the full clearance the passage beside a wall's end, which the robot
     sees only past that end, closes whenever the robot is not in it already. (The node rescans
-    on the way and :meth:`ehpf_ros.navigator.ScanView.blocks` catches what appears.)
+    on the way and :meth:`ehpf_ros.planning.navigator.ScanView.blocks` catches what appears.)
 
     ``recall`` tells what earlier scans showed (:data:`Recall`). Where this scan could not look,
     behind a narrow sensor's field of view and beside invalid beams, the cells they saw free

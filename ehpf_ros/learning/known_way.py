@@ -4,7 +4,7 @@ The way the robot already knows: along driven paths and through sensed free spac
 Once an attempt has reached the goal, its driven path is known to be free: the robot was there.
 So is every stretch the robot has driven in the current attempt. :func:`known_way` joins them
 into a graph (each path's points in order, plus straight chords wherever the sensed map shows
-them clear at the hard margin of :class:`ehpf_ros.clearance.Clearance`) and returns the
+them clear at the hard margin of :class:`ehpf_ros.learning.clearance.Clearance`) and returns the
 shortest way from where the robot stands to the goal, string-pulled on the map. There is always
 one while a proven path exists: back along this attempt's own path to the start, then along the
 proven one. The planner falls back to it wherever a route is blocked or a bet on unseen space
@@ -22,11 +22,11 @@ from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import dijkstra
 from scipy.spatial import cKDTree
 
-from ehpf_ros.clearance import Clearance
-from ehpf_ros.evolution import (EvolutionSettings, grid_route, Mode, resample, route_is_safe,
-                                RouteCostModel, shortcut, smooth_corners)
-from ehpf_ros.sensed_map import SensedMap
-from ehpf_ros.world import path_length
+from ehpf_ros.learning.clearance import Clearance
+from ehpf_ros.learning.evolution import (EvolutionSettings, grid_route, Mode, resample,
+                                         route_is_safe, RouteCostModel, shortcut, smooth_corners)
+from ehpf_ros.learning.sensed_map import SensedMap
+from ehpf_ros.world.model import path_length
 
 NODE_STEP_M = 0.10  # [m] spacing of the graph's points along each known path
 CHORD_M = 0.6  # [m] points of different paths (or far apart on one) this close may be joined
@@ -96,10 +96,10 @@ def map_route(sensed: SensedMap, clearance: Clearance, start_xy, goal_xy,
     """
     Return the cheapest route from ``start_xy`` to the goal on the sensed map, None if none.
 
-    The cheapest cell path (:func:`ehpf_ros.evolution.grid_route`: unknown space priced in
+    The cheapest cell path (:func:`ehpf_ros.learning.evolution.grid_route`: unknown space priced in
     EXPLORE mode, forbidden in CONSERVATIVE; cells within the hard margin forbidden), pulled
-    straight, and checked as every route is (:func:`ehpf_ros.evolution.route_is_safe` at the
-    check margin).
+    straight, and checked as every route is (:func:`ehpf_ros.learning.evolution.route_is_safe` at
+    the check margin).
     """
     start = np.asarray(start_xy, dtype=float).reshape(2)
     goal = np.asarray(goal_xy, dtype=float).reshape(2)

@@ -2,7 +2,7 @@
 The map the scans have built: every cell of a world-sized grid is unknown, free or occupied.
 
 Layout, written once: ``state[row, col]`` is a ``uint8`` array of :class:`CellState` values on
-the geometry of a :class:`ehpf_ros.grid.Grid` (row grows with y, col with x; the grid's own
+the geometry of a :class:`ehpf_ros.world.grid.Grid` (row grows with y, col with x; the grid's own
 ``free`` mask is not used). The states are ordered UNKNOWN < FREE < OCCUPIED and evidence only
 ever raises a cell: a swept cell becomes FREE unless it is OCCUPIED, a cell holding a return
 becomes OCCUPIED for good (the walls are static; occupied wins over free). So integrating scans,
@@ -27,9 +27,9 @@ import numpy as np
 from scipy import ndimage
 from scipy.spatial import cKDTree
 
-from ehpf_ros.grid import DEFAULT_RESOLUTION, Grid
-from ehpf_ros.local_problem import clean_ranges, sweep
-from ehpf_ros.world import World
+from ehpf_ros.planning.local_problem import clean_ranges, sweep
+from ehpf_ros.world.grid import DEFAULT_RESOLUTION, Grid
+from ehpf_ros.world.model import World
 
 STATE_ENCODING = 'zlib+base64/uint8'  # how :meth:`SensedMap.to_dict` stores the state array
 
@@ -80,7 +80,7 @@ class SensedMap:
 
         ``angles_world`` [rad] already include the robot's yaw; ``ranges`` [m] follow REP 117
         (NaN invalid, ``+inf`` or ``>= range_max`` no return). The swept cells come from
-        :func:`ehpf_ros.local_problem.sweep`; every return marks its cell OCCUPIED.
+        :func:`ehpf_ros.planning.local_problem.sweep`; every return marks its cell OCCUPIED.
         """
         ranges = clean_ranges(ranges, 0.0, range_max)
         swept = sweep(self.grid, pose_xy, angles_world, ranges, range_max)

@@ -3,8 +3,8 @@ The simulated robot world: a pymunk space of wall capsules and a disk robot, and
 
 Walls are pymunk segment shapes, that is capsules: the centre line of the world file widened by
 half the wall thickness on every side, with round ends (the same model as
-:meth:`ehpf_ros.world.World.clearance`). The outer bounds are four more such walls. The robot is
-a dynamic disk that is driven by setting its velocity before every step; the contact solver
+:meth:`ehpf_ros.world.model.World.clearance`). The outer bounds are four more such walls. The robot
+is a dynamic disk that is driven by setting its velocity before every step; the contact solver
 stops it at a wall and lets it slide along, so that it never passes through one.
 
 States and units (REP 103): a pose is ``(x [m], y [m], yaw [rad])`` in the world frame, which
@@ -22,7 +22,7 @@ from enum import IntEnum
 import numpy as np
 import pymunk
 
-from ehpf_ros.world import Sensor, World, wrap_angle
+from ehpf_ros.world.model import Sensor, World, wrap_angle
 
 ROBOT_MASS_KG = 1.0  # [kg]; walls are static, so the mass only scales internal impulses
 COLLISION_SLOP_M = 0.0005  # [m] overlap pymunk tolerates; its default (0.1) is half a robot

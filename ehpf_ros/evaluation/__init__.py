@@ -1,0 +1,1 @@
+"""Evaluation: shortest path for the disk, recording, report, experiment, baseline planner."""

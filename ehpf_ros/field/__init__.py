@@ -1,0 +1,1 @@
+"""Harmonic potential fields: the boundary value problem and Masoud's global field."""

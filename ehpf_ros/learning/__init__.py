@@ -1,0 +1,1 @@
+"""Learning across attempts: the map the scans built, clearance, route evolution, memory."""

@@ -1,0 +1,1 @@
+"""The simulator's physics: the pymunk world, the disk robot, the lidar."""

@@ -1,0 +1,1 @@
+"""The world: world files and their geometry, planar frames, occupancy grids, seeded families."""
