@@ -1,19 +1,19 @@
 """
 EHPF's first attempt beside the usual way: optimistic replanning on the attempt's own map.
 
-For every world of the seeded backslide suite (:func:`ehpf_ros.world.worldgen.backslide_suite`:
-crossing walls, post fields, rooms, U traps, zig-zag corridors, far doors; sensors of 180 to
-360 degrees, radii 0.15 to 0.3 m) and for the paper's two_walls and house (family ``paper``),
-it drives attempt 1 of the navigator (:class:`ehpf_ros.planning.navigator.Navigator`, one attempt)
-and attempt 1 of the baseline (:class:`ehpf_ros.evaluation.baseline.OptimisticReplanner`: shortest
-path on the map so far with unknown cells taken as free, replanned as the scans show walls), each
-as the nodes drive it: the physics world at 10 ms steps, a lidar scan every 10 steps (10 Hz), the
-command applied until the next scan, at most 400 simulated seconds. A planner's *ratio* is the
-length it drove (along the scan poses) over the exact shortest path for the disk
+For every world of the seeded backslide suite
+(:func:`ehpf_ros.evaluation.worldgen.backslide_suite`: crossing walls, post fields, rooms, U traps,
+zig-zag corridors, far doors; sensors of 180 to 360 degrees, radii 0.15 to 0.3 m) and for the
+paper's two_walls and house (family ``paper``), it drives attempt 1 of the navigator
+(:class:`ehpf_ros.planning.navigator.Navigator`, one attempt) and attempt 1 of the baseline
+(:class:`ehpf_ros.evaluation.baseline.OptimisticReplanner`: shortest path on the map so far with
+unknown cells taken as free, replanned as the scans show walls), each as the nodes drive it: the
+physics world at 10 ms steps, a lidar scan every 10 steps (10 Hz), the command applied until the
+next scan, at most 400 simulated seconds. A planner's *ratio* is the length it drove (along the
+scan poses) over the exact shortest path for the disk
 (:func:`ehpf_ros.evaluation.shortest_path.shortest_path`); it can fall a little below 1, as the
 goal counts as reached 0.1 m before it. Contacts are the physics world's; each world's line also
-gives the least clearance along the driven path (a planner that passes walls closer drives
-less).
+gives the least clearance along the driven path (a planner that passes walls closer drives less).
 
 It prints one line per world as it ends, then a table per family: runs, the success of each
 planner, the mean and worst ratio of each over the runs it reached the goal in, and
@@ -38,15 +38,14 @@ import sys
 import time
 
 from ehpf_ros.evaluation.baseline import OptimisticReplanner
+from ehpf_ros.evaluation.offline import drive_attempt, world_physics  # noqa: E402
 from ehpf_ros.evaluation.shortest_path import min_clearance, shortest_path
-from ehpf_ros.planning.navigator import Navigator, NavigatorConfig, RobotModel
+from ehpf_ros.evaluation.worldgen import BACKSLIDE_FAMILIES, backslide_suite, kind_of
+from ehpf_ros.planning.navigator import Navigator, NavigatorConfig
+from ehpf_ros.planning.robot_model import RobotModel
 from ehpf_ros.planning.status import PlannerState
-from ehpf_ros.sim.physics import Lidar, PhysicsWorld, WallGeometry
 from ehpf_ros.world.model import load_world, path_length
-from ehpf_ros.world.worldgen import BACKSLIDE_FAMILIES, backslide_suite, kind_of
 
-PHYSICS_DT_S = 0.01  # [s] the simulator's default physics step
-STEPS_PER_SCAN = 10  # physics steps per scan: 10 Hz scans
 MAX_ATTEMPT_S = 400.0  # [s] simulated, as the evaluation bench
 PAPER_WORLDS = ('two_walls', 'house')
 PAPER = 'paper'  # the family of the paper's two worlds
@@ -65,18 +64,10 @@ def make_planner(kind: str, world):
 def drive(world, planner) -> dict:
     """Drive one attempt as the nodes do; return reached, length [m], contacts, times [s]."""
     started = time.monotonic()
-    physics = PhysicsWorld(world, PHYSICS_DT_S)
-    lidar = Lidar(world.sensor, WallGeometry.of(physics.segments, physics.half_thickness_m))
+    physics, lidar = world_physics(world)
     poses = []
-    while physics.time_s < MAX_ATTEMPT_S:
-        pose = physics.pose
-        poses.append(pose[:2].copy())
-        step = planner.step(physics.time_s, pose, lidar.angles, lidar.scan(pose),
-                            lidar.range_min_m)
-        if step.attempt_ended:
-            break
-        physics.set_command(*step.command)
-        physics.step(STEPS_PER_SCAN)
+    drive_attempt(planner, physics, lidar, MAX_ATTEMPT_S,
+                  lambda pose, ranges: poses.append(pose[:2].copy()))
     return {'reached': planner.state in (PlannerState.GOAL_REACHED, PlannerState.FINISHED),
             'length_m': path_length(poses), 'contacts': physics.contacts,
             'clearance_m': min_clearance(world, poses),

@@ -26,10 +26,11 @@ mode an attempt longer than (1 + explore budget) x that best earlier attempt is 
 the budget is the navigator's ``EXPLORE_BUDGET`` where it has one, else DEFAULT_EXPLORE_BUDGET,
 and the bench says which.
 
-Suites: ``backslide`` (:func:`ehpf_ros.world.worldgen.backslide_suite`: crossing walls, post
+Suites: ``backslide`` (:func:`ehpf_ros.evaluation.worldgen.backslide_suite`: crossing walls, post
 fields, rooms, U traps, zig-zag corridors, far doors; sensors of 180 to 360 degrees, radii 0.15 to
-0.3 m; 60 worlds by default) and ``classic`` (:func:`ehpf_ros.world.worldgen.evaluation_suite`:
-clutter, traps, gaps, rooms with two_walls' robot and sensor; 12 by default)::
+0.3 m; 60 worlds by default) and ``classic``
+(:func:`ehpf_ros.evaluation.worldgen.evaluation_suite`: clutter, traps, gaps, rooms with two_walls'
+robot and sensor; 12 by default)::
 
     .venv/bin/python bench/eval_worlds.py [--suite backslide|classic] [--n N] [--seed 0]
         [--attempts 3] [--modes explore,conservative] [--families posts,trap] [--jobs 2]
@@ -50,9 +51,9 @@ import tempfile
 import time
 
 from ehpf_ros.evaluation.experiment import ExperimentConfig, isolate_dds, MODES, run_experiment
+from ehpf_ros.evaluation.worldgen import (BACKSLIDE_FAMILIES, backslide_suite, evaluation_suite,
+                                          kind_of, KINDS, write_world)
 from ehpf_ros.planning import navigator
-from ehpf_ros.world.worldgen import (BACKSLIDE_FAMILIES, backslide_suite, evaluation_suite,
-                                     kind_of, KINDS, write_world)
 
 MAX_ATTEMPT_SIM_S = 400.0  # [s]
 BACKSLIDE_TOLERANCE = 1.05  # a later attempt may drive this much over the best earlier one

@@ -18,8 +18,8 @@ import time
 import numpy as np
 
 from ehpf_ros.evaluation.shortest_path import min_clearance, shortest_path
-from ehpf_ros.learning.evolution import (Attempt, EvolutionSettings, evolve_route, Mode,
-                                         path_length, resample, route_is_safe)
+from ehpf_ros.learning.evolution import Attempt, evolve_route, path_length
+from ehpf_ros.learning.routes import EvolutionSettings, Mode, resample, route_is_safe
 from ehpf_ros.learning.sensed_map import SensedMap
 from ehpf_ros.sim.physics import beam_angles, cast_rays, WallGeometry
 from ehpf_ros.world.model import load_world

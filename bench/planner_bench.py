@@ -1,12 +1,11 @@
 """
 Benchmark of the planner core: where the time from a scan to its segment goes.
 
-Run as ``python bench/planner_bench.py``. It drives the offline first attempt on two_walls once
-(:func:`ehpf_ros.planning.local_planner.simulate_first_attempt`), then replays every scan of it
-through
-:func:`ehpf_ros.planning.local_planner.plan_step` several times with the same pose, ranges and
-visited points, and prints the median and 95th percentile of each stage: local problem, projection
-(the goal test, the line of sight and the GAs), field solve and descent. It does so for the paper's
+Run as ``python bench/planner_bench.py``. It drives attempt 1 on two_walls several times with the
+navigator the planner node runs (:mod:`ehpf_ros.evaluation.offline`: physics, lidar, 10 Hz
+scans), and prints the median and 95th percentile of each stage over the scans that planned:
+local problem, projection (the goal test, the line of sight and the GAs), field solve and
+descent. It does so for the paper's
 GA and for the exhaustive choice among the beams' frontier positions, beside the target (median
 <= 10 ms from scan to segment). Then it drives attempt 1 with the GAs and with the exhaustive
 choice on two_walls, house and 18 suite worlds (:func:`ga_versus_exhaustive`): what the GAs,
@@ -20,7 +19,6 @@ from __future__ import annotations
 
 import math
 import sys
-import time
 from dataclasses import replace
 from pathlib import Path
 
@@ -28,87 +26,69 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
+from ehpf_ros.evaluation.offline import drive_attempt, world_physics  # noqa: E402
 from ehpf_ros.evaluation.shortest_path import min_clearance, shortest_path  # noqa: E402
-from ehpf_ros.planning.local_planner import (  # noqa: E402
-    plan_step, PlannerConfig, remember_hits, scan_at, simulate_first_attempt)
-from ehpf_ros.planning.navigator import (  # noqa: E402
-    Navigator, NavigatorConfig, RobotModel, WALL_MARGIN_M)
+from ehpf_ros.evaluation.worldgen import backslide_suite  # noqa: E402
+from ehpf_ros.planning.local_planner import PlannerConfig  # noqa: E402
+from ehpf_ros.planning.navigator import Navigator, NavigatorConfig, WALL_MARGIN_M  # noqa: E402
 from ehpf_ros.planning.projection import GAConfig  # noqa: E402
+from ehpf_ros.planning.robot_model import RobotModel  # noqa: E402
 from ehpf_ros.planning.status import PlannerState  # noqa: E402
-from ehpf_ros.sim.physics import Lidar, PhysicsWorld, WallGeometry  # noqa: E402
 from ehpf_ros.world.model import load_world  # noqa: E402
-from ehpf_ros.world.worldgen import backslide_suite  # noqa: E402
 
 WORLD = 'two_walls'
-REPEATS = 5  # replays of the whole attempt
+REPEATS = 3  # drives of the whole attempt
 TARGET_MEDIAN_MS = 10.0  # the target: median from a scan to its cmd_vel
-PHYSICS_DT_S = 0.01  # [s] the simulator's default physics step
-STEPS_PER_SCAN = 10  # 10 Hz scans
 MAX_ATTEMPT_S = 400.0  # [s] simulated, as the evaluation bench
 GA_SUITE_WORLDS = 18  # three of each family of the backslide suite
 GA_SUITE_SEED = 1  # not the evaluation bench's seed
 STAGES = ('local_problem_ms', 'projection_ms', 'field_ms', 'descent_ms', 'total_ms')
 
 
-def replay_inputs(world, config: PlannerConfig):
+def stage_times(world, config: PlannerConfig) -> tuple[Navigator, dict[str, np.ndarray]]:
     """
-    Return the attempt and, per scan, (pose, angles, ranges, visited, known hits).
+    Drive attempt 1 ``REPEATS`` times; return the last navigator and the planning scans' times.
 
-    As the attempt planned them: the known hits are the returns of its earlier scans.
+    Each stage's times [ms] are those of the scans that solved a local field, as the navigator
+    the planner node runs measured them (its local problem includes reading the scan).
     """
-    attempt = simulate_first_attempt(world, config)
-    walls = WallGeometry.of(world.segments(include_bounds=True), world.wall_thickness_m / 2)
-    visited = [np.array(world.start[:2], float)]
-    known = np.zeros((0, 2))
-    inputs = []
-    for plan in attempt.plans:
-        pose = plan.problem.pose
-        angles, ranges = scan_at(world, walls, pose)
-        inputs.append((pose, angles, ranges, np.array(visited), known))
-        known = remember_hits(known, plan.problem.hits)
-        if len(plan.segment):
-            visited.append(plan.segment[-1])
-    return attempt, inputs
-
-
-def stage_times(world, config: PlannerConfig, inputs) -> dict[str, np.ndarray]:
-    """Return every stage's times [ms] over ``REPEATS`` replays of the scans."""
     times = {stage: [] for stage in STAGES}
     for _ in range(REPEATS):
-        for pose, angles, ranges, visited, known in inputs:
-            plan = plan_step(pose, angles, ranges, world.sensor, world.robot_radius_m,
-                             world.goal, visited, config, known_hits=known,
-                             bounds=world.bounds)
-            for stage in STAGES:
-                times[stage].append(getattr(plan.times, stage))
-    return {stage: np.array(values) for stage, values in times.items()}
+        physics, lidar = world_physics(world)
+        navigator = Navigator(RobotModel.of(world), NavigatorConfig(attempts=1, planner=config))
+        for step in drive_attempt(navigator, physics, lidar, MAX_ATTEMPT_S).steps:
+            if step.plans:
+                for stage in STAGES:
+                    times[stage].append(getattr(step.times, stage))
+    return navigator, {stage: np.array(values) for stage, values in times.items()}
 
 
 def main() -> int:
     """Print the stage table for the GA and the exhaustive projection; return 0."""
     world = load_world(WORLD)
     shortest = shortest_path(world).length_m
-    ga = PlannerConfig()
+    ga = PlannerConfig(wall_margin_m=WALL_MARGIN_M)
     exhaustive = replace(ga, ga=replace(ga.ga, exhaustive=True))
-    attempt, inputs = replay_inputs(world, ga)
-    stage_times(world, ga, inputs[:2])  # warm-up: imports, factorisation caches
-    print(f'planner_bench: {WORLD}, first attempt {attempt.length_m:.2f} m '
-          f'(x{attempt.length_m / shortest:.3f} the shortest {shortest:.2f} m), '
-          f'{attempt.fields} local fields, {attempt.fields_before_goal_in_view} before the goal '
-          f'came into view; {len(inputs)} scans x {REPEATS} replays')
+    stage_times(world, ga)  # warm-up: imports, factorisation caches
     print(f'{"projection":>11} {"stat":>6} ' + ' '.join(f'{s[:-3]:>14}' for s in STAGES))
     summary = {}
     for name, config in (('ga', ga), ('exhaustive', exhaustive)):
-        times = stage_times(world, config, inputs)
+        navigator, times = stage_times(world, config)
         for stat, fn in (('median', np.median), ('p95', lambda t: np.percentile(t, 95))):
             print(f'{name:>11} {stat:>6} ' + ' '.join(f'{fn(times[s]):>14.2f}' for s in STAGES))
         summary[name] = float(np.median(times['total_ms']))
+        if name == 'ga':
+            length, fields = navigator.path_length_m, navigator.local_fields
+            print(f'planner_bench: {WORLD}, attempt 1 {length:.2f} m (x{length / shortest:.3f} '
+                  f'the shortest {shortest:.2f} m), {fields} local fields, '
+                  f'{navigator.explorer.fields_before_goal_in_view} before the goal came into '
+                  f'view; {len(times["total_ms"])} planning scans over {REPEATS} drives')
     print(f'{"target":>11} {"median":>6} {"":>14} {"":>14} {"":>14} {"":>14} '
           f'{TARGET_MEDIAN_MS:>14.2f}')
     print(f'planner_bench: ga_median_ms={summary["ga"]:.2f} '
           f'exhaustive_median_ms={summary["exhaustive"]:.2f} '
           f'target_median_ms={TARGET_MEDIAN_MS:.1f} '
-          f'ratio={attempt.length_m / shortest:.3f} fields={attempt.fields}')
+          f'ratio={length / shortest:.3f} fields={fields}')
     means = ga_versus_exhaustive()
     print(f'planner_bench: ga_mean_ratio={means["ga"]:.3f} '
           f'exhaustive_mean_ratio={means["exhaustive"]:.3f}')
@@ -121,26 +101,14 @@ def drive_first_attempt(world, ga: GAConfig):
 
     Returns (reached, length [m], least clearance [m], median ms of the scans that planned).
     """
-    physics = PhysicsWorld(world, PHYSICS_DT_S)
-    lidar = Lidar(world.sensor, WallGeometry.of(physics.segments, physics.half_thickness_m))
+    physics, lidar = world_physics(world)
     navigator = Navigator(RobotModel.of(world), NavigatorConfig(
         attempts=1, planner=PlannerConfig(wall_margin_m=WALL_MARGIN_M, ga=ga)))
-    planning_ms = []
-    reached = False
-    while physics.time_s < MAX_ATTEMPT_S:
-        pose = physics.pose
-        ranges = lidar.scan(pose)
-        started = time.perf_counter()
-        step = navigator.step(physics.time_s, pose, lidar.angles, ranges, lidar.range_min_m)
-        if step.plans:
-            planning_ms.append((time.perf_counter() - started) * 1e3)
-        if step.attempt_ended:
-            reached = any(s.state is PlannerState.GOAL_REACHED for s in step.statuses)
-            break
-        physics.set_command(*step.command)
-        physics.step(STEPS_PER_SCAN)
-    path = navigator.driven_path
-    return (reached, navigator.path_length_m, min_clearance(world, path),
+    attempt = drive_attempt(navigator, physics, lidar, MAX_ATTEMPT_S)
+    reached = attempt.ended and any(s.state is PlannerState.GOAL_REACHED
+                                    for s in attempt.steps[-1].statuses)
+    planning_ms = attempt.planning_ms
+    return (reached, navigator.path_length_m, min_clearance(world, navigator.driven_path),
             float(np.median(planning_ms)) if planning_ms else 0.0)
 
 

@@ -2,10 +2,11 @@
 Three attempts of two_walls through the real simulator, planner and optimiser.
 
 All in one process on one private context and one SingleThreadedExecutor, the simulator in
-lockstep with a high real-time factor (PROTOCOL.md's experiment set-up); the driven lengths come
-from the simulator's ground truth (``ground_truth/odom``) with ehpf_ros.world.model.path_length.
-Planner and optimiser take that ground truth too (the world file's frame, in which every attempt
-starts at the start, as the experiment does).
+lockstep with a high real-time factor (the experiment's set-up,
+:mod:`ehpf_ros.evaluation.experiment`); the driven lengths come from the simulator's ground truth
+(``ground_truth/odom``) with ehpf_ros.world.model.path_length. Planner and optimiser take that
+ground truth too (the world file's frame, in which every attempt starts at the start, as the
+experiment does).
 """
 
 from diagnostic_msgs.msg import DiagnosticArray

@@ -7,16 +7,15 @@ import numpy as np
 import pytest
 
 from ehpf_ros.evaluation.baseline import OptimisticReplanner
+from ehpf_ros.evaluation.offline import drive_attempt, PHYSICS_DT_S, world_physics
 from ehpf_ros.evaluation.shortest_path import min_clearance, shortest_path
 from ehpf_ros.learning.clearance import HARD_MARGIN_M, ROUTE_MARGIN_M
 from ehpf_ros.planning.local_planner import RESOLUTION_M
-from ehpf_ros.planning.navigator import RobotModel
+from ehpf_ros.planning.robot_model import RobotModel
 from ehpf_ros.planning.status import PlannerState
 from ehpf_ros.sim.physics import Lidar, PhysicsWorld, WallGeometry
 from ehpf_ros.world.model import load_world, path_length, World
 
-PHYSICS_DT_S = 0.01  # [s] the simulator's default physics step
-STEPS_PER_SCAN = 10  # 10 Hz scans, as the simulator
 # [m] beyond the radius, the farthest a path keeps off a wall it prefers to keep off: the route
 # margin, measured from an occupied cell's centre, which may lie half a cell diagonal off.
 KEPT_M = ROUTE_MARGIN_M + RESOLUTION_M * math.sqrt(0.5)
@@ -24,19 +23,9 @@ KEPT_M = ROUTE_MARGIN_M + RESOLUTION_M * math.sqrt(0.5)
 
 def drive(world, max_s=150.0):
     """Run scan -> step -> command -> physics until the attempt ends; return all three."""
-    physics = PhysicsWorld(world, PHYSICS_DT_S)
-    lidar = Lidar(world.sensor, WallGeometry.of(physics.segments, physics.half_thickness_m))
+    physics, lidar = world_physics(world)
     planner = OptimisticReplanner(RobotModel.of(world))
-    steps = []
-    while physics.time_s < max_s:
-        step = planner.step(physics.time_s, physics.pose, lidar.angles,
-                            lidar.scan(physics.pose), lidar.range_min_m)
-        steps.append(step)
-        if step.attempt_ended:
-            break
-        physics.set_command(*step.command)
-        physics.step(STEPS_PER_SCAN)
-    return planner, physics, steps
+    return planner, physics, drive_attempt(planner, physics, lidar, max_s).steps
 
 
 def crossing(p, q, wall) -> np.ndarray | None:

@@ -6,9 +6,9 @@ import numpy as np
 import pytest
 
 from ehpf_ros.evaluation.shortest_path import min_clearance, NoPathError, shortest_path
-from ehpf_ros.learning.evolution import (Attempt, EvolutionSettings, evolve_route, Mode,
-                                         NoSafeRouteError, path_length, remove_loops, resample,
-                                         route_is_safe, RouteCostModel, shortcut)
+from ehpf_ros.learning.evolution import Attempt, evolve_route, NoSafeRouteError, path_length
+from ehpf_ros.learning.routes import (EvolutionSettings, Mode, remove_loops, resample,
+                                      route_is_safe, RouteCostModel, shortcut)
 from ehpf_ros.learning.sensed_map import CellState, SensedMap
 from ehpf_ros.sim.physics import beam_angles, cast_rays, WallGeometry
 from ehpf_ros.world.model import load_world, parse_world, point_segment_distance

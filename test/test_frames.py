@@ -5,7 +5,7 @@ import math
 import numpy as np
 import pytest
 
-from ehpf_ros.world.frames import compose, inverse, is_identity, scan_in_base_frame, sensor_of_scan
+from ehpf_ros.world.frames import compose, inverse, scan_in_base_frame, sensor_of_scan
 from ehpf_ros.world.model import Sensor
 
 
@@ -16,7 +16,6 @@ def test_compose_and_inverse():
     assert compose(a, b) == pytest.approx([1.0, 2.5, math.pi / 2 + 0.25])
     assert compose(a, inverse(a)) == pytest.approx([0.0, 0.0, 0.0], abs=1e-12)
     assert compose(inverse(a), compose(a, b)) == pytest.approx(b)
-    assert is_identity((0.0, 0.0, 0.0)) and not is_identity((0.0, 0.0, 0.1))
 
 
 def test_a_sensor_at_the_centre_only_turns_its_angles():

@@ -25,7 +25,8 @@ from nav_msgs.msg import Odometry, Path
 from sensor_msgs.msg import LaserScan
 
 from ehpf_ros.nodes import conversions as conv
-from ehpf_ros.planning.navigator import Navigator, NavigatorConfig, RobotModel
+from ehpf_ros.planning.navigator import Navigator, NavigatorConfig
+from ehpf_ros.planning.robot_model import RobotModel
 from ehpf_ros.planning.status import PlannerState
 from ehpf_ros.sim.physics import cast_rays, WallGeometry
 from ehpf_ros.world.model import load_world

@@ -5,7 +5,7 @@ Hypothesis mutates the mapping of a valid world file (wrong types, out-of-range 
 numbers, degenerate walls, huge sizes, start and goal outside the bounds or inside walls,
 missing and unknown keys) and feeds it to :func:`ehpf_ros.world.model.parse_world`, and through a
 YAML file to :func:`ehpf_ros.world.model.load_world`. A world that is accepted must build the
-physics world, its lidar and a navigator; :mod:`ehpf_ros.world.worldgen` output round-trips.
+physics world, its lidar and a navigator; :mod:`ehpf_ros.evaluation.worldgen` output round-trips.
 
 Hypothesis runs the profile ``EHPF_HYPOTHESIS_PROFILE`` names (``ci`` by default,
 or ``long``), registered in ``conftest.py``.
@@ -20,11 +20,12 @@ import pytest
 import yaml
 from hypothesis import example, given, settings, strategies as st
 
-from ehpf_ros.planning.navigator import Navigator, RobotModel
+from ehpf_ros.evaluation.worldgen import ALL_KINDS, random_world, world_to_dict, write_world
+from ehpf_ros.planning.navigator import Navigator
+from ehpf_ros.planning.robot_model import RobotModel
 from ehpf_ros.sim.physics import Lidar, PhysicsWorld, WallGeometry
 from ehpf_ros.world.model import (load_world, MAX_BEAMS, MAX_SENSOR_RANGE_M, MAX_WORLD_SIDE_M,
                                   parse_world, World, WorldError)
-from ehpf_ros.world.worldgen import ALL_KINDS, random_world, world_to_dict, write_world
 
 
 BASE = {

@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from ehpf_ros.world.grid import Grid, inflate, rasterise_segments, world_grid
+from ehpf_ros.world.grid import Grid, rasterise_segments, world_grid
 from ehpf_ros.world.model import load_world
 
 
@@ -39,17 +39,6 @@ def test_rasterised_segment_marks_cells_within_half_width():
     distance = np.hypot(dx, y - 1.0)
     assert np.array_equal(~drawn.free, distance <= 0.1)
     assert (~drawn.free[:, 12:28]).sum() == 4 * 16  # centre rows y = 0.925 .. 1.075
-
-
-def test_inflation_keeps_only_cells_farther_than_the_radius():
-    grid = Grid.covering((0.0, 0.0, 3.0, 3.0), 0.05)
-    free = grid.free.copy()
-    free[30, 30] = False
-    inflated = inflate(grid.with_free(free), 0.52)
-    centres = grid.centres()
-    distance = np.linalg.norm(centres - grid.centre_of(np.array([30, 30])), axis=-1)
-    assert np.array_equal(inflated.free, distance > 0.52)
-    assert (~inflated.free).sum() == np.sum(distance <= 0.52) > 300
 
 
 def test_world_grid_is_the_configuration_space():

@@ -5,8 +5,8 @@ import pytest
 
 from ehpf_ros.evaluation.shortest_path import min_clearance, shortest_path
 from ehpf_ros.learning.clearance import Clearance
-from ehpf_ros.learning.evolution import Mode, route_is_safe
 from ehpf_ros.learning.known_way import known_way, map_route, ProvenPaths
+from ehpf_ros.learning.routes import Mode, route_is_safe
 from ehpf_ros.learning.sensed_map import SensedMap
 from ehpf_ros.sim.physics import Lidar, WallGeometry
 from ehpf_ros.world.model import load_world, path_length, point_segment_distance

@@ -12,15 +12,15 @@ import math
 
 import pytest
 
-from ehpf_ros.learning.evolution import Attempt, evolve_route, Mode, NoSafeRouteError
+from ehpf_ros.evaluation.offline import drive_attempt, world_physics
+from ehpf_ros.evaluation.worldgen import backslide_suite
+from ehpf_ros.learning.evolution import Attempt, evolve_route, NoSafeRouteError
+from ehpf_ros.learning.routes import Mode
 from ehpf_ros.learning.sensed_map import SensedMap
-from ehpf_ros.planning.navigator import Navigator, NavigatorConfig, RobotModel
+from ehpf_ros.planning.navigator import Navigator, NavigatorConfig
+from ehpf_ros.planning.robot_model import RobotModel
 from ehpf_ros.planning.status import PlannerState
-from ehpf_ros.sim.physics import Lidar, PhysicsWorld, WallGeometry
-from ehpf_ros.world.worldgen import backslide_suite
 
-PHYSICS_DT_S = 0.01  # [s] the simulator's default physics step
-STEPS_PER_SCAN = 10  # 10 Hz scans
 MAX_ATTEMPT_S = 400.0  # [s] simulated, as the evaluation bench
 TRACKING_NOISE = 0.01  # conservative: at most 1 % over the best earlier attempt
 HARDEST = ('posts_r18_fov180_1', 'rooms_r15_fov180_2', 'trap_r22_fov270_9',
@@ -29,8 +29,7 @@ HARDEST = ('posts_r18_fov180_1', 'rooms_r15_fov180_2', 'trap_r22_fov270_9',
 
 def attempts(world, mode: Mode, count: int = 3) -> list[tuple[bool, float, int]]:
     """Return (reached, length [m], contacts) of each attempt, run as the nodes run them."""
-    physics = PhysicsWorld(world, PHYSICS_DT_S)
-    lidar = Lidar(world.sensor, WallGeometry.of(physics.segments, physics.half_thickness_m))
+    physics, lidar = world_physics(world)
     navigator = Navigator(RobotModel.of(world), NavigatorConfig(attempts=count, route_mode=mode))
     sensed = SensedMap.for_world(world)
     memory, route, outcomes = [], None, []
@@ -40,18 +39,11 @@ def attempts(world, mode: Mode, count: int = 3) -> list[tuple[bool, float, int]]
             navigator.wait_for_route(navigator.last_stamp_s)
             navigator.begin_attempt(None if route is None else route.via_points,
                                     navigator.last_stamp_s)
-        began, contacts = physics.time_s, physics.contacts
-        while physics.time_s - began < MAX_ATTEMPT_S:
-            pose = physics.pose
-            ranges = lidar.scan(pose)
-            sensed.add_scan(pose[:2], lidar.angles + pose[2], ranges, world.sensor.range_m)
-            step = navigator.step(physics.time_s, pose, lidar.angles, ranges, lidar.range_min_m)
-            if step.attempt_ended:
-                break
-            physics.set_command(*step.command)
-            physics.step(STEPS_PER_SCAN)
+        attempt = drive_attempt(navigator, physics, lidar, MAX_ATTEMPT_S, lambda pose, ranges:
+                                sensed.add_scan(pose[:2], lidar.angles + pose[2], ranges,
+                                                world.sensor.range_m))
         reached = navigator.state in (PlannerState.GOAL_REACHED, PlannerState.FINISHED)
-        outcomes.append((reached, navigator.path_length_m, physics.contacts - contacts))
+        outcomes.append((reached, navigator.path_length_m, attempt.contacts))
         memory.append(Attempt(navigator.projected_points, navigator.driven_path, reached))
         try:
             route = evolve_route(memory, sensed, world.start[:2], world.goal,

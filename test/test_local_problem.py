@@ -3,11 +3,12 @@
 import numpy as np
 import pytest
 
-from ehpf_ros.planning.local_problem import (bridge_invalid, build_local_problem, clean_ranges,
-                                             fill_invalid_returns, FrontierKind,
-                                             MAX_BRIDGED_INVALID, ScanError, sweep)
+from ehpf_ros.learning.clearance import WALL_MARGIN_M
+from ehpf_ros.planning.local_problem import build_local_problem, FrontierKind
 from ehpf_ros.sim.physics import cast_rays, WallGeometry
 from ehpf_ros.world.grid import Grid
+from ehpf_ros.world.scan import (bridge_invalid, clean_ranges, fill_invalid_returns,
+                                 MAX_BRIDGED_INVALID, ScanError, sweep)
 
 DEGREE = np.pi / 180.0
 FULL_CIRCLE = np.arange(360) * DEGREE  # 360 beams, 1 degree apart
@@ -242,7 +243,7 @@ def test_open_disc_is_one_rim_arc_without_obstacle_ends():
     assert len(arc.points) == 360
     radii = np.linalg.norm(arc.points, axis=1)
     assert np.allclose(radii, problem.usable_radius_m)
-    assert problem.usable_radius_m == pytest.approx(RANGE - RADIUS - 0.03 - 1.5 * 0.05)
+    assert problem.usable_radius_m == pytest.approx(RANGE - RADIUS - WALL_MARGIN_M - 1.5 * 0.05)
     # Free space is the disc shrunk so that the disk fits: no free cell centre beyond it.
     centres = problem.grid.centres()[problem.grid.free]
     assert np.linalg.norm(centres, axis=1).max() <= RANGE - problem.clearance_m + 1e-9

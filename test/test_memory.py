@@ -6,10 +6,11 @@ import os
 import numpy as np
 import pytest
 
-from ehpf_ros.learning.evolution import Attempt, EvolutionSettings, evolve_route, Mode
+from ehpf_ros.learning.evolution import Attempt, evolve_route
 from ehpf_ros.learning.memory import (FORMAT_TAG, FORMAT_VERSION, load_memory, Memory,
                                       memory_from_dict, memory_to_dict, MemoryFileError,
                                       save_memory)
+from ehpf_ros.learning.routes import EvolutionSettings, Mode
 from ehpf_ros.learning.sensed_map import SensedMap
 from ehpf_ros.sim.physics import beam_angles, cast_rays, WallGeometry
 from ehpf_ros.world.model import load_world

@@ -1,45 +1,41 @@
 """The navigator driven directly by the physics world and its lidar, as the lockstep system."""
 
+from dataclasses import replace
 import math
 
 import numpy as np
 import pytest
 
+from ehpf_ros.evaluation.offline import drive_attempt, PHYSICS_DT_S, world_physics
 from ehpf_ros.evaluation.shortest_path import min_clearance, shortest_path
+from ehpf_ros.evaluation.worldgen import random_world
 from ehpf_ros.learning.clearance import Clearance, WALL_MARGIN_M
-from ehpf_ros.learning.evolution import Mode
 from ehpf_ros.learning.known_way import ProvenPaths
+from ehpf_ros.learning.routes import Mode
 from ehpf_ros.learning.sensed_map import SensedMap
+from ehpf_ros.planning.checks import expected_return, goal_enclosed
 from ehpf_ros.planning.control import lookahead_point
 from ehpf_ros.planning.local_planner import PlannerConfig
-from ehpf_ros.planning.local_problem import clean_ranges, line_samples
-from ehpf_ros.planning.navigator import (ALIGN_RAD, expected_return, goal_enclosed, Navigator,
-                                         NavigatorConfig, RobotModel, ScanView)
+from ehpf_ros.planning.local_problem import line_samples
+from ehpf_ros.planning.navigator import ALIGN_RAD, Navigator, NavigatorConfig
+from ehpf_ros.planning.robot_model import RobotModel
 from ehpf_ros.planning.route_following import RouteFollower, RouteKind
+from ehpf_ros.planning.scan_view import ScanView
 from ehpf_ros.planning.status import PlannerState
 from ehpf_ros.sim.physics import Lidar, PhysicsWorld, WallGeometry
 from ehpf_ros.world.model import load_world, path_length, World, wrap_angle
-from ehpf_ros.world.worldgen import random_world
+from ehpf_ros.world.scan import clean_ranges
 
-PHYSICS_DT_S = 0.01  # [s] the simulator's default physics step
-STEPS_PER_SCAN = 10  # 10 Hz scans, as the simulator
+START_SHIFTS_M = (-0.05, 0.0, 0.05)  # [m] in x and in y: the perturbed two_walls starts
+START_TURNS_DEG = (-10.0, 0.0, 10.0)  # [deg]
 SHORTEST_M = {'two_walls': 12.12, 'house': 11.88}  # shortest_path(world).length_m
 
 
 def drive(world, navigator, physics=None, max_s=150.0):
     """Run scan -> step -> command -> physics until the attempt ends; return the physics."""
-    physics = physics or PhysicsWorld(world, PHYSICS_DT_S)
-    lidar = Lidar(world.sensor, WallGeometry.of(physics.segments, physics.half_thickness_m))
-    steps = []
-    while physics.time_s < max_s:
-        step = navigator.step(physics.time_s, physics.pose, lidar.angles,
-                              lidar.scan(physics.pose), lidar.range_min_m)
-        steps.append(step)
-        if step.attempt_ended:
-            break
-        physics.set_command(*step.command)
-        physics.step(STEPS_PER_SCAN)
-    return physics, steps
+    fresh, lidar = world_physics(world)
+    physics = physics or fresh
+    return physics, drive_attempt(navigator, physics, lidar, max_s - physics.time_s).steps
 
 
 @pytest.fixture(scope='module')
@@ -68,7 +64,7 @@ def test_two_walls_first_attempt_reaches_the_goal_short_and_clear(two_walls):
     assert min_clearance(world, path) > 0.05
     # Every local field became a q_p, and the goal came into view before the end.
     assert len(navigator.projected_points) == navigator.local_fields
-    assert 0 < navigator.fields_before_goal_in_view < navigator.local_fields
+    assert 0 < navigator.explorer.fields_before_goal_in_view < navigator.local_fields
     # One command per scan, and the statuses: driving, then the goal with the attempt's figures.
     assert all(len(s.command) == 2 for s in steps)
     end = steps[-1].statuses[-1]
@@ -77,6 +73,36 @@ def test_two_walls_first_attempt_reaches_the_goal_short_and_clear(two_walls):
     assert end.local_fields == navigator.local_fields
     # Tracking scans read the returns only: the full local problem is built on few scans.
     assert navigator.local_fields <= navigator.problems_built < 0.2 * navigator.scans_used
+
+
+def test_two_walls_first_attempts_from_perturbed_starts_all_stay_within_1_35():
+    """
+    Starts moved by 5 cm in x and y and turned by 10 degrees: every attempt is short and clear.
+
+    The line of sight meets both walls near their middles, a tie between their ends: without
+    the look at the known geometry, such small changes flipped the route and the ratio jumped
+    between 1.4 and 2.3. The distribution is printed.
+    """
+    world = load_world('two_walls')
+    ratios = []
+    for dx in START_SHIFTS_M:
+        for dy in START_SHIFTS_M:
+            for turn in START_TURNS_DEG:
+                start = (world.start[0] + dx, world.start[1] + dy,
+                         world.start[2] + np.radians(turn))
+                moved = replace(world, start=start)
+                navigator = Navigator(RobotModel.of(moved), NavigatorConfig(attempts=1))
+                physics, _ = drive(moved, navigator)
+                assert navigator.state is PlannerState.FINISHED, start
+                assert physics.contacts == 0, start
+                path = navigator.driven_path
+                assert path[0] == pytest.approx(start[:2])
+                assert min_clearance(moved, path) > 0.0, start
+                ratios.append(navigator.path_length_m / shortest_path(moved).length_m)
+    ratios = np.array(ratios)
+    print(f'two_walls perturbed starts: {len(ratios)} attempts, ratio min {ratios.min():.3f} '
+          f'median {np.median(ratios):.3f} max {ratios.max():.3f}')
+    assert ratios.max() <= 1.35  # the target: at most 1.5
 
 
 def test_house_first_attempt_with_a_half_circle_sensor():
@@ -128,7 +154,7 @@ def test_next_attempt_follows_a_given_route():
     physics, steps = drive(world, navigator, physics, max_s=physics.time_s + 100.0)
     assert steps[-1].statuses[-1].state is PlannerState.FINISHED
     assert physics.contacts == 0
-    assert navigator.attempt == 2 and navigator.route_replans == 0
+    assert navigator.attempt == 2 and navigator.follower.record.replans == 0
     assert path_length(navigator.driven_path) <= 1.05 * path_length(route)
 
 
@@ -141,7 +167,7 @@ def test_a_route_through_unseen_walls_is_replanned_on_the_way():
     physics, _ = drive(world, navigator)
     assert navigator.state is PlannerState.GOAL_REACHED
     assert physics.contacts == 0
-    assert navigator.route_replans >= 2  # once per wall at least
+    assert navigator.follower.record.replans >= 2  # once per wall at least
     # It knows no more than attempt 1 does, and goes the way the map shows as it unfolds.
     assert path_length(navigator.driven_path) <= 1.45 * SHORTEST_M['two_walls']  # 1.35 here
 

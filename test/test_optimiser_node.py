@@ -23,8 +23,8 @@ from rclpy.qos import (DurabilityPolicy, HistoryPolicy, QoSProfile, qos_profile_
 from rclpy.serialization import deserialize_message, serialize_message
 from sensor_msgs.msg import LaserScan
 
-from ehpf_ros.learning.evolution import Mode, resample, route_is_safe
 from ehpf_ros.learning.memory import load_memory, Memory, save_memory
+from ehpf_ros.learning.routes import Mode, resample, route_is_safe
 from ehpf_ros.learning.sensed_map import SensedMap
 from ehpf_ros.nodes import conversions as conv, optimiser as optimiser_module
 from ehpf_ros.nodes.optimiser import EVOLVING, LATCHED, Optimiser, SCANS_WAITING

@@ -129,7 +129,7 @@ def test_first_attempt_reaches_the_two_walls_goal_without_collision(rig, spin_un
     # Exactly one cmd_vel per scan the simulator published (its lockstep depends on it): the
     # last scan may still be on its way.
     assert planner.simulator.scans_published - planner.cmd_count in (0, 1)
-    before = planner.navigator.fields_before_goal_in_view
+    before = planner.navigator.explorer.fields_before_goal_in_view
     print(f'\ntwo_walls attempt 1 through the nodes: {length:.2f} m '
           f'({length / TWO_WALLS_SHORTEST_M:.3f} x shortest), {end.local_fields} local fields, '
           f'{before} before the goal came into view (paper: 6), sim {end.stamp_s:.1f} s, '

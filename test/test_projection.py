@@ -8,16 +8,18 @@ import numpy as np
 import pytest
 
 from ehpf_ros.planning import projection
+from ehpf_ros.planning.known_geometry import KnownGeometry, wall_continuations
 from ehpf_ros.planning.local_problem import build_local_problem
 from ehpf_ros.planning.projection import (choose_projected_point, fitness_eq5, FrontierLine,
-                                          ga_minimise, GAConfig, KnownGeometry, ProjectionMethod,
-                                          visited_penalty, wall_continuations)
+                                          ga_minimise, GAConfig, ProjectionMethod, visited_penalty)
 from ehpf_ros.sim.physics import cast_rays, WallGeometry
 
 FULL_CIRCLE = np.arange(360) * np.pi / 180.0
 RANGE = 1.5  # [m]
 RADIUS = 0.2  # [m]
 NO_VISITS = np.zeros((0, 2))
+# [m] the wall margin the scenes below are laid out for (walls 0.9 m off, a 1.5 m range)
+SCENE_MARGIN_M = 0.03
 
 
 def problem_among(walls, pose=(0.0, 0.0, 0.0)):
@@ -26,7 +28,8 @@ def problem_among(walls, pose=(0.0, 0.0, 0.0)):
     ranges = cast_rays(np.asarray(pose[:2], float), FULL_CIRCLE + pose[2],
                        WallGeometry.of(walls, 0.05), RANGE) if len(walls) \
         else np.full(360, np.inf)
-    return build_local_problem(pose, FULL_CIRCLE, ranges, RANGE, 2 * np.pi, RADIUS)
+    return build_local_problem(pose, FULL_CIRCLE, ranges, RANGE, 2 * np.pi, RADIUS,
+                               wall_margin_m=SCENE_MARGIN_M)
 
 
 def test_eq5_is_the_length_of_the_route_through_the_via_point():

@@ -89,7 +89,7 @@ def test_occupied_wins_over_free_when_merging():
         sensed.merge(SensedMap.covering((0.0, 0.0, 0.2, 0.05), RESOLUTION))
 
 
-def test_obstacle_distance_blocked_and_known_free_around_one_occupied_cell():
+def test_obstacle_distance_blocked_and_passable_around_one_occupied_cell():
     sensed = SensedMap.covering((0.0, 0.0, 3.0, 3.0), RESOLUTION)
     sensed.state[:] = CellState.FREE
     sensed.state[30, 30] = CellState.OCCUPIED  # centre (1.525, 1.525)
@@ -102,17 +102,15 @@ def test_obstacle_distance_blocked_and_known_free_around_one_occupied_cell():
     near_edge = np.min(np.stack([centres[..., 0], 3.0 - centres[..., 0],
                                  centres[..., 1], 3.0 - centres[..., 1]]), axis=0) <= 0.3
     assert np.array_equal(blocked, near_cell | near_edge)
-    assert np.array_equal(sensed.known_free(0.2, 0.1), ~blocked)
+    assert np.array_equal(sensed.passable(0.2, 0.1, allow_unknown=False), ~blocked)
     sensed.state[10, 10] = CellState.UNKNOWN
-    assert not sensed.known_free(0.2, 0.1)[10, 10]
+    assert not sensed.passable(0.2, 0.1, allow_unknown=False)[10, 10]
     sensed.state[30, 50] = CellState.OCCUPIED  # written directly: the distances follow
     assert distance[30, 40] == pytest.approx(0.5)
     assert sensed.obstacle_distance()[30, 40] == pytest.approx(0.5)
     assert sensed.obstacle_distance()[30, 45] == pytest.approx(0.25)
     assert sensed.distance_at(np.array([[2.275, 1.525]]))[0] == pytest.approx(0.25)
     assert sensed.passable(0.2, 0.1, allow_unknown=True)[10, 10]
-    assert sensed.as_grid(0.2, 0.1, allow_unknown=False).free.sum() == (
-        sensed.known_free(0.2, 0.1).sum())
 
 
 def test_distance_at_matches_the_grid_distance_at_cell_centres():

@@ -11,13 +11,13 @@ navigator uses, so that a comparison measures the planning and nothing else:
 
 - the map is a :class:`ehpf_ros.learning.sensed_map.SensedMap` built from every scan of the
   attempt;
-- the path is the cheapest 8-connected cell path (:func:`ehpf_ros.learning.evolution.grid_route`,
+- the path is the cheapest 8-connected cell path (:func:`ehpf_ros.learning.routes.grid_route`,
   Dijkstra) priced by the clearance model every route the navigator plans itself is planned
   on (:func:`ehpf_ros.learning.known_way.route_model`: cells nearer than the robot radius plus the
   hard margin of :mod:`ehpf_ros.learning.clearance` and half a cell diagonal forbidden, cells
   within the preferred route margin priced extra), except that an unknown cell costs what a free
   one does; the cell path is then pulled straight along lines of sight
-  (:func:`ehpf_ros.learning.evolution.shortcut`);
+  (:func:`ehpf_ros.learning.routes.shortcut`);
 - where the hard margin closes every way (a gap wider than the disk but narrower than the
   margins on both sides allow), the path is planned without it, keeping only the map's
   rounding beyond the radius, and planned again on every scan until the margin is back;
@@ -46,18 +46,19 @@ from dataclasses import dataclass, field as dataclass_field, replace
 import numpy as np
 
 from ehpf_ros.learning.clearance import CHECK_MARGIN_M, Clearance, HARD_MARGIN_M, ROUTE_MARGIN_M
-from ehpf_ros.learning.evolution import (EvolutionSettings, grid_route, Mode, RouteCostModel,
-                                         shortcut)
+from ehpf_ros.learning.routes import EvolutionSettings, grid_route, Mode, RouteCostModel, shortcut
 from ehpf_ros.learning.sensed_map import SensedMap
 from ehpf_ros.planning.control import ControllerConfig, lookahead_point, track
+from ehpf_ros.planning.driving import ROUTE_LOOKAHEAD_M
 from ehpf_ros.planning.local_planner import RESOLUTION_M
-from ehpf_ros.planning.local_problem import check_scan, clean_ranges, hit_points, ScanError
-from ehpf_ros.planning.navigator import (GOAL_TOLERANCE_M, RobotModel, ROUTE_ALIGN_RAD,
-                                         ROUTE_LOOKAHEAD_M, Step, TURN_TOLERANCE_RAD)
+from ehpf_ros.planning.looking import TURN_TOLERANCE_RAD
+from ehpf_ros.planning.navigator import GOAL_TOLERANCE_M, ROUTE_ALIGN_RAD, Step
+from ehpf_ros.planning.progress import DrivenPath
+from ehpf_ros.planning.robot_model import RobotModel
 from ehpf_ros.planning.status import PlannerState
 from ehpf_ros.world.model import path_length, wrap_angle
+from ehpf_ros.world.scan import check_scan, clean_ranges, hit_points, ScanError
 
-MIN_PATH_STEP_M = 1e-3  # [m] a pose this close to the last one is not added to the path
 PRICE_SLACK = 1e-9  # relative rise of the remaining path's price that is only float rounding
 TIGHT_MARGIN_M = 0.0  # [m] beyond the radius, where the hard margin closes every way
 
@@ -131,7 +132,7 @@ class OptimisticReplanner:
                                    check_margin_m=min(CHECK_MARGIN_M, config.hard_margin_m))
         self.state = PlannerState.WAITING
         self.message = 'waiting for the first scan'
-        self.path: list[np.ndarray] = []  # positions at the accepted scans
+        self.path = DrivenPath()  # positions at the accepted scans
         self.plan: np.ndarray | None = None  # (M, 2) the path being driven
         self.plans = 0  # paths planned in this attempt (the first one included)
         self.tight_plans = 0  # of those, planned without the hard margin
@@ -147,12 +148,12 @@ class OptimisticReplanner:
     @property
     def path_length_m(self) -> float:
         """Return the length [m] driven so far (along the scan poses)."""
-        return path_length(np.array(self.path)) if len(self.path) > 1 else 0.0
+        return self.path.length_m
 
     @property
     def driven_path(self) -> np.ndarray:
         """Return the (N, 2) positions of the attempt at its scans."""
-        return np.array(self.path, dtype=float).reshape(-1, 2)
+        return self.path.points
 
     @property
     def ended(self) -> bool:
@@ -191,8 +192,7 @@ class OptimisticReplanner:
         step = Step(accepted=True)
         if self.ended:
             return step
-        if not self.path or np.linalg.norm(xy - self.path[-1]) > MIN_PATH_STEP_M:
-            self.path.append(xy)
+        self.path.add(xy)
         if np.linalg.norm(self.goal - xy) <= self.config.goal_tolerance_m:
             return self._end(step, PlannerState.GOAL_REACHED,
                              f'goal reached: {self.path_length_m:.2f} m, {self.plans} paths')

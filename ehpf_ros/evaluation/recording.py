@@ -102,11 +102,6 @@ def attempt_ends(statuses: list) -> list[AttemptEnd]:
     return ends
 
 
-def latest_status(statuses: list) -> PlannerStatus | None:
-    """Return the last status heard, None before the first."""
-    return statuses[-1][0] if statuses else None
-
-
 def attempt_of_stamps(stamps: np.ndarray, end_stamps: list[float]) -> np.ndarray:
     """
     Return the 1-based attempt of each stamp given the end stamps of the closed attempts.

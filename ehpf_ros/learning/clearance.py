@@ -3,7 +3,7 @@ One clearance model for the planner and the optimiser: how close the disk may co
 
 Both nodes build the same kind of map from the same scans
 (:class:`ehpf_ros.learning.sensed_map.SensedMap`) and judge a route on it with the same function
-(:func:`ehpf_ros.learning.evolution.route_is_safe` at
+(:func:`ehpf_ros.learning.routes.route_is_safe` at
 :attr:`Clearance.check_margin_m`), so that a route the optimiser publishes is one the planner
 drives, and one the planner refuses is a defect that it reports.
 

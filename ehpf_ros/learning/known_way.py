@@ -23,8 +23,8 @@ from scipy.sparse.csgraph import dijkstra
 from scipy.spatial import cKDTree
 
 from ehpf_ros.learning.clearance import Clearance
-from ehpf_ros.learning.evolution import (EvolutionSettings, grid_route, Mode, resample,
-                                         route_is_safe, RouteCostModel, shortcut, smooth_corners)
+from ehpf_ros.learning.routes import (EvolutionSettings, grid_route, Mode, resample, route_is_safe,
+                                      RouteCostModel, shortcut, smooth_corners)
 from ehpf_ros.learning.sensed_map import SensedMap
 from ehpf_ros.world.model import path_length
 
@@ -96,9 +96,9 @@ def map_route(sensed: SensedMap, clearance: Clearance, start_xy, goal_xy,
     """
     Return the cheapest route from ``start_xy`` to the goal on the sensed map, None if none.
 
-    The cheapest cell path (:func:`ehpf_ros.learning.evolution.grid_route`: unknown space priced in
+    The cheapest cell path (:func:`ehpf_ros.learning.routes.grid_route`: unknown space priced in
     EXPLORE mode, forbidden in CONSERVATIVE; cells within the hard margin forbidden), pulled
-    straight, and checked as every route is (:func:`ehpf_ros.learning.evolution.route_is_safe` at
+    straight, and checked as every route is (:func:`ehpf_ros.learning.routes.route_is_safe` at
     the check margin).
     """
     start = np.asarray(start_xy, dtype=float).reshape(2)

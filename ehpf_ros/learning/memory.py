@@ -31,7 +31,8 @@ from typing import Any, NamedTuple
 
 import numpy as np
 
-from ehpf_ros.learning.evolution import Attempt, EvolvedRoute, Mode
+from ehpf_ros.learning.evolution import Attempt, EvolvedRoute
+from ehpf_ros.learning.routes import Mode
 from ehpf_ros.learning.sensed_map import SensedMap
 
 FORMAT_TAG = 'ehpf_ros.optimiser_memory'

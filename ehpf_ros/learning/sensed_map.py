@@ -27,9 +27,9 @@ import numpy as np
 from scipy import ndimage
 from scipy.spatial import cKDTree
 
-from ehpf_ros.planning.local_problem import clean_ranges, sweep
 from ehpf_ros.world.grid import DEFAULT_RESOLUTION, Grid
 from ehpf_ros.world.model import World
+from ehpf_ros.world.scan import clean_ranges, sweep
 
 STATE_ENCODING = 'zlib+base64/uint8'  # how :meth:`SensedMap.to_dict` stores the state array
 
@@ -177,20 +177,12 @@ class SensedMap:
         """Return the cells within ``robot_radius + margin`` [m] of an obstacle (or the edge)."""
         return self.obstacle_distance() <= robot_radius + margin
 
-    def known_free(self, robot_radius: float, margin: float) -> np.ndarray:
-        """Return the cells that are FREE and not blocked: sensed free configuration space."""
-        return self.free & ~self.blocked(robot_radius, margin)
-
     def passable(self, robot_radius: float, margin: float, allow_unknown: bool) -> np.ndarray:
         """Return the cells a route may cross: not blocked, and FREE unless unknown is allowed."""
         blocked = self.blocked(robot_radius, margin)
         if allow_unknown:
             return ~blocked
         return self.free & ~blocked
-
-    def as_grid(self, robot_radius: float, margin: float, allow_unknown: bool) -> Grid:
-        """Return a :class:`Grid` whose free mask is :meth:`passable`, for grid planners."""
-        return self.grid.with_free(self.passable(robot_radius, margin, allow_unknown))
 
     def state_at(self, points: np.ndarray) -> np.ndarray:
         """Return the :class:`CellState` value of each (x, y) point; outside reads OCCUPIED."""

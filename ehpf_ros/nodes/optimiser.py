@@ -56,9 +56,9 @@ from rclpy.node import Node
 from sensor_msgs.msg import LaserScan
 
 from ehpf_ros.learning.clearance import CHECK_MARGIN_M
-from ehpf_ros.learning.evolution import (Attempt, EvolutionSettings, evolve_route, EvolvedRoute,
-                                         Mode, NoSafeRouteError, route_is_safe)
+from ehpf_ros.learning.evolution import Attempt, evolve_route, EvolvedRoute, NoSafeRouteError
 from ehpf_ros.learning.memory import load_memory, Memory, move_aside, save_memory
+from ehpf_ros.learning.routes import EvolutionSettings, Mode, route_is_safe
 from ehpf_ros.learning.sensed_map import SensedMap
 from ehpf_ros.nodes import conversions
 from ehpf_ros.nodes.parameters import declare_settings, MOUNT_SETTINGS, Setting
@@ -66,10 +66,10 @@ from ehpf_ros.nodes.pose_buffer import MAX_EXTRAPOLATION_S, PoseBuffer
 from ehpf_ros.nodes.qos import LATCHED, sensor_stream
 from ehpf_ros.nodes.runner import run
 from ehpf_ros.nodes.transforms import SensorMount
-from ehpf_ros.planning.local_problem import clean_ranges, fill_invalid_returns
 from ehpf_ros.planning.status import PlannerState, PlannerStatus
 from ehpf_ros.world.frames import compose
 from ehpf_ros.world.model import load_world, path_length
+from ehpf_ros.world.scan import clean_ranges, fill_invalid_returns
 
 DEFAULT_MEMORY_FILE = '~/.ros/ehpf_ros/optimiser_{world}_{mode}.json'
 # Scans (and odoms) queued per subscription while a route is evolved: 5 s at 10 Hz; beyond

@@ -56,7 +56,7 @@ from std_srvs.srv import Trigger
 
 from ehpf_ros.field.harmonic import solver_notice
 from ehpf_ros.learning.clearance import CHECK_MARGIN_M, HARD_MARGIN_M, WALL_MARGIN_M
-from ehpf_ros.learning.evolution import Mode
+from ehpf_ros.learning.routes import Mode
 from ehpf_ros.nodes import conversions
 from ehpf_ros.nodes.parameters import declare_settings, MOUNT_SETTINGS, Setting
 from ehpf_ros.nodes.pose_buffer import MAX_EXTRAPOLATION_S, PoseBuffer
@@ -65,13 +65,14 @@ from ehpf_ros.nodes.runner import run
 from ehpf_ros.nodes.transforms import SensorMount
 from ehpf_ros.planning.control import ControllerConfig
 from ehpf_ros.planning.local_planner import PlannerConfig
-from ehpf_ros.planning.local_problem import clean_ranges, fill_invalid_returns
 from ehpf_ros.planning.navigator import (EXPLORE_BUDGET, GOAL_TOLERANCE_M, MAX_BETS, Navigator,
-                                         NavigatorConfig, PROGRESS_TIMEOUT_S, RobotModel, Step)
+                                         NavigatorConfig, PROGRESS_TIMEOUT_S, Step)
 from ehpf_ros.planning.projection import GAConfig
+from ehpf_ros.planning.robot_model import RobotModel
 from ehpf_ros.planning.status import PlannerState
 from ehpf_ros.world.frames import scan_in_base_frame, sensor_of_scan
 from ehpf_ros.world.model import load_world
+from ehpf_ros.world.scan import clean_ranges, fill_invalid_returns
 
 ODOM_WAIT_S = 2.0  # [s] wall time a scan waits for odometry at or after its stamp
 # [s] stamps this close are one instant: seconds as float64 round a stamp by a nanosecond.

@@ -1,19 +1,14 @@
 """
-One planning step per scan: local problem -> projected point q_p -> local field -> segment.
+One planning step on a scan's local problem: projected point q_p -> local field -> segment.
 
-:func:`plan_step` plans one scan; the planner's navigator calls :func:`plan_on_problem` on the
-local problems it builds itself. The local boundary value problem is the paper's eq. 3: V = 1
-at the robot's cell, V = 0 at q_p's cell, homogeneous Neumann on the sensed obstacles and on
-the frontier (every cell outside the free C-space is a wall to the field core).
-
-:func:`simulate_first_attempt` runs the paper's first attempt offline, without physics or
-ROS: analytic scans of the world's walls (:func:`ehpf_ros.sim.physics.cast_rays`), the robot moved
-exactly along each segment to q_p, a new scan there, until the goal.
+:func:`plan_on_problem` plans on a local problem the navigator has built
+(:class:`ehpf_ros.planning.scan_view.ScanView`). The local boundary value problem is the paper's
+eq. 3: V = 1 at the robot's cell, V = 0 at q_p's cell, homogeneous Neumann on the sensed
+obstacles and on the frontier (every cell outside the free C-space is a wall to the field core).
 """
 
 from __future__ import annotations
 
-import math
 import time
 from dataclasses import dataclass, field as dataclass_field
 from enum import Enum
@@ -21,16 +16,14 @@ from enum import Enum
 import numpy as np
 
 from ehpf_ros.field import harmonic as field
-from ehpf_ros.planning.local_problem import (build_local_problem, FULL_CIRCLE_RAD, LocalProblem,
-                                             WALL_MARGIN_M)
-from ehpf_ros.planning.projection import (choose_projected_point, GAConfig, KnownGeometry,
-                                          ProjectedPoint, ProjectionMethod)
-from ehpf_ros.sim.physics import beam_angles, cast_rays, WallGeometry
-from ehpf_ros.world.model import path_length, Sensor, World
+from ehpf_ros.learning.clearance import WALL_MARGIN_M
+from ehpf_ros.planning.known_geometry import KnownGeometry
+from ehpf_ros.planning.local_problem import LocalProblem
+from ehpf_ros.planning.projection import (choose_projected_point, GAConfig, ProjectedPoint,
+                                          ProjectionMethod)
 
 RESOLUTION_M = 0.05  # [m/cell] of the local grids
 HIT_MEMORY_RESOLUTION_M = 0.025  # [m] returns of an attempt closer than this are kept once
-MAX_SCANS = 80  # scans before an offline attempt gives up
 
 
 class PlanStatus(Enum):
@@ -150,40 +143,18 @@ def solve_segment(problem: LocalProblem, target_xy, config: PlannerConfig):
     return harmonic, segment, field_ms, (time.perf_counter() - started) * 1e3
 
 
-def plan_step(pose, angles_body: np.ndarray, ranges: np.ndarray, sensor: Sensor,
-              robot_radius_m: float, goal_xy, visited_xy=(),
-              config: PlannerConfig = PlannerConfig(), excluded_arcs=(),
-              range_min_m: float = 0.0, known_hits=None, bounds=None) -> LocalPlan:
-    """
-    Plan the next segment from one scan taken at ``pose`` (x, y, yaw).
-
-    Raises :class:`ehpf_ros.planning.local_problem.ScanError` for a malformed scan (no beams,
-    lengths that disagree, no valid beam) or a non-finite pose. ``visited_xy`` are the points
-    already visited this attempt; ``excluded_arcs`` are frontier arcs of this scan not to be
-    chosen; ``known_hits`` are the returns of the earlier scans of this attempt
-    (:func:`remember_hits`), for the look at the known geometry in
-    :func:`ehpf_ros.planning.projection.choose_projected_point`, and ``bounds`` (xmin, ymin, xmax,
-    ymax) [m] the outer walls it may assume.
-    """
-    started = time.perf_counter()
-    problem = build_local_problem(pose, angles_body, ranges, sensor.range_m, sensor.fov_rad,
-                                  robot_radius_m, config.resolution_m, config.wall_margin_m,
-                                  range_min_m, config.shadow_frontiers,
-                                  config.shadow_clearance_m)
-    problem_ms = (time.perf_counter() - started) * 1e3
-    return plan_on_problem(problem, goal_xy, visited_xy, config, excluded_arcs, known_hits,
-                           bounds, problem_ms)
-
-
 def plan_on_problem(problem: LocalProblem, goal_xy, visited_xy=(),
                     config: PlannerConfig = PlannerConfig(), excluded_arcs=(), known_hits=None,
                     bounds=None, problem_ms: float = 0.0) -> LocalPlan:
     """
     Plan a segment on a local problem already built: q_p, then the local field and its descent.
 
-    The second half of :func:`plan_step` (the arguments mean the same), for a caller that
-    builds the local problem itself and only on the scans that need one (the navigator's
-    :class:`ehpf_ros.planning.navigator.ScanView`); ``problem_ms`` is what building it cost.
+    ``visited_xy`` are the points already visited this attempt; ``excluded_arcs`` are frontier
+    arcs of this scan not to be chosen; ``known_hits`` are the returns of the earlier scans of
+    this attempt (:class:`HitMemory`), for the look at the known geometry in
+    :func:`ehpf_ros.planning.projection.choose_projected_point`, and ``bounds`` (xmin, ymin,
+    xmax, ymax) [m] the outer walls it may assume; ``problem_ms`` is what building the problem
+    cost.
     """
     started = time.perf_counter()
     visited = np.asarray(visited_xy, dtype=float).reshape(-1, 2)
@@ -199,29 +170,14 @@ def plan_on_problem(problem: LocalProblem, goal_xy, visited_xy=(),
                      StageTimes(problem_ms, projection_ms, field_ms, descent_ms))
 
 
-def remember_hits(known_hits, new_hits, resolution_m: float = HIT_MEMORY_RESOLUTION_M):
-    """
-    Return the returns seen so far (H, 2) [m] with the new ones added, one per small cell.
-
-    Scans overlap, so most returns fall where earlier ones did; keeping one point per
-    ``resolution_m`` cell keeps the memory of an attempt to the size of the walls it has seen.
-    """
-    points = np.vstack([np.asarray(known_hits, dtype=float).reshape(-1, 2),
-                        np.asarray(new_hits, dtype=float).reshape(-1, 2)])
-    if not len(points):
-        return points
-    _, first = np.unique(np.floor(points / resolution_m).astype(np.int64), axis=0,
-                         return_index=True)
-    return points[np.sort(first)]
-
-
 class HitMemory:
     """
     The returns of an attempt's scans, one per small cell, gathered scan by scan.
 
-    The same points as :func:`remember_hits` applied to every scan in turn (the first return
-    in each ``resolution_m`` cell, in the order seen), at a cost that grows with the new
-    returns of a scan only, not with all those kept: the planner adds every scan it reads.
+    Scans overlap, so most returns fall where earlier ones did: the first return in each
+    ``resolution_m`` cell is kept, in the order seen, so that the memory of an attempt grows
+    with the walls it has seen, and adding a scan costs what its new returns do, not what all
+    those kept do.
     """
 
     def __init__(self, resolution_m: float = HIT_MEMORY_RESOLUTION_M):
@@ -271,86 +227,3 @@ def way_on_yaw(known_hits, goal_xy, segment: np.ndarray, robot_radius_m: float,
     segment = np.asarray(segment, dtype=float).reshape(-1, 2)
     return KnownGeometry(known_hits, goal_xy, segment, robot_radius_m,
                          bounds=bounds).way_on(segment[-1])
-
-
-@dataclass(frozen=True)
-class FirstAttempt:
-    """An offline first attempt: driven path, every q_p, and how many local fields it took."""
-
-    reached: bool
-    path: np.ndarray  # (N, 2) [m]
-    projected: tuple[ProjectedPoint, ...]
-    fields: int  # local fields solved in all
-    fields_before_goal_in_view: int  # local fields solved before a scan saw the goal
-    plans: tuple[LocalPlan, ...]
-
-    @property
-    def length_m(self) -> float:
-        """Return the driven path length [m]."""
-        return path_length(self.path)
-
-
-def scan_at(world: World, walls: WallGeometry, pose) -> tuple[np.ndarray, np.ndarray]:
-    """Return the body beam angles and the analytic ranges of the world's sensor at ``pose``."""
-    angles = beam_angles(world.sensor)
-    ranges = cast_rays(np.asarray(pose[:2], float), angles + pose[2], walls, world.sensor.range_m)
-    return angles, ranges
-
-
-def simulate_first_attempt(world: World, config: PlannerConfig = PlannerConfig(),
-                           max_scans: int = MAX_SCANS, start=None,
-                           known_geometry: bool = True) -> FirstAttempt:
-    """
-    Drive the first attempt offline: scan, plan, move exactly along the segment, repeat.
-
-    The heading after a segment is the direction of its last stretch, so a 180 degree sensor
-    looks where the robot went. When a scan leaves no free arc, the robot turns by its field of
-    view and scans again (once per turn up to a full turn) before it gives up. ``start`` (x, y,
-    yaw) replaces the world's start pose. With ``known_geometry`` every plan sees the returns of
-    the scans before it (:func:`remember_hits`) and the world's bounds (its outer walls);
-    without, each plan knows only its own scan.
-    """
-    walls = WallGeometry.of(world.segments(include_bounds=True), world.wall_thickness_m / 2)
-    pose = tuple(float(v) for v in (world.start if start is None else start))
-    path = [np.array(pose[:2])]
-    known_hits = np.zeros((0, 2))
-    visited = [np.array(pose[:2])]
-    plans = []
-    turns = 0
-    fields_before = None
-    reached = False
-    for _ in range(max_scans):
-        angles, ranges = scan_at(world, walls, pose)
-        plan = plan_step(pose, angles, ranges, world.sensor, world.robot_radius_m, world.goal,
-                         visited, config, known_hits=known_hits if known_geometry else None,
-                         bounds=world.bounds if known_geometry else None)
-        plans.append(plan)
-        known_hits = remember_hits(known_hits, plan.problem.hits)
-        if plan.status is not PlanStatus.SEGMENT:
-            turns += 1
-            if turns * world.sensor.fov_rad > 2.0 * math.pi + 1e-9:
-                break
-            pose = (pose[0], pose[1], pose[2] + world.sensor.fov_rad)
-            continue
-        turns = 0
-        if plan.goal_in_view and fields_before is None:
-            fields_before = sum(p.field is not None for p in plans) - 1
-        segment = plan.segment
-        path.extend(segment[1:])
-        heading = segment[-1] - segment[-2]
-        yaw = math.atan2(heading[1], heading[0])
-        if known_geometry and world.sensor.fov_rad < FULL_CIRCLE_RAD:
-            yaw = way_on_yaw(known_hits, world.goal, segment, world.robot_radius_m,
-                             world.bounds)
-        pose = (float(segment[-1, 0]), float(segment[-1, 1]), yaw)
-        visited.append(segment[-1])
-        if plan.goal_in_view:
-            reached = True
-            break
-    fields = sum(p.field is not None for p in plans)
-    return FirstAttempt(reached=reached, path=np.array(path),
-                        projected=tuple(p.projected for p in plans if p.projected is not None),
-                        fields=fields,
-                        fields_before_goal_in_view=fields if fields_before is None
-                        else fields_before,
-                        plans=tuple(plans))

@@ -1,26 +1,8 @@
 """
 One scan -> the local problem: the swept region, the inflated obstacles, the frontier arcs.
 
-Beams follow REP 117 once cleaned (:func:`clean_ranges`): a finite range is a return (a hit),
-``+inf`` is no return within the sensor range, NaN is an invalid reading. Angles are in radians
-(REP 103): ``angles_body`` are relative to the robot heading, ``angles_world`` include the yaw.
-
-Only space that the beams actually swept counts as seen. The wedge between two adjacent beams
-is swept up to the SHORTER of their two ranges (an ``inf`` beam counts as the sensor range, a NaN
-beam as zero), so that thin things seen between two beams, such as a wall seen end-on, leave the
-cells beside them unknown rather than free.
-
-Invalid beams are missing information, not walls and not free space. A short run of them (at
-most :data:`MAX_BRIDGED_INVALID` beams) between two valid neighbours is bridged
-(:func:`bridge_invalid`): it sweeps as far as the shorter of those neighbours, as the wedge
-between two adjacent beams does, and it continues a free arc when both neighbours saw nothing;
-it never adds a return. Anything the run could hide would have to be narrower than the run's
-wedge, and the next scans (whose invalid beams fall elsewhere) see it. A longer run stays
-unknown: a shadow inside the range that free space keeps off and that a shadow frontier faces.
-Where both neighbours of a short run returned from points closer together than the robot's
-diameter, :func:`fill_invalid_returns` (which the nodes apply to every scan) gives the run the
-returns of the line between them, so that the returns the planner remembers show a surface
-without holes that the robot could not pass through anyway.
+How a scan is read (REP 117 ranges, the swept wedges, invalid beams) is
+:mod:`ehpf_ros.world.scan`'s.
 """
 
 from __future__ import annotations
@@ -33,240 +15,15 @@ import numpy as np
 from scipy import ndimage
 from scipy.spatial import cKDTree
 
+from ehpf_ros.learning.clearance import WALL_MARGIN_M
 from ehpf_ros.world.grid import Grid
-
-# A gap between two angularly adjacent beams wider than this many typical beam increments is
-# outside the field of view (the back of a 180 degree sensor), not a wedge that was swept.
-MAX_WEDGE_INCREMENTS = 1.5
-# Longest run of consecutive invalid (NaN) beams that is bridged by its valid neighbours. What
-# such a run could hide is narrower than its wedge (7 increments of 1 degree: 18 cm at 1.5 m),
-# and a random dropout of 30 % leaves a longer run among 360 beams in about one scan in 18.
-MAX_BRIDGED_INVALID = 6
-
+from ehpf_ros.world.scan import (beam_runs, bridge_invalid, check_scan, clean_ranges, ScanError,
+                                 sweep)
 
 # What earlier scans showed at some points (P, 2) [m]: (seen free, seen occupied), bool (P,) each.
 Recall = Callable[[np.ndarray], tuple[np.ndarray, np.ndarray]]
 
 
-class ScanError(ValueError):
-    """A malformed scan: no beams, or ranges and angles that disagree in length or shape."""
-
-
-@dataclass(frozen=True)
-class Swept:
-    """What one scan saw on a grid: the swept cells and the world points of the returns."""
-
-    free: np.ndarray  # bool (rows, cols): cells swept by the beams strictly before any hit
-    hits: np.ndarray  # float (H, 2): world x, y [m] of every return within the range
-    # bool (rows, cols): cells within the range in a wedge beside an invalid beam left unbridged
-    blind: np.ndarray | None = None
-
-
-def clean_ranges(ranges: np.ndarray, range_min: float, range_max: float) -> np.ndarray:
-    """
-    Return the ranges with REP 117 meanings made explicit: NaN invalid, +inf no return.
-
-    NaN, negative, ``-inf`` (REP 117: too close to measure) and below-``range_min`` readings
-    become NaN (invalid: nothing is known along that beam; the sensor sits within the robot, so
-    a point too close to measure is no wall to plan round); ``+inf`` and readings at or beyond
-    ``range_max`` become ``+inf`` (the beam saw nothing up to its range). Every other reading
-    is a return at that distance [m].
-    """
-    r = np.array(ranges, dtype=float, copy=True).reshape(-1)
-    with np.errstate(invalid='ignore'):
-        low = range_min if range_min > 0.0 else 0.0  # a NaN limit: the physical one
-        invalid = np.isnan(r) | (r < low) | (r == -np.inf)
-        no_return = ~invalid & (r >= range_max)
-    r[invalid] = np.nan
-    r[no_return] = np.inf
-    return r
-
-
-def check_scan(angles: np.ndarray, ranges: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Return angles and ranges as 1-D float arrays, or raise :class:`ScanError`."""
-    a = np.asarray(angles, dtype=float)
-    r = np.asarray(ranges, dtype=float)
-    if a.ndim != 1 or r.ndim != 1:
-        raise ScanError(f'angles and ranges must be 1-D, got shapes {a.shape} and {r.shape}')
-    if len(a) == 0:
-        raise ScanError('the scan has no beams')
-    if len(a) != len(r):
-        raise ScanError(f'{len(r)} ranges for {len(a)} beam angles')
-    if not np.all(np.isfinite(a)):
-        raise ScanError('beam angles must be finite')
-    return a, r
-
-
-def hit_points(origin_xy, angles_world: np.ndarray, ranges: np.ndarray) -> np.ndarray:
-    """Return the (H, 2) world points [m] of the finite returns, in beam order."""
-    a, r = check_scan(angles_world, ranges)
-    hit = np.isfinite(r)
-    x0, y0 = float(origin_xy[0]), float(origin_xy[1])
-    return np.stack([x0 + r[hit] * np.cos(a[hit]), y0 + r[hit] * np.sin(a[hit])], axis=-1)
-
-
-def typical_increment(sorted_angles: np.ndarray) -> tuple[np.ndarray, float]:
-    """Return the gap [rad] from each angle (sorted, in [0, 2 pi)) to the next, and the median."""
-    width = np.mod(np.roll(sorted_angles, -1) - sorted_angles, 2.0 * np.pi)
-    increment = float(np.median(width[width > 0.0])) if np.any(width > 0.0) else 0.0
-    return width, increment
-
-
-def bridge_invalid(angles_world: np.ndarray, ranges: np.ndarray,
-                   max_run: int | None = None) -> tuple[np.ndarray, np.ndarray]:
-    """
-    Return the ranges with short runs of invalid beams bridged, and where each beam's came from.
-
-    ``ranges`` are cleaned (:func:`clean_ranges`). A run of at most ``max_run`` NaN beams whose
-    two angular neighbours are valid, every gap on the way one of the field of view (at most
-    :data:`MAX_WEDGE_INCREMENTS` typical increments), takes the shorter of the neighbours'
-    ranges (``inf`` when neither returned). Returns ``(bridged, source)``: the ranges, with NaN
-    left where nothing bridges, and per beam the index of the valid beam whose range it holds
-    (its own for a valid beam, -1 for one left invalid). A bridged beam is not a return: only
-    ``ranges`` says where something was hit.
-    """
-    a, r = check_scan(angles_world, ranges)
-    max_run = MAX_BRIDGED_INVALID if max_run is None else max_run
-    bridged = r.copy()
-    source = np.where(np.isnan(r), -1, np.arange(len(r)))
-    invalid = np.isnan(r)
-    if not invalid.any() or invalid.all() or len(r) < 3:
-        return bridged, source
-    order = np.argsort(np.mod(a, 2.0 * np.pi), kind='stable')
-    width, increment = typical_increment(np.mod(a[order], 2.0 * np.pi))
-    linked = width <= MAX_WEDGE_INCREMENTS * increment  # sorted beam k and k + 1 are adjacent
-    n = len(r)
-    for first, last in beam_runs(invalid[order], wraps=True):
-        length = (last - first) % n + 1
-        left, right = (first - 1) % n, (last + 1) % n
-        if length > max_run or not linked[(left + np.arange(length + 1)) % n].all():
-            continue
-        run = order[(first + np.arange(length)) % n]
-        nearer = order[left] if not r[order[left]] > r[order[right]] else order[right]
-        bridged[run] = r[nearer]
-        source[run] = nearer
-    return bridged, source
-
-
-def fill_invalid_returns(angles: np.ndarray, ranges: np.ndarray, max_gap_m: float,
-                         max_run: int | None = None) -> np.ndarray:
-    """
-    Return the ranges with short runs of invalid beams between two close returns filled in.
-
-    ``ranges`` are cleaned (:func:`clean_ranges`), ``angles`` [rad] in any frame. A run of at
-    most ``max_run`` (default :data:`MAX_BRIDGED_INVALID`) NaN beams whose two angular
-    neighbours both returned, at points less than ``max_gap_m`` apart, gets the returns of the
-    straight line between those two points: the surface they lie on most likely goes on
-    between them, and a gap narrower than ``max_gap_m`` (the robot's diameter) is no way
-    through for the robot anyway. Other invalid beams stay NaN (see :func:`bridge_invalid`).
-    """
-    a, r = check_scan(angles, ranges)
-    max_run = MAX_BRIDGED_INVALID if max_run is None else max_run
-    filled = r.copy()
-    invalid = np.isnan(r)
-    if not invalid.any() or invalid.all() or len(r) < 3:
-        return filled
-    order = np.argsort(np.mod(a, 2.0 * np.pi), kind='stable')
-    width, increment = typical_increment(np.mod(a[order], 2.0 * np.pi))
-    linked = width <= MAX_WEDGE_INCREMENTS * increment
-    n = len(r)
-    for first, last in beam_runs(invalid[order], wraps=True):
-        length = (last - first) % n + 1
-        left, right = order[(first - 1) % n], order[(last + 1) % n]
-        if (length > max_run or not np.isfinite(r[left]) or not np.isfinite(r[right])
-                or not linked[((first - 1) % n + np.arange(length + 1)) % n].all()):
-            continue
-        p = r[left] * np.array([np.cos(a[left]), np.sin(a[left])])
-        q = r[right] * np.array([np.cos(a[right]), np.sin(a[right])])
-        if np.linalg.norm(q - p) >= max_gap_m:
-            continue
-        run = order[(first + np.arange(length)) % n]
-        # Where each beam meets the line p-q: t (cos, sin) = p + s (q - p), solved for t.
-        d = q - p
-        direction = np.stack([np.cos(a[run]), np.sin(a[run])], axis=-1)
-        denominator = direction[:, 0] * d[1] - direction[:, 1] * d[0]
-        with np.errstate(divide='ignore', invalid='ignore'):
-            t = (p[0] * d[1] - p[1] * d[0]) / denominator
-        filled[run] = np.where(np.isfinite(t) & (t > 0.0), t, np.nan)
-    return filled
-
-
-def wedge_bounds(angles_world: np.ndarray, ranges: np.ndarray, range_max: float):
-    """
-    Return the wedges between angularly adjacent beams and how far each was swept.
-
-    Returns ``(start, width, bound)``: for wedge k, the angle [rad] of its first beam in
-    [0, 2 pi), its angular width [rad], and the radius [m] it is swept to (the shorter of its
-    two beams; ``inf`` counts as ``range_max``, NaN as 0, a bridged invalid beam as its
-    :func:`bridge_invalid` range). Gaps wider than :data:`MAX_WEDGE_INCREMENTS` typical
-    increments (outside the field of view) get bound 0.
-    """
-    a, r = check_scan(angles_world, ranges)
-    r, _ = bridge_invalid(a, r)
-    reach = np.where(np.isnan(r), 0.0, np.minimum(r, range_max))
-    order = np.argsort(np.mod(a, 2.0 * np.pi), kind='stable')
-    start = np.mod(a[order], 2.0 * np.pi)
-    reach = reach[order]
-    if len(start) == 1:
-        return start, np.zeros(1), np.zeros(1)
-    width, increment = typical_increment(start)
-    bound = np.minimum(reach, np.roll(reach, -1))
-    bound[width > MAX_WEDGE_INCREMENTS * increment] = 0.0
-    return start, width, bound
-
-
-def sweep(grid: Grid, origin_xy, angles_world: np.ndarray, ranges: np.ndarray,
-          range_max: float) -> Swept:
-    """
-    Return the cells of ``grid`` that one scan swept, and the scan's hit points.
-
-    A cell is swept when its centre lies inside a wedge between two adjacent beams and closer
-    than that wedge's bound (the shorter of the two ranges), and, next to a return, short of the
-    hit by half a cell diagonal so that the cell holding a hit is never swept. ``ranges`` are
-    cleaned REP 117 ranges (:func:`clean_ranges`): ``inf`` beams sweep to ``range_max``, short
-    runs of NaN beams as their neighbours suggest (:func:`bridge_invalid`), other NaN beams
-    nothing. The cell holding the sensor is swept if any beam is valid.
-    """
-    a, r = check_scan(angles_world, ranges)
-    r = np.where(np.isfinite(r) & (r >= range_max), np.inf, r)
-    hits = hit_points(origin_xy, a, r)
-    free = np.zeros(grid.shape, dtype=bool)
-    bridged, _ = bridge_invalid(a, r)
-    start, _, bound = wedge_bounds(a, bridged, range_max)
-    # Pull hit-bounded wedges in by half a cell diagonal: the cell that holds a hit stays unseen.
-    hit_margin = grid.resolution * np.sqrt(0.5)
-    sorted_r = bridged[np.argsort(np.mod(a, 2.0 * np.pi), kind='stable')]
-    wedge_hit = np.isfinite(sorted_r) | np.isfinite(np.roll(sorted_r, -1))
-    bound = np.where(wedge_hit, bound - hit_margin, bound)
-
-    # Only the cells inside the range's bounding box can be swept: work on that window.
-    lo = grid.cell_of(np.asarray(origin_xy, float) - range_max)
-    hi = grid.cell_of(np.asarray(origin_xy, float) + range_max) + 1
-    lo = np.clip(lo, 0, grid.shape)
-    hi = np.clip(hi, 0, grid.shape)
-    blind = np.zeros(grid.shape, dtype=bool)
-    if np.any(hi <= lo):
-        return Swept(free, hits, blind)
-    res = grid.resolution
-    dx = grid.origin[0] + (np.arange(lo[1], hi[1]) + 0.5) * res - float(origin_xy[0])
-    dy = grid.origin[1] + (np.arange(lo[0], hi[0]) + 0.5) * res - float(origin_xy[1])
-    dx, dy = np.broadcast_arrays(dx[None, :], dy[:, None])
-    radius = np.hypot(dx, dy)
-    theta = np.mod(np.arctan2(dy, dx), 2.0 * np.pi)
-    wedge = np.searchsorted(start, theta, side='right') - 1  # -1 wraps to the last wedge
-    window = radius < bound[wedge]
-    origin_cell = grid.cell_of(np.asarray(origin_xy, float))
-    if grid.contains(origin_cell) and np.any(~np.isnan(r)):
-        window[origin_cell[0] - lo[0], origin_cell[1] - lo[1]] = True
-    free[lo[0]:hi[0], lo[1]:hi[1]] = window
-    width, increment = typical_increment(start)
-    blind_wedge = ((np.isnan(sorted_r) | np.isnan(np.roll(sorted_r, -1)))
-                   & (width <= MAX_WEDGE_INCREMENTS * increment))
-    blind[lo[0]:hi[0], lo[1]:hi[1]] = blind_wedge[wedge] & ~window & (radius < range_max)
-    return Swept(free, hits, blind)
-
-
-WALL_MARGIN_M = 0.03  # [m] kept between the robot's disk and a sensed wall, beyond its radius
 GRID_PADDING_CELLS = 2  # unknown cells kept around the sensed disc, so its rim is a boundary
 LINE_SAMPLES_PER_CELL = 3  # samples per cell when testing a straight line against a grid
 WALL_CELLS = 1.5  # unswept cells within this many cells of a hit are the wall, not unknown
@@ -332,14 +89,6 @@ class LocalProblem:
     def robot_xy(self) -> np.ndarray:
         """Return the robot position (x, y) [m]."""
         return np.array(self.pose[:2], dtype=float)
-
-    def frontier_points(self) -> tuple[np.ndarray, np.ndarray]:
-        """Return every arc's points stacked (P, 2) and the index of the arc of each point."""
-        if not self.arcs:
-            return np.zeros((0, 2)), np.zeros(0, dtype=int)
-        points = np.vstack([arc.points for arc in self.arcs])
-        owner = np.concatenate([np.full(len(arc.points), i) for i, arc in enumerate(self.arcs)])
-        return points, owner
 
     def is_reachable(self, points: np.ndarray) -> np.ndarray:
         """Return whether each (x, y) point lies in a reachable free cell."""
@@ -433,26 +182,6 @@ def free_channel(free: np.ndarray, sensed: np.ndarray, robot_cell) -> np.ndarray
     free[cells[keep, 0], cells[keep, 1]] = True
     free[robot_cell] = True
     return free
-
-
-def beam_runs(no_return: np.ndarray, wraps: bool) -> list[tuple[int, int]]:
-    """
-    Return the (first, last) indices (inclusive) of the runs of True in angular beam order.
-
-    With ``wraps`` (a full circle) a run may pass from the last beam to the first, and then
-    ``last < first``; a scan with every beam True is one run ``(0, n - 1)``.
-    """
-    n = len(no_return)
-    if no_return.all():
-        return [(0, n - 1)]
-    flags = no_return.astype(np.int8)
-    edges = np.diff(np.concatenate([[0], flags, [0]]))
-    starts = list(np.flatnonzero(edges == 1))
-    stops = list(np.flatnonzero(edges == -1) - 1)
-    if wraps and len(starts) > 1 and starts[0] == 0 and stops[-1] == n - 1:
-        starts[0] = starts.pop()
-        stops.pop()
-    return [(int(a), int(b)) for a, b in zip(starts, stops)]
 
 
 def build_local_problem(pose, angles_body: np.ndarray, ranges: np.ndarray,

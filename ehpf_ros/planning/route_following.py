@@ -23,8 +23,8 @@ from enum import Enum
 import numpy as np
 
 from ehpf_ros.learning.clearance import Clearance
-from ehpf_ros.learning.evolution import Mode, route_is_safe
 from ehpf_ros.learning.known_way import known_way, map_route, ProvenPaths, route_model
+from ehpf_ros.learning.routes import Mode, route_is_safe
 from ehpf_ros.learning.sensed_map import SensedMap
 from ehpf_ros.planning.control import project_onto_path
 from ehpf_ros.planning.local_problem import line_samples
@@ -92,6 +92,17 @@ def stretch_from(xy, route: np.ndarray, first: int, joint_rad: float) -> tuple[n
 def over_budget(driven_m: float, way_on_m: float, best_m: float, budget: float) -> bool:
     """Whether driving ``driven_m`` and then ``way_on_m`` exceeds (1 + budget) x ``best_m``."""
     return math.isfinite(best_m) and driven_m + way_on_m > (1.0 + budget) * best_m
+
+
+def polyline_or_none(route) -> tuple[np.ndarray | None, str]:
+    """Return an offered route as (M, 2) via points, or None and why it is not a route."""
+    if route is None:
+        return None, ''
+    route = np.asarray(route, dtype=float).reshape(-1, 2)
+    if len(route) < 2 or not np.all(np.isfinite(route)):
+        return None, (f'ignoring an evolved route of {len(route)} points that is not a finite '
+                      'polyline')
+    return route, ''
 
 
 class RouteFollower:

@@ -2,12 +2,13 @@
 The planner's state, as the planner reports it and the optimiser and the experiment read it.
 
 On the wire it is one ``diagnostic_msgs/DiagnosticStatus`` in a ``DiagnosticArray`` on
-``ehpf/status`` (conversions.py); here it is a plain dataclass.
+``ehpf/status`` (:mod:`ehpf_ros.nodes.conversions`); here it is a plain dataclass.
 """
 
 from __future__ import annotations
 
 import enum
+import math
 from dataclasses import dataclass
 
 STATUS_NAME = 'ehpf_ros: planner'  # DiagnosticStatus.name of the planner's status
@@ -60,3 +61,24 @@ class PlannerStatus:
     # The shortest attempt that reached the goal so far, this one included [m] (inf: none).
     best_length_m: float = float('inf')
     abandoned_at: tuple[tuple[float, float], ...] = ()  # where bets were given up (x, y) [m]
+
+
+STATUS_PERIOD_S = 1.0  # [s] simulated time between two status reports at the latest
+
+
+class StatusThrottle:
+    """Decides when a status is published: on a change of state or message, else once a period."""
+
+    def __init__(self, period_s: float = STATUS_PERIOD_S):
+        self.period_s = period_s
+        self._published: tuple[PlannerState, str] | None = None
+        self._stamp_s = -math.inf
+
+    def due(self, state: PlannerState, message: str, stamp_s: float, force: bool = False) -> bool:
+        """Whether to publish the status now; if so, it counts as published."""
+        now = (state, message)
+        if force or now != self._published or stamp_s - self._stamp_s >= self.period_s:
+            self._published = now
+            self._stamp_s = stamp_s
+            return True
+        return False

@@ -35,11 +35,6 @@ def inverse(a) -> np.ndarray:
     return np.array([-c * ax - s * ay, s * ax - c * ay, float(wrap_angle(-ayaw))])
 
 
-def is_identity(a) -> bool:
-    """Tell whether a transform moves nothing."""
-    return all(float(v) == 0.0 for v in a)
-
-
 def scan_in_base_frame(angles: np.ndarray, ranges: np.ndarray, mount,
                        range_max: float) -> tuple[np.ndarray, np.ndarray, float]:
     """

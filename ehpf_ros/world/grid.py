@@ -13,7 +13,6 @@ from __future__ import annotations
 from dataclasses import dataclass, replace
 
 import numpy as np
-from scipy import ndimage
 
 from ehpf_ros.world.model import point_segment_distance, World
 
@@ -94,19 +93,6 @@ def rasterise_segments(grid: Grid, segments: np.ndarray, half_width_m: float) ->
         return grid
     near = point_segment_distance(centres, segments).min(axis=1) <= half_width_m
     return grid.with_free(grid.free & ~near.reshape(grid.shape))
-
-
-def inflate(grid: Grid, radius_m: float) -> Grid:
-    """
-    Return the grid with every occupied cell grown by a disk of ``radius_m`` (C-space).
-
-    A cell stays free only if its centre is farther than ``radius_m`` from every occupied cell
-    centre. Cells beyond the grid border count as free here; close the border explicitly.
-    """
-    if not (~grid.free).any():
-        return grid
-    distance_cells = ndimage.distance_transform_edt(grid.free)
-    return grid.with_free(distance_cells * grid.resolution > radius_m)
 
 
 def world_grid(world: World, resolution: float = DEFAULT_RESOLUTION,

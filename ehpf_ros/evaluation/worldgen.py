@@ -217,7 +217,7 @@ def write_world(world: World, path: str | Path) -> Path:
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     text = yaml.safe_dump(world_to_dict(world), sort_keys=False, default_flow_style=None)
-    path.write_text(f'# A random world from ehpf_ros.world.worldgen, {world.source}\n' + text)
+    path.write_text(f'# A random world from ehpf_ros.evaluation.worldgen, {world.source}\n' + text)
     return path
 
 

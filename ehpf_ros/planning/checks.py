@@ -1,0 +1,186 @@
+"""
+What a planner refuses, and why: goals it cannot take, scans and poses it cannot use, goals the
+sensed walls enclose.
+
+Each check returns the reason in words (or a verdict) and changes nothing; the navigator decides
+what follows (:mod:`ehpf_ros.planning.navigator`).
+"""
+
+from __future__ import annotations
+
+import math
+from typing import NamedTuple
+
+import numpy as np
+from scipy import ndimage
+
+from ehpf_ros.learning.sensed_map import SensedMap
+from ehpf_ros.planning.local_planner import PlannerConfig
+from ehpf_ros.planning.robot_model import RobotModel
+from ehpf_ros.planning.scan_view import ScanView
+from ehpf_ros.sim.physics import cast_rays, WallGeometry
+from ehpf_ros.world.model import bound_segments
+from ehpf_ros.world.scan import check_scan, clean_ranges, ScanError
+
+EXPECTED_RETURN_SLACK_M = 0.1  # [m] a known wall this far inside the range must give a return
+# [m] odometry this far outside the workspace bounds is a fault (the outer walls lie on them)
+POSE_BOUNDS_SLACK_M = 1.0
+ENCLOSURE_NOISE_M = 0.01  # [m] range noise allowed for before sensed walls count as closed
+ENCLOSURE_SEED_CELLS = 2.0  # the robot (goal) side is the passable cells this near to it
+
+
+class Refusal(NamedTuple):
+    """A scan that cannot be used: the stamp [s] to report it at, and why."""
+
+    stamp_s: float
+    reason: str
+
+
+def goal_problem(robot: RobotModel, sensed: SensedMap, goal: np.ndarray) -> str:
+    """Return why a goal cannot be accepted, or '' if it can."""
+    if goal.shape != (2,) or not np.all(np.isfinite(goal)):
+        return f'goal {goal.tolist()} is not a finite (x, y)'
+    x0, y0, x1, y1 = robot.bounds
+    if not (x0 < goal[0] < x1 and y0 < goal[1] < y1):
+        return (f'goal ({goal[0]:.2f}, {goal[1]:.2f}) lies outside the bounds '
+                f'[{x0:g}, {x1:g}] x [{y0:g}, {y1:g}]')
+    inside = robot.wall_thickness_m / 2.0 + robot.radius_m
+    edge = min(goal[0] - x0, x1 - goal[0], goal[1] - y0, y1 - goal[1])
+    if edge <= inside:
+        return (f'goal ({goal[0]:.2f}, {goal[1]:.2f}) lies inside the outer wall for the '
+                f'robot: {edge:.2f} m from the bounds, needs more than {inside:.2f} m')
+    if sensed.occupied.any():
+        distance = float(sensed.distance_function()(goal[None])[0])
+        if distance <= robot.radius_m:
+            return (f'goal ({goal[0]:.2f}, {goal[1]:.2f}) lies inside a sensed obstacle '
+                    f'for the robot: {distance:.2f} m from it, radius '
+                    f'{robot.radius_m:g} m')
+    return ''
+
+
+def read_scan(robot: RobotModel, config: PlannerConfig, sensed: SensedMap, stamp_s: float,
+              last_stamp_s: float | None, pose, angles_body, ranges,
+              range_min_m: float) -> ScanView | Refusal:
+    """
+    Return the scan as a :class:`ScanView`, or the :class:`Refusal` that says why it is unusable.
+
+    Refused: a scan with a non-finite stamp or not newer than the last one used, a non-finite
+    pose or one more than :data:`POSE_BOUNDS_SLACK_M` outside the bounds, a malformed scan (no
+    beams, lengths that disagree, beams in fewer than two directions, no valid beam), and a scan
+    without a single return where a known wall lies in view within the range.
+    """
+    stamp_s = float(stamp_s)
+    if not math.isfinite(stamp_s):
+        return Refusal(last_stamp_s or 0.0, f'scan stamped {stamp_s} s: not a finite time; '
+                       'ignored, stopping')
+    if last_stamp_s is not None and not stamp_s > last_stamp_s:
+        return Refusal(stamp_s, f'scan stamped {stamp_s:.3f} s is not newer than the last one '
+                       f'used ({last_stamp_s:.3f} s): ignored, stopping')
+    try:
+        pose = tuple(float(v) for v in pose)
+    except (TypeError, ValueError):
+        pose = (math.nan,) * 3
+    if len(pose) != 3 or not all(math.isfinite(v) for v in pose):
+        return Refusal(stamp_s, f'odometry at {stamp_s:.3f} s is not a finite pose {pose}: '
+                       'scan ignored, stopping')
+    xmin, ymin, xmax, ymax = robot.bounds
+    if not (xmin - POSE_BOUNDS_SLACK_M <= pose[0] <= xmax + POSE_BOUNDS_SLACK_M
+            and ymin - POSE_BOUNDS_SLACK_M <= pose[1] <= ymax + POSE_BOUNDS_SLACK_M):
+        return Refusal(stamp_s, f'odometry at {stamp_s:.3f} s puts the robot at '
+                       f'({pose[0]:.6g}, {pose[1]:.6g}), outside the workspace '
+                       f'{robot.bounds}: scan ignored, stopping')
+    try:
+        angles_body, ranges = check_scan(angles_body, ranges)
+    except ScanError as error:
+        return Refusal(stamp_s, f'scan at {stamp_s:.3f} s refused: {error}; stopping')
+    if len(np.unique(np.mod(angles_body, 2.0 * math.pi))) < 2:
+        return Refusal(stamp_s, f'scan at {stamp_s:.3f} s refused: its beams span no field of '
+                       'view (fewer than two directions); stopping')
+    cleaned = clean_ranges(ranges, range_min_m, robot.sensor.range_m)
+    if np.isnan(cleaned).all():
+        return Refusal(stamp_s, f'scan at {stamp_s:.3f} s refused: no valid beam among the '
+                       f'{len(cleaned)} of the scan (all NaN); stopping')
+    view = ScanView(pose, angles_body, ranges, cleaned, range_min_m, robot, config,
+                    recall=sensed.recall)
+    if len(view.hits) == 0:
+        nearest = expected_return(robot, pose, view.angles_world, sensed)
+        if nearest < robot.sensor.range_m - EXPECTED_RETURN_SLACK_M:
+            return Refusal(stamp_s, f'scan at {stamp_s:.3f} s refused: no beam returned, yet a '
+                           f'known wall lies {nearest:.2f} m away in view (range '
+                           f'{robot.sensor.range_m:g} m): sensor fault? stopping')
+    return view
+
+
+def goal_enclosed(sensed: SensedMap, start_xy, goal_xy, robot_radius_m: float,
+                  outer_wall_thickness_m: float = 0.0) -> bool:
+    """
+    Return whether the sensed walls alone leave the disk robot no way from start to goal.
+
+    True only when no world that agrees with the map lets the robot through: unknown cells
+    count as passable, and a cell is closed only when its centre lies nearer than the robot
+    radius (without any wall margin) less a cell diagonal and :data:`ENCLOSURE_NOISE_M` to an
+    occupied cell or to the outer walls (on the grid's edge, ``outer_wall_thickness_m`` thick,
+    known before they are seen). A return lies within half
+    a cell diagonal of its cell's centre, and so does every point of a path of the centre of
+    the cell it crosses, so a gap the disk fits through is never closed; gaps narrower than the
+    robot by more than that slack are. Connectivity is 8-neighbour (again on the open side).
+    The robot's (goal's) side is every passable cell within :data:`ENCLOSURE_SEED_CELLS` of
+    it; with none on either side there is no verdict (False): the other checks decide.
+    """
+    resolution = sensed.grid.resolution
+    closed_within = robot_radius_m - resolution * math.sqrt(2.0) - ENCLOSURE_NOISE_M
+    rows, cols = sensed.grid.shape
+    row, col = np.indices(sensed.grid.shape)
+    to_edge = resolution * np.minimum(np.minimum(row + 0.5, rows - row - 0.5),
+                                      np.minimum(col + 0.5, cols - col - 0.5))
+    passable = ((sensed.obstacle_distance() >= closed_within)
+                & (to_edge - outer_wall_thickness_m / 2.0 >= closed_within))
+    labels, _ = ndimage.label(passable, structure=np.ones((3, 3), dtype=bool))
+    sides = []
+    reach = int(math.ceil(ENCLOSURE_SEED_CELLS))
+    offsets = np.stack(np.meshgrid(np.arange(-reach, reach + 1), np.arange(-reach, reach + 1),
+                                   indexing='ij'), axis=-1).reshape(-1, 2)
+    for point in (start_xy, goal_xy):
+        point = np.asarray(point, dtype=float).reshape(2)
+        cells = sensed.grid.cell_of(point) + offsets
+        cells = cells[sensed.grid.contains(cells)]
+        near = np.linalg.norm(sensed.grid.centre_of(cells) - point, axis=1) \
+            <= ENCLOSURE_SEED_CELLS * resolution
+        cells = cells[near]
+        cells = cells[passable[cells[:, 0], cells[:, 1]]]
+        if len(cells) == 0:
+            return False
+        sides.append(set(labels[cells[:, 0], cells[:, 1]].tolist()))
+    return not (sides[0] & sides[1])
+
+
+def expected_return(robot: RobotModel, pose, angles_world: np.ndarray,
+                    sensed: SensedMap) -> float:
+    """
+    Return the distance [m] of the nearest known wall in view within the range, inf if none.
+
+    Known walls are the outer walls on the bounds and the cells that earlier scans found
+    occupied. Used to refuse a scan without a single return where one must have come back, so
+    an occupied cell counts only well inside the field of view: the return that marked it lies
+    anywhere in the cell, and a beam must pass through it, so the cell's angular half-width and
+    a beam increment are kept from either edge (a narrow sensor beside a wall it has just
+    turned away from would otherwise be refused for ever, standing still).
+    """
+    bounds = WallGeometry.of(bound_segments(robot.bounds), robot.wall_thickness_m / 2)
+    nearest = float(np.min(cast_rays(np.asarray(pose[:2], float), angles_world, bounds,
+                                     robot.sensor.range_m), initial=np.inf))
+    occupied = sensed.grid.centre_of(np.argwhere(sensed.occupied))
+    if len(occupied):
+        offset = occupied - np.asarray(pose[:2], float)
+        distance = np.hypot(offset[:, 0], offset[:, 1])
+        bearing = np.arctan2(offset[:, 1], offset[:, 0]) - pose[2]
+        bearing = np.mod(bearing + math.pi, 2.0 * math.pi) - math.pi
+        half_cell = sensed.grid.resolution * math.sqrt(0.5)
+        slack = (np.arcsin(np.minimum(1.0, half_cell / np.maximum(distance, 1e-9)))
+                 + robot.sensor.fov_rad / max(robot.sensor.beams - 1, 1))
+        in_view = robot.sensor.full_circle | (
+            np.abs(bearing) <= robot.sensor.fov_rad / 2.0 - slack)
+        in_view &= distance <= robot.sensor.range_m - half_cell
+        if in_view.any():
+            nearest = min(nearest, float(distance[in_view].min()))
+    return nearest

@@ -1,0 +1,241 @@
+"""
+Driving one attempt, scan by scan: exploring with local fields, following a route, turning.
+
+The :class:`Driver` of a :class:`ehpf_ros.planning.navigator.Navigator` answers each accepted
+scan of a running attempt with one command. It owns the motion: the segment being driven
+(:class:`ehpf_ros.planning.progress.SegmentTracker`) and a turn on the spot in progress. The
+attempt (goal, route follower, explorer, driven path) and its status are the navigator's: the
+driver reads them, says what it does through :meth:`Navigator.set_state`, and ends the attempt
+itself.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import replace
+from typing import TYPE_CHECKING
+
+import numpy as np
+
+from ehpf_ros.planning.checks import goal_enclosed
+from ehpf_ros.planning.control import ControllerConfig
+from ehpf_ros.planning.exploring import Outcome
+from ehpf_ros.planning.looking import alignment_bearing, facing, turn_command
+from ehpf_ros.planning.progress import SegmentTracker
+from ehpf_ros.planning.scan_view import ScanView
+from ehpf_ros.planning.status import PlannerState
+
+if TYPE_CHECKING:
+    from ehpf_ros.planning.navigator import Navigator, Step
+
+ROUTE_LOOKAHEAD_M = 0.15  # [m] pure pursuit look-ahead along a route (at most the controller's)
+
+
+class Driver:
+    """The motion of one attempt of a navigator (see the module docstring)."""
+
+    def __init__(self, nav: Navigator):
+        self.nav = nav
+        self.tracker = SegmentTracker()
+        self.turn_to: float | None = None  # [rad] the heading a turn on the spot is for
+        controller = nav.config.controller
+        self._route_controller = replace(controller, lookahead_m=min(
+            controller.lookahead_m, ROUTE_LOOKAHEAD_M))
+
+    def stop(self):
+        """Drop the segment and any turn: a new goal was set."""
+        self.tracker.drop()
+        self.turn_to = None
+
+    def driving_text(self) -> str:
+        """Return the DRIVING message: where the segment goes, and the local field count."""
+        target = self.tracker.segment[-1]
+        kind = 'the goal' if self.tracker.to_goal else 'q_p'
+        return (f'driving to {kind} ({target[0]:.2f}, {target[1]:.2f}), local field '
+                f'{self.nav.local_fields}')
+
+    def drive(self, step: Step, stamp_s: float, pose, view: ScanView):
+        """Answer one accepted scan of a running attempt with a command, planning as needed."""
+        nav, goal = self.nav, self.nav.goal
+        xy = np.array(pose[:2])
+        distance = float(np.linalg.norm(goal - xy))
+        if distance <= nav.config.goal_tolerance_m:
+            self._end(step, stamp_s, PlannerState.GOAL_REACHED,
+                      f'goal reached in attempt {nav.attempt}: {nav.path_length_m:.2f} m, '
+                      f'{nav.local_fields} local fields')
+            return
+        if distance <= nav.robot.sensor.range_m and len(view.hits):
+            to_wall = float(view.hit_distance(goal)[0])
+            if to_wall < nav.robot.radius_m:
+                self._end(step, stamp_s, PlannerState.UNREACHABLE,
+                          f'goal ({goal[0]:.2f}, {goal[1]:.2f}) lies {to_wall:.2f} m '
+                          'from a sensed wall, inside the robot radius: unreachable, stopped')
+                return
+        if self.turn_to is not None and self._turning(step, stamp_s, pose):
+            return
+        if nav.follower.pending:
+            step.logs.extend(nav.follower.begin(xy, nav.driven_path))
+        if nav.follower.active:
+            self._drive_route(step, stamp_s, pose, view)
+            if nav.follower.active:
+                return
+        why = nav.explorer.replan_reason(
+            self.tracker, stamp_s, xy, view, goal, nav.config.waypoint_tolerance_m,
+            nav.config.replan_in_view, nav.config.progress_timeout_s)
+        if why == 'stuck':
+            self._say_stuck()
+            nav.report(step, stamp_s)
+        if why == 'q_p reached' and self._look_along_the_way_on(step, pose, view):
+            return
+        if why is not None:
+            if goal_enclosed(nav.sensed, xy, goal, nav.robot.radius_m,
+                             nav.robot.wall_thickness_m):
+                self._unreachable(step, stamp_s, xy,
+                                  f'goal ({goal[0]:.2f}, {goal[1]:.2f}) is enclosed by sensed '
+                                  'walls: no way through known or unknown space from '
+                                  f'({xy[0]:.2f}, {xy[1]:.2f}): unreachable, stopped')
+                return
+            if not self._plan(step, stamp_s, pose, view, why):
+                return
+            if self._align_with_segment(step, pose):
+                return
+        self._track(step, pose, view, nav.config.controller)
+
+    def _track(self, step: Step, pose, view: ScanView, controller: ControllerConfig):
+        """Command pure pursuit along the segment; say DRIVING."""
+        command = self.tracker.track(pose, view.clearance(), controller)
+        step.command = (command.linear_mps, command.angular_radps)
+        if self.nav.state is not PlannerState.DRIVING:
+            self.nav.set_state(PlannerState.DRIVING, self.driving_text())
+
+    def _turning(self, step: Step, stamp_s: float, pose) -> bool:
+        """Go on turning on the spot towards ``turn_to``; False once facing it."""
+        if not facing(self.turn_to, pose[2]):
+            step.command = turn_command(self.turn_to, pose[2],
+                                        self.nav.config.controller.max_angular_radps)
+            if self.nav.state is PlannerState.INVALID_INPUT:  # good input again: say so
+                if self.tracker.segment is None:
+                    self.nav.set_state(PlannerState.PLANNING, 'turning to look')
+                else:
+                    self.nav.set_state(PlannerState.DRIVING, self.driving_text())
+            return True
+        self.turn_to = None
+        if self.tracker.segment is not None:  # aligned with a new segment: its time starts now
+            self.tracker.progress_stamp_s = stamp_s
+        return False
+
+    def _drive_route(self, step: Step, stamp_s: float, pose, view: ScanView):
+        """Drive the route stretch by stretch; replan it where blocked, stuck or too long."""
+        nav, follower, tracker = self.nav, self.nav.follower, self.tracker
+        xy = np.array(pose[:2])
+        way = follower.budget_exceeded(xy, nav.path_length_m, nav.driven_path, stamp_s)
+        if way is not None:
+            step.logs.extend(follower.abandon(xy, way))
+            tracker.drop()
+        elif follower.blocked(view, xy):
+            step.logs.extend(follower.replan(xy, nav.path_length_m, nav.driven_path,
+                                             'a newly seen wall blocks the route ahead'))
+            tracker.drop()
+        elif tracker.segment is not None and tracker.stalled(
+                stamp_s, xy, nav.config.progress_timeout_s):
+            self._say_stuck()
+            nav.report(step, stamp_s)
+            step.logs.extend(follower.replan(xy, nav.path_length_m, nav.driven_path,
+                                             'no progress along the route'))
+            tracker.drop()
+        if not follower.active:
+            return
+        if tracker.segment is not None and follower.reached(xy):
+            tracker.drop()
+        if tracker.segment is None:
+            tracker.start(follower.stretch(xy), stamp_s, to_goal=False)
+            step.segment = tracker.segment
+            nav.set_state(PlannerState.DRIVING, self.driving_text())
+            if self._align_with_segment(step, pose):
+                return
+        # Pure pursuit cuts inside a curve by up to about the look-ahead: along a driven path,
+        # which passed walls closely, a shorter one keeps to it.
+        self._track(step, pose, view, self._route_controller)
+
+    def _say_stuck(self):
+        end = self.tracker.segment[-1]
+        self.nav.set_state(PlannerState.STUCK,
+                           f'no progress for {self.nav.config.progress_timeout_s:g} s towards '
+                           f'({end[0]:.2f}, {end[1]:.2f}): trying another '
+                           + ('way' if self.nav.follower.active else 'frontier'))
+
+    def _align_with_segment(self, step: Step, pose) -> bool:
+        """Turn on the spot towards a new segment far off the heading; True if so (looking)."""
+        config = self.nav.config
+        align = config.align_rad if self.nav.route is None else config.route_align_rad
+        bearing = alignment_bearing(self.tracker.segment, pose, align,
+                                    config.controller.lookahead_m)
+        if bearing is None:
+            return False
+        self.turn_to = bearing
+        step.command = turn_command(bearing, pose[2], config.controller.max_angular_radps)
+        return True
+
+    def _look_along_the_way_on(self, step: Step, pose, view: ScanView) -> bool:
+        """
+        At q_p, turn a narrow sensor towards the way on round what is known; True if turning.
+
+        The next scan then looks where the known geometry says the way goes, not back the way
+        the last stretch of the segment happened to come. Not while following a route, whose
+        via points say where to go.
+        """
+        if self.nav.route is not None:
+            return False
+        yaw = self.nav.explorer.way_on_yaw(view, self.nav.goal, self.tracker.segment)
+        if yaw is None or facing(yaw, pose[2]):
+            return False
+        self.turn_to = yaw
+        self.tracker.drop()
+        self.nav.set_state(PlannerState.PLANNING, 'q_p reached: turning to look along the way on')
+        step.command = turn_command(yaw, pose[2], self.nav.config.controller.max_angular_radps)
+        return True
+
+    def _plan(self, step: Step, stamp_s: float, pose, view: ScanView, why: str) -> bool:
+        """Solve a local field for a new segment (the explorer's); False if the robot stands."""
+        nav = self.nav
+        xy = np.array(pose[:2])
+        decision = nav.explorer.plan(step.plans, step.logs, view, pose, nav.goal, why)
+        step.times = decision.plan.times
+        if decision.outcome is Outcome.TURN:
+            self.turn_to = decision.turn_to
+            self.tracker.drop()
+            nav.set_state(PlannerState.PLANNING, 'no free frontier in view: turning to look')
+            step.command = (0.0, math.copysign(nav.config.controller.max_angular_radps, 1.0))
+            return False
+        if decision.outcome is Outcome.UNREACHABLE:
+            self._unreachable(step, stamp_s, xy, decision.message)
+            return False
+        self.tracker.start(decision.plan.segment, stamp_s, to_goal=decision.to_goal)
+        step.segment = decision.plan.segment
+        nav.set_state(PlannerState.DRIVING, self.driving_text())
+        return True
+
+    def _end(self, step: Step, stamp_s: float, state: PlannerState, message: str):
+        """End the attempt: stop, say so; after the last attempt's goal, FINISHED too."""
+        step.command = (0.0, 0.0)
+        step.attempt_ended = True
+        self.tracker.drop()
+        self.nav.set_state(state, message)
+        step.logs.append(('info' if state is PlannerState.GOAL_REACHED else 'error', message))
+        if state is PlannerState.GOAL_REACHED:
+            self.nav.proven.add(self.nav.driven_path)
+        if state is PlannerState.GOAL_REACHED and not self.nav.more_attempts:
+            self.nav.report(step, stamp_s, force=True)
+            self.nav.set_state(PlannerState.FINISHED,
+                               f'all {self.nav.config.attempts} attempts done: {message}')
+
+    def _unreachable(self, step: Step, stamp_s: float, xy, message: str):
+        """End the attempt UNREACHABLE, unless a proven path shows a way: then take that."""
+        if self.nav.proven:
+            step.logs.extend(self.nav.follower.replan(
+                xy, self.nav.path_length_m, self.nav.driven_path,
+                'exploring found no way on, but an earlier attempt reached the goal'))
+            if self.nav.follower.active:
+                self.tracker.drop()
+                return
+        self._end(step, stamp_s, PlannerState.UNREACHABLE, message)

@@ -1,0 +1,188 @@
+"""
+Exploring with local fields: attempt 1, and any attempt without a route (the paper's 2.2).
+
+On the first scan, on reaching q_p, when a newly seen return blocks the rest of the segment
+(:meth:`ehpf_ros.planning.scan_view.ScanView.blocks`), when the goal comes into view, or after
+``progress_timeout_s`` simulated seconds without progress along it (STUCK: the frontiers near
+that q_p are excluded), the scan's local problem is built, q_p chosen and the local field
+(eq. 3) solved for the segment (:func:`ehpf_ros.planning.local_planner.plan_on_problem`). q_p is
+chosen with the returns of every scan of the attempt so far
+(:class:`ehpf_ros.planning.local_planner.HitMemory`) and the outer walls, so that the way round
+what has already been seen counts. On reaching q_p a narrow sensor first turns towards the way
+on round what is known (:func:`ehpf_ros.planning.local_planner.way_on_yaw`).
+
+The wall margin is a cost, not a wall. Where the plan at the wall margin is a detour (q_p not by
+the goal or the line of sight) or finds no way on (after turning to look, for a narrow sensor),
+the scan is planned on again at the hard margin, the least clearance the routes keep too; that
+plan is taken where it alone has a way on, where its q_p saves more than :data:`NARROW_GAIN_M`
+of eq. 6, or where the plan at the wall margin only gets closer to a passage (APPROACH) that
+the hard margin shows open to a frontier or the goal at no greater cost (a narrow way).
+"""
+
+from __future__ import annotations
+
+import enum
+import math
+from dataclasses import dataclass, replace
+
+import numpy as np
+
+from ehpf_ros.planning.local_planner import (HitMemory, LocalPlan, plan_on_problem, PlannerConfig,
+                                             PlanStatus, way_on_yaw)
+from ehpf_ros.planning.progress import SegmentTracker
+from ehpf_ros.planning.projection import ProjectionMethod
+from ehpf_ros.planning.robot_model import RobotModel
+from ehpf_ros.planning.scan_view import arcs_near, ScanView
+from ehpf_ros.world.model import wrap_angle
+
+STUCK_RADIUS_M = 0.4  # [m] arcs with a point this close to a q_p that led nowhere are excluded
+# [m] of eq. 6 a plan at the hard margin must save to be taken over one at the wall margin:
+# about a robot's width, so that only a way on, not a few centimetres, is worth the clearance.
+NARROW_GAIN_M = 0.5
+
+
+class Outcome(enum.Enum):
+    """What a plan on one scan leads to."""
+
+    SEGMENT = 'segment'  # drive the plan's segment
+    TURN = 'turn'  # no way on in view: turn by the field of view to look
+    UNREACHABLE = 'unreachable'  # no way on at all, or too many local fields
+
+
+@dataclass(frozen=True)
+class Decision:
+    """The outcome of a plan, with its segment, the yaw to turn to, or why it ends."""
+
+    outcome: Outcome
+    plan: LocalPlan | None = None
+    to_goal: bool = False  # the segment ends at the goal (q_p by GOAL)
+    turn_to: float | None = None  # [rad]
+    message: str = ''
+
+
+class Explorer:
+    """One attempt's exploration: its q_p, the places it planned from, dead ends, the returns."""
+
+    def __init__(self, robot: RobotModel, planner: PlannerConfig, hard_margin_m: float,
+                 max_local_fields: int):
+        self.robot = robot
+        self.planner = planner
+        self.hard_margin_m = hard_margin_m
+        self.max_local_fields = max_local_fields
+        self.projected: list[np.ndarray] = []  # q_p in the order they were set
+        self.visited: list[np.ndarray] = []  # where each segment was planned from
+        self.dead_ends: list[np.ndarray] = []  # q_p that led nowhere
+        self.local_fields = 0
+        self.fields_before_goal_in_view: int | None = None
+        self.turns = 0  # turns by the field of view since the last plan with a way on
+        self.known = HitMemory()  # the returns of this attempt's scans
+
+    def replan_reason(self, tracker: SegmentTracker, stamp_s: float, xy, view: ScanView,
+                      goal: np.ndarray, waypoint_tolerance_m: float, replan_in_view: bool,
+                      progress_timeout_s: float) -> str | None:
+        """Return why a new segment is needed now, or None to go on along this one."""
+        if tracker.segment is None:
+            return 'no segment yet'
+        # The segment to the goal ends with the attempt (goal_tolerance_m), not with a new field.
+        if not tracker.to_goal and \
+                np.linalg.norm(tracker.segment[-1] - xy) <= waypoint_tolerance_m:
+            return 'q_p reached'
+        if view.blocks(tracker.remaining(xy)):
+            return 'a newly seen obstacle blocks the segment'
+        if replan_in_view and not tracker.to_goal and self.goal_in_view(view, goal):
+            return 'the goal came into view'
+        if tracker.stalled(stamp_s, xy, progress_timeout_s):
+            self.dead_ends.append(tracker.segment[-1].copy())
+            return 'stuck'
+        return None
+
+    def goal_in_view(self, view: ScanView, goal: np.ndarray) -> bool:
+        """
+        Whether the goal is in view and reachable now.
+
+        The local problem is built only when the beams leave that possible
+        (:meth:`ScanView.may_be_reachable`).
+        """
+        return (np.linalg.norm(goal - view.robot_xy) <= self.robot.sensor.range_m
+                and view.may_be_reachable(goal)
+                and bool(view.problem.is_reachable(goal[None])[0]))
+
+    def way_on_yaw(self, view: ScanView, goal: np.ndarray, segment: np.ndarray) -> float | None:
+        """Return the yaw [rad] a narrow sensor looks along at q_p; None for a full circle."""
+        if self.robot.sensor.full_circle:
+            return None
+        return way_on_yaw(np.vstack([self.known.points, view.hits]), goal, segment,
+                          self.robot.radius_m, self.robot.bounds)
+
+    def plan(self, plans: list[LocalPlan], logs: list, view: ScanView, pose, goal: np.ndarray,
+             why: str) -> Decision:
+        """Solve a local field for a new segment; every field solved is added to ``plans``."""
+        problem = view.problem
+        xy = np.array(pose[:2])
+        excluded = arcs_near(problem, np.array(self.dead_ends), STUCK_RADIUS_M)
+        visited = np.array(self.visited, dtype=float).reshape(-1, 2)
+
+        def plan_with(excluded_arcs):
+            return plan_on_problem(problem, goal, visited, self.planner, excluded_arcs,
+                                   self.known.points, self.robot.bounds)
+
+        plan = plan_with(excluded)
+        if plan.status is PlanStatus.NO_PATH and plan.projected is not None:
+            plans.append(plan)
+            self.dead_ends.append(np.array(plan.projected.xy))
+            excluded = arcs_near(problem, np.array(self.dead_ends), STUCK_RADIUS_M)
+            plan = plan_with(excluded)
+        if plan.status is not PlanStatus.SEGMENT and excluded:
+            # Every arc left led nowhere before: try them all again rather than give up.
+            self.dead_ends = []
+            plan = plan_with(())
+        plans.append(plan)
+        turn_first = not self.robot.sensor.full_circle and \
+            (self.turns + 1) * self.robot.sensor.fov_rad <= 2.0 * math.pi + 1e-9
+        detour = plan.status is not PlanStatus.SEGMENT or plan.projected.method not in (
+            ProjectionMethod.GOAL, ProjectionMethod.LINE_OF_SIGHT)
+        if (detour and not (plan.status is not PlanStatus.SEGMENT and turn_first)
+                and self.hard_margin_m < self.planner.wall_margin_m):
+            narrow = self._plan_narrow(view, goal, visited)
+            if narrow.status is PlanStatus.SEGMENT and (
+                    plan.status is not PlanStatus.SEGMENT
+                    or narrow.projected.fitness < plan.projected.fitness - NARROW_GAIN_M
+                    or (plan.projected.method is ProjectionMethod.APPROACH
+                        and narrow.projected.method is not ProjectionMethod.APPROACH
+                        and narrow.projected.fitness <= plan.projected.fitness)):
+                plans.append(narrow)
+                plan = narrow
+                logs.append(('info', f'a narrow way, at the hard margin {self.hard_margin_m:g} '
+                             f'm (the wall margin {self.planner.wall_margin_m:g} m leaves no '
+                             'way on, or a longer one)'))
+        self.local_fields += sum(p.field is not None for p in plans)
+        if plan.status is not PlanStatus.SEGMENT:
+            if turn_first:
+                self.turns += 1
+                return Decision(Outcome.TURN, plan,
+                                turn_to=wrap_angle(pose[2] + self.robot.sensor.fov_rad))
+            return Decision(Outcome.UNREACHABLE, plan, message=(
+                f'no free frontier left and the goal not in view after {why}: unreachable, '
+                f'stopped at ({xy[0]:.2f}, {xy[1]:.2f})'))
+        if self.local_fields > self.max_local_fields:
+            return Decision(Outcome.UNREACHABLE, plan, message=(
+                f'{self.local_fields} local fields without reaching the goal: given up as '
+                f'unreachable at ({xy[0]:.2f}, {xy[1]:.2f})'))
+        self.turns = 0
+        to_goal = plan.projected.method is ProjectionMethod.GOAL
+        if to_goal and self.fields_before_goal_in_view is None:
+            self.fields_before_goal_in_view = self.local_fields - (plan.field is not None)
+        self.projected.append(np.array(plan.projected.xy))
+        self.visited.append(xy)
+        logs.append(('debug', f'{why}: local field {self.local_fields}, q_p by '
+                     f'{plan.projected.method.value} at ({plan.projected.xy[0]:.2f}, '
+                     f'{plan.projected.xy[1]:.2f}), {plan.times.total_ms:.1f} ms'))
+        return Decision(Outcome.SEGMENT, plan, to_goal=to_goal)
+
+    def _plan_narrow(self, view: ScanView, goal: np.ndarray, visited: np.ndarray) -> LocalPlan:
+        """Plan the scan again at the hard margin."""
+        wide_open = view.problem_with_margin(self.hard_margin_m)
+        return plan_on_problem(wide_open, goal, visited,
+                               replace(self.planner, wall_margin_m=self.hard_margin_m),
+                               arcs_near(wide_open, np.array(self.dead_ends), STUCK_RADIUS_M),
+                               self.known.points, self.robot.bounds)

@@ -1,0 +1,302 @@
+"""
+What the attempt has seen, as a way round it: the returns so far and the cost to the goal.
+
+:class:`KnownGeometry` turns the returns of the attempt's scans (and the outer walls) into a
+coarse grid of blocked cells and the length of the way round them to the goal from any point
+(unknown space counted free; walls seen running out of the range continued,
+:func:`wall_continuations`), with scipy's Dijkstra on 16-connected moves. The projected point's
+choice (:mod:`ehpf_ros.planning.projection`) prices its candidates with it.
+"""
+
+from __future__ import annotations
+
+import functools
+import math
+from dataclasses import dataclass
+
+import numpy as np
+from scipy import ndimage
+from scipy.sparse import coo_matrix, csr_matrix
+from scipy.sparse.csgraph import dijkstra
+
+from ehpf_ros.planning.local_problem import FrontierKind, LocalProblem, near_points
+from ehpf_ros.world.grid import Grid
+
+KNOWN_RESOLUTION_M = 0.2  # [m/cell] of the grid behind the cost to go round known obstacles
+# Known cells are blocked within max(radius - half a cell, this many cells) of a return: a gap
+# the disk fits through stays open, and a wall never lets a path slip between its cells.
+BLOCK_MIN_CELLS = 0.75
+KNOWN_MARGIN_M = 1.0  # [m] that grid reaches this far beyond the robot, the goal and the hits
+WAY_ON_M = 1.0  # [m] along the way on to the goal that a robot looks towards (KnownGeometry)
+WALL_RUN_M = 1.0  # [m] how far on a wall seen running out of the range is taken to go
+LIKELY_WALL_FACTOR = 5.0  # crossing where a wall probably runs on costs this many times its length
+WALL_RUN_SPACING_M = 0.025  # [m] between the points that stand for that continuation
+OPEN_END_PROBE_M = 0.1  # [m] a wall gone on this far past its last return would have been seen
+WALL_DIRECTION_M = 0.3  # [m] the returns this close to a wall's last one give its direction
+SEALED_COST_M = 1e6  # [m] the cost to go of a candidate that known obstacles seal off
+# Moves of the cost-to-go search (16-connected: within 2.7 % of the straight length in any
+# direction, where 8-connected moves are up to 8 % long and bias the choice by direction).
+MOVES = ((0, 1), (1, 0), (1, 1), (1, -1), (1, 2), (2, 1), (1, -2), (2, -1))
+IMPASSABLE_M = 1e9  # [m] the length given to a move through a blocked cell: never taken
+NEIGHBOURHOOD = np.array([(dr, dc) for dr in (-1, 0, 1) for dc in (-1, 0, 1)])
+
+
+@dataclass(frozen=True)
+class GridMoves:
+    """
+    Every move of :data:`MOVES` on a grid, both ways, and the CSR layout of the graph they make.
+
+    ``heads``, ``tails`` are flat cell indices (E,); ``crossed`` (E, 2) the cells that a move
+    passes between its ends (a diagonal cuts no corner, a knight's move crosses two cells;
+    the head for a straight move); ``lengths`` in cells; ``order`` maps the CSR entries to
+    the moves, so that a graph is built from a new length per move without sorting.
+    """
+
+    heads: np.ndarray
+    tails: np.ndarray
+    crossed: np.ndarray
+    lengths: np.ndarray
+    order: np.ndarray
+    indices: np.ndarray
+    indptr: np.ndarray
+
+
+@functools.lru_cache(maxsize=8)
+def grid_moves(rows: int, cols: int) -> GridMoves:
+    """Return the moves of a grid of this shape (cached: the outer walls fix it per world)."""
+    index = np.arange(rows * cols).reshape(rows, cols)
+    heads, tails, crossed, lengths = [], [], [], []
+    for dr, dc in MOVES:
+        window = (slice(0, rows - dr), slice(max(0, -dc), cols - max(0, dc)))
+
+        def shifted(r, c, window=window):
+            return index[window[0].start + r:window[0].stop + r,
+                         window[1].start + c:window[1].stop + c].ravel()
+
+        if abs(dr) + abs(dc) == 1:
+            between = (shifted(0, 0), shifted(0, 0))
+        elif abs(dr) + abs(dc) == 2:
+            between = (shifted(0, dc), shifted(dr, 0))
+        else:
+            mid = (int(dr / 2), int(dc / 2))
+            between = (shifted(*mid), shifted(dr - mid[0], dc - mid[1]))
+        head, tail = shifted(0, 0), shifted(dr, dc)
+        for a, b in ((head, tail), (tail, head)):
+            heads.append(a)
+            tails.append(b)
+            crossed.append(np.stack(between, axis=1))
+            lengths.append(np.full(len(a), math.hypot(dr, dc)))
+    heads, tails = np.concatenate(heads), np.concatenate(tails)
+    template = coo_matrix((np.arange(1, len(heads) + 1, dtype=float), (heads, tails)),
+                          shape=(rows * cols, rows * cols)).tocsr()
+    return GridMoves(heads, tails, np.concatenate(crossed), np.concatenate(lengths),
+                     template.data.astype(np.int64) - 1, template.indices, template.indptr)
+
+
+class KnownGeometry:
+    """
+    The obstacles seen so far this attempt, and the length of the way round them to the goal.
+
+    Every return of every scan so far is an obstacle point. A cell of a coarse grid
+    (:data:`KNOWN_RESOLUTION_M`, coarse so that the search costs about a millisecond) is blocked
+    when its centre lies within about the robot radius of one (:data:`BLOCK_MIN_CELLS`), so
+    that a gap the disk fits through stays open; with ``bounds`` (xmin, ymin, xmax, ymax) [m],
+    the outer walls that the planner knows of, nothing outside them is a way on (the cost to
+    go of a point outside, or of one sealed off, is inf). Unknown space counts as free
+    (nothing is known about it), so :meth:`cost_to_goal` is the length of the shortest way on
+    that the robot can still hope for: the straight distance (eq. 5's second term) where the
+    straight line to the goal is clear of the known obstacles, else a 16-connected grid path
+    round them, crossing the cells near ``likely_hits`` (:func:`wall_continuations`) at
+    :data:`LIKELY_WALL_FACTOR` times their length. This is what lets the GA choose between the
+    two ends of a wall by what it has seen of the wall, and stay with its choice: each step
+    along the wall shows more of it, which makes the way back round the other end longer. The
+    grid search runs once, on the first :meth:`goal_distance` or :meth:`cost_to_goal` that
+    needs it.
+    """
+
+    def __init__(self, hits, goal_xy, around_xy, radius_m: float,
+                 resolution: float | None = None, likely_hits=(), bounds=None):
+        self.hits = np.asarray(hits, dtype=float).reshape(-1, 2)
+        self.goal = np.asarray(goal_xy, dtype=float)
+        self.bounded = bounds is not None
+        resolution = KNOWN_RESOLUTION_M if resolution is None else resolution
+        likely_hits = np.asarray(likely_hits, dtype=float).reshape(-1, 2)
+        around = np.vstack([np.asarray(around_xy, dtype=float).reshape(-1, 2),
+                            self.goal[None, :], self.hits, likely_hits])
+        lo = around.min(axis=0) - KNOWN_MARGIN_M
+        hi = around.max(axis=0) + KNOWN_MARGIN_M
+        if bounds is not None:  # the outer walls: no way on runs outside them
+            lo = np.maximum(lo, np.asarray(bounds[:2], dtype=float))
+            hi = np.minimum(hi, np.asarray(bounds[2:], dtype=float))
+        grid = Grid.covering((lo[0], lo[1], hi[0], hi[1]), resolution)
+        radius_m = max(radius_m - resolution / 2.0, BLOCK_MIN_CELLS * resolution)
+        blocked = near_points(grid, self.hits, radius_m, among=np.ones(grid.shape, dtype=bool))
+        if bounds is not None:
+            x = grid.origin[0] + (np.arange(grid.shape[1]) + 0.5) * resolution
+            y = grid.origin[1] + (np.arange(grid.shape[0]) + 0.5) * resolution
+            blocked[:, (x < bounds[0] + radius_m) | (x > bounds[2] - radius_m)] = True
+            blocked[(y < bounds[1] + radius_m) | (y > bounds[3] - radius_m), :] = True
+        self.goal_cell = tuple(int(v) for v in grid.cell_of(self.goal))
+        self.goal_inside = bool(grid.contains(np.array(self.goal_cell)))
+        if self.goal_inside:
+            blocked[self.goal_cell] = False
+        self.grid = grid.with_free(~blocked)
+        # Cells near points where a wall probably is (wall_continuations) cost
+        # LIKELY_WALL_FACTOR times their length to cross: not sealed, as a door may be there.
+        self.likely = near_points(grid, likely_hits, radius_m, among=~blocked)
+        if self.goal_inside:
+            self.likely[self.goal_cell] = False
+        self._distance = None
+
+    def clear_to_goal(self, points) -> np.ndarray:
+        """Return whether the straight line from each point (P, 2) to the goal is clear."""
+        points = np.asarray(points, dtype=float).reshape(-1, 2)
+        if not len(points):
+            return np.zeros(0, dtype=bool)
+        longest = float(np.linalg.norm(self.goal - points, axis=1).max())
+        t = np.linspace(0.0, 1.0, max(2, int(np.ceil(2.0 * longest / self.grid.resolution)) + 1))
+        samples = points[:, None, :] + t[None, :, None] * (self.goal - points)[:, None, :]
+        cells = self.grid.cell_of(samples)
+        inside = self.grid.contains(cells)
+        # Off the grid lies nothing known, or, with bounds, the outside of the outer walls.
+        clear = np.full(inside.shape, not self.bounded)
+        clear[inside] = (self.grid.free & ~self.likely)[cells[inside][:, 0], cells[inside][:, 1]]
+        return clear.all(axis=1)
+
+    def goal_distance(self) -> np.ndarray:
+        """
+        Return the grid path length [m] from every cell to the goal's cell (inf: sealed off).
+
+        Blocked cells get their free neighbours' length plus a diagonal, twice over, so that a
+        point just inside the coarse inflation (a frontier position near a wall) still has one.
+        """
+        if self._distance is not None:
+            return self._distance
+        if not self.goal_inside:  # a goal outside the outer walls: nothing leads there
+            self._distance = self._free_distance = np.full(self.grid.shape, np.inf)
+            return self._distance
+        free = self.grid.free.ravel()
+        moves = grid_moves(*self.grid.shape)
+        passable = (free[moves.heads] & free[moves.tails]
+                    & free[moves.crossed[:, 0]] & free[moves.crossed[:, 1]])
+        likely = self.likely.ravel()
+        crosses_likely = (likely[moves.heads] | likely[moves.tails]
+                          | likely[moves.crossed[:, 0]] | likely[moves.crossed[:, 1]])
+        lengths = moves.lengths * self.grid.resolution * np.where(
+            crosses_likely, LIKELY_WALL_FACTOR, 1.0)
+        lengths[~passable] = IMPASSABLE_M
+        graph = csr_matrix((lengths[moves.order], moves.indices, moves.indptr),
+                           shape=(free.size, free.size))
+        distance = dijkstra(graph, directed=True,
+                            indices=int(np.ravel_multi_index(self.goal_cell, self.grid.shape)))
+        distance = distance.reshape(self.grid.shape)
+        free = self.grid.free
+        distance[(distance >= IMPASSABLE_M) | ~free] = np.inf
+        step = math.sqrt(2.0) * self.grid.resolution
+        for _ in range(2):
+            nearby = ndimage.minimum_filter(distance, size=3, mode='constant', cval=np.inf)
+            distance = np.where(free, distance, np.minimum(distance, nearby + step))
+        self._distance = distance
+        self._free_distance = np.where(self.grid.free, distance, np.inf)
+        return distance
+
+    def way_on(self, point, distance_m: float = WAY_ON_M) -> float:
+        """
+        Return the bearing [rad] from ``point`` of the way on to the goal, ``distance_m`` along.
+
+        The straight bearing where the line to the goal is clear, else the direction to the end
+        of :meth:`descent`: where a robot with a narrow sensor should look next.
+        """
+        point = np.asarray(point, dtype=float)
+        target = self.goal
+        if not self.clear_to_goal(point[None, :])[0]:
+            target = self.descent(point, distance_m)[-1]
+        return math.atan2(target[1] - point[1], target[0] - point[0])
+
+    def descent(self, point, distance_m: float) -> np.ndarray:
+        """Return the cell centres (K, 2) [m] of the steepest descent of the grid path length."""
+        distance = self.goal_distance()
+        cell = self.grid.cell_of(np.asarray(point, dtype=float))
+        steps = np.array([(dr, dc) for dr, dc in MOVES] + [(-dr, -dc) for dr, dc in MOVES])
+        path = [cell]
+        travelled = 0.0
+        while travelled < distance_m and self.grid.contains(cell):
+            around = cell + steps
+            inside = self.grid.contains(around)
+            around = around[inside]
+            best = around[np.argmin(distance[around[:, 0], around[:, 1]])]
+            if not distance[tuple(best)] < distance[tuple(cell)]:
+                break
+            travelled += float(np.hypot(*(best - cell))) * self.grid.resolution
+            cell = best
+            path.append(cell)
+        return self.grid.centre_of(np.array(path))
+
+    def cost_to_goal(self, points) -> np.ndarray:
+        """Return the length [m] of the shortest hoped-for way from each point to the goal."""
+        points = np.asarray(points, dtype=float).reshape(-1, 2)
+        cost = np.linalg.norm(self.goal - points, axis=1)
+        around = ~self.clear_to_goal(points)
+        if around.any():
+            cost[around] = np.maximum(cost[around], self.distance_at(points[around]))
+        return cost
+
+    def distance_at(self, points) -> np.ndarray:
+        """
+        Return the grid path length [m] to the goal from each point (P, 2), inf off the grid.
+
+        The least over the free cells of the 3 x 3 around the point's own of the cell's length
+        plus the straight step from the point to its centre: continuous across cells, so that
+        points in one coarse cell still differ by where they lie.
+        """
+        points = np.asarray(points, dtype=float).reshape(-1, 2)
+        distance = self.goal_distance()
+        # Only free cells continue to a point: a blocked cell's filled length may come from
+        # the far side of a wall.
+        free_distance = self._free_distance
+        own = self.grid.cell_of(points)
+        around = own[:, None, :] + NEIGHBOURHOOD[None, :, :]
+        inside = self.grid.contains(around)
+        rows = np.where(inside, around[..., 0], 0)
+        cols = np.where(inside, around[..., 1], 0)
+        step = np.linalg.norm(self.grid.centre_of(around) - points[:, None, :], axis=-1)
+        result = np.where(inside, free_distance[rows, cols] + step, np.inf).min(axis=1)
+        # A point inside the coarse inflation (no free cell round it) takes its cell's fill.
+        own_inside = self.grid.contains(own)
+        stuck = ~np.isfinite(result) & own_inside
+        result[stuck] = distance[own[stuck, 0], own[stuck, 1]]
+        return result
+
+
+def wall_continuations(problem: LocalProblem, length_m: float = WALL_RUN_M) -> np.ndarray:
+    """
+    Return points (K, 2) [m] that continue the walls this scan saw running out of its range.
+
+    A rim arc's obstacle end is where the returns of a wall stop and the beams beside them see
+    nothing. If the wall, gone straight on by :data:`OPEN_END_PROBE_M` in the direction of its
+    returns near that end (:data:`WALL_DIRECTION_M`), would lie beyond the range, the beams
+    could not have seen it go on: it left the sensed disc there and its true end is out of
+    sight. Taken as ending right there (unknown counted free), a long wall seen across the view
+    would look shortest to pass on its unseen side, while an end the beams saw past is known to
+    be an end. So such a wall is continued straight on, ``length_m`` beyond its last return;
+    :class:`KnownGeometry` prices crossing the continuation rather than sealing it.
+    """
+    ends = [arc.obstacle_ends for arc in problem.arcs if arc.kind is FrontierKind.RIM]
+    if not ends or not len(problem.hits):
+        return np.zeros((0, 2))
+    ends = np.vstack(ends)
+    steps = np.arange(1, int(length_m / WALL_RUN_SPACING_M) + 1) * WALL_RUN_SPACING_M
+    points = []
+    for end in ends:
+        near = problem.hits[np.linalg.norm(problem.hits - end, axis=1) <= WALL_DIRECTION_M]
+        if len(near) < 3:
+            continue
+        centred = near - near.mean(axis=0)
+        direction = np.linalg.svd(centred, full_matrices=False)[2][0]
+        if np.dot(direction, end - near.mean(axis=0)) < 0.0:
+            direction = -direction
+        probe = end + OPEN_END_PROBE_M * direction
+        if np.linalg.norm(probe - problem.robot_xy) < problem.sensor_range_m:
+            continue  # the beams would have seen the wall go on: it ends here
+        points.append(end + steps[:, None] * direction)
+    return np.vstack(points) if points else np.zeros((0, 2))
