@@ -9,7 +9,8 @@ import numpy as np
 import pytest
 
 from ehpf_ros.field import harmonic as field_module
-from ehpf_ros.field.harmonic import descend, ObstacleCondition, potential_at, solve_field
+from ehpf_ros.field.descent import descend, potential_at
+from ehpf_ros.field.harmonic import ObstacleCondition, solve_field
 from ehpf_ros.world.grid import Grid
 
 RES = 0.05  # [m/cell]

@@ -9,11 +9,12 @@ import numpy as np
 import pytest
 
 from ehpf_ros.evaluation.shortest_path import segment_segment_distance, shortest_path
-from ehpf_ros.evaluation.worldgen import (BACKSLIDE_FAMILIES, backslide_suite, DOOR_WIDTH_M,
-                                          evaluation_suite, FOVS_DEG, kind_of, KINDS, min_gap_m,
-                                          MIN_GAP_M, POSE_MARGIN_M, POST_DIAMETER_M,
-                                          RADIUS_RANGE_M, random_world, sensor_for,
-                                          SENSOR_RANGE_M, world_to_dict, write_world)
+from ehpf_ros.evaluation.world_layouts import (DOOR_WIDTH_M, min_gap_m, POSE_MARGIN_M,
+                                               POST_DIAMETER_M)
+from ehpf_ros.evaluation.worldgen import (BACKSLIDE_FAMILIES, backslide_suite, evaluation_suite,
+                                          FOVS_DEG, kind_of, KINDS, MIN_GAP_M, RADIUS_RANGE_M,
+                                          random_world, sensor_for, SENSOR_RANGE_M, world_to_dict,
+                                          write_world)
 from ehpf_ros.sim.physics import beam_increment
 from ehpf_ros.world.model import load_world, parse_world, point_segment_distance
 

@@ -14,7 +14,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ehpf_ros.field.harmonic import descend, HarmonicField, ObstacleCondition, solve_field
+from ehpf_ros.field.descent import descend
+from ehpf_ros.field.harmonic import HarmonicField, ObstacleCondition, solve_field
 from ehpf_ros.world.grid import DEFAULT_RESOLUTION, Grid, rasterise_segments
 from ehpf_ros.world.model import path_length, World
 

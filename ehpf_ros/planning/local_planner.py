@@ -16,6 +16,7 @@ from enum import Enum
 import numpy as np
 
 from ehpf_ros.field import harmonic as field
+from ehpf_ros.field.descent import descend
 from ehpf_ros.learning.clearance import WALL_MARGIN_M
 from ehpf_ros.planning.known_geometry import KnownGeometry
 from ehpf_ros.planning.local_problem import LocalProblem
@@ -131,7 +132,7 @@ def solve_segment(problem: LocalProblem, target_xy, config: PlannerConfig):
         # Straightening would replace any descent by this chord: skip the descent.
         return harmonic, np.array([robot, target]), field_ms, \
             (time.perf_counter() - started) * 1e3
-    descent = np.asarray(field.descend(harmonic, robot), dtype=float).reshape(-1, 2)
+    descent = np.asarray(descend(harmonic, robot), dtype=float).reshape(-1, 2)
     if len(descent) == 0 or tuple(grid.cell_of(descent[-1])) != target_cell:
         segment = np.zeros((0, 2))
     else:
