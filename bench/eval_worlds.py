@@ -154,20 +154,28 @@ def _start_worker(domains):
     isolate_dds()
 
 
-def run_all(tasks: list[dict], jobs: int):
-    """Yield the rows of the tasks as they finish, in ``jobs`` spawned worker processes."""
+def run_all(tasks: list[dict], jobs: int, run=run_one, domain_ids=DOMAIN_IDS):
+    """
+    Yield ``run(task)`` of every task as it finishes, in ``jobs`` spawned worker processes.
+
+    ``run`` must be a module-level function (the workers import it); each worker takes a DDS
+    domain of ``domain_ids`` no other has, and ``jobs == 1`` runs here, on one of them unless
+    ROS_DOMAIN_ID is set.
+    """
+    system_random = random.SystemRandom()
     if jobs == 1:
+        os.environ.setdefault('ROS_DOMAIN_ID', str(system_random.choice(domain_ids)))
         isolate_dds()
-        yield from map(run_one, tasks)
+        yield from map(run, tasks)
         return
     context = multiprocessing.get_context('spawn')
     domains = context.Queue()
     # Distinct domains, drawn afresh per bench so that two benches on one machine rarely meet
     # (their namespaces keep them apart even then); one per worker, and a pool keeps its workers.
-    for domain in random.SystemRandom().sample(DOMAIN_IDS, jobs):
+    for domain in system_random.sample(domain_ids, jobs):
         domains.put(domain)
     with context.Pool(jobs, initializer=_start_worker, initargs=(domains,)) as pool:
-        yield from pool.imap_unordered(run_one, tasks)
+        yield from pool.imap_unordered(run, tasks)
 
 
 def run_line(row: dict, attempts: int) -> str:

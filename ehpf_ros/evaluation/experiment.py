@@ -67,6 +67,9 @@ class ExperimentConfig:
     # Simulator parameters set on top of the experiment's own (e.g. dropout_probability), so
     # that a run can show what the nodes make of a noisier sensor; lockstep stays on.
     simulator_overrides: dict = field(default_factory=dict)
+    # Where planner and optimiser take the robot's pose in the world file's frame: the ground
+    # truth, or the simulator's estimated/odom, which carries its odometry noise and drift.
+    pose_topic: str = GROUND_TRUTH_TOPIC
 
 
 @dataclass
@@ -210,7 +213,7 @@ def run_experiment(config: ExperimentConfig) -> ExperimentRun:
         # Planner and optimiser take the pose in the world file's frame, where every attempt
         # starts at the world's start: the simulator's ground truth (its odom goes on across
         # resets, REP 105, and without TF nothing here would tell them map -> odom).
-        in_map = {'cli_args': ['--ros-args', '-r', f'odom:={GROUND_TRUTH_TOPIC}']}
+        in_map = {'cli_args': ['--ros-args', '-r', f'odom:={config.pose_topic}']}
         nodes.append(Optimiser(**common, **in_map, parameter_overrides=_parameters({
             'world': world_param, 'mode': config.mode, 'seed': config.seed,
             'memory_file': str(memory_file), 'use_sim_time': True, 'odom_frame': MAP_FRAME})))

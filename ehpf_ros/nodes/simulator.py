@@ -4,7 +4,9 @@ The ``simulator`` node: a pymunk world that publishes LaserScan and Odometry and
 Publishes ``scan`` (LaserScan, frame ``scan_frame``), ``odom`` (Odometry ``odom_frame`` ->
 ``base_frame``), ``ground_truth/odom`` (Odometry ``map_frame`` -> ``base_frame``: the true pose
 in the world file's frame), ``/clock``, ``walls`` (MarkerArray in ``map_frame``, latched) and
-``collisions`` (UInt32, contacts in this attempt) and ``~/lockstep`` (Bool, latched: the
+``collisions`` (UInt32, contacts in this attempt), ``estimated/odom`` (Odometry ``map_frame`` ->
+``base_frame``: the odometry seen through ``map_frame`` -> ``odom_frame``, the robot's own
+estimate of its pose in the world file's frame) and ``~/lockstep`` (Bool, latched: the
 ``lockstep`` parameter, for the planner to check that it agrees); subscribes ``cmd_vel``
 (Twist); serves ``~/reset`` (Trigger). Every stamp is simulated time, which starts at 0.
 
@@ -23,6 +25,17 @@ seconds), so that a run is a pure function of the commands and not of the machin
 publisher side), so that a consumer that subscribes reliably, as the planner does in lockstep,
 gets every scan: the DDS layer sends a lost one again, and lockstep never waits on a scan that
 never came.
+
+Faults, each seeded from ``seed`` (a stream of its own, so that one fault's setting never changes
+another's draws) and settable while running: range noise and beam dropout in the lidar; odometry
+noise (white, per message) and drift (a scale error of the distance counted and a heading drift
+per metre), which ``odom``, ``estimated/odom`` and TF carry and the ground truth does not; a
+scan lost on the way to every consumer (not published; in lockstep nothing waits for its
+answer); a ``cmd_vel`` lost on the way (not obeyed: the robot goes on with the command before,
+until ``cmd_timeout_s``; in lockstep it still releases the scan it answers, as the lockstep's
+own handshake would). ``~/reset`` relocalises the odometry at the start: the jump of
+``map_frame`` -> ``odom_frame`` then also takes away the drift, as a localisation at a known
+start would.
 """
 
 from __future__ import annotations
@@ -46,7 +59,8 @@ from ehpf_ros.nodes import conversions
 from ehpf_ros.nodes.parameters import declare_settings, Setting
 from ehpf_ros.nodes.qos import LATCHED, SENSOR_SOURCE
 from ehpf_ros.nodes.runner import run
-from ehpf_ros.sim.physics import beam_increment, DriveLimits, Lidar, PhysicsWorld, WallGeometry
+from ehpf_ros.sim.physics import (beam_increment, DriveLimits, Lidar, MessageLoss, Odometer,
+                                  PhysicsWorld, WallGeometry)
 from ehpf_ros.world.frames import compose, IDENTITY, inverse
 from ehpf_ros.world.model import load_world
 
@@ -54,6 +68,8 @@ MAX_LAG_WALL_S = 0.25  # [s] wall time of simulation the node catches up on afte
 MAX_TICK_S = 0.01  # [s] longest wall period of the stepping timer
 MIN_TICK_S = 0.001  # [s] shortest wall period of the stepping timer
 WARN_EVERY_S = 5.0  # [s] throttle of repeated warnings
+ODOMETRY_STREAM, SCAN_LOSS_STREAM, CMD_LOSS_STREAM = 1, 2, 3  # random streams beside the seed
+ESTIMATE_TOPIC = 'estimated/odom'  # the odometry seen from map_frame
 
 
 SETTINGS = {
@@ -85,11 +101,28 @@ SETTINGS = {
     'holonomic': Setting(False, 'obey Twist.linear.y too (sideways motion)', live=True),
     'cmd_timeout_s': Setting(0.5, 'simulated seconds without cmd_vel after which the robot '
                              'stops [s]', 0.01, 3600.0, live=True),
-    'seed': Setting(0, 'seed of the range noise and dropout', 0, 2 ** 31 - 1),
+    'odom_noise_std_m': Setting(0.0, 'standard deviation of the white Gaussian noise on the '
+                                'odometry\'s x and y, per message [m]', 0.0, 1.0, live=True),
+    'odom_noise_std_rad': Setting(0.0, 'standard deviation of the white Gaussian noise on the '
+                                  'odometry\'s yaw, per message [rad]', 0.0, 1.0, live=True),
+    'odom_scale_error': Setting(0.0, 'relative error of the distance the odometry counts (0.02: '
+                                '2 % more than driven) [fraction]', -0.5, 0.5, live=True),
+    'odom_yaw_drift_rad_per_m': Setting(0.0, 'heading error the odometry gains per metre driven '
+                                        '[rad/m]', -1.0, 1.0, live=True),
+    'scan_loss_probability': Setting(0.0, 'probability that a scan is lost on the way to every '
+                                     'consumer (not published)', 0.0, 1.0, live=True),
+    'cmd_vel_loss_probability': Setting(0.0, 'probability that a cmd_vel is lost on the way (not '
+                                        'obeyed)', 0.0, 1.0, live=True),
+    'seed': Setting(0, 'seed of the range noise, dropout, odometry errors and message losses',
+                    0, 2 ** 31 - 1),
     'lockstep': Setting(False, 'after each scan, hold simulated time until a cmd_vel arrives'),
     'lockstep_timeout_s': Setting(5.0, 'wall seconds a lockstep scan waits for its cmd_vel '
                                   'before going on with a warning [s]', 0.1, 3600.0, live=True),
 }
+
+
+FAULT_SETTINGS = ('odom_noise_std_m', 'odom_noise_std_rad', 'odom_scale_error',
+                  'odom_yaw_drift_rad_per_m', 'scan_loss_probability', 'cmd_vel_loss_probability')
 
 
 class Simulator(Node):
@@ -105,6 +138,11 @@ class Simulator(Node):
                            WallGeometry.of(self.physics.segments, self.physics.half_thickness_m),
                            noise_std_m=self.range_noise_std_m,
                            dropout_probability=self.dropout_probability, seed=self.seed)
+        # Streams of their own: the lidar's draws stay those of seed alone.
+        self.odometer = Odometer((self.seed, ODOMETRY_STREAM))
+        self.scan_loss = MessageLoss((self.seed, SCAN_LOSS_STREAM))
+        self.cmd_loss = MessageLoss((self.seed, CMD_LOSS_STREAM))
+        self._apply_faults()
         self.steps_per_scan = max(1, round(self.physics_rate_hz / self.scan_rate_hz))
         self.steps_per_odom = max(1, round(self.physics_rate_hz / self.odom_rate_hz))
         self.scan_period_s = self.steps_per_scan * self.physics.dt
@@ -132,6 +170,7 @@ class Simulator(Node):
         self.scan_pub = self.create_publisher(LaserScan, 'scan', SENSOR_SOURCE)
         self.odom_pub = self.create_publisher(Odometry, 'odom', 10)
         self.truth_pub = self.create_publisher(Odometry, 'ground_truth/odom', 10)
+        self.estimate_pub = self.create_publisher(Odometry, ESTIMATE_TOPIC, 10)
         self.clock_pub = self.create_publisher(Clock, '/clock', 10)
         self.walls_pub = self.create_publisher(MarkerArray, 'walls', LATCHED)
         self.collisions_pub = self.create_publisher(UInt32, 'collisions', LATCHED)
@@ -179,6 +218,7 @@ class Simulator(Node):
         self.holonomic = value['holonomic']
         self.cmd_timeout_s = value['cmd_timeout_s']
         self.lockstep_timeout_s = value['lockstep_timeout_s']
+        self.faults = {name: value[name] for name in FAULT_SETTINGS}
 
     def _drive_limits(self) -> DriveLimits:
         return DriveLimits(max_linear_speed_mps=self.max_linear_speed_mps,
@@ -196,10 +236,20 @@ class Simulator(Node):
         self.physics.limits = self._drive_limits()
         self.lidar.noise_std_m = self.range_noise_std_m
         self.lidar.dropout_probability = self.dropout_probability
+        self._apply_faults()
         if self.real_time_factor != factor:
             self._timer.cancel()
             self.destroy_timer(self._timer)
             self._timer = self._make_timer()
+
+    def _apply_faults(self):
+        faults = self.faults
+        self.odometer.noise_std_m = faults['odom_noise_std_m']
+        self.odometer.noise_std_rad = faults['odom_noise_std_rad']
+        self.odometer.scale_error = faults['odom_scale_error']
+        self.odometer.yaw_drift_rad_per_m = faults['odom_yaw_drift_rad_per_m']
+        self.scan_loss.probability = faults['scan_loss_probability']
+        self.cmd_loss.probability = faults['cmd_vel_loss_probability']
 
     def _make_timer(self):
         # On the steady clock: this node makes simulated time, so it must not wait for it
@@ -263,18 +313,23 @@ class Simulator(Node):
                 throttle_duration_sec=WARN_EVERY_S)
             self.physics.stop()
             self._last_command_s = None
+        before = self.physics.pose
         self.physics.step()
+        self.odometer.advance(before, self.physics.pose)
 
     def _publish_instant(self, scan: bool):
         """Publish /clock, odom, the ground truth (at a scan instant collisions, scan) now."""
         stamp_s = self.physics.time_s
         pose = self.physics.pose
-        odom_pose = compose(inverse(self.map_from_odom), pose)
+        estimate = self.odometer.reading(pose)
+        odom_pose = compose(inverse(self.map_from_odom), estimate)
         self.clock_pub.publish(conversions.clock_message(stamp_s))
         self.odom_pub.publish(conversions.odometry_message(
             odom_pose, self.physics.velocity, stamp_s, self.odom_frame, self.base_frame))
         self.truth_pub.publish(conversions.odometry_message(
             pose, self.physics.velocity, stamp_s, self.map_frame, self.base_frame))
+        self.estimate_pub.publish(conversions.odometry_message(
+            estimate, self.physics.velocity, stamp_s, self.map_frame, self.base_frame))
         if self.tf_broadcaster is not None:
             self.tf_broadcaster.sendTransform([
                 conversions.transform_message(self.map_from_odom, stamp_s, self.map_frame,
@@ -284,8 +339,11 @@ class Simulator(Node):
         if not scan:
             return
         self.collisions_pub.publish(conversions.count_message(self.physics.contacts))
+        ranges = self.lidar.scan(pose)  # taken even when lost, so that its draws stay in step
+        if self.scan_loss.drop():
+            return
         self.scan_pub.publish(conversions.laser_scan_message(
-            self.lidar.scan(pose), stamp_s, self.scan_frame, float(self.lidar.angles[0]),
+            ranges, stamp_s, self.scan_frame, float(self.lidar.angles[0]),
             beam_increment(self.world.sensor), self.lidar.range_min_m, self.lidar.range_max_m,
             scan_time=self.scan_period_s))
         self.scans_published += 1
@@ -298,9 +356,12 @@ class Simulator(Node):
     def _on_cmd_vel(self, msg: Twist):
         answered = self._awaiting_answer
         self._awaiting_answer = False
+        lost = self.cmd_loss.drop()
         if self._discard_answer and answered:
             # It answers a scan taken before the reset: the new attempt starts at rest.
             self._discard_answer = False
+        elif lost:
+            pass  # never arrived: the command before stays until cmd_timeout_s
         elif not conversions.twist_is_finite(msg):
             self.rejected_commands += 1
             self.get_logger().warning(
@@ -317,8 +378,10 @@ class Simulator(Node):
 
     def _on_reset(self, request: Trigger.Request, response: Trigger.Response):
         # Odometry goes on from where the robot was: the jump is map -> odom's (REP 105).
-        odom_pose = compose(inverse(self.map_from_odom), self.physics.pose)
+        odom_pose = compose(inverse(self.map_from_odom),
+                            self.odometer.estimate(self.physics.pose))
         attempt = self.physics.reset()
+        self.odometer.relocalise(self.physics.pose)
         self.map_from_odom = compose(self.physics.pose, inverse(odom_pose))
         self._last_command_s = None
         # In lockstep the scan that is out still gets its answer before time goes on (and

@@ -391,3 +391,83 @@ def reported_ranges(distances: np.ndarray, range_min_m: float, range_max_m: floa
     ranges[ranges < range_min_m] = -np.inf
     ranges[ranges > range_max_m] = np.inf
     return ranges
+
+
+class Odometer:
+    """
+    The robot's own estimate of its pose: the true motion dead-reckoned with errors, seeded.
+
+    Every physics step the true motion (body frame) is counted with a scale error
+    (``scale_error`` 0.02 counts 2 % more than was driven) and a heading drift of
+    ``yaw_drift_rad_per_m`` per metre driven, so that the estimate drifts from the truth as
+    wheel odometry does; :meth:`reading` adds white Gaussian noise (``noise_std_m`` on x and y,
+    ``noise_std_rad`` on the yaw) that does not accumulate. :meth:`relocalise` puts the
+    estimate on a known pose (the start of an attempt). While there is neither drift nor noise,
+    the estimate is the true pose itself, bit for bit. The random stream depends only on
+    ``seed`` and the number of readings, never on the settings, which may change at any time.
+    """
+
+    def __init__(self, seed: int = 0, scale_error: float = 0.0, yaw_drift_rad_per_m: float = 0.0,
+                 noise_std_m: float = 0.0, noise_std_rad: float = 0.0):
+        self.scale_error = scale_error
+        self.yaw_drift_rad_per_m = yaw_drift_rad_per_m
+        self.noise_std_m = noise_std_m
+        self.noise_std_rad = noise_std_rad
+        self._rng = np.random.default_rng(seed)
+        self._estimate: np.ndarray | None = None  # None: equal to the true pose so far
+
+    @property
+    def drifts(self) -> bool:
+        """Tell whether the motion is counted with an error."""
+        return self.scale_error != 0.0 or self.yaw_drift_rad_per_m != 0.0
+
+    def advance(self, before: np.ndarray, after: np.ndarray):
+        """Count one step's true motion, from pose ``before`` to pose ``after`` (world frame)."""
+        if self._estimate is None and not self.drifts:
+            return
+        if self._estimate is None:
+            self._estimate = np.array(before, dtype=float)
+        c, s = math.cos(before[2]), math.sin(before[2])
+        dx, dy = after[0] - before[0], after[1] - before[1]
+        forward, left = c * dx + s * dy, -s * dx + c * dy  # the motion in the body frame
+        turn = wrap_angle(after[2] - before[2]) + self.yaw_drift_rad_per_m * math.hypot(dx, dy)
+        forward, left = (1.0 + self.scale_error) * forward, (1.0 + self.scale_error) * left
+        x, y, yaw = self._estimate
+        c, s = math.cos(yaw), math.sin(yaw)
+        self._estimate = np.array([x + c * forward - s * left, y + s * forward + c * left,
+                                   wrap_angle(yaw + turn)])
+
+    def estimate(self, true_pose: np.ndarray) -> np.ndarray:
+        """Return the dead-reckoned pose without the white noise (the true one if no drift)."""
+        if self._estimate is None:
+            return np.array(true_pose, dtype=float)
+        return self._estimate.copy()
+
+    def reading(self, true_pose: np.ndarray) -> np.ndarray:
+        """Return the pose the odometry reports now: the estimate plus white noise."""
+        noise = self._rng.standard_normal(3)  # drawn every time: the stream is the settings'
+        pose = self.estimate(true_pose)
+        if self.noise_std_m == 0.0 and self.noise_std_rad == 0.0:
+            return pose
+        return np.array([pose[0] + self.noise_std_m * noise[0],
+                         pose[1] + self.noise_std_m * noise[1],
+                         wrap_angle(pose[2] + self.noise_std_rad * noise[2])])
+
+    def relocalise(self, pose: np.ndarray):
+        """Put the estimate on ``pose`` (known, as the start of an attempt is)."""
+        self._estimate = None if not self.drifts else np.array(pose, dtype=float)
+
+
+class MessageLoss:
+    """Seeded loss of messages: each one is lost with ``probability``, independently."""
+
+    def __init__(self, seed: int, probability: float = 0.0):
+        self.probability = probability
+        self.lost = 0
+        self._rng = np.random.default_rng(seed)
+
+    def drop(self) -> bool:
+        """Tell whether the next message is lost (a draw every call, whatever the setting)."""
+        lost = bool(self._rng.random() < self.probability)
+        self.lost += lost
+        return lost
