@@ -25,7 +25,22 @@ settings.register_profile('ci', max_examples=50, deadline=None, derandomize=True
                           suppress_health_check=[HealthCheck.too_slow])
 settings.register_profile('long', max_examples=2000, deadline=None, database=None,
                           print_blob=True, suppress_health_check=[HealthCheck.too_slow])
-settings.load_profile(os.environ.get('EHPF_HYPOTHESIS_PROFILE', 'ci'))
+PROFILE = os.environ.get('EHPF_HYPOTHESIS_PROFILE', 'ci')
+settings.load_profile(PROFILE)
+LONG_MIN_EXAMPLES = 2000  # per test in the long profile, the costly ones included
+
+
+def costly_examples(divisor: int, least: int) -> int:
+    """
+    Return the examples of a fuzz test that costs more than most (nodes, DDS, huge messages).
+
+    In ci a ``divisor``-th of the profile's (at least ``least``), so that CI stays quick; in
+    long as many as any other test, so that every interface gets LONG_MIN_EXAMPLES.
+    """
+    if PROFILE == 'long':
+        return max(LONG_MIN_EXAMPLES, settings.default.max_examples)
+    return max(least, settings.default.max_examples // divisor)
+
 
 # Valid Fast DDS domain ids on Linux are 0..101 and 215..232; 1..100 leaves 0 (the default) to
 # whatever a developer runs by hand. The process id keeps parallel runs apart.

@@ -19,6 +19,7 @@ import math
 
 import numpy as np
 import pytest
+from conftest import costly_examples
 from geometry_msgs.msg import PoseStamped, Twist
 from hypothesis import example, given, settings, strategies as st
 from nav_msgs.msg import Odometry, Path
@@ -227,7 +228,7 @@ def test_navigator_never_raises_and_commands_stay_finite(actions):
 
 
 @given(seed=st.integers(0, 2 ** 32 - 1), fraction=st.sampled_from([0.0, 0.1, 0.5, 0.9]))
-@settings(max_examples=max(3, settings.default.max_examples // 10))
+@settings(max_examples=costly_examples(10, 3))
 def test_a_huge_scan_is_answered(seed, fraction):
     """A 100 000-beam scan of the world, some beams invalid, is used and answered."""
     rng = np.random.default_rng(seed)
@@ -361,7 +362,7 @@ def test_odometry_and_twist_conversions_take_nan_and_inf(position, orientation, 
 
 
 @given(count=st.sampled_from([0, 1, 2, BIG]), value=st.sampled_from(list(SPECIAL) + [1.0]))
-@settings(max_examples=max(4, settings.default.max_examples // 5))
+@settings(max_examples=costly_examples(5, 4))
 def test_paths_of_zero_one_and_many_poses(count, value):
     """A Path of 0, 1 or 100 000 poses (any coordinates) gives (N, 2) points."""
     msg = Path()

@@ -20,6 +20,7 @@ from pathlib import Path as FilePath
 
 import numpy as np
 import pytest
+from conftest import costly_examples
 from geometry_msgs.msg import PoseStamped, Twist
 from hypothesis import example, given, settings, strategies as st
 from nav_msgs.msg import Odometry, Path
@@ -36,7 +37,7 @@ from ehpf_ros.planning.status import PlannerState
 from ehpf_ros.sim.physics import beam_angles, beam_increment, cast_rays, WallGeometry
 from ehpf_ros.world.model import load_world
 
-ROS_EXAMPLES = max(5, settings.default.max_examples // 10)
+ROS_EXAMPLES = costly_examples(10, 5)
 
 pytestmark = pytest.mark.ros
 

@@ -18,6 +18,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 import yaml
+from conftest import costly_examples
 from hypothesis import example, given, settings, strategies as st
 
 from ehpf_ros.planning.navigator import Navigator, RobotModel
@@ -215,7 +216,7 @@ def test_load_world_refuses_unreadable_yaml(text):
 
 
 @given(path=st.sampled_from(sorted(LEAVES, key=str)), value=weird_values)
-@settings(max_examples=max(10, settings.default.max_examples // 2))
+@settings(max_examples=costly_examples(2, 10))
 def test_load_world_through_a_file(path, value):
     """A mutated mapping written as YAML loads to the same answer as parsing it."""
     data = mutated(BASE, path, value)
@@ -233,7 +234,7 @@ def test_load_world_through_a_file(path, value):
 
 
 @given(seed=st.integers(0, 10 ** 6), kind=st.sampled_from(ALL_KINDS))
-@settings(max_examples=max(8, settings.default.max_examples // 5))
+@settings(max_examples=costly_examples(5, 8))
 def test_worldgen_worlds_round_trip(seed, kind):
     """A random world's mapping parses back equal, and so does its written file."""
     world = random_world(seed, kind)
