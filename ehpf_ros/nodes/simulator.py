@@ -115,6 +115,10 @@ SETTINGS = {
                                         'obeyed)', 0.0, 1.0, live=True),
     'seed': Setting(0, 'seed of the range noise, dropout, odometry errors and message losses',
                     0, 2 ** 31 - 1),
+    'start_time_s': Setting(0.0, 'simulated time the node starts at [s] (a restarted simulator '
+                            'goes on from where time stood)', 0.0, 1e9),
+    'start_pose': Setting('', "pose the robot starts in, 'x y yaw' [m m rad] in map_frame; "
+                          "empty: the world's start (where every reset puts it)"),
     'lockstep': Setting(False, 'after each scan, hold simulated time until a cmd_vel arrives'),
     'lockstep_timeout_s': Setting(5.0, 'wall seconds a lockstep scan waits for its cmd_vel '
                                   'before going on with a warning [s]', 0.1, 3600.0, live=True),
@@ -130,10 +134,12 @@ class Simulator(Node):
 
     def __init__(self, **kwargs):
         super().__init__('simulator', **kwargs)
-        self._read_parameters(declare_settings(self, SETTINGS))
+        value = declare_settings(self, SETTINGS)
+        self._read_parameters(value)
         self.world = load_world(self.world_name)
 
-        self.physics = PhysicsWorld(self.world, 1.0 / self.physics_rate_hz, self._drive_limits())
+        self.physics = PhysicsWorld(self.world, 1.0 / self.physics_rate_hz, self._drive_limits(),
+                                    self.start_time_s, self._start_pose(value['start_pose']))
         self.lidar = Lidar(self.world.sensor,
                            WallGeometry.of(self.physics.segments, self.physics.half_thickness_m),
                            noise_std_m=self.range_noise_std_m,
@@ -204,6 +210,7 @@ class Simulator(Node):
         self.scan_rate_hz = value['scan_rate_hz']
         self.odom_rate_hz = value['odom_rate_hz']
         self.seed = value['seed']
+        self.start_time_s = value['start_time_s']
         self.lockstep = value['lockstep']
         self._read_live_parameters(value)
 
@@ -219,6 +226,23 @@ class Simulator(Node):
         self.cmd_timeout_s = value['cmd_timeout_s']
         self.lockstep_timeout_s = value['lockstep_timeout_s']
         self.faults = {name: value[name] for name in FAULT_SETTINGS}
+
+    def _start_pose(self, text: str):
+        """Return the start_pose parameter's (x, y, yaw), None when empty; refuse a bad one."""
+        if not text.strip():
+            return None
+        try:
+            pose = [float(v) for v in text.split()]
+        except ValueError:
+            pose = []
+        if len(pose) != 3 or not all(math.isfinite(v) for v in pose):
+            raise ValueError(f"parameter start_pose must be empty or 'x y yaw', three finite "
+                             f'numbers [m m rad], got {text!r}')
+        x0, y0, x1, y1 = self.world.bounds
+        if not (x0 < pose[0] < x1 and y0 < pose[1] < y1):
+            raise ValueError(f'parameter start_pose {text!r} lies outside the world\'s bounds '
+                             f'{self.world.bounds}')
+        return tuple(pose)
 
     def _drive_limits(self) -> DriveLimits:
         return DriveLimits(max_linear_speed_mps=self.max_linear_speed_mps,

@@ -87,15 +87,17 @@ class PhysicsWorld:
     new attempt.
     """
 
-    def __init__(self, world: World, dt: float, limits: DriveLimits = DriveLimits()):
+    def __init__(self, world: World, dt: float, limits: DriveLimits = DriveLimits(),
+                 start_time_s: float = 0.0, start_pose=None):
         if not dt > 0.0:
             raise ValueError(f'physics time step must be positive, got {dt}')
         self.world = world
         self.dt = dt  # [s]
         self.limits = limits
+        self.start_time_s = start_time_s  # [s] simulated time at construction
         self.steps = 0
         self.attempt = 1
-        self.attempt_start_s = 0.0
+        self.attempt_start_s = start_time_s
         self.contacts = 0
         self.segments = world.segments(include_bounds=True)  # (N, 4) centre lines [m]
         self.half_thickness_m = world.wall_thickness_m / 2.0
@@ -121,12 +123,12 @@ class PhysicsWorld:
         self.space.add(self.body, self.robot)
         self.space.on_collision(CollisionType.ROBOT, CollisionType.WALL,
                                 begin=self._on_touch, separate=self._on_release)
-        self._place_at_start()
+        self._place_at(world.start if start_pose is None else start_pose)
 
     @property
     def time_s(self) -> float:
-        """Return the simulated time [s] since construction (:meth:`reset` keeps it)."""
-        return self.steps * self.dt
+        """Return the simulated time [s]: start_time_s plus the steps (:meth:`reset` keeps it)."""
+        return self.start_time_s + self.steps * self.dt
 
     @property
     def pose(self) -> np.ndarray:
@@ -209,14 +211,14 @@ class PhysicsWorld:
         """Put the robot back at the start, at rest, start a new attempt; return its number."""
         self._command = (0.0, 0.0, 0.0)
         self._drive = (0.0, 0.0, 0.0)
-        self._place_at_start()
+        self._place_at(self.world.start)
         self.contacts = 0
         self.attempt += 1
         self.attempt_start_s = self.time_s
         return self.attempt
 
-    def _place_at_start(self):
-        x, y, yaw = self.world.start
+    def _place_at(self, pose):
+        x, y, yaw = (float(v) for v in pose)
         self.body.position = (x, y)
         self.body.angle = yaw
         self.body.velocity = (0.0, 0.0)
