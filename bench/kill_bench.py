@@ -47,15 +47,18 @@ import numpy as np
 
 from ehpf_ros.evaluation.experiment import (GROUND_TRUTH_TOPIC, MAP_FRAME, ODOM_RATE_HZ,
                                             REAL_TIME_FACTOR, SCAN_RATE_HZ)
+from ehpf_ros.evaluation.recording import attempt_path
 from ehpf_ros.learning.memory import load_memory
 from ehpf_ros.planning.status import PlannerState
-from ehpf_ros.world.model import load_world, path_length
+from ehpf_ros.world.model import load_world
 
 NODES = ('simulator', 'planner', 'optimiser')
 DOWN_S = 1.0  # [s] wall time a killed node stays down
 KILL_LOCKSTEP_TIMEOUT_S = 2.0  # [s] a scan nobody answers (the planner down) holds time this long
 RUN_WALL_S = 600.0  # [s] wall bound of one run
 SPIN_STEP_S = 0.05  # [s]
+# [m] farther than the robot drives between two ground truth poses (0.5 m/s at 10 Hz, twice)
+MAX_STEP_M = 0.1
 MEMORY_WAIT_S = 15.0  # [s] wall time the optimiser has, after the last end, to record it
 DOMAIN_IDS = range(150, 200)  # DDS domains of these runs
 
@@ -226,7 +229,7 @@ def run_with_kill(node: str, attempt: int, after_s: float, world: str = 'two_wal
                                  else load_world(world).start)
                     system.start('simulator', start_x_m=float(x), start_y_m=float(y),
                                  start_yaw_rad=float(yaw),
-                                 start_time_s=float(max(0.0, recorder.last_odom_s)))
+                                 start_time_s=max(0.0, recorder.last_odom_s) + 1.0 / SCAN_RATE_HZ)
                 else:
                     system.start(node)
         else:
@@ -252,16 +255,18 @@ def run_with_kill(node: str, attempt: int, after_s: float, world: str = 'two_wal
 
 
 def attempt_lengths(odom: list, end_stamps: list[float]) -> list[float]:
-    """Return the true length [m] driven in each attempt, from the ground truth heard."""
-    if not odom:
-        return []
-    stamps = np.array([o[0] for o in odom])
-    points = np.array([o[1:3] for o in odom])
-    lengths, begin = [], -math.inf
-    for end in end_stamps:
-        inside = (stamps > begin) & (stamps <= end)
-        lengths.append(path_length(points[inside]) if inside.sum() > 1 else 0.0)
-        begin = end
+    """
+    Return the true length [m] driven in each attempt, from the ground truth heard.
+
+    A step longer than MAX_STEP_M between two poses is a reset (to the start), not a drive:
+    while a planner waits for its route longer than the lockstep timeout here, time goes on
+    and the reset falls inside the next attempt's stamps.
+    """
+    lengths = []
+    for attempt in range(1, len(end_stamps) + 1):
+        points = attempt_path(odom, attempt, end_stamps)
+        steps = np.linalg.norm(np.diff(points, axis=0), axis=1) if len(points) > 1 else []
+        lengths.append(float(sum(step for step in steps if step <= MAX_STEP_M)))
     return lengths
 
 

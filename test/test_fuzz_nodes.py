@@ -154,6 +154,11 @@ def test_bad_parameters_at_run_time_are_refused_with_a_reason(
             node.destroy_node()
 
 
+def scans_taken(node) -> int:
+    """Return the scans a simulator has taken: published, or lost on purpose (its faults)."""
+    return node.scans_published + node.scan_loss.lost
+
+
 def run_time_fuzz_of_live_parameters(node, live, ros_context, spin_until):
     """Set live parameters to drawn values; the good ones are taken and the node runs on."""
     executor = SingleThreadedExecutor(context=ros_context)
@@ -173,8 +178,8 @@ def run_time_fuzz_of_live_parameters(node, live, ros_context, spin_until):
             setting.low is None or setting.low <= value <= setting.high)
         assert result.successful == fits, (name, value, result)
         assert node.get_parameter(name).value == (value if fits else before)
-        published = node.scans_published
-        assert spin_until(executor, lambda: node.scans_published > published, REPLY_S)
+        taken = scans_taken(node)
+        assert spin_until(executor, lambda: scans_taken(node) > taken, REPLY_S)
 
     try:
         check()

@@ -6,8 +6,8 @@ import numpy as np
 import pytest
 
 from ehpf_ros.sim.physics import (beam_angles, beam_increment, cast_rays, cast_rays_pymunk,
-                                  DriveLimits, Lidar, limit_velocity, PhysicsWorld,
-                                  reported_ranges, WallGeometry, wrap_angle)
+                                  DriveLimits, Lidar, limit_velocity, MessageLoss, Odometer,
+                                  PhysicsWorld, reported_ranges, WallGeometry, wrap_angle)
 from ehpf_ros.world.model import load_world, parse_world, Sensor
 
 HALF = 0.05  # half the wall thickness of the test worlds [m]
@@ -341,3 +341,76 @@ def test_invalid_time_step_is_refused():
     """A non-positive dt is an error, not a frozen world."""
     with pytest.raises(ValueError, match='positive'):
         PhysicsWorld(load_world('two_walls'), 0.0)
+
+
+def test_a_world_started_later_and_elsewhere_goes_on_from_there():
+    """start_time_s and start_pose: time and robot go on from them; a reset goes to the start."""
+    world = box_world(start=(1.0, 1.0, 0.0))
+    physics = PhysicsWorld(world, DT, start_time_s=40.0, start_pose=(3.0, 2.0, 1.0))
+    assert physics.time_s == 40.0 and physics.attempt_start_s == 40.0
+    assert physics.pose == pytest.approx((3.0, 2.0, 1.0))
+    physics.step(10)
+    assert physics.time_s == pytest.approx(40.1)
+    physics.reset()
+    assert physics.pose == pytest.approx((1.0, 1.0, 0.0))
+    assert physics.attempt_start_s == pytest.approx(40.1)
+
+
+def drive_odometer(odometer, steps=1000, speed_mps=0.5, turn_radps=0.0):
+    """Count a drive of ``steps`` of DT on a unicycle arc; return the true and estimated pose."""
+    pose = np.array([1.0, 1.0, 0.3])
+    for _ in range(steps):
+        after = pose + DT * np.array([speed_mps * math.cos(pose[2]),
+                                      speed_mps * math.sin(pose[2]), turn_radps])
+        after[2] = wrap_angle(after[2])
+        odometer.advance(pose, after)
+        pose = after
+    return pose, odometer.estimate(pose)
+
+
+def test_an_odometer_without_errors_is_the_truth_bit_for_bit():
+    """No drift, no noise: the estimate and the reading are the true pose, exactly."""
+    odometer = Odometer(seed=3)
+    truth, estimate = drive_odometer(odometer, turn_radps=0.4)
+    np.testing.assert_array_equal(estimate, truth)
+    np.testing.assert_array_equal(odometer.reading(truth), truth)
+
+
+def test_odometer_scale_error_and_heading_drift_are_those_asked():
+    """A straight 5 m: 2 % too far along the heading; 0.01 rad/m turns the heading 0.05 rad."""
+    truth, estimate = drive_odometer(Odometer(scale_error=0.02))
+    start = np.array([1.0, 1.0])
+    assert np.linalg.norm(estimate[:2] - start) == pytest.approx(
+        1.02 * np.linalg.norm(truth[:2] - start), rel=1e-9)
+    assert estimate[2] == pytest.approx(truth[2], abs=1e-12)
+    truth, estimate = drive_odometer(Odometer(yaw_drift_rad_per_m=0.01))
+    assert wrap_angle(estimate[2] - truth[2]) == pytest.approx(0.05, rel=1e-6)
+    odometer = Odometer(yaw_drift_rad_per_m=0.01)
+    drive_odometer(odometer)
+    odometer.relocalise((2.0, 3.0, 0.5))
+    assert odometer.estimate(np.zeros(3)) == pytest.approx((2.0, 3.0, 0.5))
+
+
+def test_odometer_noise_is_white_seeded_and_of_the_asked_sigma():
+    """Readings scatter round the estimate by sigma, do not accumulate, repeat with the seed."""
+    pose = np.array([2.0, 3.0, 0.0])
+    first, again = (Odometer(seed=5, noise_std_m=0.03, noise_std_rad=0.01).reading(pose)
+                    for _ in range(2))
+    odometer = Odometer(seed=5, noise_std_m=0.03, noise_std_rad=0.01)
+    many = np.array([odometer.reading(pose) for _ in range(4000)])
+    assert np.std(many[:, 0]) == pytest.approx(0.03, rel=0.05)
+    assert np.std(many[:, 2]) == pytest.approx(0.01, rel=0.05)
+    assert np.mean(many[-1000:, :2], axis=0) == pytest.approx(pose[:2], abs=0.005)
+    np.testing.assert_array_equal(first, again)  # the same seed, the same draw
+    assert not np.array_equal(first, many[1])
+
+
+def test_message_loss_drops_the_asked_share_from_a_seeded_stream():
+    """A fifth lost over 10 000 messages; the same seed loses the same messages."""
+    again = MessageLoss(seed=7, probability=0.2)
+    loss = MessageLoss(seed=7, probability=0.2)
+    lost = [loss.drop() for _ in range(10000)]
+    assert loss.lost == sum(lost)
+    assert sum(lost) / len(lost) == pytest.approx(0.2, abs=0.015)
+    assert [again.drop() for _ in range(10000)] == lost
+    assert not any(MessageLoss(seed=7).drop() for _ in range(1000))

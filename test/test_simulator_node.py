@@ -367,3 +367,66 @@ def test_started_with_use_sim_time_it_still_makes_time(rig, spin_until):
     _, probe, executor = rig(use_sim_time=True, real_time_factor=5.0)
     assert spin_until(executor, lambda: probe.has_scans(5), WAIT_S)
     np.testing.assert_allclose(probe.scan_times()[:5], [0.0, 0.1, 0.2, 0.3, 0.4], atol=1e-9)
+
+
+def test_lost_scans_are_never_published_and_lockstep_goes_on_without_them(rig, spin_until):
+    """A third lost in lockstep: fewer scans than scan instants, no wait on the lost ones."""
+    simulator, probe, executor = rig(answer=forward(), lockstep=True, real_time_factor=50.0,
+                                     lockstep_timeout_s=3600.0, scan_loss_probability=0.3,
+                                     seed=4)
+    assert spin_until(executor, lambda: len(probe.scans) >= 40, WAIT_S)
+    taken = simulator.scans_published + simulator.scan_loss.lost
+    assert simulator.scan_loss.lost > 0 and simulator.scans_published >= 40
+    assert simulator.scan_loss.lost == pytest.approx(0.3 * taken, abs=4 * math.sqrt(taken))
+    # Every scan instant got its odometry, the lost scans' too; the scans' stamps skip them.
+    scan_period = 1.0 / 10.0
+    gaps = np.diff(probe.scan_times())
+    assert np.all(gaps >= scan_period - 1e-9) and np.any(gaps > 1.5 * scan_period)
+
+
+def test_lost_cmd_vel_are_not_obeyed(rig, spin_until):
+    """Every cmd_vel lost: the robot never moves, though lockstep takes them as answers."""
+    simulator, probe, executor = rig(answer=forward(0.5), lockstep=True, real_time_factor=50.0,
+                                     cmd_vel_loss_probability=1.0)
+    assert spin_until(executor, lambda: probe.has_scans(20), WAIT_S)
+    assert simulator.cmd_loss.lost >= 19
+    truth = conv.pose_from_odometry(probe.truths[-1])
+    assert truth == pytest.approx(load_world('two_walls').start[:3], abs=1e-9)
+
+
+def test_estimated_odometry_is_the_truth_without_faults_and_drifts_with_them(
+        ros_context, ros_namespace, spin_until):
+    """estimated/odom: the ground truth bit for bit when clean; off by the drift when not."""
+    executor = SingleThreadedExecutor(context=ros_context)
+    nodes = []
+    try:
+        ends = {}
+        for drift in (0.0, 0.05):
+            namespace = f'{ros_namespace}_{len(nodes)}'
+            probe = Probe(ros_context, namespace, forward(0.5))
+            estimates = []
+            probe.create_subscription(Odometry, 'estimated/odom', estimates.append, 1000)
+            simulator = Simulator(context=ros_context, namespace=namespace, parameter_overrides=[
+                Parameter('lockstep', value=True), Parameter('real_time_factor', value=50.0),
+                Parameter('odom_scale_error', value=drift)])
+            nodes += [probe, simulator]
+            executor.add_node(probe)
+            executor.add_node(simulator)
+            assert spin_until(executor, lambda: probe.has_scans(30) and len(estimates) >= 30,
+                              WAIT_S)
+            stamp = conv.seconds_from_stamp(estimates[29].header.stamp)
+            truth = probe.odom_at(stamp, truth=True)
+            ends[drift] = (conv.pose_from_odometry(estimates[29]), conv.pose_from_odometry(truth))
+            executor.remove_node(probe)
+            executor.remove_node(simulator)
+        estimate, truth = ends[0.0]
+        np.testing.assert_array_equal(estimate, truth)
+        estimate, truth = ends[0.05]
+        start = np.array(load_world('two_walls').start[:2])
+        driven = np.linalg.norm(truth[:2] - start)
+        assert driven > 0.5
+        assert np.linalg.norm(estimate[:2] - start) == pytest.approx(1.05 * driven, rel=0.02)
+    finally:
+        executor.shutdown()
+        for node in nodes:
+            node.destroy_node()

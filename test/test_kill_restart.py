@@ -1,0 +1,52 @@
+"""
+kill -9 of each node in the middle of attempt 1, restarted by bench/kill_bench.py's supervisor.
+
+The three nodes run as separate processes, as their console scripts run them, on this run's DDS
+domain. Each test kills one node 5 simulated seconds into attempt 1 of 2 and starts it again
+(the planner for the attempts left, the simulator where the world stood, the optimiser as it
+was). Whatever is lost, the run must complete: both attempts at the goal, no contact, the memory
+file loading at the kill and at the end with both attempts in it, and attempt 2 within the
+explore budget of attempt 1, the planner's own promise, kill or no kill.
+"""
+
+import importlib.util
+from pathlib import Path
+import sys
+
+import pytest
+
+from ehpf_ros.nodes.planner import SETTINGS as PLANNER_SETTINGS
+from ehpf_ros.planning.status import PlannerState
+
+pytestmark = [pytest.mark.ros, pytest.mark.slow]
+
+BENCH = Path(__file__).resolve().parent.parent / 'bench' / 'kill_bench.py'
+ATTEMPTS = 2
+KILL_AFTER_S = 5.0  # [s] simulated time into attempt 1
+WALL_BOUND_S = 300.0  # [s] a run that has not completed by then has failed
+BUDGET = PLANNER_SETTINGS['explore_budget'].default
+
+
+@pytest.fixture(scope='module')
+def kill_bench():
+    """Load bench/kill_bench.py as a module (bench/ is no package)."""
+    spec = importlib.util.spec_from_file_location('kill_bench', BENCH)
+    module = importlib.util.module_from_spec(spec)
+    sys.modules['kill_bench'] = module  # its dataclass looks itself up there
+    spec.loader.exec_module(module)
+    return module
+
+
+@pytest.mark.parametrize('node', ['simulator', 'planner', 'optimiser'])
+def test_a_killed_node_restarted_mid_attempt_loses_no_attempt(kill_bench, tmp_path, node):
+    """SIGKILL mid-attempt, restart: both attempts reach the goal, the memory always loads."""
+    run = kill_bench.run_with_kill(node, 1, KILL_AFTER_S, 'two_walls', ATTEMPTS,
+                                   folder=tmp_path, wall_bound_s=WALL_BOUND_S)
+    print('\n' + kill_bench.run_line(run))
+    assert run.killed, run.message
+    assert [(k, state) for k, state, _ in run.ends] == [
+        (k, PlannerState.GOAL_REACHED) for k in range(1, ATTEMPTS + 1)], run.message
+    assert run.collisions == 0
+    assert run.memory_at_kill_ok, run.memory_at_kill
+    assert run.memory_at_end_ok and run.memory_attempts == ATTEMPTS, run.message
+    assert run.lengths_m[1] <= (1.0 + BUDGET) * run.lengths_m[0]
