@@ -54,7 +54,8 @@ from ehpf_ros.world.model import load_world
 
 NODES = ('simulator', 'planner', 'optimiser')
 DOWN_S = 1.0  # [s] wall time a killed node stays down
-KILL_LOCKSTEP_TIMEOUT_S = 2.0  # [s] a scan nobody answers (the planner down) holds time this long
+KILL_LOCKSTEP_TIMEOUT_S = 10.0  # [s] a scan nobody answers holds time this long: the planner
+#                               down costs that once, and between attempts it outlasts evolution
 RUN_WALL_S = 600.0  # [s] wall bound of one run
 SPIN_STEP_S = 0.05  # [s]
 # [m] farther than the robot drives between two ground truth poses (0.5 m/s at 10 Hz, twice)
