@@ -70,6 +70,7 @@ class KillRun:
 
     node: str
     attempt: int  # the attempt the kill came in
+    attempts: int  # planned in all
     after_s: float  # simulated seconds into that attempt
     ends: list = field(default_factory=list)  # (attempt, state, stamp [s]) of every attempt end
     lengths_m: list = field(default_factory=list)  # true length driven per attempt
@@ -85,14 +86,16 @@ class KillRun:
 
     @property
     def completed(self) -> bool:
-        """Whether every attempt ended at the goal."""
-        return bool(self.ends) and all(s is PlannerState.GOAL_REACHED for _, s, _ in self.ends)
+        """Whether every planned attempt ended at the goal."""
+        return len(self.ends) == self.attempts and all(
+            s is PlannerState.GOAL_REACHED for _, s, _ in self.ends)
 
 
 def node_command(node: str, namespace: str, parameters: dict, remap_odom: bool) -> list[str]:
     """Return the command line that runs one node as its console script does."""
+    # Info: each node's log file says what it did, for a run that goes wrong.
     command = [sys.executable, '-m', f'ehpf_ros.nodes.{node}', '--ros-args', '-r',
-               f'__ns:={namespace}', '-r', f'/clock:={namespace}/clock', '--log-level', 'warn']
+               f'__ns:={namespace}', '-r', f'/clock:={namespace}/clock', '--log-level', 'info']
     if remap_odom:
         command += ['-r', f'odom:={GROUND_TRUTH_TOPIC}']
     for name, value in parameters.items():
@@ -180,7 +183,7 @@ def run_with_kill(node: str, attempt: int, after_s: float, world: str = 'two_wal
     folder = Path(folder or tempfile.mkdtemp(prefix='ehpf_kill_'))
     folder.mkdir(parents=True, exist_ok=True)
     world_name = load_world(world).name
-    run = KillRun(node, attempt, after_s)
+    run = KillRun(node, attempt, attempts, after_s)
     system = System(world, attempts, folder, seed, mode)
     context = Context()
     rclpy.init(args=['kill_bench', '--ros-args', '--log-level', 'warn'], context=context)
