@@ -10,9 +10,8 @@ SIGKILL; the supervisor checks that the memory file on disk loads (a copy, with
 :func:`ehpf_ros.learning.memory.load_memory`), waits DOWN_S and starts the node again:
 
 * the optimiser with the same parameters (it loads its memory file);
-* the planner for the attempts not yet ended (a planner counts its attempts from 1, so the
-  supervisor numbers the restarted one's attempts on from those already ended); the attempt
-  in progress goes on from where the robot stands;
+* the planner with ``first_attempt`` the attempt in progress, which goes on from where the robot
+  stands (as an attempt without a route: the known way, once an attempt has reached the goal);
 * the simulator from where the world was: the robot's true pose and the simulated time of the
   last ground truth heard (``start_x_m``, ``start_y_m``, ``start_yaw_rad``, ``start_time_s``),
   as a robot's driver that restarts finds its robot where it stopped, and its clock on.
@@ -190,7 +189,6 @@ def run_with_kill(node: str, attempt: int, after_s: float, world: str = 'two_wal
     executor = SingleThreadedExecutor(context=context)
     recorder = Recorder(context=context, namespace=system.namespace)
     executor.add_node(recorder)
-    offset = 0  # attempts ended before the running planner started
     seen = 0
     collisions_before = 0  # contacts counted by simulators killed before
     try:
@@ -204,7 +202,7 @@ def run_with_kill(node: str, attempt: int, after_s: float, world: str = 'two_wal
             while seen < len(statuses):
                 status, _ = statuses[seen]
                 seen += 1
-                number = status.attempt + offset
+                number = status.attempt
                 if status.state.ends_attempt and number == len(run.ends) + 1:
                     run.ends.append((number, status.state, status.stamp_s))
                 finished |= status.state is PlannerState.FINISHED
@@ -225,8 +223,7 @@ def run_with_kill(node: str, attempt: int, after_s: float, world: str = 'two_wal
                 while time.monotonic() < pause_until:
                     executor.spin_once(timeout_sec=SPIN_STEP_S)
                 if node == 'planner':
-                    offset = len(run.ends)
-                    system.start('planner', attempts=attempts - offset)
+                    system.start('planner', first_attempt=len(run.ends) + 1)
                 elif node == 'simulator':
                     collisions_before += (recorder.recording.collisions or [0])[-1]
                     x, y, yaw = (recorder.recording.odom[-1][1:] if recorder.recording.odom

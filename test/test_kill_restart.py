@@ -1,12 +1,13 @@
 """
-kill -9 of each node in the middle of attempt 1, restarted by bench/kill_bench.py's supervisor.
+kill -9 of each node in the middle of an attempt, restarted by bench/kill_bench.py's supervisor.
 
 The three nodes run as separate processes, as their console scripts run them, on this run's DDS
-domain. Each test kills one node 5 simulated seconds into attempt 1 of 2 and starts it again
-(the planner for the attempts left, the simulator where the world stood, the optimiser as it
-was). Whatever is lost, the run must complete: both attempts at the goal, no contact, the memory
-file loading at the kill and at the end with both attempts in it, and attempt 2 within the
-explore budget of attempt 1, the planner's own promise, kill or no kill.
+domain. Each test kills one node 5 simulated seconds into an attempt of 2 (the planner in
+attempt 2, where it must go on counting from 2, the others in attempt 1) and starts it again
+(the planner at that attempt, the simulator where the world stood, the optimiser as it was).
+Whatever is lost, the run must complete: both attempts at the goal, no contact, the memory file
+loading at the kill and at the end with both attempts in it, and attempt 2 within the explore
+budget of attempt 1, the planner's own promise, kill or no kill.
 """
 
 import importlib.util
@@ -22,7 +23,7 @@ pytestmark = [pytest.mark.ros, pytest.mark.slow]
 
 BENCH = Path(__file__).resolve().parent.parent / 'bench' / 'kill_bench.py'
 ATTEMPTS = 2
-KILL_AFTER_S = 5.0  # [s] simulated time into attempt 1
+KILL_AFTER_S = 5.0  # [s] simulated time into the attempt
 WALL_BOUND_S = 300.0  # [s] a run that has not completed by then has failed
 BUDGET = PLANNER_SETTINGS['explore_budget'].default
 
@@ -37,10 +38,11 @@ def kill_bench():
     return module
 
 
-@pytest.mark.parametrize('node', ['simulator', 'planner', 'optimiser'])
-def test_a_killed_node_restarted_mid_attempt_loses_no_attempt(kill_bench, tmp_path, node):
+@pytest.mark.parametrize('node, attempt', [('simulator', 1), ('planner', 2), ('optimiser', 1)])
+def test_a_killed_node_restarted_mid_attempt_loses_no_attempt(kill_bench, tmp_path, node,
+                                                              attempt):
     """SIGKILL mid-attempt, restart: both attempts reach the goal, the memory always loads."""
-    run = kill_bench.run_with_kill(node, 1, KILL_AFTER_S, 'two_walls', ATTEMPTS,
+    run = kill_bench.run_with_kill(node, attempt, KILL_AFTER_S, 'two_walls', ATTEMPTS,
                                    folder=tmp_path, wall_bound_s=WALL_BOUND_S)
     print('\n' + kill_bench.run_line(run))
     assert run.killed, run.message

@@ -99,6 +99,10 @@ SETTINGS = {
     **MOUNT_SETTINGS,
     'attempts': Setting(3, 'attempts in all; after reaching the goal the world is reset and the '
                         'next attempt follows the evolved route', 1, 1000),
+    'first_attempt': Setting(1, 'number of the first attempt this planner runs (at most '
+                             'attempts): a planner restarted in the middle of a run goes on '
+                             'counting from the attempt it takes over, as the optimiser counts '
+                             'them', 1, 1000),
     'lockstep': Setting(False, 'the simulator runs lockstep: take the scans reliably (it waits '
                         'for the answer to each) and between attempts hold them unanswered so '
                         'that its time stands still'),
@@ -189,6 +193,11 @@ class Planner(Node):
             hard_margin_m=value['hard_margin_m'], check_margin_m=value['check_margin_m'],
             explore_budget=value['explore_budget'], max_bets=value['max_bets'])
         self.navigator = Navigator(RobotModel.of(self.world), config)
+        if value['first_attempt'] > value['attempts']:
+            raise ValueError(f"parameter first_attempt ({value['first_attempt']}) exceeds "
+                             f"attempts ({value['attempts']})")
+        # Numbering only: the attempt it takes over starts as any attempt without a route does.
+        self.navigator.attempt = value['first_attempt']
         self.phase = Phase.RUNNING
         self.latencies_ms: list[float] = []  # scan arrival -> its cmd_vel, wall [ms]
         # Per scan answered by the navigator: (latency [ms], its StageTimes, planned on it).
