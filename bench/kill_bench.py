@@ -7,7 +7,8 @@ ehpf_ros.nodes.<node>``, as the console scripts run them) with the experiment's 
 of their own; this process records what they publish (the experiment's recorder) and
 supervises. When the chosen attempt has run the chosen simulated seconds, the chosen node gets
 SIGKILL; the supervisor checks that the memory file on disk loads (a copy, with
-:func:`ehpf_ros.learning.memory.load_memory`), waits DOWN_S and starts the node again:
+:func:`ehpf_ros.learning.memory.load_memory`), waits DOWN_S and until it has heard everything
+that was sent (:func:`drain`), and starts the node again:
 
 * the optimiser with the same parameters (it loads its memory file);
 * the planner with ``first_attempt`` the attempt in progress, which goes on from where the robot
@@ -59,6 +60,8 @@ RUN_WALL_S = 600.0  # [s] wall bound of one run
 SPIN_STEP_S = 0.05  # [s]
 # [m] farther than the robot drives between two ground truth poses (0.5 m/s at 10 Hz, twice)
 MAX_STEP_M = 0.1
+QUIET_S = 1.0  # [s] wall time without ground truth after which the killed node has said all
+DRAIN_BOUND_S = 60.0  # [s]
 MEMORY_WAIT_S = 15.0  # [s] wall time the optimiser has, after the last end, to record it
 DOMAIN_IDS = range(150, 200)  # DDS domains of these runs
 
@@ -219,9 +222,9 @@ def run_with_kill(node: str, attempt: int, after_s: float, world: str = 'two_wal
                 run.memory_age_s = age
                 run.memory_at_kill_ok, run.memory_at_kill, _ = check_memory(
                     system.memory_file, world_name, mode)
-                pause_until = time.monotonic() + DOWN_S
-                while time.monotonic() < pause_until:
-                    executor.spin_once(timeout_sec=SPIN_STEP_S)
+                # Only a dead simulator falls silent; the others are down for DOWN_S.
+                drain(executor, recorder.recording.odom if node == 'simulator' else [],
+                      DOWN_S)
                 if node == 'planner':
                     system.start('planner', first_attempt=len(run.ends) + 1)
                 elif node == 'simulator':
@@ -253,6 +256,25 @@ def run_with_kill(node: str, attempt: int, after_s: float, world: str = 'two_wal
     run.collisions = collisions_before + (recorder.recording.collisions or [0])[-1]
     run.wall_s = time.monotonic() - started
     return run
+
+
+def drain(executor, heard: list, least_s: float):
+    """
+    Spin for ``least_s``, and on until nothing has been added to ``heard`` for QUIET_S.
+
+    Under load this process takes the ground truth well behind the nodes: the simulator must
+    restart from the last pose and time it published, not from one the recorder had reached
+    (a restart from behind sends the robot back and time backwards).
+    """
+    started = time.monotonic()
+    count, quiet_since = len(heard), started  # an empty list: quiet from the start
+    while time.monotonic() - started < DRAIN_BOUND_S:
+        executor.spin_once(timeout_sec=SPIN_STEP_S)
+        now = time.monotonic()
+        if len(heard) != count:
+            count, quiet_since = len(heard), now
+        if now - started >= least_s and now - quiet_since >= QUIET_S:
+            return
 
 
 def attempt_lengths(odom: list, end_stamps: list[float]) -> list[float]:
