@@ -55,6 +55,9 @@ END_TOLERANCE_M = 0.3  # [m] an attempt the planner ended at the goal must truly
 SUITE_SEED, SUITE_WORLDS = 0, 10  # the first ten of the eval bench's backslide suite
 NAMED_WORLDS = ('two_walls', 'house')
 DOMAIN_IDS = range(150, 200)  # DDS domains of this bench's workers
+# [s] wall time an attempt may take: the bench judges by simulated time (the eval bench's
+# bound); the wall bound only catches a stalled system, and a loaded machine is no stall.
+MAX_ATTEMPT_WALL_S = 3600.0
 
 
 def _odom_noise(sigma):
@@ -137,6 +140,7 @@ def run_fault(task: dict) -> dict:
         run = run_experiment(ExperimentConfig(
             world=task['world_file'], attempts=task['attempts'], out_dir=Path(task['out_dir']),
             seed=task['seed'], quiet=True, max_attempt_sim_s=eval_worlds.MAX_ATTEMPT_SIM_S,
+            max_attempt_wall_s=MAX_ATTEMPT_WALL_S,
             simulator_overrides=overrides(task['fault'], task['level']),
             pose_topic=ESTIMATE_TOPIC))
         results, message = run.results, run.message
