@@ -14,7 +14,7 @@ that was sent (:func:`drain`), and starts the node again:
 * the planner with ``first_attempt`` the attempt in progress, which goes on from where the robot
   stands (as an attempt without a route: the known way, once an attempt has reached the goal);
 * the simulator from where the world was: the robot's true pose and the simulated time of the
-  last ground truth heard (``start_x_m``, ``start_y_m``, ``start_yaw_rad``, ``start_time_s``),
+  last ground truth heard (``start_pose``, ``start_time_s``),
   as a robot's driver that restarts finds its robot where it stopped, and its clock on.
 
 A run completes when every attempt has ended at the goal, within a wall bound; then the
@@ -76,6 +76,7 @@ class KillRun:
     after_s: float  # simulated seconds into that attempt
     ends: list = field(default_factory=list)  # (attempt, state, stamp [s]) of every attempt end
     lengths_m: list = field(default_factory=list)  # true length driven per attempt
+    jumps: list = field(default_factory=list)  # per attempt, true steps beyond MAX_STEP_M
     collisions: int = 0
     killed: bool = False
     memory_at_kill: str = ''  # what load_memory said of the file at the kill
@@ -231,8 +232,7 @@ def run_with_kill(node: str, attempt: int, after_s: float, world: str = 'two_wal
                     collisions_before += (recorder.recording.collisions or [0])[-1]
                     x, y, yaw = (recorder.recording.odom[-1][1:] if recorder.recording.odom
                                  else load_world(world).start)
-                    system.start('simulator', start_x_m=float(x), start_y_m=float(y),
-                                 start_yaw_rad=float(yaw),
+                    system.start('simulator', start_pose=f'{x!r} {y!r} {yaw!r}',
                                  start_time_s=max(0.0, recorder.last_odom_s) + 1.0 / SCAN_RATE_HZ)
                 else:
                     system.start(node)
@@ -252,7 +252,8 @@ def run_with_kill(node: str, attempt: int, after_s: float, world: str = 'two_wal
                                                                       world_name, mode)
     if not run.memory_at_end_ok:
         run.message += f' memory at the end: {message}'
-    run.lengths_m = attempt_lengths(recorder.recording.odom, [e[2] for e in run.ends])
+    run.lengths_m, run.jumps = attempt_lengths(recorder.recording.odom,
+                                               [e[2] for e in run.ends])
     run.collisions = collisions_before + (recorder.recording.collisions or [0])[-1]
     run.wall_s = time.monotonic() - started
     return run
@@ -277,26 +278,28 @@ def drain(executor, heard: list, least_s: float):
             return
 
 
-def attempt_lengths(odom: list, end_stamps: list[float]) -> list[float]:
+def attempt_lengths(odom: list, end_stamps: list[float]) -> tuple[list[float], list[int]]:
     """
-    Return the true length [m] driven in each attempt, from the ground truth heard.
+    Return the true length [m] driven in each attempt, and its jumps, from the ground truth.
 
     A step longer than MAX_STEP_M between two poses is a reset (to the start), not a drive:
     while a planner waits for its route longer than the lockstep timeout here, time goes on
     and the reset falls inside the next attempt's stamps.
     """
-    lengths = []
+    lengths, jumps = [], []
     for attempt in range(1, len(end_stamps) + 1):
         points = attempt_path(odom, attempt, end_stamps)
         steps = np.linalg.norm(np.diff(points, axis=0), axis=1) if len(points) > 1 else []
         lengths.append(float(sum(step for step in steps if step <= MAX_STEP_M)))
-    return lengths
+        jumps.append(sum(step > MAX_STEP_M for step in steps))
+    return lengths, jumps
 
 
 def run_line(run: KillRun) -> str:
     """Return the line printed for one run."""
     cells = ' '.join(f"{k}: {'yes' if s is PlannerState.GOAL_REACHED else 'NO':>3} "
-                     f'{length:5.2f} m' for (k, s, _), length in zip(run.ends, run.lengths_m))
+                     f'{length:5.2f} m' + (f' ({jumps} jumps)' if jumps else '')
+                     for (k, s, _), length, jumps in zip(run.ends, run.lengths_m, run.jumps))
     return (f'kill {run.node:<9} attempt {run.attempt} at {run.after_s:4.1f} s: {cells}  '
             f"coll {run.collisions}  memory at kill {'ok' if run.memory_at_kill_ok else 'BAD'} "
             f'({run.memory_age_s:.1f} s old), at end '

@@ -49,6 +49,7 @@ def test_a_killed_node_restarted_mid_attempt_loses_no_attempt(kill_bench, tmp_pa
     assert [(k, state) for k, state, _ in run.ends] == [
         (k, PlannerState.GOAL_REACHED) for k in range(1, ATTEMPTS + 1)], run.message
     assert run.collisions == 0
+    assert run.jumps[0] == 0  # no reset in attempt 1: a restarted simulator resumes the pose
     assert run.memory_at_kill_ok, run.memory_at_kill
     assert run.memory_at_end_ok and run.memory_attempts == ATTEMPTS, run.message
     assert run.lengths_m[1] <= (1.0 + BUDGET) * run.lengths_m[0]
