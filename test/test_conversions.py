@@ -144,3 +144,12 @@ def test_foreign_diagnostics_are_not_a_status():
     msg = conv.status_message(PlannerStatus(PlannerState.DRIVING, 1, 0.0, 'driving'))
     msg.status[0].name = 'some other node'
     assert conv.status_from_message(msg) is None
+
+
+@pytest.mark.parametrize('yaw', [math.inf, -math.inf, math.nan])
+def test_an_odometry_of_no_finite_yaw_is_built_with_a_nan_orientation(yaw):
+    """A pose of infinite or NaN yaw makes a message (NaN quaternion), not a ValueError."""
+    msg = conv.odometry_message((1.0, 2.0, yaw), (0.0, 0.0, 0.0), 0.5)
+    q = msg.pose.pose.orientation
+    assert math.isnan(q.z) and math.isnan(q.w)
+    assert not np.isfinite(conv.pose_from_odometry(msg)[2])

@@ -58,7 +58,9 @@ def clock_message(seconds: float) -> Clock:
 
 
 def quaternion_from_yaw(yaw: float) -> Quaternion:
-    """Return the quaternion of a rotation by yaw [rad] about z."""
+    """Return the quaternion of a rotation by yaw [rad] about z; NaN in z, w for no finite yaw."""
+    if not math.isfinite(yaw):  # math.sin(inf) raises: an unknown orientation is NaN
+        return Quaternion(x=0.0, y=0.0, z=math.nan, w=math.nan)
     return Quaternion(x=0.0, y=0.0, z=math.sin(yaw / 2.0), w=math.cos(yaw / 2.0))
 
 
