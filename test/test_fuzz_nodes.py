@@ -20,6 +20,7 @@ from pathlib import Path as FilePath
 
 import numpy as np
 import pytest
+from conftest import costly_examples
 from geometry_msgs.msg import PoseStamped, Twist
 from hypothesis import example, given, settings, strategies as st
 from nav_msgs.msg import Odometry, Path
@@ -36,7 +37,7 @@ from ehpf_ros.planning.status import PlannerState
 from ehpf_ros.sim.physics import beam_angles, beam_increment, cast_rays, WallGeometry
 from ehpf_ros.world.model import load_world
 
-ROS_EXAMPLES = max(5, settings.default.max_examples // 10)
+ROS_EXAMPLES = costly_examples(10, 5)
 
 pytestmark = pytest.mark.ros
 
@@ -153,6 +154,11 @@ def test_bad_parameters_at_run_time_are_refused_with_a_reason(
             node.destroy_node()
 
 
+def scans_taken(node) -> int:
+    """Return the scans a simulator has taken: published, or lost on purpose (its faults)."""
+    return node.scans_published + node.scan_loss.lost
+
+
 def run_time_fuzz_of_live_parameters(node, live, ros_context, spin_until):
     """Set live parameters to drawn values; the good ones are taken and the node runs on."""
     executor = SingleThreadedExecutor(context=ros_context)
@@ -172,8 +178,8 @@ def run_time_fuzz_of_live_parameters(node, live, ros_context, spin_until):
             setting.low is None or setting.low <= value <= setting.high)
         assert result.successful == fits, (name, value, result)
         assert node.get_parameter(name).value == (value if fits else before)
-        published = node.scans_published
-        assert spin_until(executor, lambda: node.scans_published > published, REPLY_S)
+        taken = scans_taken(node)
+        assert spin_until(executor, lambda: scans_taken(node) > taken, REPLY_S)
 
     try:
         check()
