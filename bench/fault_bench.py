@@ -47,9 +47,9 @@ import eval_worlds
 import numpy as np
 
 from ehpf_ros.evaluation.experiment import ExperimentConfig, run_experiment
+from ehpf_ros.evaluation.worldgen import backslide_suite, kind_of, write_world
 from ehpf_ros.nodes.simulator import ESTIMATE_TOPIC
 from ehpf_ros.world.model import load_world
-from ehpf_ros.world.worldgen import backslide_suite, kind_of, write_world
 
 END_TOLERANCE_M = 0.3  # [m] an attempt the planner ended at the goal must truly end this near
 SUITE_SEED, SUITE_WORLDS = 0, 10  # the first ten of the eval bench's backslide suite

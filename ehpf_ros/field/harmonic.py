@@ -1,6 +1,7 @@
 """
-The harmonic boundary value problem on a grid: assemble and solve (descent:
-:mod:`ehpf_ros.field.descent`).
+The harmonic boundary value problem on a grid: assemble and solve.
+
+Its descent is :mod:`ehpf_ros.field.descent`'s.
 
 The unknowns are the free cells that are neither source (V = 1) nor sink (V = 0). Each satisfies
 the 5-point discrete Laplace equation ``sum over neighbours (V_n - V_c) = 0``:

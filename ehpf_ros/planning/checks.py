@@ -1,6 +1,5 @@
 """
-What a planner refuses, and why: goals it cannot take, scans and poses it cannot use, goals the
-sensed walls enclose.
+What a planner refuses, and why: goals, scans and poses it cannot use, goals walls enclose.
 
 Each check returns the reason in words (or a verdict) and changes nothing; the navigator decides
 what follows (:mod:`ehpf_ros.planning.navigator`).

@@ -1,6 +1,4 @@
-"""
-One accepted scan as a planner reads it: its returns at once, its local problem on demand.
-"""
+"""One accepted scan as a planner reads it: its returns at once, its local problem on demand."""
 
 from __future__ import annotations
 
