@@ -42,6 +42,9 @@ ROS_EXAMPLES = costly_examples(10, 5)
 pytestmark = pytest.mark.ros
 
 REPLY_S = 10.0  # [s] wall bound of one answer
+# [s] the same after a Path of 100 000 poses, which the planner reads and checks before it
+# answers the next scan (15 to 20 s on a loaded 2-core machine)
+HUGE_REPLY_S = 120.0
 NODES = {'planner': (planner.Planner, planner.SETTINGS),
          'optimiser': (optimiser.Optimiser, optimiser.SETTINGS),
          'simulator': (simulator.Simulator, simulator.SETTINGS)}
@@ -222,7 +225,7 @@ def planner_rig(ros_context, ros_namespace, spin_until):
     assert spin_until(executor, lambda: driver.scan_pub.get_subscription_count() > 0, REPLY_S)
     clock = {'stamp_s': 0.0}
 
-    def play(scan, pose=WORLD.start, goal=None, path=None):
+    def play(scan, pose=WORLD.start, goal=None, path=None, reply_s=REPLY_S):
         clock['stamp_s'] += 0.1
         stamp = clock['stamp_s']
         if goal is not None:
@@ -234,7 +237,7 @@ def planner_rig(ros_context, ros_namespace, spin_until):
         scan.header.stamp = conv.stamp_from_seconds(stamp)
         count = len(driver.twists)
         driver.scan_pub.publish(scan)
-        assert spin_until(executor, lambda: len(driver.twists) > count, REPLY_S), \
+        assert spin_until(executor, lambda: len(driver.twists) > count, reply_s), \
             'the planner did not answer the scan'
         twist = driver.twists[-1]
         assert conv.twist_is_finite(twist), twist
@@ -321,7 +324,8 @@ def test_the_planner_takes_huge_messages(planner_rig):
     assert node.navigator.state is PlannerState.INVALID_INPUT
     assert f'{BIG - 1} ranges for {BIG}' in node.navigator.message
     points = np.column_stack([np.linspace(8.0, 2.0, BIG), np.linspace(7.9, 1.4, BIG)])
-    play(scan_message(clean_ranges_at(WORLD.start)), path=conv.path_message(points, 0.0))
+    play(scan_message(clean_ranges_at(WORLD.start)), path=conv.path_message(points, 0.0),
+         reply_s=HUGE_REPLY_S)
     # A declaration of 63 million beams over the circle is refused, not allocated.
     twist = play(scan_message(big, angle_min=0.0, increment=1e-7,
                               declared=int(2 * math.pi / 1e-7)))

@@ -85,4 +85,4 @@ def test_the_walk_sees_imports_inside_functions():
     """Optional imports inside try blocks and functions count too (tf2_ros, qdldl)."""
     imported = third_party_imports()
     assert 'ehpf_ros/nodes/transforms.py' in imported['tf2_ros']
-    assert 'ehpf_ros/field.py' in imported['qdldl']
+    assert 'ehpf_ros/field/harmonic.py' in imported['qdldl']
