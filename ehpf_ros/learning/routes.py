@@ -23,6 +23,7 @@ from scipy.sparse.csgraph import dijkstra
 
 from ehpf_ros.learning.clearance import CHECK_MARGIN_M, HARD_MARGIN_M, ROUTE_MARGIN_M
 from ehpf_ros.learning.sensed_map import SensedMap
+from ehpf_ros.world.grid import EIGHT_CONNECTED, grid_moves
 
 INFEASIBLE_COST = 1.0e3  # added to the cost of a route that crosses a forbidden cell
 INFEASIBLE_COST_PER_M = 1.0e2  # [1/m] and this per metre of it, so the GA can climb out
@@ -362,25 +363,19 @@ def grid_route(model: RouteCostModel, start: np.ndarray, goal: np.ndarray) -> np
         return None
     if not (passable[tuple(start_cell)] and passable[tuple(goal_cell)]):
         return None
-    price = model.price
+    # Moves one way each: the graph is undirected.
+    moves = grid_moves(rows, cols, EIGHT_CONNECTED)
+    heads, tails = moves.heads[moves.forward], moves.tails[moves.forward]
+    crossed = moves.crossed[moves.forward]
+    open_cell = passable.ravel()
+    # No corner cutting: the two cells beside a diagonal move must be passable too.
+    ok = open_cell[heads] & open_cell[tails] & open_cell[crossed[:, 0]] & open_cell[crossed[:, 1]]
+    heads, tails = heads[ok], tails[ok]
+    price = model.price.ravel()
+    lengths = moves.lengths[moves.forward][ok]
+    weights = 0.5 * lengths * grid.resolution * (price[heads] + price[tails])
+    graph = csr_matrix((weights, (heads, tails)), shape=(rows * cols, rows * cols))
     index = np.arange(rows * cols).reshape(rows, cols)
-    sources, targets, weights = [], [], []
-    for dr, dc in ((0, 1), (1, 0), (1, 1), (1, -1)):
-        here = (slice(0, rows - dr), slice(max(0, -dc), cols - max(0, dc)))
-        there = (slice(dr, rows), slice(max(0, dc), cols + min(0, dc)))
-        both = passable[here] & passable[there]
-        if dr and dc:
-            # No corner cutting: the two cells beside a diagonal move must be passable too.
-            side_a = (slice(0, rows - dr), slice(max(0, dc), cols + min(0, dc)))
-            side_b = (slice(dr, rows), slice(max(0, -dc), cols - max(0, dc)))
-            both &= passable[side_a] & passable[side_b]
-        sources.append(index[here][both])
-        targets.append(index[there][both])
-        weights.append(0.5 * math.hypot(dr, dc) * grid.resolution
-                       * (price[here][both] + price[there][both]))
-    graph = csr_matrix((np.concatenate(weights),
-                        (np.concatenate(sources), np.concatenate(targets))),
-                       shape=(rows * cols, rows * cols))
     source, target = index[tuple(start_cell)], index[tuple(goal_cell)]
     distance, predecessor = dijkstra(graph, directed=False, indices=source,
                                      return_predecessors=True, min_only=False)

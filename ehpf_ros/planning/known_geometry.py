@@ -4,23 +4,23 @@ What the attempt has seen, as a way round it: the returns so far and the cost to
 :class:`KnownGeometry` turns the returns of the attempt's scans (and the outer walls) into a
 coarse grid of blocked cells and the length of the way round them to the goal from any point
 (unknown space counted free; walls seen running out of the range continued,
-:func:`wall_continuations`), with scipy's Dijkstra on 16-connected moves. The projected point's
+:func:`wall_continuations`), with scipy's Dijkstra on 16-connected moves
+(:func:`ehpf_ros.world.grid.grid_moves`: within 2.7 % of the straight length in any direction,
+where 8-connected moves are up to 8 % long and bias the choice by direction). The projected point's
 choice (:mod:`ehpf_ros.planning.projection`) prices its candidates with it.
 """
 
 from __future__ import annotations
 
-import functools
 import math
-from dataclasses import dataclass
 
 import numpy as np
 from scipy import ndimage
-from scipy.sparse import coo_matrix, csr_matrix
+from scipy.sparse import csr_matrix
 from scipy.sparse.csgraph import dijkstra
 
 from ehpf_ros.planning.local_problem import FrontierKind, LocalProblem, near_points
-from ehpf_ros.world.grid import Grid
+from ehpf_ros.world.grid import Grid, grid_moves, SIXTEEN_CONNECTED
 
 KNOWN_RESOLUTION_M = 0.2  # [m/cell] of the grid behind the cost to go round known obstacles
 # Known cells are blocked within max(radius - half a cell, this many cells) of a return: a gap
@@ -34,63 +34,8 @@ WALL_RUN_SPACING_M = 0.025  # [m] between the points that stand for that continu
 OPEN_END_PROBE_M = 0.1  # [m] a wall gone on this far past its last return would have been seen
 WALL_DIRECTION_M = 0.3  # [m] the returns this close to a wall's last one give its direction
 SEALED_COST_M = 1e6  # [m] the cost to go of a candidate that known obstacles seal off
-# Moves of the cost-to-go search (16-connected: within 2.7 % of the straight length in any
-# direction, where 8-connected moves are up to 8 % long and bias the choice by direction).
-MOVES = ((0, 1), (1, 0), (1, 1), (1, -1), (1, 2), (2, 1), (1, -2), (2, -1))
 IMPASSABLE_M = 1e9  # [m] the length given to a move through a blocked cell: never taken
 NEIGHBOURHOOD = np.array([(dr, dc) for dr in (-1, 0, 1) for dc in (-1, 0, 1)])
-
-
-@dataclass(frozen=True)
-class GridMoves:
-    """
-    Every move of :data:`MOVES` on a grid, both ways, and the CSR layout of the graph they make.
-
-    ``heads``, ``tails`` are flat cell indices (E,); ``crossed`` (E, 2) the cells that a move
-    passes between its ends (a diagonal cuts no corner, a knight's move crosses two cells;
-    the head for a straight move); ``lengths`` in cells; ``order`` maps the CSR entries to
-    the moves, so that a graph is built from a new length per move without sorting.
-    """
-
-    heads: np.ndarray
-    tails: np.ndarray
-    crossed: np.ndarray
-    lengths: np.ndarray
-    order: np.ndarray
-    indices: np.ndarray
-    indptr: np.ndarray
-
-
-@functools.lru_cache(maxsize=8)
-def grid_moves(rows: int, cols: int) -> GridMoves:
-    """Return the moves of a grid of this shape (cached: the outer walls fix it per world)."""
-    index = np.arange(rows * cols).reshape(rows, cols)
-    heads, tails, crossed, lengths = [], [], [], []
-    for dr, dc in MOVES:
-        window = (slice(0, rows - dr), slice(max(0, -dc), cols - max(0, dc)))
-
-        def shifted(r, c, window=window):
-            return index[window[0].start + r:window[0].stop + r,
-                         window[1].start + c:window[1].stop + c].ravel()
-
-        if abs(dr) + abs(dc) == 1:
-            between = (shifted(0, 0), shifted(0, 0))
-        elif abs(dr) + abs(dc) == 2:
-            between = (shifted(0, dc), shifted(dr, 0))
-        else:
-            mid = (int(dr / 2), int(dc / 2))
-            between = (shifted(*mid), shifted(dr - mid[0], dc - mid[1]))
-        head, tail = shifted(0, 0), shifted(dr, dc)
-        for a, b in ((head, tail), (tail, head)):
-            heads.append(a)
-            tails.append(b)
-            crossed.append(np.stack(between, axis=1))
-            lengths.append(np.full(len(a), math.hypot(dr, dc)))
-    heads, tails = np.concatenate(heads), np.concatenate(tails)
-    template = coo_matrix((np.arange(1, len(heads) + 1, dtype=float), (heads, tails)),
-                          shape=(rows * cols, rows * cols)).tocsr()
-    return GridMoves(heads, tails, np.concatenate(crossed), np.concatenate(lengths),
-                     template.data.astype(np.int64) - 1, template.indices, template.indptr)
 
 
 class KnownGeometry:
@@ -176,7 +121,7 @@ class KnownGeometry:
             self._distance = self._free_distance = np.full(self.grid.shape, np.inf)
             return self._distance
         free = self.grid.free.ravel()
-        moves = grid_moves(*self.grid.shape)
+        moves = grid_moves(*self.grid.shape, SIXTEEN_CONNECTED)
         passable = (free[moves.heads] & free[moves.tails]
                     & free[moves.crossed[:, 0]] & free[moves.crossed[:, 1]])
         likely = self.likely.ravel()
@@ -217,7 +162,8 @@ class KnownGeometry:
         """Return the cell centres (K, 2) [m] of the steepest descent of the grid path length."""
         distance = self.goal_distance()
         cell = self.grid.cell_of(np.asarray(point, dtype=float))
-        steps = np.array([(dr, dc) for dr, dc in MOVES] + [(-dr, -dc) for dr, dc in MOVES])
+        steps = np.array([(dr, dc) for dr, dc in SIXTEEN_CONNECTED]
+                         + [(-dr, -dc) for dr, dc in SIXTEEN_CONNECTED])
         path = [cell]
         travelled = 0.0
         while travelled < distance_m and self.grid.contains(cell):

@@ -11,12 +11,20 @@ shape (..., 2) holding (x, y) in metres.
 from __future__ import annotations
 
 from dataclasses import dataclass, replace
+import functools
+import math
 
 import numpy as np
+from scipy.sparse import coo_matrix
 
 from ehpf_ros.world.model import point_segment_distance, World
 
 DEFAULT_RESOLUTION = 0.05  # [m/cell], the global planner's default
+# The moves from a cell, one way each as (drow, dcol): to the 8 neighbours, and with the
+# knight's moves to 16 (the longest way a 16-connected path takes is 2.7 % over the straight
+# line, an 8-connected one 8 %).
+EIGHT_CONNECTED = ((0, 1), (1, 0), (1, 1), (1, -1))
+SIXTEEN_CONNECTED = EIGHT_CONNECTED + ((1, 2), (2, 1), (1, -2), (2, -1))
 
 
 @dataclass(frozen=True)
@@ -101,3 +109,59 @@ def world_grid(world: World, resolution: float = DEFAULT_RESOLUTION,
     grid = Grid.covering(world.bounds, resolution)
     half_width = world.wall_thickness_m / 2 + (world.robot_radius_m if inflate_by_robot else 0.0)
     return rasterise_segments(grid, world.segments(include_bounds=True), half_width)
+
+
+@dataclass(frozen=True)
+class GridMoves:
+    """
+    Every move of a move set on a grid, both ways, and the CSR layout of the graph they make.
+
+    ``heads``, ``tails`` are flat cell indices (E,), move by move of the set and for each the
+    moves one way (``forward``) and then back; ``crossed`` (E, 2) the cells that a move passes
+    between its ends (a diagonal cuts no corner, a knight's move crosses two cells; the head for
+    a straight move); ``lengths`` in cells; ``order`` maps the CSR entries of all the moves to
+    them, so that a graph is built from a new length per move without sorting.
+    """
+
+    heads: np.ndarray
+    tails: np.ndarray
+    crossed: np.ndarray
+    lengths: np.ndarray
+    forward: np.ndarray
+    order: np.ndarray
+    indices: np.ndarray
+    indptr: np.ndarray
+
+
+@functools.lru_cache(maxsize=8)
+def grid_moves(rows: int, cols: int, moves=SIXTEEN_CONNECTED) -> GridMoves:
+    """Return the moves of a grid of this shape (cached: the outer walls fix it per world)."""
+    index = np.arange(rows * cols).reshape(rows, cols)
+    heads, tails, crossed, lengths, forward = [], [], [], [], []
+    for dr, dc in moves:
+        window = (slice(0, rows - dr), slice(max(0, -dc), cols - max(0, dc)))
+
+        def shifted(r, c, window=window):
+            return index[window[0].start + r:window[0].stop + r,
+                         window[1].start + c:window[1].stop + c].ravel()
+
+        if abs(dr) + abs(dc) == 1:
+            between = (shifted(0, 0), shifted(0, 0))
+        elif abs(dr) + abs(dc) == 2:
+            between = (shifted(0, dc), shifted(dr, 0))
+        else:
+            mid = (int(dr / 2), int(dc / 2))
+            between = (shifted(*mid), shifted(dr - mid[0], dc - mid[1]))
+        head, tail = shifted(0, 0), shifted(dr, dc)
+        for a, b, one_way in ((head, tail, True), (tail, head, False)):
+            heads.append(a)
+            tails.append(b)
+            crossed.append(np.stack(between, axis=1))
+            lengths.append(np.full(len(a), math.hypot(dr, dc)))
+            forward.append(np.full(len(a), one_way))
+    heads, tails = np.concatenate(heads), np.concatenate(tails)
+    template = coo_matrix((np.arange(1, len(heads) + 1, dtype=float), (heads, tails)),
+                          shape=(rows * cols, rows * cols)).tocsr()
+    return GridMoves(heads, tails, np.concatenate(crossed), np.concatenate(lengths),
+                     np.concatenate(forward), template.data.astype(np.int64) - 1,
+                     template.indices, template.indptr)
