@@ -4,7 +4,7 @@
 import numpy as np
 import pytest
 
-from ehpf_ros.planning.local_planner import HitMemory, plan_on_problem, PlannerConfig, PlanStatus
+from ehpf_ros.planning.local_planner import plan_on_problem, PlannerConfig, PlanStatus
 from ehpf_ros.planning.local_problem import build_local_problem, line_samples
 from ehpf_ros.planning.projection import ProjectionMethod
 from ehpf_ros.planning.robot_model import RobotModel
@@ -142,22 +142,3 @@ def test_an_enclosed_robot_has_no_frontier():
     plan = plan_scan((0, 0, 0), FULL_CIRCLE, ranges_among(box, (0, 0, 0)), (5.0, 0.0))
     assert plan.status is PlanStatus.NO_FRONTIER
     assert plan.projected is None and plan.field is None and plan.segment.shape == (0, 2)
-
-
-def test_hit_memory_keeps_one_point_per_small_cell_in_the_order_seen():
-    """The same wall seen twice is kept once; new points are added in order."""
-    wall = np.stack([np.linspace(0.0, 1.0, 41), np.zeros(41)], axis=1)  # 2.5 cm apart
-    memory = HitMemory()
-    memory.add(wall)
-    assert len(memory) == 41
-    memory.add(wall + 0.001)
-    assert len(memory) == 41 and memory.points == pytest.approx(wall)
-    memory.add(np.zeros((0, 2)))
-    memory.add([[5.0, 5.0]])
-    assert len(memory) == 42 and memory.points[-1] == pytest.approx((5.0, 5.0))
-    rng = np.random.default_rng(5)
-    overlapping = HitMemory()
-    for k in range(6):
-        overlapping.add(rng.uniform(0.0, 0.3, (200, 2)) + 0.1 * k)
-    cells = np.floor(overlapping.points / overlapping.resolution_m).astype(int)
-    assert len(np.unique(cells, axis=0)) == len(overlapping) < 6 * 200

@@ -6,7 +6,7 @@ import math
 import numpy as np
 import pytest
 
-from ehpf_ros.learning.sensed_map import CellState, SensedMap
+from ehpf_ros.learning.sensed_map import CellState, Returns, SensedMap
 from ehpf_ros.sim.physics import beam_angles, cast_rays, WallGeometry
 from ehpf_ros.world.model import parse_world, point_segment_distance
 
@@ -153,3 +153,42 @@ def test_copy_is_independent_and_state_at_reads_outside_as_occupied():
     assert sensed.state[2, 3] == CellState.UNKNOWN and sensed != twin
     values = twin.state_at(np.array([[0.175, 0.125], [-0.1, 0.5], [0.5, 0.5]]))
     assert values.tolist() == [CellState.FREE, CellState.OCCUPIED, CellState.UNKNOWN]
+
+
+def test_returns_keep_one_point_per_small_cell_in_the_order_seen():
+    """The same wall seen twice is kept once; new points are added in order."""
+    wall = np.stack([np.linspace(0.0, 1.0, 41), np.zeros(41)], axis=1)  # 2.5 cm apart
+    memory = Returns()
+    memory.add(wall)
+    assert len(memory) == 41
+    memory.add(wall + 0.001)
+    assert len(memory) == 41 and memory.points == pytest.approx(wall)
+    memory.add(np.zeros((0, 2)))
+    memory.add([[5.0, 5.0]])
+    assert len(memory) == 42 and memory.points[-1] == pytest.approx((5.0, 5.0))
+    rng = np.random.default_rng(5)
+    overlapping = Returns()
+    for k in range(6):
+        overlapping.add(rng.uniform(0.0, 0.3, (200, 2)) + 0.1 * k)
+    cells = np.floor(overlapping.points / overlapping.resolution_m).astype(int)
+    assert len(np.unique(cells, axis=0)) == len(overlapping) < 6 * 200
+
+
+def test_the_map_keeps_the_returns_of_its_scans_through_merge_and_copy():
+    """Every return of a scan lies in an occupied cell and is kept once, to the millimetre."""
+    world = make_world([(4.0, 1.0, 4.0, 5.0), (1.0, 4.5, 3.0, 4.5)])
+    sensed = SensedMap.for_world(world, RESOLUTION)
+    _, hits = scan(world, sensed, (3.0, 3.0))
+    kept = len(sensed.returns)
+    assert 0 < kept <= len(hits)
+    assert np.min(np.linalg.norm(sensed.returns.points[:, None] - hits[None], axis=-1),
+                  axis=1).max() < 1e-9  # the returns themselves, not cell centres
+    assert np.all(sensed.state_at(sensed.returns.points) == CellState.OCCUPIED)
+    scan(world, sensed, (3.0, 3.0))
+    assert len(sensed.returns) == kept  # the same scan again adds nothing
+    other = SensedMap.for_world(world, RESOLUTION)
+    scan(world, other, (2.0, 3.8))
+    twin = sensed.copy()
+    twin.merge(other)
+    assert len(sensed.returns) == kept  # the copy is independent
+    assert kept < len(twin.returns) <= kept + len(other.returns)

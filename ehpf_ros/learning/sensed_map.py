@@ -14,6 +14,11 @@ its border, so the edge counts as an obstacle surface even before it has been se
 *blocked* when that distance is at most robot radius + margin. An occupied cell stands for a
 return somewhere inside it, so distances carry up to half a cell diagonal of discretisation
 error; choose the margin with that in mind.
+
+Beside the cells the map keeps the returns themselves (:class:`Returns`, one per
+:data:`RETURN_RESOLUTION_M` cell, to the millimetre): the planner's look at the known geometry
+(:class:`ehpf_ros.planning.known_geometry.KnownGeometry`) reads walls finer than a cell. They
+are derived from the same scans and are not written to the memory file, which keeps the cells.
 """
 
 from __future__ import annotations
@@ -32,6 +37,7 @@ from ehpf_ros.world.model import World
 from ehpf_ros.world.scan import clean_ranges, sweep
 
 STATE_ENCODING = 'zlib+base64/uint8'  # how :meth:`SensedMap.to_dict` stores the state array
+RETURN_RESOLUTION_M = 0.025  # [m] returns closer than this are kept once (:class:`Returns`)
 
 
 class CellState(IntEnum):
@@ -40,6 +46,49 @@ class CellState(IntEnum):
     UNKNOWN = 0
     FREE = 1
     OCCUPIED = 2
+
+
+class Returns:
+    """
+    The returns of the scans, one per small cell, gathered scan by scan.
+
+    Scans overlap, so most returns fall where earlier ones did: the first return in each
+    ``resolution_m`` cell is kept, in the order seen, so that the record grows with the walls
+    seen, and adding a scan costs what its new returns do, not what all those kept do.
+    """
+
+    def __init__(self, resolution_m: float = RETURN_RESOLUTION_M):
+        self.resolution_m = resolution_m
+        self._cells: set[int] = set()
+        self._chunks: list[np.ndarray] = []
+        self._points: np.ndarray | None = np.zeros((0, 2))
+
+    def add(self, hits):
+        """Keep the returns (K, 2) [m] that fall in a cell with none kept yet."""
+        hits = np.asarray(hits, dtype=float).reshape(-1, 2)
+        if not len(hits):
+            return
+        cells = np.floor(hits / self.resolution_m).astype(np.int64)
+        keys = (cells[:, 0] << 32) + cells[:, 1]  # one integer per cell (|index| < 2**31)
+        new = []
+        for i, key in enumerate(keys.tolist()):
+            if key not in self._cells:
+                self._cells.add(key)
+                new.append(i)
+        if new:
+            self._chunks.append(hits[new])
+            self._points = None
+
+    @property
+    def points(self) -> np.ndarray:
+        """Return the kept returns (H, 2) [m]."""
+        if self._points is None:
+            self._points = np.vstack(self._chunks)
+        return self._points
+
+    def __len__(self) -> int:
+        """Return the number of returns kept."""
+        return len(self._cells)
 
 
 class SensedMap:
@@ -55,6 +104,7 @@ class SensedMap:
         if state.size and int(state.max()) > CellState.OCCUPIED:
             raise ValueError(f'state holds {int(state.max())}, not a CellState')
         self.state = state.astype(np.uint8, copy=True)
+        self.returns = Returns()  # the returns of the scans added, not only their cells
         # Derived from the occupied cells; kept while ``state`` (public) shows the same ones.
         self._cached_occupied: np.ndarray | None = None
         self._distance_cache: np.ndarray | None = None
@@ -88,6 +138,7 @@ class SensedMap:
         cells = self.grid.cell_of(swept.hits)
         cells = cells[self.grid.contains(cells)]
         update[cells[:, 0], cells[:, 1]] = CellState.OCCUPIED
+        self.returns.add(swept.hits)
         return self._raise_to(update)
 
     def merge(self, other: SensedMap) -> int:
@@ -97,6 +148,7 @@ class SensedMap:
                              f'{other.grid.resolution} m from {other.grid.origin} into one of '
                              f'{self.grid.shape} at {self.grid.resolution} m from '
                              f'{self.grid.origin}')
+        self.returns.add(other.returns.points)
         return self._raise_to(other.state)
 
     def _raise_to(self, update: np.ndarray) -> int:
@@ -219,8 +271,10 @@ class SensedMap:
     __hash__ = None  # mutable
 
     def copy(self) -> SensedMap:
-        """Return an independent copy."""
-        return SensedMap(self.grid, self.state)
+        """Return an independent copy, its returns included."""
+        copy = SensedMap(self.grid, self.state)
+        copy.returns.add(self.returns.points)
+        return copy
 
     def to_dict(self) -> dict[str, Any]:
         """Return a JSON-ready dict: geometry as numbers, the state zlib-compressed in base64."""

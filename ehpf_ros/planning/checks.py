@@ -100,7 +100,7 @@ def read_scan(robot: RobotModel, config: PlannerConfig, sensed: SensedMap, stamp
         return Refusal(stamp_s, f'scan at {stamp_s:.3f} s refused: no valid beam among the '
                        f'{len(cleaned)} of the scan (all NaN); stopping')
     view = ScanView(pose, angles_body, ranges, cleaned, range_min_m, robot, config,
-                    recall=sensed.recall)
+                    recall=sensed.recall, known_hits=sensed.returns.points)
     if len(view.hits) == 0:
         nearest = expected_return(robot, pose, view.angles_world, sensed)
         if nearest < robot.sensor.range_m - EXPECTED_RETURN_SLACK_M:

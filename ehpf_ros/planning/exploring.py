@@ -6,8 +6,8 @@ On the first scan, on reaching q_p, when a newly seen return blocks the rest of 
 ``progress_timeout_s`` simulated seconds without progress along it (STUCK: the frontiers near
 that q_p are excluded), the scan's local problem is built, q_p chosen and the local field
 (eq. 3) solved for the segment (:func:`ehpf_ros.planning.local_planner.plan_on_problem`). q_p is
-chosen with the returns of every scan of the attempt so far
-(:class:`ehpf_ros.planning.local_planner.HitMemory`) and the outer walls, so that the way round
+chosen with the returns of every scan so far
+(:attr:`ehpf_ros.learning.sensed_map.SensedMap.returns`) and the outer walls, so that the way round
 what has already been seen counts. On reaching q_p a narrow sensor first turns towards the way
 on round what is known (:func:`ehpf_ros.planning.local_planner.way_on_yaw`).
 
@@ -27,7 +27,7 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
-from ehpf_ros.planning.local_planner import (HitMemory, LocalPlan, plan_on_problem, PlannerConfig,
+from ehpf_ros.planning.local_planner import (LocalPlan, plan_on_problem, PlannerConfig,
                                              PlanStatus, way_on_yaw)
 from ehpf_ros.planning.progress import SegmentTracker
 from ehpf_ros.planning.projection import ProjectionMethod
@@ -75,7 +75,6 @@ class Explorer:
         self.local_fields = 0
         self.fields_before_goal_in_view: int | None = None
         self.turns = 0  # turns by the field of view since the last plan with a way on
-        self.known = HitMemory()  # the returns of this attempt's scans
 
     def replan_reason(self, tracker: SegmentTracker, stamp_s: float, xy, view: ScanView,
                       goal: np.ndarray, waypoint_tolerance_m: float, replan_in_view: bool,
@@ -111,7 +110,7 @@ class Explorer:
         """Return the yaw [rad] a narrow sensor looks along at q_p; None for a full circle."""
         if self.robot.sensor.full_circle:
             return None
-        return way_on_yaw(np.vstack([self.known.points, view.hits]), goal, segment,
+        return way_on_yaw(np.vstack([view.known_hits, view.hits]), goal, segment,
                           self.robot.radius_m, self.robot.bounds)
 
     def plan(self, plans: list[LocalPlan], logs: list, view: ScanView, pose, goal: np.ndarray,
@@ -124,7 +123,7 @@ class Explorer:
 
         def plan_with(excluded_arcs):
             return plan_on_problem(problem, goal, visited, self.planner, excluded_arcs,
-                                   self.known.points, self.robot.bounds)
+                                   view.known_hits, self.robot.bounds)
 
         plan = plan_with(excluded)
         if plan.status is PlanStatus.NO_PATH and plan.projected is not None:
@@ -185,4 +184,4 @@ class Explorer:
         return plan_on_problem(wide_open, goal, visited,
                                replace(self.planner, wall_margin_m=self.hard_margin_m),
                                arcs_near(wide_open, np.array(self.dead_ends), STUCK_RADIUS_M),
-                               self.known.points, self.robot.bounds)
+                               view.known_hits, self.robot.bounds)

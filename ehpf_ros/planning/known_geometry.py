@@ -1,7 +1,7 @@
 """
-What the attempt has seen, as a way round it: the returns so far and the cost to the goal.
+What the scans have shown, as a way round it: the returns so far and the cost to the goal.
 
-:class:`KnownGeometry` turns the returns of the attempt's scans (and the outer walls) into a
+:class:`KnownGeometry` turns the returns of the scans so far (and the outer walls) into a
 coarse grid of blocked cells and the length of the way round them to the goal from any point
 (unknown space counted free; walls seen running out of the range continued,
 :func:`wall_continuations`), with scipy's Dijkstra on 16-connected moves
@@ -40,7 +40,7 @@ NEIGHBOURHOOD = np.array([(dr, dc) for dr in (-1, 0, 1) for dc in (-1, 0, 1)])
 
 class KnownGeometry:
     """
-    The obstacles seen so far this attempt, and the length of the way round them to the goal.
+    The obstacles seen so far, and the length of the way round them to the goal.
 
     Every return of every scan so far is an obstacle point. A cell of a coarse grid
     (:data:`KNOWN_RESOLUTION_M`, coarse so that the search costs about a millisecond) is blocked

@@ -24,7 +24,6 @@ from ehpf_ros.planning.projection import (choose_projected_point, GAConfig, Proj
                                           ProjectionMethod)
 
 RESOLUTION_M = 0.05  # [m/cell] of the local grids
-HIT_MEMORY_RESOLUTION_M = 0.025  # [m] returns of an attempt closer than this are kept once
 
 
 class PlanStatus(Enum):
@@ -151,8 +150,8 @@ def plan_on_problem(problem: LocalProblem, goal_xy, visited_xy=(),
     Plan a segment on a local problem already built: q_p, then the local field and its descent.
 
     ``visited_xy`` are the points already visited this attempt; ``excluded_arcs`` are frontier
-    arcs of this scan not to be chosen; ``known_hits`` are the returns of the earlier scans of
-    this attempt (:class:`HitMemory`), for the look at the known geometry in
+    arcs of this scan not to be chosen; ``known_hits`` are the returns of the earlier scans
+    (:attr:`ehpf_ros.learning.sensed_map.SensedMap.returns`), for the look at the known geometry in
     :func:`ehpf_ros.planning.projection.choose_projected_point`, and ``bounds`` (xmin, ymin,
     xmax, ymax) [m] the outer walls it may assume; ``problem_ms`` is what building the problem
     cost.
@@ -169,50 +168,6 @@ def plan_on_problem(problem: LocalProblem, goal_xy, visited_xy=(),
     status = PlanStatus.SEGMENT if len(segment) >= 2 else PlanStatus.NO_PATH
     return LocalPlan(status, problem, projected, harmonic, segment,
                      StageTimes(problem_ms, projection_ms, field_ms, descent_ms))
-
-
-class HitMemory:
-    """
-    The returns of an attempt's scans, one per small cell, gathered scan by scan.
-
-    Scans overlap, so most returns fall where earlier ones did: the first return in each
-    ``resolution_m`` cell is kept, in the order seen, so that the memory of an attempt grows
-    with the walls it has seen, and adding a scan costs what its new returns do, not what all
-    those kept do.
-    """
-
-    def __init__(self, resolution_m: float = HIT_MEMORY_RESOLUTION_M):
-        self.resolution_m = resolution_m
-        self._cells: set[int] = set()
-        self._chunks: list[np.ndarray] = []
-        self._points: np.ndarray | None = np.zeros((0, 2))
-
-    def add(self, hits):
-        """Keep the returns (K, 2) [m] that fall in a cell with none kept yet."""
-        hits = np.asarray(hits, dtype=float).reshape(-1, 2)
-        if not len(hits):
-            return
-        cells = np.floor(hits / self.resolution_m).astype(np.int64)
-        keys = (cells[:, 0] << 32) + cells[:, 1]  # one integer per cell (|index| < 2**31)
-        new = []
-        for i, key in enumerate(keys.tolist()):
-            if key not in self._cells:
-                self._cells.add(key)
-                new.append(i)
-        if new:
-            self._chunks.append(hits[new])
-            self._points = None
-
-    @property
-    def points(self) -> np.ndarray:
-        """Return the kept returns (H, 2) [m]."""
-        if self._points is None:
-            self._points = np.vstack(self._chunks)
-        return self._points
-
-    def __len__(self) -> int:
-        """Return the number of returns kept."""
-        return len(self._cells)
 
 
 def way_on_yaw(known_hits, goal_xy, segment: np.ndarray, robot_radius_m: float,

@@ -323,7 +323,6 @@ class Navigator:
             return step
         self.path.add(pose[:2])
         self.driver.drive(step, stamp_s, pose, view)
-        self.explorer.known.add(view.hits)
         self.scans_used += 1
         self.problems_built += view.built
         # The scan's own reading, and the local problem if this step needed one.

@@ -22,7 +22,7 @@ module, so each GA seeds it from :attr:`GAConfig.seed` and restores its state af
 Points already visited count against a candidate (:func:`visited_penalty`), added to both
 fitness functions, so that the robot does not oscillate between two frontiers.
 
-Given the returns of the attempt's earlier scans, the choice also looks at the known geometry
+Given the returns of the earlier scans, the choice also looks at the known geometry
 (:class:`ehpf_ros.planning.known_geometry.KnownGeometry`): the second term of eqs. 5 and 6 becomes
 the length of the way round what is known (unknown space counted free, walls seen running out of
 the range continued,
@@ -338,9 +338,9 @@ def choose_projected_point(problem: LocalProblem, goal_xy, visited_xy, config: G
 
     ``visited_xy`` (V, 2) are points already visited this attempt (scan positions, earlier
     q_p); ``excluded_arcs`` are indices into ``problem.arcs`` not to be chosen (a frontier that
-    brought no progress). ``known_hits`` (H, 2), the returns of the earlier scans of this
-    attempt, turn on the look at the known geometry (:class:`KnownGeometry`, with this scan's
-    hits added): the second term of eqs. 5 and 6 becomes the way round the known obstacles
+    brought no progress). ``known_hits`` (H, 2), the returns of the earlier scans
+    (:attr:`ehpf_ros.learning.sensed_map.SensedMap.returns`), turn on the look at the known
+    geometry (:class:`KnownGeometry`, with this scan's hits added): the second term of eqs. 5 and 6 becomes the way round the known obstacles
     instead of the straight distance, and the line of sight is taken only where its straight
     way on to the goal is clear of them. None keeps the paper's purely local choice.
     ``bounds`` (xmin, ymin, xmax, ymax) [m] are the outer walls, known before any scan.

@@ -38,9 +38,11 @@ class ScanView:
 
     def __init__(self, pose, angles_body: np.ndarray, ranges: np.ndarray, cleaned: np.ndarray,
                  range_min_m: float, robot: RobotModel, config: PlannerConfig,
-                 recall: Recall | None = None):
+                 recall: Recall | None = None, known_hits: np.ndarray | None = None):
         self.pose = pose
         self.recall = recall  # what earlier scans showed (build_local_problem)
+        # (H, 2) [m] the returns of the earlier scans (SensedMap.returns)
+        self.known_hits = np.zeros((0, 2)) if known_hits is None else known_hits
         self.robot_xy = np.array(pose[:2], dtype=float)
         self.angles_world = angles_body + pose[2]
         self.cleaned = cleaned
