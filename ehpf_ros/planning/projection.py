@@ -340,9 +340,10 @@ def choose_projected_point(problem: LocalProblem, goal_xy, visited_xy, config: G
     q_p); ``excluded_arcs`` are indices into ``problem.arcs`` not to be chosen (a frontier that
     brought no progress). ``known_hits`` (H, 2), the returns of the earlier scans
     (:attr:`ehpf_ros.learning.sensed_map.SensedMap.returns`), turn on the look at the known
-    geometry (:class:`KnownGeometry`, with this scan's hits added): the second term of eqs. 5 and 6 becomes the way round the known obstacles
-    instead of the straight distance, and the line of sight is taken only where its straight
-    way on to the goal is clear of them. None keeps the paper's purely local choice.
+    geometry (:class:`KnownGeometry`, with this scan's hits added): the second term of eqs. 5
+    and 6 becomes the way round the known obstacles instead of the straight distance, and the
+    line of sight is taken only where its straight way on to the goal is clear of them. None
+    keeps the paper's purely local choice.
     ``bounds`` (xmin, ymin, xmax, ymax) [m] are the outer walls, known before any scan.
     """
     robot = problem.robot_xy
