@@ -169,7 +169,7 @@ def test_second_attempt_follows_a_published_route(rig, spin_until):
     # A route answering another attempt end (an earlier run's, remembered) is not this one's.
     watcher.route_pub.publish(conv.path_message(route[::-1], first_end.stamp_s + 50.0))
     spin_until(executor, lambda: False, 1.0)
-    assert planner.phase is Phase.WAITING_FOR_ROUTE
+    assert planner.handover.phase is Phase.WAITING_FOR_ROUTE
     watcher.route_pub.publish(conv.path_message(route, first_end.stamp_s))
     assert spin_until(executor, lambda: PlannerState.FINISHED in watcher.states(), WAIT_S)
     spin_until(executor, lambda: False, 0.3)
@@ -327,7 +327,7 @@ def test_a_scan_ahead_of_the_odometry_waits_for_it(rig, spin_until):
     spin_until(executor, lambda: len(planner.poses) == 1, REPLY_S)
     count = len(watcher.twists)
     watcher.scan_pub.publish(scan_message(world, world.start, 1.0))
-    spin_until(executor, lambda: planner._pending is not None, REPLY_S)
+    spin_until(executor, lambda: planner.matcher.pending is not None, REPLY_S)
     assert len(watcher.twists) == count  # held: no odometry at or after 1.0 s yet
     waited_from = time.monotonic()
     twist = answer(watcher, executor, spin_until,

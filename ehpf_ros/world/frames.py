@@ -14,6 +14,7 @@ import math
 import numpy as np
 
 from ehpf_ros.world.model import Sensor, wrap_angle
+from ehpf_ros.world.scan import clean_ranges, fill_invalid_returns
 
 IDENTITY = (0.0, 0.0, 0.0)
 FULL_CIRCLE_SLACK_RAD = 1e-4  # [rad] a scan spanning 2 pi less this is a full circle
@@ -80,3 +81,24 @@ def sensor_of_scan(world_sensor: Sensor, increment_rad: float, beams: int, range
     range_m = min(world_sensor.range_m, float(range_max_m)) - math.hypot(float(mount[0]),
                                                                          float(mount[1]))
     return Sensor(range_m=range_m, fov_rad=fov, beams=int(beams))
+
+
+def scan_at_base(angles: np.ndarray, ranges: np.ndarray, range_limits: tuple[float, float],
+                 increment_rad: float, mount, world_sensor: Sensor,
+                 robot_radius_m: float) -> tuple[np.ndarray, np.ndarray, Sensor]:
+    """
+    Return a scan's beam angles and ranges as seen from the base, and the sensor they show.
+
+    The scan's own geometry (``angles`` [rad] in its frame, ``range_limits`` (min, max) [m]),
+    cleaned (REP 117) within the smaller of its range and the world file's, short runs of
+    invalid beams between close returns filled in (:func:`fill_invalid_returns`, gaps up to the
+    robot's diameter), then moved to the base frame by the sensor's ``mount``
+    (:func:`scan_in_base_frame`); the sensor is :func:`sensor_of_scan`'s.
+    """
+    range_min, range_max = range_limits
+    sensor_range = min(world_sensor.range_m, range_max)
+    ranges = fill_invalid_returns(angles, clean_ranges(ranges, range_min, sensor_range),
+                                  2.0 * robot_radius_m)
+    angles, ranges, _ = scan_in_base_frame(angles, ranges, mount, sensor_range)
+    sensor = sensor_of_scan(world_sensor, increment_rad, len(ranges), range_max, mount)
+    return angles, ranges, sensor
