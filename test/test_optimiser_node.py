@@ -27,7 +27,8 @@ from ehpf_ros.learning.memory import load_memory, Memory, save_memory
 from ehpf_ros.learning.routes import Mode, resample, route_is_safe
 from ehpf_ros.learning.sensed_map import SensedMap
 from ehpf_ros.nodes import conversions as conv, optimiser as optimiser_module
-from ehpf_ros.nodes.optimiser import EVOLVING, LATCHED, Optimiser, SCANS_WAITING
+from ehpf_ros.nodes.memory_keeper import EVOLVING
+from ehpf_ros.nodes.optimiser import LATCHED, Optimiser, SCANS_WAITING
 from ehpf_ros.nodes.qos import SENSOR_SOURCE
 from ehpf_ros.planning.status import PlannerState, PlannerStatus
 from ehpf_ros.sim.physics import beam_increment, Lidar, WallGeometry

@@ -31,21 +31,15 @@ subscription is best effort, as REP 2003 has sensor subscribers take it, so that
 driver is heard too (a reliable subscription would match none). A map of many overlapping scans
 needs no particular one: what only a lost scan saw stays unknown until another scan sees it.
 
-The memory's ``status`` text records the last attempt end handled, as ``<state> attempt <k> at
-<stamp> s`` (followed by ``, evolving its route`` until that route is evolved): a status for
-attempt k or earlier at that stamp or later repeats it; one with an earlier stamp or a lower
-attempt number means a new run (the whole system restarted), whose attempts are added to the
-same memory.
+The memory's status text is :mod:`ehpf_ros.nodes.memory_keeper`'s.
 """
 
 from __future__ import annotations
 
 import os
-import re
 import sys
 import time
 from pathlib import Path as FilePath
-from typing import NamedTuple
 
 from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import PoseArray
@@ -55,14 +49,15 @@ from rclpy.clock import Clock as RosClock, ClockType
 from rclpy.node import Node
 from sensor_msgs.msg import LaserScan
 
-from ehpf_ros.learning.clearance import CHECK_MARGIN_M
 from ehpf_ros.learning.evolution import Attempt, evolve_route, EvolvedRoute, NoSafeRouteError
-from ehpf_ros.learning.memory import load_memory, Memory, move_aside, save_memory
-from ehpf_ros.learning.routes import EvolutionSettings, Mode, route_is_safe
+from ehpf_ros.learning.routes import Mode, route_is_safe
 from ehpf_ros.learning.sensed_map import SensedMap
 from ehpf_ros.nodes import conversions
-from ehpf_ros.nodes.parameters import declare_settings, MOUNT_SETTINGS, Setting
-from ehpf_ros.nodes.pose_buffer import MAX_EXTRAPOLATION_S, PoseBuffer
+from ehpf_ros.nodes.memory_keeper import (MemoryKeeper, NANOSECONDS_PER_SECOND,
+                                          parse_status_record, status_record)
+from ehpf_ros.nodes.optimiser_parameters import default_memory_file, evolution_settings, SETTINGS
+from ehpf_ros.nodes.parameters import declare_settings
+from ehpf_ros.nodes.pose_buffer import PoseBuffer
 from ehpf_ros.nodes.qos import LATCHED, sensor_stream
 from ehpf_ros.nodes.runner import run
 from ehpf_ros.nodes.transforms import SensorMount
@@ -71,108 +66,14 @@ from ehpf_ros.world.frames import compose
 from ehpf_ros.world.model import load_world, path_length
 from ehpf_ros.world.scan import clean_ranges, fill_invalid_returns
 
-DEFAULT_MEMORY_FILE = '~/.ros/ehpf_ros/optimiser_{world}_{mode}.json'
 # Scans (and odoms) queued per subscription while a route is evolved: 5 s at 10 Hz; beyond
 # that the oldest are dropped.
 SCAN_QUEUE_DEPTH = 50
 SCANS_WAITING = 50  # scans kept while no odometry at or after their stamp has arrived
 WARN_EVERY_S = 5.0  # [s] throttle of repeated warnings
-NANOSECONDS_PER_SECOND = 1_000_000_000
 # Best effort (the module docstring says why), with a deeper queue than a sensor's.
 SENSOR_STREAM = sensor_stream(SCAN_QUEUE_DEPTH)
-EVOLVING = ', evolving its route'  # ends the status text while that route is not evolved
-STATUS_RECORD = re.compile(r'^(?P<state>\w+) attempt (?P<attempt>\d+) at '
-                           r'(?P<sec>\d+)\.(?P<nanosec>\d{9}) s'
-                           f'(?P<evolving>{re.escape(EVOLVING)})?$')
 RESUME_DELAY_S = 1e-3  # [s] wall time from start-up to evolving a route a stop interrupted
-
-_DEFAULTS = EvolutionSettings()
-SETTINGS = {
-    'world': Setting('two_walls', 'world: a name under config/worlds/ or a path to a YAML file '
-                     '(only start, goal, bounds, robot radius and sensor range are read)'),
-    'odom_frame': Setting('odom', 'frame of the odometry the map is built in and of the routes '
-                          'it publishes (the planner\'s odom_frame)'),
-    'max_pose_extrapolation_s': Setting(MAX_EXTRAPOLATION_S, "how far beyond the odometry "
-                                        "received a scan's pose may be extrapolated when no "
-                                        'later odometry comes [s]', 0.0, 1.0),
-    **MOUNT_SETTINGS,
-    'mode': Setting('explore', "route evolution mode: 'explore' (may cross unknown space at "
-                    "a price) or 'conservative' (sensed free space only, the paper's)"),
-    'memory_file': Setting('', 'path of the memory file; empty means '
-                           f'{DEFAULT_MEMORY_FILE} (~ is expanded)'),
-    'seed': Setting(0, 'seed of the genetic algorithm (attempt k evolves with seed + k)',
-                    0, 2 ** 31 - 1),
-    'ga_generations': Setting(_DEFAULTS.generations, 'generations of the genetic algorithm',
-                              1, 100000),
-    'ga_population': Setting(_DEFAULTS.population, 'routes in the population', 2, 100000),
-    'ga_crossover': Setting(_DEFAULTS.crossover_probability,
-                            'crossover probability per pair of routes', 0.0, 1.0),
-    'ga_mutation': Setting(_DEFAULTS.mutation_rate_per_bit,
-                           'mutation rate per bit of a 16-bit gene (the paper: 0.001)',
-                           0.0, 1.0),
-    'ga_mutation_sigma_m': Setting(_DEFAULTS.mutation_sigma_m,
-                                   'Gaussian step of a mutated via point coordinate [m]',
-                                   0.001, 1.0),
-    'ga_max_via_points': Setting(_DEFAULTS.max_via_points,
-                                 'most interior via points of a route', 1, 1000),
-    'margin_m': Setting(_DEFAULTS.margin_m, 'preferred clearance of a route beyond the robot '
-                        'radius; closer costs extra [m]', 0.0, 2.0),
-    'hard_margin_m': Setting(_DEFAULTS.hard_margin_m, 'clearance beyond the robot radius no '
-                             'route goes below [m] (the planner\'s hard_margin_m)', 0.0, 2.0),
-    'check_margin_m': Setting(CHECK_MARGIN_M, 'clearance beyond the robot radius every '
-                              'published route is checked against on the sensed map, as the '
-                              'planner checks it (at most hard_margin_m) [m]', 0.0, 2.0),
-    'unknown_cost_per_m': Setting(_DEFAULTS.unknown_cost_per_m, 'explore: extra cost per metre '
-                                  'of unknown space crossed [m of length per m]', 0.0, 1000.0),
-    'safety_weight_m2': Setting(_DEFAULTS.safety_weight_m2, "weight of eq. 6's 1 / |r - "
-                                'r_obst| per via point [m^2]', 0.0, 100.0),
-    'attempts_used': Setting(_DEFAULTS.attempts_used, 'most recent attempts the evolution is '
-                             'seeded from', 1, 1000),
-    'map_resolution_m': Setting(0.05, 'cell size of the sensed map [m]', 0.01, 1.0),
-    'save_every_scans': Setting(20, 'save the memory file after this many integrated scans '
-                                '(a kill -9 loses fewer scans of the map than this)', 1,
-                                1000000),
-    'attempt_data_timeout_s': Setting(2.0, 'wall seconds to wait, after an attempt-ending '
-                                      'status, for the path and projected points of its '
-                                      'stamp before evolving with what has arrived [s]',
-                                      0.0, 3600.0),
-}
-
-
-def default_memory_file(world_name: str, mode: Mode) -> FilePath:
-    """Return the default memory file of a world and mode, ~ expanded."""
-    return FilePath(os.path.expanduser(
-        DEFAULT_MEMORY_FILE.format(world=world_name, mode=mode.value)))
-
-
-class StatusRecord(NamedTuple):
-    """An attempt end as the memory's status text records it (the module docstring)."""
-
-    state: PlannerState
-    attempt: int
-    stamp_ns: int
-    evolving: bool  # recorded, but its route not evolved yet
-
-
-def status_record(status: PlannerStatus, stamp_ns: int, evolving: bool = False) -> str:
-    """Return the memory's status text of a handled attempt end (the module docstring)."""
-    sec, nanosec = divmod(stamp_ns, NANOSECONDS_PER_SECOND)
-    return (f'{status.state.value} attempt {status.attempt} at {sec}.{nanosec:09d} s'
-            + (EVOLVING if evolving else ''))
-
-
-def parse_status_record(text: str) -> StatusRecord | None:
-    """Return the attempt end of a :func:`status_record` text, None for other text."""
-    match = STATUS_RECORD.match(text)
-    if match is None:
-        return None
-    try:
-        state = PlannerState(match['state'])
-    except ValueError:
-        return None
-    return StatusRecord(state, int(match['attempt']),
-                        int(match['sec']) * NANOSECONDS_PER_SECOND + int(match['nanosec']),
-                        match['evolving'] is not None)
 
 
 class Optimiser(Node):
@@ -190,26 +91,22 @@ class Optimiser(Node):
         self.save_every_scans = value['save_every_scans']
         self.attempt_data_timeout_s = value['attempt_data_timeout_s']
         self.check_margin_m = value['check_margin_m']
-        if self.check_margin_m > value['hard_margin_m']:
-            raise ValueError(f'parameter check_margin_m ({self.check_margin_m} m) exceeds '
-                             f"hard_margin_m ({value['hard_margin_m']} m)")
-        self.settings = EvolutionSettings(
-            population=value['ga_population'], generations=value['ga_generations'],
-            crossover_probability=value['ga_crossover'],
-            mutation_rate_per_bit=value['ga_mutation'],
-            mutation_sigma_m=value['ga_mutation_sigma_m'],
-            max_via_points=value['ga_max_via_points'], margin_m=value['margin_m'],
-            hard_margin_m=value['hard_margin_m'],
-            unknown_cost_per_m=value['unknown_cost_per_m'],
-            safety_weight_m2=value['safety_weight_m2'], attempts_used=value['attempts_used'])
+        self.settings = evolution_settings(value)
         self.start_xy = np.asarray(self.world.start[:2], dtype=float)
         self.goal_xy = np.asarray(self.world.goal, dtype=float)
         self.robot_radius_m = self.world.robot_radius_m
         self.memory_path = (FilePath(os.path.expanduser(value['memory_file']))
                             if value['memory_file']
                             else default_memory_file(self.world.name, self.mode))
-        self.memory = self._load_memory(SensedMap.for_world(self.world,
-                                                            value['map_resolution_m']))
+        self.keeper = MemoryKeeper(self.memory_path, self.world.name, self.mode,
+                                   SensedMap.for_world(self.world, value['map_resolution_m']))
+        for loaded in self.keeper.loads:
+            if loaded.moved_to is not None:
+                self.get_logger().error(loaded.message)
+            else:
+                self.get_logger().info(loaded.message)
+        self.memory = self.keeper.memory
+        self.memory_load = self.keeper.loads[-1]
         record = parse_status_record(self.memory.status)
         # The last attempt end handled: (attempt, stamp [ns]), None before the first.
         self._last_end = None if record is None else (record.attempt, record.stamp_ns)
@@ -228,7 +125,6 @@ class Optimiser(Node):
         self._pending: tuple[PlannerStatus, int] | None = None  # attempt end being waited on
         self._pending_timer = None
         self._resume_timer = None  # evolves a route that a stop of the node interrupted
-        self._dirty = False  # memory changed since the last save
         # Steady: the wait it times (the planner's last messages of an attempt in transit) is
         # wall time, whatever clock the robot's stamps come from.
         self._wall_clock = RosClock(clock_type=ClockType.STEADY_TIME)
@@ -258,44 +154,19 @@ class Optimiser(Node):
 
     # --- memory ---------------------------------------------------------------------------
 
-    def _load_memory(self, empty_map: SensedMap) -> Memory:
-        """Load the memory file; a corrupt, foreign or mis-sized one is moved aside, loudly."""
-        loaded = load_memory(self.memory_path, self.world.name, self.mode)
-        self.memory_load = loaded
-        memory = loaded.memory
-        if loaded.moved_to is not None:
-            self.get_logger().error(loaded.message)
-        else:
-            self.get_logger().info(loaded.message)
-        if memory is not None and not memory.sensed_map.same_geometry(empty_map):
-            grid = memory.sensed_map.grid
-            moved = move_aside(self.memory_path, 'foreign')
-            message = (f'memory file {self.memory_path} holds a map of {grid.shape} cells of '
-                       f'{grid.resolution} m from {tuple(grid.origin)}, not '
-                       f'{empty_map.grid.shape} of {empty_map.grid.resolution} m from '
-                       f'{tuple(empty_map.grid.origin)}; moved it to {moved} and starting '
-                       'afresh')
-            self.memory_load = loaded._replace(memory=None, message=message, moved_to=moved)
-            self.get_logger().error(message)
-            memory = None
-        if memory is None:
-            memory = Memory(world_name=self.world.name, mode=self.mode, sensed_map=empty_map)
-        return memory
-
     def save(self) -> bool:
         """Write the memory file atomically now; log an error and return False if it fails."""
         try:
-            save_memory(self.memory, self.memory_path)
+            self.keeper.save()
         except OSError as error:
             self.get_logger().error(f'could not save the memory file {self.memory_path}: '
                                     f'{error}', throttle_duration_sec=WARN_EVERY_S)
             return False
-        self._dirty = False
         return True
 
     def destroy_node(self):
         """Save what has not been saved, then destroy the node."""
-        if self._dirty:
+        if self.keeper.dirty:
             self.save()
         super().destroy_node()
 
@@ -349,7 +220,7 @@ class Optimiser(Node):
                                       2.0 * self.robot_radius_m)
         self.memory.sensed_map.add_scan(sensor[:2], sensor[2] + angles, ranges, range_max)
         self.scans_integrated += 1
-        self._dirty = True
+        self.keeper.dirty = True
         if self.scans_integrated % self.save_every_scans == 0:
             self.save()
 
@@ -374,7 +245,7 @@ class Optimiser(Node):
             self._finish_if_ready()
         elif self._after_last_end(stamp_ns):
             self.memory.current = self._attempt_so_far(reached_goal=False)
-            self._dirty = True
+            self.keeper.dirty = True
 
     def _attempt_so_far(self, reached_goal: bool) -> Attempt:
         """Return the attempt from the latest path and projected points (memory's if none)."""
@@ -450,7 +321,7 @@ class Optimiser(Node):
         # node in between loses no attempt, and the mark makes the restarted node evolve that
         # route.
         self.memory.status = status_record(status, stamp_ns, evolving=True)
-        self._dirty = True
+        self.keeper.dirty = True
         self.save()
         self._publish_proven(stamp_ns)
         self._evolve_and_save(status, stamp_ns)
@@ -475,7 +346,7 @@ class Optimiser(Node):
             self._evolve(status, stamp_ns)
         finally:
             self.memory.status = status_record(status, stamp_ns)
-            self._dirty = True
+            self.keeper.dirty = True
             self.save()
 
     def _evolve(self, status: PlannerStatus, stamp_ns: int):
