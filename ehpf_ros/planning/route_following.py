@@ -28,6 +28,7 @@ from ehpf_ros.learning.routes import Mode, route_is_safe
 from ehpf_ros.learning.sensed_map import SensedMap
 from ehpf_ros.planning.control import project_onto_path
 from ehpf_ros.planning.local_problem import line_samples
+from ehpf_ros.world.grid import Grid
 from ehpf_ros.world.model import path_length, wrap_angle
 
 UNKNOWN_BET_M = 0.05  # [m] a route crossing more unknown space than this is a bet
@@ -55,6 +56,11 @@ class RouteRecord:
     refused: int = 0  # routes refused by the clearance check
     replans: int = 0  # routes replanned on the way (blocked, stuck or over budget)
     abandoned_at: list[tuple[float, float]] = field(default_factory=list)  # (x, y) [m]
+
+    def abandon_bet(self, xy):
+        """Count the bet followed now as given up at ``xy``."""
+        self.bets_abandoned += 1
+        self.abandoned_at.append((float(xy[0]), float(xy[1])))
 
 
 def route_kind(unknown_m: float) -> RouteKind:
@@ -103,6 +109,28 @@ def polyline_or_none(route) -> tuple[np.ndarray | None, str]:
         return None, (f'ignoring an evolved route of {len(route)} points that is not a finite '
                       'polyline')
     return route, ''
+
+
+def refusal(route: np.ndarray, xy, sensed: SensedMap, clearance: Clearance, mode: Mode) -> str:
+    """Return why the planner cannot drive a route from ``xy``, '' if it can."""
+    offset = float(np.linalg.norm(route[0] - np.asarray(xy, dtype=float)))
+    if offset > START_TOLERANCE_M:
+        return f'it starts {offset:.2f} m from the robot'
+    if not route_is_safe(route, sensed, clearance.radius_m, mode, clearance.check_margin_m):
+        return (f'it comes closer than {clearance.check_margin_m:g} m beyond the robot radius '
+                f'to a sensed wall, or leaves the map, in {mode.value} mode on the planner\'s map')
+    return ''
+
+
+def samples_in(polyline: np.ndarray, grid: Grid, mask: np.ndarray):
+    """Return samples (S, 2) along a polyline (:func:`line_samples`), and which lie in ``mask``."""
+    samples = np.vstack([line_samples(a, b, grid.resolution)
+                         for a, b in zip(polyline[:-1], polyline[1:])])
+    cells = grid.cell_of(samples)
+    inside = grid.contains(cells)
+    within = np.zeros(len(samples), dtype=bool)
+    within[inside] = mask[cells[inside, 0], cells[inside, 1]]
+    return samples, within
 
 
 class RouteFollower:
@@ -159,7 +187,7 @@ class RouteFollower:
         self.pending = False
         route = self._offered
         if route is not None:
-            reason = self._refusal(route, xy)
+            reason = refusal(route, xy, self.sensed, self.clearance, self.mode)
             if reason:
                 self.record.refused += 1
                 logs.append(('error', f'the evolved route ({len(route)} via points, '
@@ -186,18 +214,6 @@ class RouteFollower:
             self._take_known(xy, driven, 'no usable evolved route', logs)
         return logs
 
-    def _refusal(self, route: np.ndarray, xy) -> str:
-        """Return why the planner cannot drive a route, '' if it can."""
-        offset = float(np.linalg.norm(route[0] - np.asarray(xy, dtype=float)))
-        if offset > START_TOLERANCE_M:
-            return f'it starts {offset:.2f} m from the robot'
-        if not route_is_safe(route, self.sensed, self.clearance.radius_m, self.mode,
-                             self.clearance.check_margin_m):
-            return (f'it comes closer than {self.clearance.check_margin_m:g} m beyond the '
-                    f'robot radius to a sensed wall, or leaves the map, in {self.mode.value} '
-                    "mode on the planner's map")
-        return ''
-
     def _unknown_m(self, route: np.ndarray) -> float:
         model = route_model(self.sensed, self.clearance, Mode.EXPLORE, route[0], route[-1])
         return model.figures(route)['unknown_m']
@@ -220,11 +236,15 @@ class RouteFollower:
     def _take_known(self, xy, driven, why: str, logs: list) -> bool:
         way = self.known_route(xy, driven)
         if way is None:
-            self.route, self.record.kind = None, None
-            logs.append(('warn', f'{why}, and no known way to the goal: exploring'))
+            self._explore(f'{why}, and no known way to the goal: exploring', logs)
             return False
         self._take(way, xy, f'the known way ({why})', logs, RouteKind.PROVEN)
         return True
+
+    def _explore(self, why: str, logs: list):
+        """Follow no route: the navigator explores."""
+        self.route, self.record.kind = None, None
+        logs.append(('warn', why))
 
     def known_route(self, xy, driven) -> np.ndarray | None:
         """Return the shorter of the known way and a route through sensed free space."""
@@ -266,12 +286,7 @@ class RouteFollower:
         ahead = self.ahead(xy)
         if view.blocks(ahead):
             return True
-        samples = np.vstack([line_samples(a, b, self.sensed.grid.resolution)
-                             for a, b in zip(ahead[:-1], ahead[1:])])
-        cells = self.sensed.grid.cell_of(samples)
-        inside = self.sensed.grid.contains(cells)
-        unseen = np.zeros(len(samples), dtype=bool)
-        unseen[inside] = self._unknown_then[cells[inside, 0], cells[inside, 1]]
+        samples, unseen = samples_in(ahead, self.sensed.grid, self._unknown_then)
         if not unseen.any():
             return False
         limit = self.clearance.radius_m + self.clearance.hard_margin_m
@@ -298,8 +313,7 @@ class RouteFollower:
     def abandon(self, xy, way: np.ndarray) -> list[tuple[str, str]]:
         """Give the bet up for the known way ``way`` from ``xy``."""
         logs: list[tuple[str, str]] = []
-        self.record.bets_abandoned += 1
-        self.record.abandoned_at.append((float(xy[0]), float(xy[1])))
+        self.record.abandon_bet(xy)
         self._take(way, xy, 'the known way (the bet on unseen space went over its budget)',
                    logs, RouteKind.PROVEN)
         return logs
@@ -323,13 +337,11 @@ class RouteFollower:
                 self._take(bet, xy, f'a route replanned on the map ({why})', logs)
                 return logs
         if self.record.kind is RouteKind.BET:  # the bet ends here, for what is known
-            self.record.bets_abandoned += 1
-            self.record.abandoned_at.append((float(xy[0]), float(xy[1])))
-        if known is not None:
-            self._take(known, xy, f'the known way ({why})', logs, RouteKind.PROVEN)
+            self.record.abandon_bet(xy)
+        if known is None:
+            self._explore(f'{why}, and the map leaves no route: exploring', logs)
         else:
-            self.route, self.record.kind = None, None
-            logs.append(('warn', f'{why}, and the map leaves no route: exploring'))
+            self._take(known, xy, f'the known way ({why})', logs, RouteKind.PROVEN)
         return logs
 
     def _no_more_bets(self) -> bool:
@@ -337,9 +349,8 @@ class RouteFollower:
         Whether a bet given up in an earlier attempt of this run rules out further bets.
 
         A bet is given up where the unseen space turned out longer than hoped; the next
-        evolved route bets again on what is still unseen next to it, and lost the same way
-        (a rooms world drove 1.53, 1.52, then 1.89 x the shortest path). Once lost, the run
-        keeps to what it knows, which never backslides.
+        evolved route would bet again on what is still unseen next to it, and lose the same
+        way. Once lost, the run keeps to what it knows, which never backslides.
         """
         return self.bets_lost_before >= MAX_LOST_BETS
 
