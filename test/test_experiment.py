@@ -20,7 +20,7 @@ import yaml
 
 from ehpf_ros.evaluation.experiment import ExperimentConfig, Supervisor
 from ehpf_ros.evaluation.recording import EndReason, Recording
-from ehpf_ros.evaluation.report import validate_results
+from ehpf_ros.evaluation.results_schema import validate_results
 from ehpf_ros.evaluation.shortest_path import min_clearance
 from ehpf_ros.planning.status import PlannerState, PlannerStatus
 from ehpf_ros.world.model import load_world, path_length

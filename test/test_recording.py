@@ -12,7 +12,7 @@ from ehpf_ros.evaluation.recording import (assemble_results, attempt_collisions,
                                            EndReason, failure_message, LocalField,
                                            OUTLINE_TOLERANCE_M, Recording, route_followed, Scan,
                                            sensed_region, simplified_outlines)
-from ehpf_ros.evaluation.report import validate_results
+from ehpf_ros.evaluation.results_schema import validate_results
 from ehpf_ros.evaluation.shortest_path import min_clearance
 from ehpf_ros.planning.status import PlannerState, PlannerStatus
 from ehpf_ros.world.model import load_world, path_length

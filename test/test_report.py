@@ -7,7 +7,8 @@ import numpy as np
 import pytest
 import shapely
 
-from ehpf_ros.evaluation.report import draw_report, format_table, table_rows, validate_results
+from ehpf_ros.evaluation.report import draw_report, format_table, table_rows
+from ehpf_ros.evaluation.results_schema import validate_results
 from ehpf_ros.evaluation.shortest_path import min_clearance, shortest_path
 from ehpf_ros.world.model import load_world, path_length
 

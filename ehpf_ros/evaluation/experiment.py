@@ -27,7 +27,8 @@ import time
 
 from ehpf_ros.evaluation.recording import (assemble_results, AttemptEnd, AttemptOutcome, EndReason,
                                            failure_message)
-from ehpf_ros.evaluation.report import draw_report, format_table, validate_results
+from ehpf_ros.evaluation.report import draw_report, format_table
+from ehpf_ros.evaluation.results_schema import validate_results
 from ehpf_ros.planning.status import PlannerState
 from ehpf_ros.world.model import load_world, World, WorldError
 

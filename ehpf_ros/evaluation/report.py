@@ -1,34 +1,13 @@
 """
 The experiment's figure and table, as pure functions of its results dict (``results.json``).
 
-The results dict, written by the experiment (keys marked * are required, the rest are for the
-figure and may be absent; lengths in metres, times in seconds unless the key says ms)::
-
-    {"world"*: "two_walls", "seed"*: 0, "mode": "explore",
-     "shortest_path_m"*: 12.1,           # null when the goal cannot be reached
-     "shortest_path": [[x, y], ...], "straight_line_m": 10.14,
-     "attempts"*: [{"attempt"*: 1, "reached_goal"*: true, "collisions"*: 0,
-                    "path_length_m"*: 13.9, "min_clearance_m"*: 0.11, "local_fields"*: 9,
-                    "projected_points"*: [[x, y], ...], "path"*: [[x, y], ...],
-                    "sim_time_s"*: 41.0, "wall_time_s"*: 6.2,
-                    "segments": [[[x, y], ...], ...],        # local segments of this attempt
-                    "sensed_regions": [[[x, y], ...], ...],  # one polygon per scan
-                    "route": [[x, y], ...]}],                # the evolved route it followed
-     "global_hpf"*: {"path_length_m"*: 12.6, "min_clearance_m"*: 0.2, "solve_ms"*: 80.0,
-                     "path"*: [[x, y], ...]},                # numbers null when it failed
-     "local_field_example": {"origin": [x, y], "resolution": 0.05,
-                             "potential": [[v or null, ...], ...],   # rows grow with y
-                             "streamline": [[x, y], ...], "robot": [x, y],
-                             "projected_point": [x, y], "obstacles": [[x, y], ...]}}
-
-:func:`validate_results` lists what breaks that schema, :func:`format_table` prints the
-summary table, :func:`draw_report` draws the figure in the spirit of the paper's Fig. 5-8.
+:func:`format_table` prints the summary table, :func:`draw_report` draws the figure in the
+spirit of the paper's Fig. 5-8; the dict's schema is :mod:`ehpf_ros.evaluation.results_schema`.
 """
 
 from __future__ import annotations
 
 import math
-from numbers import Real
 from pathlib import Path
 
 import matplotlib
@@ -40,19 +19,8 @@ from matplotlib.lines import Line2D
 from matplotlib.patches import Circle, Patch, PathPatch
 from matplotlib.path import Path as MplPath
 
+from ehpf_ros.evaluation.results_schema import is_number
 from ehpf_ros.world.model import World
-
-# Schema: key -> kind; kinds are 'str', 'int', 'bool', 'number', 'number?' (may be null),
-# 'points' (a list of [x, y]), 'list' and 'dict'.
-TOP_SCHEMA = {'world': 'str', 'seed': 'int', 'shortest_path_m': 'number?', 'attempts': 'list',
-              'global_hpf': 'dict'}
-ATTEMPT_SCHEMA = {'attempt': 'int', 'reached_goal': 'bool', 'collisions': 'int',
-                  'path_length_m': 'number', 'min_clearance_m': 'number', 'local_fields': 'int',
-                  'projected_points': 'points', 'path': 'points', 'sim_time_s': 'number',
-                  'wall_time_s': 'number'}
-GLOBAL_SCHEMA = {'path_length_m': 'number?', 'min_clearance_m': 'number?', 'solve_ms': 'number',
-                 'path': 'points'}
-OPTIONAL_TOP_SCHEMA = {'mode': 'str', 'shortest_path': 'points', 'straight_line_m': 'number'}
 
 TABLE_COLUMNS = ('run', 'goal', 'collisions', 'length [m]', 'x shortest', 'min clear. [m]',
                  'local fields', 'route', 'sim [s]', 'wall [s]')
@@ -69,30 +37,6 @@ SENSED_COLOUR = '#6baed6'
 SEGMENT_COLOUR = '#e6550d'
 
 
-def validate_results(results) -> list[str]:
-    """Return the schema problems of a results dict, one readable line each (empty: valid)."""
-    if not isinstance(results, dict):
-        return [f'results: expected a mapping, got {type(results).__name__}']
-    problems = _check_mapping('results', results, TOP_SCHEMA, required=True)
-    problems += _check_mapping('results', results, OPTIONAL_TOP_SCHEMA, required=False)
-    attempts = results.get('attempts')
-    if isinstance(attempts, list):
-        if not attempts:
-            problems.append('results.attempts: is empty')
-        for i, attempt in enumerate(attempts):
-            where = f'results.attempts[{i}]'
-            if not isinstance(attempt, dict):
-                problems.append(f'{where}: expected a mapping, got {type(attempt).__name__}')
-                continue
-            problems += _check_mapping(where, attempt, ATTEMPT_SCHEMA, required=True)
-            if attempt.get('attempt') != i + 1 and _is_kind(attempt.get('attempt'), 'int'):
-                problems.append(f'{where}.attempt: expected {i + 1}, got {attempt["attempt"]}')
-    if isinstance(results.get('global_hpf'), dict):
-        problems += _check_mapping('results.global_hpf', results['global_hpf'], GLOBAL_SCHEMA,
-                                   required=True)
-    return problems
-
-
 def table_rows(results: dict) -> list[dict]:
     """
     Return the summary rows: one per attempt, then the global field and the shortest path.
@@ -103,7 +47,7 @@ def table_rows(results: dict) -> list[dict]:
     shortest = results.get('shortest_path_m')
 
     def ratio(length):
-        if not _is_number(length) or not _is_number(shortest) or shortest <= 0:
+        if not is_number(length) or not is_number(shortest) or shortest <= 0:
             return None
         return length / shortest
 
@@ -123,12 +67,12 @@ def table_rows(results: dict) -> list[dict]:
     if isinstance(hpf, dict):
         length = hpf.get('path_length_m')
         solve_ms = hpf.get('solve_ms')
-        rows.append({'run': 'global HPF', 'goal': _is_number(length) and length > 0,
+        rows.append({'run': 'global HPF', 'goal': is_number(length) and length > 0,
                      'collisions': None, 'length [m]': length, 'x shortest': ratio(length),
                      'min clear. [m]': hpf.get('min_clearance_m'), 'local fields': None,
                      'route': None, 'sim [s]': None,
-                     'wall [s]': solve_ms / 1000.0 if _is_number(solve_ms) else None})
-    rows.append({'run': 'shortest path', 'goal': _is_number(shortest), 'collisions': None,
+                     'wall [s]': solve_ms / 1000.0 if is_number(solve_ms) else None})
+    rows.append({'run': 'shortest path', 'goal': is_number(shortest), 'collisions': None,
                  'length [m]': shortest, 'x shortest': ratio(shortest),
                  'min clear. [m]': None, 'local fields': None, 'route': None, 'sim [s]': None,
                  'wall [s]': None})
@@ -205,9 +149,9 @@ def _title(results: dict) -> str:
     if results.get('mode'):
         parts.append(f"mode {results['mode']}")
     shortest = results.get('shortest_path_m')
-    parts.append(f'shortest path {shortest:.2f} m' if _is_number(shortest)
+    parts.append(f'shortest path {shortest:.2f} m' if is_number(shortest)
                  else 'no collision-free path')
-    if _is_number(results.get('straight_line_m')):
+    if is_number(results.get('straight_line_m')):
         parts.append(f"straight line {results['straight_line_m']:.2f} m")
     return ' | '.join(parts)
 
@@ -222,49 +166,9 @@ def _cell(column: str, value) -> str:
         return f'{value:.3f}'
     if isinstance(value, int):
         return str(value)
-    if _is_number(value):
+    if is_number(value):
         return f'{value:.2f}' if column != 'min clear. [m]' else f'{value:.3f}'
     return str(value)
-
-
-def _is_number(value) -> bool:
-    """Return whether a value is a finite real number (bools are not numbers here)."""
-    return isinstance(value, Real) and not isinstance(value, bool) and math.isfinite(value)
-
-
-def _is_kind(value, kind: str) -> bool:
-    """Return whether a value has a schema kind."""
-    if kind == 'number?':
-        return value is None or _is_number(value)
-    if kind == 'number':
-        return _is_number(value)
-    if kind == 'int':
-        return isinstance(value, int) and not isinstance(value, bool)
-    if kind == 'points':
-        return isinstance(value, list) and all(
-            isinstance(p, (list, tuple)) and len(p) == 2 and all(_is_number(c) for c in p)
-            for p in value)
-    return isinstance(value, {'str': str, 'bool': bool, 'list': list, 'dict': dict}[kind])
-
-
-KIND_NAMES = {'str': 'a string', 'int': 'an integer', 'bool': 'true or false',
-              'number': 'a finite number', 'number?': 'a finite number or null',
-              'points': 'a list of [x, y] numbers', 'list': 'a list', 'dict': 'a mapping'}
-
-
-def _check_mapping(where: str, mapping: dict, schema: dict, required: bool) -> list[str]:
-    """Return the problems of the keys of ``schema`` in ``mapping``."""
-    problems = []
-    for key, kind in schema.items():
-        if key not in mapping:
-            if required:
-                problems.append(f'{where}: missing key {key!r}')
-            continue
-        if not _is_kind(mapping[key], kind):
-            shown = repr(mapping[key])
-            shown = shown if len(shown) <= 40 else shown[:37] + '...'
-            problems.append(f'{where}.{key}: expected {KIND_NAMES[kind]}, got {shown}')
-    return problems
 
 
 def _points(value) -> np.ndarray:
@@ -409,7 +313,7 @@ def _draw_start_goal(axes, world: World):
 
 def _length_label(name: str, length) -> str:
     """Return a legend label with a length when known."""
-    return f'{name} ({length:.2f} m)' if _is_number(length) else name
+    return f'{name} ({length:.2f} m)' if is_number(length) else name
 
 
 def _frame(axes, bounds, margin: float):
