@@ -199,7 +199,9 @@ class Driver:
         """Solve a local field for a new segment (the explorer's); False if the robot stands."""
         nav = self.nav
         xy = np.array(pose[:2])
-        decision = nav.explorer.plan(step.plans, step.logs, view, pose, nav.goal, why)
+        decision = nav.explorer.plan(view, pose, nav.goal, why)
+        step.plans.extend(decision.plans)
+        step.logs.extend(decision.logs)
         step.times = decision.plan.times
         if decision.outcome is Outcome.TURN:
             self.turn_to = decision.turn_to

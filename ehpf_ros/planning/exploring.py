@@ -56,6 +56,8 @@ class Decision:
     outcome: Outcome
     plan: LocalPlan | None = None
     to_goal: bool = False  # the segment ends at the goal (q_p by GOAL)
+    plans: tuple[LocalPlan, ...] = ()  # every plan solved for it, the one taken last
+    logs: tuple[tuple[str, str], ...] = ()  # (level, text) lines it has to say
     turn_to: float | None = None  # [rad]
     message: str = ''
 
@@ -113,9 +115,10 @@ class Explorer:
         return way_on_yaw(np.vstack([view.known_hits, view.hits]), goal, segment,
                           self.robot.radius_m, self.robot.bounds)
 
-    def plan(self, plans: list[LocalPlan], logs: list, view: ScanView, pose, goal: np.ndarray,
-             why: str) -> Decision:
-        """Solve a local field for a new segment; every field solved is added to ``plans``."""
+    def plan(self, view: ScanView, pose, goal: np.ndarray, why: str) -> Decision:
+        """Solve a local field for a new segment, and decide what it leads to."""
+        plans: list[LocalPlan] = []
+        logs: list[tuple[str, str]] = []
         problem = view.problem
         xy = np.array(pose[:2])
         excluded = arcs_near(problem, np.array(self.dead_ends), STUCK_RADIUS_M)
@@ -155,16 +158,17 @@ class Explorer:
                              f'm (the wall margin {self.planner.wall_margin_m:g} m leaves no '
                              'way on, or a longer one)'))
         self.local_fields += sum(p.field is not None for p in plans)
+        said = {'plans': tuple(plans), 'logs': tuple(logs)}
         if plan.status is not PlanStatus.SEGMENT:
             if turn_first:
                 self.turns += 1
-                return Decision(Outcome.TURN, plan,
+                return Decision(Outcome.TURN, plan, **said,
                                 turn_to=wrap_angle(pose[2] + self.robot.sensor.fov_rad))
-            return Decision(Outcome.UNREACHABLE, plan, message=(
+            return Decision(Outcome.UNREACHABLE, plan, **said, message=(
                 f'no free frontier left and the goal not in view after {why}: unreachable, '
                 f'stopped at ({xy[0]:.2f}, {xy[1]:.2f})'))
         if self.local_fields > self.max_local_fields:
-            return Decision(Outcome.UNREACHABLE, plan, message=(
+            return Decision(Outcome.UNREACHABLE, plan, **said, message=(
                 f'{self.local_fields} local fields without reaching the goal: given up as '
                 f'unreachable at ({xy[0]:.2f}, {xy[1]:.2f})'))
         self.turns = 0
@@ -176,7 +180,8 @@ class Explorer:
         logs.append(('debug', f'{why}: local field {self.local_fields}, q_p by '
                      f'{plan.projected.method.value} at ({plan.projected.xy[0]:.2f}, '
                      f'{plan.projected.xy[1]:.2f}), {plan.times.total_ms:.1f} ms'))
-        return Decision(Outcome.SEGMENT, plan, to_goal=to_goal)
+        return Decision(Outcome.SEGMENT, plan, to_goal=to_goal, plans=tuple(plans),
+                        logs=tuple(logs))
 
     def _plan_narrow(self, view: ScanView, goal: np.ndarray, visited: np.ndarray) -> LocalPlan:
         """Plan the scan again at the hard margin."""
