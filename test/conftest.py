@@ -6,8 +6,11 @@ test creates (and every process it starts) joins this run's own ``ROS_DOMAIN_ID`
 talks to another machine or another test run.
 """
 
+import importlib.util
 import os
+from pathlib import Path
 import random
+import sys
 import tempfile
 import time
 
@@ -28,6 +31,7 @@ settings.register_profile('long', max_examples=2000, deadline=None, database=Non
 PROFILE = os.environ.get('EHPF_HYPOTHESIS_PROFILE', 'ci')
 settings.load_profile(PROFILE)
 LONG_MIN_EXAMPLES = 2000  # per test in the long profile, the costly ones included
+BENCH = Path(__file__).resolve().parent.parent / 'bench'
 
 
 def costly_examples(divisor: int, least: int) -> int:
@@ -40,6 +44,19 @@ def costly_examples(divisor: int, least: int) -> int:
     if PROFILE == 'long':
         return max(LONG_MIN_EXAMPLES, settings.default.max_examples)
     return max(least, settings.default.max_examples // divisor)
+
+
+def load_bench(name: str):
+    """
+    Load ``bench/<name>.py`` as the module ``name`` (bench/ is no package) and return it.
+
+    It is entered in ``sys.modules`` under that name, where a dataclass of it looks itself up.
+    """
+    spec = importlib.util.spec_from_file_location(name, BENCH / f'{name}.py')
+    module = importlib.util.module_from_spec(spec)
+    sys.modules[name] = module
+    spec.loader.exec_module(module)
+    return module
 
 
 # Valid Fast DDS domain ids on Linux are 0..101 and 215..232; 1..100 leaves 0 (the default) to

@@ -1,22 +1,16 @@
 """The suite benchmark's judgement of a run: backslides, budget, figures, rows (no ROS run)."""
 
 import csv
-import importlib.util
 import math
-from pathlib import Path
 
+from conftest import load_bench
 import pytest
-
-BENCH = Path(__file__).resolve().parent.parent / 'bench' / 'eval_worlds.py'
 
 
 @pytest.fixture(scope='module')
 def bench():
-    """Load bench/eval_worlds.py as a module (bench/ is no package)."""
-    spec = importlib.util.spec_from_file_location('eval_worlds', BENCH)
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
+    """Load bench/eval_worlds.py as a module."""
+    return load_bench('eval_worlds')
 
 
 def results(shortest, attempts):

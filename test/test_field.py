@@ -1,10 +1,9 @@
 """Tests of ehpf_ros.field.harmonic: the discrete Laplace solve and the descent."""
 
-import importlib.util
 import logging
 import math
-from pathlib import Path
 
+from conftest import load_bench
 import numpy as np
 import pytest
 
@@ -15,14 +14,6 @@ from ehpf_ros.world.grid import Grid
 
 RES = 0.05  # [m/cell]
 NEIGHBOURS = ((0, 1), (1, 0), (0, -1), (-1, 0))
-
-
-def _bench():
-    path = Path(__file__).resolve().parent.parent / 'bench' / 'field_bench.py'
-    spec = importlib.util.spec_from_file_location('field_bench', path)
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
 
 
 def cluttered(n=40, seed=0, density=0.25):
@@ -79,7 +70,7 @@ def test_residual_bounds_and_no_interior_extremum(obstacles, seed):
 
 @pytest.mark.parametrize('obstacles', list(ObstacleCondition))
 def test_agrees_with_red_black_sor(obstacles):
-    bench = _bench()
+    bench = load_bench('field_bench')
     for seed in (4, 5):
         grid, sources, sinks = cluttered(20, seed, density=0.2)
         f = solve_field(grid, sources, sinks, obstacles)

@@ -10,10 +10,7 @@ loading at the kill and at the end with both attempts in it, and attempt 2 withi
 budget of attempt 1, the planner's own promise, kill or no kill.
 """
 
-import importlib.util
-from pathlib import Path
-import sys
-
+from conftest import load_bench
 import pytest
 
 from ehpf_ros.nodes.planner import SETTINGS as PLANNER_SETTINGS
@@ -21,7 +18,6 @@ from ehpf_ros.planning.status import PlannerState
 
 pytestmark = [pytest.mark.ros, pytest.mark.slow]
 
-BENCH = Path(__file__).resolve().parent.parent / 'bench' / 'kill_bench.py'
 ATTEMPTS = 2
 KILL_AFTER_S = 5.0  # [s] simulated time into the attempt
 WALL_BOUND_S = 300.0  # [s] a run that has not completed by then has failed
@@ -30,12 +26,8 @@ BUDGET = PLANNER_SETTINGS['explore_budget'].default
 
 @pytest.fixture(scope='module')
 def kill_bench():
-    """Load bench/kill_bench.py as a module (bench/ is no package)."""
-    spec = importlib.util.spec_from_file_location('kill_bench', BENCH)
-    module = importlib.util.module_from_spec(spec)
-    sys.modules['kill_bench'] = module  # its dataclass looks itself up there
-    spec.loader.exec_module(module)
-    return module
+    """Load bench/kill_bench.py as a module."""
+    return load_bench('kill_bench')
 
 
 @pytest.mark.parametrize('node, attempt', [('simulator', 1), ('planner', 2), ('optimiser', 1)])
