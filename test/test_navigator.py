@@ -31,10 +31,21 @@ START_TURNS_DEG = (-10.0, 0.0, 10.0)  # [deg]
 SHORTEST_M = {'two_walls': 12.12, 'house': 11.88}  # shortest_path(world).length_m
 
 
+def lidar_of(world, physics):
+    """Return the lidar of ``world`` that scans the walls of ``physics``."""
+    return Lidar(world.sensor, WallGeometry.of(physics.segments, physics.half_thickness_m))
+
+
 def drive(world, navigator, physics=None, max_s=150.0):
-    """Run scan -> step -> command -> physics until the attempt ends; return the physics."""
-    fresh, lidar = world_physics(world)
-    physics = physics or fresh
+    """
+    Run scan -> step -> command -> physics until the attempt ends; return physics and steps.
+
+    ``physics`` (a fresh physics world of ``world`` when None) is driven on as it stands.
+    """
+    if physics is None:
+        physics, lidar = world_physics(world)
+    else:
+        lidar = lidar_of(world, physics)
     return physics, drive_attempt(navigator, physics, lidar, max_s - physics.time_s).steps
 
 
@@ -185,8 +196,7 @@ def test_bad_input_is_refused_with_the_reason():
     """Each bad input stops the robot with INVALID_INPUT and its reason; good input resumes."""
     world = load_world('two_walls')
     navigator = Navigator(RobotModel.of(world))
-    physics = PhysicsWorld(world, PHYSICS_DT_S)
-    lidar = Lidar(world.sensor, WallGeometry.of(physics.segments, physics.half_thickness_m))
+    physics, lidar = world_physics(world)
     pose, angles, ranges = physics.pose, lidar.angles, lidar.scan(physics.pose)
     assert navigator.step(1.0, pose, angles, ranges).command != (0.0, 0.0)
     assert 'no beams' in bad(navigator, 1.1, pose, [], [])
@@ -203,8 +213,7 @@ def test_bad_goals_are_refused_and_a_sensed_wall_goal_too():
     """Outside, in the outer wall, in a sensed wall: refused; the robot then stands still."""
     world = load_world('two_walls')
     navigator = Navigator(RobotModel.of(world))
-    physics = PhysicsWorld(world, PHYSICS_DT_S)
-    lidar = Lidar(world.sensor, WallGeometry.of(physics.segments, physics.half_thickness_m))
+    physics, lidar = world_physics(world)
     navigator.step(1.0, physics.pose, lidar.angles, lidar.scan(physics.pose))
     for goal, words in (((11.0, 2.0), 'outside the bounds'), ((5.0, 9.47), 'outer wall'),
                         ((np.nan, 1.0), 'not a finite'),
@@ -228,8 +237,7 @@ def test_bad_goals_are_refused_and_a_sensed_wall_goal_too():
 def scan_views(world, count, seed):
     """Return ``count`` scan views at random collision-free poses of ``world``, seeded."""
     rng = np.random.default_rng(seed)
-    physics = PhysicsWorld(world, PHYSICS_DT_S)
-    lidar = Lidar(world.sensor, WallGeometry.of(physics.segments, physics.half_thickness_m))
+    _, lidar = world_physics(world)
     config = PlannerConfig(wall_margin_m=WALL_MARGIN_M)
     robot = RobotModel.of(world)
     x0, y0, x1, y1 = world.bounds
@@ -312,7 +320,7 @@ def test_a_boxed_goal_is_found_unreachable_and_the_robot_stops():
     assert end.attempt_ended and end.command == (0.0, 0.0)
     assert end.statuses[-1].state is PlannerState.UNREACHABLE
     # Afterwards it answers every scan with a zero twist and stays UNREACHABLE.
-    lidar = Lidar(world.sensor, WallGeometry.of(physics.segments, physics.half_thickness_m))
+    lidar = lidar_of(world, physics)
     for k in range(3):
         later = navigator.step(physics.time_s + 0.1 * (k + 1), physics.pose, lidar.angles,
                                lidar.scan(physics.pose), lidar.range_min_m)
