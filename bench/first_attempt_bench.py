@@ -54,6 +54,16 @@ def ratio_of(world, label: str) -> float:
     return ratio
 
 
+def perturbed_starts(world):
+    """Yield (label, world) of the 27 starts moved by SHIFTS_M in x and y and TURNS_DEG."""
+    for dx in SHIFTS_M:
+        for dy in SHIFTS_M:
+            for turn in TURNS_DEG:
+                start = (world.start[0] + dx, world.start[1] + dy,
+                         world.start[2] + math.radians(turn))
+                yield f'{dx:+.2f} {dy:+.2f} {turn:+.0f} deg', replace(world, start=start)
+
+
 def summary(name: str, ratios) -> str:
     """Return a one-line distribution of ratios."""
     r = np.array(ratios)
@@ -67,15 +77,8 @@ def main() -> int:
     lines = []
     for name in ('two_walls', 'house'):
         lines.append(summary(name, [ratio_of(load_world(name), name)]))
-    world = load_world('two_walls')
-    perturbed = []
-    for dx in SHIFTS_M:
-        for dy in SHIFTS_M:
-            for turn in TURNS_DEG:
-                start = (world.start[0] + dx, world.start[1] + dy,
-                         world.start[2] + math.radians(turn))
-                perturbed.append(ratio_of(replace(world, start=start),
-                                          f'{dx:+.2f} {dy:+.2f} {turn:+.0f} deg'))
+    perturbed = [ratio_of(world, label)
+                 for label, world in perturbed_starts(load_world('two_walls'))]
     lines.append(summary('two_walls_perturbed', perturbed))
     if '--no-suite' not in sys.argv[1:]:
         suite = [ratio_of(w, w.name) for w in evaluation_suite(*SUITE)]

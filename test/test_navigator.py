@@ -1,8 +1,8 @@
 """The navigator driven directly by the physics world and its lidar, as the lockstep system."""
 
-from dataclasses import replace
 import math
 
+from conftest import load_bench
 import numpy as np
 import pytest
 
@@ -26,8 +26,6 @@ from ehpf_ros.sim.physics import Lidar, PhysicsWorld, WallGeometry
 from ehpf_ros.world.model import load_world, path_length, World, wrap_angle
 from ehpf_ros.world.scan import clean_ranges
 
-START_SHIFTS_M = (-0.05, 0.0, 0.05)  # [m] in x and in y: the perturbed two_walls starts
-START_TURNS_DEG = (-10.0, 0.0, 10.0)  # [deg]
 SHORTEST_M = {'two_walls': 12.12, 'house': 11.88}  # shortest_path(world).length_m
 
 
@@ -92,24 +90,19 @@ def test_two_walls_first_attempts_from_perturbed_starts_all_stay_within_1_35():
 
     The line of sight meets both walls near their middles, a tie between their ends: without
     the look at the known geometry, such small changes flipped the route and the ratio jumped
-    between 1.4 and 2.3. The distribution is printed.
+    between 1.4 and 2.3. The distribution is printed. The starts are the first attempt bench's.
     """
-    world = load_world('two_walls')
     ratios = []
-    for dx in START_SHIFTS_M:
-        for dy in START_SHIFTS_M:
-            for turn in START_TURNS_DEG:
-                start = (world.start[0] + dx, world.start[1] + dy,
-                         world.start[2] + np.radians(turn))
-                moved = replace(world, start=start)
-                navigator = Navigator(RobotModel.of(moved), NavigatorConfig(attempts=1))
-                physics, _ = drive(moved, navigator)
-                assert navigator.state is PlannerState.FINISHED, start
-                assert physics.contacts == 0, start
-                path = navigator.driven_path
-                assert path[0] == pytest.approx(start[:2])
-                assert min_clearance(moved, path) > 0.0, start
-                ratios.append(navigator.path_length_m / shortest_path(moved).length_m)
+    for _, moved in load_bench('first_attempt_bench').perturbed_starts(load_world('two_walls')):
+        start = moved.start
+        navigator = Navigator(RobotModel.of(moved), NavigatorConfig(attempts=1))
+        physics, _ = drive(moved, navigator)
+        assert navigator.state is PlannerState.FINISHED, start
+        assert physics.contacts == 0, start
+        path = navigator.driven_path
+        assert path[0] == pytest.approx(start[:2])
+        assert min_clearance(moved, path) > 0.0, start
+        ratios.append(navigator.path_length_m / shortest_path(moved).length_m)
     ratios = np.array(ratios)
     print(f'two_walls perturbed starts: {len(ratios)} attempts, ratio min {ratios.min():.3f} '
           f'median {np.median(ratios):.3f} max {ratios.max():.3f}')
