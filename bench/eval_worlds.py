@@ -61,6 +61,7 @@ DEFAULT_EXPLORE_BUDGET = 0.25  # explore's allowance over the best earlier attem
 SUITES = {'backslide': (backslide_suite, BACKSLIDE_FAMILIES, 60),
           'classic': (evaluation_suite, KINDS, 12)}  # builder, families, default size
 DOMAIN_IDS = range(1, 101)  # valid Fast DDS domains that leave 0 to what is run by hand
+ROW_KEYS = ('index', 'world', 'family', 'mode', 'radius_m', 'fov_deg', 'range_m')  # of a task
 
 
 def ratio(length, shortest):
@@ -130,20 +131,27 @@ def summarise(results: dict, attempts: int, mode: str, budget: float) -> dict:
     return row
 
 
-def run_one(task: dict) -> dict:
-    """Run one world in one mode and return its row; an error becomes the row's message."""
+def run_one(task: dict, keys=ROW_KEYS, add=None, **experiment) -> dict:
+    """
+    Run one world in one mode and return its row; an error becomes the row's message.
+
+    The row begins with the task's ``keys``, then :func:`summarise`'s figures; a bench of its
+    own passes more ExperimentConfig fields as ``experiment`` (simulator_overrides, pose_topic,
+    ...) and adds figures of its own with ``add(row, task, results)``, before the wall time.
+    """
     started = time.monotonic()
     try:
         run = run_experiment(ExperimentConfig(
             world=task['world_file'], attempts=task['attempts'], out_dir=Path(task['out_dir']),
             seed=task['seed'], mode=task['mode'], quiet=True,
-            max_attempt_sim_s=MAX_ATTEMPT_SIM_S))
+            max_attempt_sim_s=MAX_ATTEMPT_SIM_S, **experiment))
         results, message = run.results, run.message
     except Exception as error:  # one broken run must not end a bench of a hundred
         results, message = {}, f'{type(error).__name__}: {error}'
-    row = {key: task[key] for key in ('index', 'world', 'family', 'mode', 'radius_m', 'fov_deg',
-                                      'range_m')}
+    row = {key: task[key] for key in keys}
     row.update(summarise(results, task['attempts'], task['mode'], task['budget']))
+    if add is not None:
+        add(row, task, results)
     row['wall_s'] = time.monotonic() - started
     row['message'] = message.replace('\n', '; ')
     return row

@@ -46,7 +46,6 @@ import time
 import eval_worlds
 import numpy as np
 
-from ehpf_ros.evaluation.experiment import ExperimentConfig, run_experiment
 from ehpf_ros.evaluation.worldgen import backslide_suite, kind_of, write_world
 from ehpf_ros.nodes.simulator import ESTIMATE_TOPIC
 from ehpf_ros.world.model import load_world
@@ -58,6 +57,7 @@ DOMAIN_IDS = range(150, 200)  # DDS domains of this bench's workers
 # [s] wall time an attempt may take: the bench judges by simulated time (the eval bench's
 # bound); the wall bound only catches a stalled system, and a loaded machine is no stall.
 MAX_ATTEMPT_WALL_S = 3600.0
+ROW_KEYS = ('world', 'family', 'fault', 'level')  # of a task, the first of its row
 
 
 def _odom_noise(sigma):
@@ -133,27 +133,18 @@ def end_errors(results: dict, world_file: str, attempts: int) -> list[float]:
     return errors
 
 
-def run_fault(task: dict) -> dict:
-    """Run one world with one fault at one level; return its row (an error: its message)."""
-    started = time.monotonic()
-    try:
-        run = run_experiment(ExperimentConfig(
-            world=task['world_file'], attempts=task['attempts'], out_dir=Path(task['out_dir']),
-            seed=task['seed'], quiet=True, max_attempt_sim_s=eval_worlds.MAX_ATTEMPT_SIM_S,
-            max_attempt_wall_s=MAX_ATTEMPT_WALL_S,
-            simulator_overrides=overrides(task['fault'], task['level']),
-            pose_topic=ESTIMATE_TOPIC))
-        results, message = run.results, run.message
-    except Exception as error:  # one broken run must not end the bench
-        results, message = {}, f'{type(error).__name__}: {error}'
-    row = {key: task[key] for key in ('world', 'family', 'fault', 'level')}
-    row.update(eval_worlds.summarise(results, task['attempts'], 'explore', math.inf))
+def add_ends(row: dict, task: dict, results: dict):
+    """Add per attempt the true end's distance from the goal and success (reached, near)."""
     for k, error in enumerate(end_errors(results, task['world_file'], task['attempts']), 1):
         row[f'end_error{k}'] = error
         row[f'success{k}'] = row[f'reached{k}'] and error <= END_TOLERANCE_M
-    row['wall_s'] = time.monotonic() - started
-    row['message'] = message.replace('\n', '; ')
-    return row
+
+
+def run_fault(task: dict) -> dict:
+    """Run one world with one fault at one level; return its row (an error: its message)."""
+    return eval_worlds.run_one(task, ROW_KEYS, add_ends, max_attempt_wall_s=MAX_ATTEMPT_WALL_S,
+                               simulator_overrides=overrides(task['fault'], task['level']),
+                               pose_topic=ESTIMATE_TOPIC)
 
 
 def run_line(row: dict, attempts: int) -> str:
@@ -256,8 +247,10 @@ def main(argv=None) -> int:
     started = time.monotonic()
     out = args.out or Path(tempfile.mkdtemp(prefix='ehpf_faults_'))
     worlds = bench_worlds(args.worlds, out)
+    # The experiment's default mode, explore; no bench budget, so no run is over one.
     tasks = [{'world': name, 'family': family, 'world_file': world_file, 'fault': fault,
               'level': level, 'attempts': args.attempts, 'seed': args.seed,
+              'mode': 'explore', 'budget': math.inf,
               'out_dir': str(out / f'{name}_{fault}_{level:g}')}
              for fault, level in args.levels for name, family, world_file in worlds]
     print(f'{len(worlds)} worlds x {len(args.levels)} fault levels on {args.jobs} jobs',
