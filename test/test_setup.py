@@ -28,22 +28,14 @@ def _run(folder: Path):
                           text=True, timeout=30)
 
 
-def test_prefers_python3_when_it_is_supported(tmp_path):
-    """A python3 that is 3.12 is taken as it is."""
-    _fake_python(tmp_path, 'python3', '3.12')
+@pytest.mark.parametrize('default, chosen', [('3.12', 'python3'), ('3.13', 'python3.11')])
+def test_takes_a_supported_python3_or_looks_past_it(tmp_path, default, chosen):
+    """A python3 that is 3.12 is taken as it is; when it is 3.13, python3.11 is taken."""
+    _fake_python(tmp_path, 'python3', default)
     _fake_python(tmp_path, 'python3.11', '3.11')
     result = _run(tmp_path)
     assert result.returncode == 0, result.stderr
-    assert result.stdout.strip() == str(tmp_path / 'python3')
-
-
-def test_looks_past_an_unsupported_default_python3(tmp_path):
-    """When python3 is 3.13, the set-up falls back to python3.11."""
-    _fake_python(tmp_path, 'python3', '3.13')
-    _fake_python(tmp_path, 'python3.11', '3.11')
-    result = _run(tmp_path)
-    assert result.returncode == 0, result.stderr
-    assert result.stdout.strip() == str(tmp_path / 'python3.11')
+    assert result.stdout.strip() == str(tmp_path / chosen)
 
 
 def test_stops_with_a_message_when_there_is_no_supported_python(tmp_path):
