@@ -43,10 +43,10 @@ def ratio_of(world, label: str) -> float:
     navigator = Navigator(RobotModel.of(world), NavigatorConfig(attempts=1))
     attempt = drive_attempt(navigator, physics, lidar, MAX_ATTEMPT_S)
     reached = navigator.state in (PlannerState.GOAL_REACHED, PlannerState.FINISHED)
-    path = navigator.driven_path
+    path = navigator.path.points
     clearance = min_clearance(world, path) if reached else math.nan
     ok = reached and clearance > 0.0 and attempt.contacts == 0
-    length = navigator.path_length_m
+    length = navigator.path.length_m
     ratio = length / shortest_path(world).length_m if ok else math.inf
     print(f'  {label:>22}: ratio {ratio:6.3f}  {length:6.2f} m  fields '
           f'{navigator.local_fields:3d} ({navigator.explorer.fields_before_goal_in_view} before '

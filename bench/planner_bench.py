@@ -78,7 +78,7 @@ def main() -> int:
             print(f'{name:>11} {stat:>6} ' + ' '.join(f'{fn(times[s]):>14.2f}' for s in STAGES))
         summary[name] = float(np.median(times['total_ms']))
         if name == 'ga':
-            length, fields = navigator.path_length_m, navigator.local_fields
+            length, fields = navigator.path.length_m, navigator.local_fields
             print(f'planner_bench: {WORLD}, attempt 1 {length:.2f} m (x{length / shortest:.3f} '
                   f'the shortest {shortest:.2f} m), {fields} local fields, '
                   f'{navigator.explorer.fields_before_goal_in_view} before the goal came into '
@@ -108,7 +108,7 @@ def drive_first_attempt(world, ga: GAConfig):
     reached = attempt.ended and any(s.state is PlannerState.GOAL_REACHED
                                     for s in attempt.steps[-1].statuses)
     planning_ms = attempt.planning_ms
-    return (reached, navigator.path_length_m, min_clearance(world, navigator.driven_path),
+    return (reached, navigator.path.length_m, min_clearance(world, navigator.path.points),
             float(np.median(planning_ms)) if planning_ms else 0.0)
 
 
@@ -201,7 +201,7 @@ def node_main() -> int:
     planned = np.array([t[2] for t in timings])
     stages = ('local_problem_ms', 'projection_ms', 'field_ms', 'descent_ms')
     print(f'planner_bench --node: {WORLD} attempt 1 through the nodes, '
-          f'{planner.navigator.path_length_m:.2f} m, {planner.navigator.local_fields} local '
+          f'{planner.navigator.path.length_m:.2f} m, {planner.navigator.local_fields} local '
           f'fields, {len(timings)} scans ({int(planned.sum())} planned on)')
     print(f'{"scans":>8} {"stat":>6} {"scan->cmd_vel":>14} '
           + ' '.join(f'{s[:-3]:>14}' for s in stages))

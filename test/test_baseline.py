@@ -66,9 +66,9 @@ def test_two_walls_reaches_the_goal_without_contact_within_the_wall_following_bo
     planner, physics, _ = drive(world)
     assert planner.state is PlannerState.GOAL_REACHED
     assert physics.contacts == 0
-    assert min_clearance(world, planner.driven_path) > 0.0
+    assert min_clearance(world, planner.path.points) > 0.0
     assert planner.tight_plans == 0  # both ways round each wall keep the hard margin
-    assert shortest_path(world).length_m < planner.path_length_m <= bug_bound(world)
+    assert shortest_path(world).length_m < planner.path.length_m <= bug_bound(world)
 
 
 def wall_ahead() -> World:
@@ -94,14 +94,14 @@ def test_a_wall_that_appears_on_the_path_is_replanned_around():
     assert any(text.startswith('a newly seen obstacle blocks the path') for text in reasons)
     assert planner.state is PlannerState.GOAL_REACHED and physics.contacts == 0
     # It passed the wall below its end (y = 1.2), not through or over it.
-    path = planner.driven_path
+    path = planner.path.points
     beside = np.abs(path[:, 0] - 3.0) < world.robot_radius_m + world.wall_thickness_m / 2
     assert beside.any() and np.all(path[beside, 1] < 1.2 - world.robot_radius_m)
     # Straight on until the wall's face (x = 2.95) comes into range: 0.45 m, which the
     # way on may have to take back; then round the end at the clearance kept.
     straight_m = 2.95 - world.sensor.range_m - world.start[0]
     bound = shortest_path(world).length_m + 2 * straight_m + math.pi * KEPT_M
-    assert planner.path_length_m <= bound
+    assert planner.path.length_m <= bound
 
 
 def boxed_goal(gap_m=None) -> World:
@@ -161,4 +161,4 @@ def test_bad_input_is_refused_with_a_zero_twist():
         step = planner.step(stamp, pose, lidar.angles, ranges, lidar.range_min_m)
         assert not step.accepted and step.command == (0.0, 0.0)
         assert planner.state is PlannerState.INVALID_INPUT
-    assert path_length(planner.driven_path) == 0.0  # one pose: nothing refused was kept
+    assert path_length(planner.path.points) == 0.0  # one pose: nothing refused was kept

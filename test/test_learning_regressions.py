@@ -43,8 +43,8 @@ def attempts(world, mode: Mode, count: int = 3) -> list[tuple[bool, float, int]]
                                 sensed.add_scan(pose[:2], lidar.angles + pose[2], ranges,
                                                 world.sensor.range_m))
         reached = navigator.state in (PlannerState.GOAL_REACHED, PlannerState.FINISHED)
-        outcomes.append((reached, navigator.path_length_m, attempt.contacts))
-        memory.append(Attempt(navigator.projected_points, navigator.driven_path, reached))
+        outcomes.append((reached, navigator.path.length_m, attempt.contacts))
+        memory.append(Attempt(navigator.projected_points, navigator.path.points, reached))
         try:
             route = evolve_route(memory, sensed, world.start[:2], world.goal,
                                  world.robot_radius_m, mode, seed=k, previous=route)

@@ -67,7 +67,7 @@ def test_two_walls_first_attempt_reaches_the_goal_short_and_clear(two_walls):
     world, navigator, physics, steps = two_walls
     assert navigator.state is PlannerState.GOAL_REACHED
     assert physics.contacts == 0
-    path = navigator.driven_path
+    path = navigator.path.points
     assert np.linalg.norm(path[-1] - world.goal) <= navigator.config.goal_tolerance_m
     assert path_length(path) <= 1.35 * SHORTEST_M['two_walls']  # 1.20-1.33 perturbed
     assert min_clearance(world, path) > 0.05
@@ -99,10 +99,10 @@ def test_two_walls_first_attempts_from_perturbed_starts_all_stay_within_1_35():
         physics, _ = drive(moved, navigator)
         assert navigator.state is PlannerState.FINISHED, start
         assert physics.contacts == 0, start
-        path = navigator.driven_path
+        path = navigator.path.points
         assert path[0] == pytest.approx(start[:2])
         assert min_clearance(moved, path) > 0.0, start
-        ratios.append(navigator.path_length_m / shortest_path(moved).length_m)
+        ratios.append(navigator.path.length_m / shortest_path(moved).length_m)
     ratios = np.array(ratios)
     print(f'two_walls perturbed starts: {len(ratios)} attempts, ratio min {ratios.min():.3f} '
           f'median {np.median(ratios):.3f} max {ratios.max():.3f}')
@@ -116,8 +116,8 @@ def test_house_first_attempt_with_a_half_circle_sensor():
     physics, steps = drive(world, navigator)
     assert steps[-1].statuses[-1].state is PlannerState.FINISHED
     assert physics.contacts == 0
-    assert path_length(navigator.driven_path) <= 1.4 * SHORTEST_M['house']  # 1.13-1.37 perturbed
-    assert min_clearance(world, navigator.driven_path) > 0.05
+    assert path_length(navigator.path.points) <= 1.4 * SHORTEST_M['house']  # 1.13-1.37 perturbed
+    assert min_clearance(world, navigator.path.points) > 0.05
 
 
 def test_a_new_segment_far_off_the_heading_is_turned_to_first():
@@ -159,7 +159,7 @@ def test_next_attempt_follows_a_given_route():
     assert steps[-1].statuses[-1].state is PlannerState.FINISHED
     assert physics.contacts == 0
     assert navigator.attempt == 2 and navigator.follower.record.replans == 0
-    assert path_length(navigator.driven_path) <= 1.05 * path_length(route)
+    assert path_length(navigator.path.points) <= 1.05 * path_length(route)
 
 
 def test_a_route_through_unseen_walls_is_replanned_on_the_way():
@@ -173,7 +173,7 @@ def test_a_route_through_unseen_walls_is_replanned_on_the_way():
     assert physics.contacts == 0
     assert navigator.follower.record.replans >= 2  # once per wall at least
     # It knows no more than attempt 1 does, and goes the way the map shows as it unfolds.
-    assert path_length(navigator.driven_path) <= 1.45 * SHORTEST_M['two_walls']  # 1.35 here
+    assert path_length(navigator.path.points) <= 1.45 * SHORTEST_M['two_walls']  # 1.35 here
 
 
 def bad(navigator, *args):
@@ -382,7 +382,7 @@ def test_a_goal_behind_a_detour_is_not_declared_unreachable(kind, seed, ratio):
     assert steps[-1].statuses[-1].state is PlannerState.FINISHED
     assert physics.contacts == 0
     # Here 1.08, 1.20 and 1.72 x the shortest path.
-    assert path_length(navigator.driven_path) <= ratio * shortest_path(world).length_m
+    assert path_length(navigator.path.points) <= ratio * shortest_path(world).length_m
 
 
 # --- routes from attempt 2 on: the clearance check, the known way, bets and their budget ------
@@ -408,7 +408,7 @@ def test_a_route_through_a_seen_wall_is_refused_loudly_and_the_known_way_taken()
     """The straight line through both walls, offered after attempt 1: refused, said, not lost."""
     world = load_world('two_walls')
     navigator, physics = first_attempt(world)
-    first = navigator.path_length_m
+    first = navigator.path.length_m
     physics, steps = second_attempt(world, navigator, physics,
                                     np.array([world.start[:2], world.goal]))
     assert navigator.state is PlannerState.GOAL_REACHED and physics.contacts == 0
@@ -416,21 +416,21 @@ def test_a_route_through_a_seen_wall_is_refused_loudly_and_the_known_way_taken()
     assert any('refused' in text for text in errors)
     end = steps[-1].statuses[-1]
     assert end.routes_refused == 1 and end.route_kind == 'proven' and end.bets == 0
-    assert navigator.path_length_m <= 1.01 * first  # the known way is never longer
+    assert navigator.path.length_m <= 1.01 * first  # the known way is never longer
 
 
 def test_after_a_restart_the_proven_path_alone_leads_to_the_goal():
     """A new navigator (empty map) given attempt 1's path: it drives it, nothing else."""
     world = load_world('two_walls')
     navigator, _ = first_attempt(world)
-    proven = navigator.driven_path
+    proven = navigator.path.points
     restarted = Navigator(RobotModel.of(world), NavigatorConfig(attempts=2))
     assert restarted.add_proven_path(proven)
     restarted.attempt = 1
     physics, steps = second_attempt(world, restarted, PhysicsWorld(world, PHYSICS_DT_S), None)
     assert restarted.state is PlannerState.FINISHED and physics.contacts == 0
     assert restarted.local_fields == 0  # no exploring: the known way
-    assert path_length(restarted.driven_path) == pytest.approx(path_length(proven), rel=0.03)
+    assert path_length(restarted.path.points) == pytest.approx(path_length(proven), rel=0.03)
 
 
 def bet_world():
@@ -465,12 +465,12 @@ def test_a_bet_below_the_door_is_blocked_and_the_known_way_taken(mode):
     best = path_length(proven)
     if mode is Mode.CONSERVATIVE:  # a route over unseen space is no route for it
         assert end.routes_refused == 1 and end.bets == 0
-        assert navigator.path_length_m <= 1.01 * best
+        assert navigator.path.length_m <= 1.01 * best
     else:
         assert end.routes_refused == 0 and end.bets >= 1
         assert end.bets_abandoned == 1 and len(end.abandoned_at) == 1
         assert end.abandoned_at[0][0] < 5.0  # before the wall
-        assert navigator.path_length_m <= (1.0 + navigator.config.explore_budget) * best
+        assert navigator.path.length_m <= (1.0 + navigator.config.explore_budget) * best
 
 
 def follower_with_a_bet(world, proven):

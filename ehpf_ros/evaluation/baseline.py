@@ -146,16 +146,6 @@ class OptimisticReplanner:
     # --- what the attempt did -----------------------------------------------------------
 
     @property
-    def path_length_m(self) -> float:
-        """Return the length [m] driven so far (along the scan poses)."""
-        return self.path.length_m
-
-    @property
-    def driven_path(self) -> np.ndarray:
-        """Return the (N, 2) positions of the attempt at its scans."""
-        return self.path.points
-
-    @property
     def ended(self) -> bool:
         """Whether the attempt is over (GOAL_REACHED or UNREACHABLE)."""
         return self.state.ends_attempt
@@ -195,7 +185,7 @@ class OptimisticReplanner:
         self.path.add(xy)
         if np.linalg.norm(self.goal - xy) <= self.config.goal_tolerance_m:
             return self._end(step, PlannerState.GOAL_REACHED,
-                             f'goal reached: {self.path_length_m:.2f} m, {self.plans} paths')
+                             f'goal reached: {self.path.length_m:.2f} m, {self.plans} paths')
         why = self._replan_reason(xy)
         if why is not None:
             if not self._plan(xy):

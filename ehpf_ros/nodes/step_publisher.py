@@ -35,7 +35,7 @@ class StepPublisher:
                                                                  self.frame))
         if step.statuses:
             # Path and points first: whoever acts on an attempt-ending status finds them in.
-            self.path_pub.publish(conversions.path_message(self.navigator.driven_path, stamp,
+            self.path_pub.publish(conversions.path_message(self.navigator.path.points, stamp,
                                                            self.frame))
             self.points_pub.publish(conversions.pose_array_message(
                 self.navigator.projected_points, stamp, self.frame))

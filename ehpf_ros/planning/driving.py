@@ -61,7 +61,7 @@ class Driver:
         distance = float(np.linalg.norm(goal - xy))
         if distance <= nav.config.goal_tolerance_m:
             self._end(step, stamp_s, PlannerState.GOAL_REACHED,
-                      f'goal reached in attempt {nav.attempt}: {nav.path_length_m:.2f} m, '
+                      f'goal reached in attempt {nav.attempt}: {nav.path.length_m:.2f} m, '
                       f'{nav.local_fields} local fields')
             return
         if distance <= nav.robot.sensor.range_m and len(view.hits):
@@ -74,7 +74,7 @@ class Driver:
         if self.turn_to is not None and self._turning(step, stamp_s, pose):
             return
         if nav.follower.pending:
-            step.logs.extend(nav.follower.begin(xy, nav.driven_path))
+            step.logs.extend(nav.follower.begin(xy, nav.path.points))
         if nav.follower.active:
             self._drive_route(step, stamp_s, pose, view)
             if nav.follower.active:
@@ -128,19 +128,19 @@ class Driver:
         """Drive the route stretch by stretch; replan it where blocked, stuck or too long."""
         nav, follower, tracker = self.nav, self.nav.follower, self.tracker
         xy = np.array(pose[:2])
-        way = follower.budget_exceeded(xy, nav.path_length_m, nav.driven_path, stamp_s)
+        way = follower.budget_exceeded(xy, nav.path.length_m, nav.path.points, stamp_s)
         if way is not None:
             step.logs.extend(follower.abandon(xy, way))
             tracker.drop()
         elif follower.blocked(view, xy):
-            step.logs.extend(follower.replan(xy, nav.path_length_m, nav.driven_path,
+            step.logs.extend(follower.replan(xy, nav.path.length_m, nav.path.points,
                                              'a newly seen wall blocks the route ahead'))
             tracker.drop()
         elif tracker.segment is not None and tracker.stalled(
                 stamp_s, xy, nav.config.progress_timeout_s):
             self._say_stuck()
             nav.report(step, stamp_s)
-            step.logs.extend(follower.replan(xy, nav.path_length_m, nav.driven_path,
+            step.logs.extend(follower.replan(xy, nav.path.length_m, nav.path.points,
                                              'no progress along the route'))
             tracker.drop()
         if not follower.active:
@@ -225,7 +225,7 @@ class Driver:
         self.nav.set_state(state, message)
         step.logs.append(('info' if state is PlannerState.GOAL_REACHED else 'error', message))
         if state is PlannerState.GOAL_REACHED:
-            self.nav.proven.add(self.nav.driven_path)
+            self.nav.proven.add(self.nav.path.points)
         if state is PlannerState.GOAL_REACHED and not self.nav.more_attempts:
             self.nav.report(step, stamp_s, force=True)
             self.nav.set_state(PlannerState.FINISHED,
@@ -235,7 +235,7 @@ class Driver:
         """End the attempt UNREACHABLE, unless a proven path shows a way: then take that."""
         if self.nav.proven:
             step.logs.extend(self.nav.follower.replan(
-                xy, self.nav.path_length_m, self.nav.driven_path,
+                xy, self.nav.path.length_m, self.nav.path.points,
                 'exploring found no way on, but an earlier attempt reached the goal'))
             if self.nav.follower.active:
                 self.tracker.drop()

@@ -142,7 +142,7 @@ class Navigator:
 
     def _start_attempt(self, route: np.ndarray | None):
         self._start_following(route)
-        self.path = DrivenPath()
+        self.path = DrivenPath()  # this attempt at its scans: points (N, 2), length_m
         self.explorer = Explorer(self.robot, self.config.planner, self.clearance.hard_margin_m,
                                  self.config.max_local_fields)
         self.driver = Driver(self)
@@ -168,16 +168,6 @@ class Navigator:
         return self.proven.add(path)
 
     @property
-    def path_length_m(self) -> float:
-        """Return the length [m] driven so far in this attempt (along the scan poses)."""
-        return self.path.length_m
-
-    @property
-    def driven_path(self) -> np.ndarray:
-        """Return the (N, 2) positions of this attempt at its scans."""
-        return self.path.points
-
-    @property
     def projected_points(self) -> np.ndarray:
         """Return this attempt's q_p (K, 2) in the order they were set."""
         return np.array(self.explorer.projected, dtype=float).reshape(-1, 2)
@@ -199,7 +189,7 @@ class Navigator:
         record = self.follower.record
         return PlannerStatus(state=self.state, attempt=self.attempt, stamp_s=stamp_s,
                              message=self.message, distance_to_goal_m=distance,
-                             local_fields=self.local_fields, path_length_m=self.path_length_m,
+                             local_fields=self.local_fields, path_length_m=self.path.length_m,
                              attempts=self.config.attempts,
                              route_kind=record.kind.value if record.kind else '',
                              bets=record.bets, bets_abandoned=record.bets_abandoned,
