@@ -28,8 +28,9 @@ from ehpf_ros.learning.routes import Mode, resample, route_is_safe
 from ehpf_ros.learning.sensed_map import SensedMap
 from ehpf_ros.nodes import conversions as conv, optimiser as optimiser_module
 from ehpf_ros.nodes.memory_keeper import EVOLVING
-from ehpf_ros.nodes.optimiser import LATCHED, Optimiser, SCANS_WAITING
-from ehpf_ros.nodes.qos import SENSOR_SOURCE
+from ehpf_ros.nodes.optimiser import Optimiser
+from ehpf_ros.nodes.qos import LATCHED, SENSOR_SOURCE
+from ehpf_ros.nodes.scan_mapper import SCANS_WAITING
 from ehpf_ros.planning.status import PlannerState, PlannerStatus
 from ehpf_ros.sim.physics import beam_increment, Lidar, WallGeometry
 from ehpf_ros.world.frames import compose
@@ -149,16 +150,16 @@ def rig(ros_context, ros_namespace, tmp_path, spin_until):
             assert self.spin(planner.connected)
             for index in indices:
                 odom, scan = drive.messages(index)
-                count = optimiser.scans_integrated
+                count = optimiser.mapper.scans_integrated
                 if index % 7 == 3:  # now and then the scan overtakes its odometry
                     planner.scan_pub.publish(scan)
                     self.spin(lambda: False, 0.02)
-                    assert optimiser.scans_integrated == count
+                    assert optimiser.mapper.scans_integrated == count
                     planner.odom_pub.publish(odom)
                 else:
                     planner.odom_pub.publish(odom)
                     planner.scan_pub.publish(scan)
-                assert self.spin(lambda: optimiser.scans_integrated > count)
+                assert self.spin(lambda: optimiser.mapper.scans_integrated > count)
                 planner.scans_sent.append((wire(odom), wire(scan)))
 
         def attempt(self, optimiser, planner, drive, number, indices=None):
@@ -257,7 +258,7 @@ def test_a_restart_mid_run_evolves_the_same_route(rig, ros_namespace, tmp_path):
     # Stop after a periodic save (every 10 scans counted since start-up), path half sent.
     split = 20 - len(first.poses) % 10
     rig.scans(optimiser, planner, second, range(split))
-    assert optimiser.scans_integrated % 10 == 0
+    assert optimiser.mapper.scans_integrated % 10 == 0
     planner.attempt_data(second.path[:3], second.path[1:2], float(second.stamps[split - 1]))
     assert rig.spin(lambda: optimiser.memory.current is not None
                     and len(optimiser.memory.current.driven_path)
@@ -458,7 +459,7 @@ def test_scans_between_odometry_and_off_centre_build_the_same_map(rig, tmp_path,
         planner = rig.stand_in(namespace)
         assert rig.spin(planner.connected)
         for index, (pose, stamp) in enumerate(zip(drive.poses, drive.stamps)):
-            count = optimiser.scans_integrated
+            count = optimiser.mapper.scans_integrated
             if name == 'paired':
                 odom, scan = drive.messages(index)
                 planner.odom_pub.publish(odom)
@@ -470,7 +471,7 @@ def test_scans_between_odometry_and_off_centre_build_the_same_map(rig, tmp_path,
                         pose, np.zeros(3), float(stamp) + offset, 'odom', 'base_footprint'))
             if name == 'paired':
                 planner.scan_pub.publish(scan)
-            assert rig.spin(lambda: optimiser.scans_integrated > count)
+            assert rig.spin(lambda: optimiser.mapper.scans_integrated > count)
         maps[name] = optimiser.memory.sensed_map
         rig.remove(planner)
         rig.remove(optimiser)
@@ -500,16 +501,16 @@ def test_a_scan_that_finds_no_pose_is_left_out_and_counted(rig):
     drive = Drive(LONG_WAY, 0.0)
     odom, _ = drive.messages(0)
     planner.odom_pub.publish(odom)
-    assert rig.spin(lambda: len(optimiser.poses))
+    assert rig.spin(lambda: len(optimiser.mapper.poses))
     # 1 s and more after the only odometry: beyond max_pose_extrapolation_s (0.1 s).
     _, scan = drive.messages(1)
     for k in range(SCANS_WAITING + 1):
         scan.header.stamp = conv.stamp_from_seconds(1.0 + 0.1 * k)
         planner.scan_pub.publish(scan)
         rig.spin(lambda: False, 0.01)  # a burst beyond the queue's depth would lose some
-    assert rig.spin(lambda: optimiser.scans_left_out == 1)
+    assert rig.spin(lambda: optimiser.mapper.scans_left_out == 1)
     rig.spin(lambda: False, 0.3)
-    assert optimiser.scans_left_out == 1 and optimiser.scans_integrated == 0
+    assert optimiser.mapper.scans_left_out == 1 and optimiser.mapper.scans_integrated == 0
     assert optimiser.memory.sensed_map.counts()['occupied'] == 0
 
 
@@ -530,4 +531,4 @@ def test_scans_are_taken_best_effort_and_heard_from_either_kind_of_publisher(
         odom, scan = drive.messages(index)
         planner.odom_pub.publish(odom)
         publisher.publish(scan)
-        assert rig.spin(lambda: optimiser.scans_integrated == index + 1)
+        assert rig.spin(lambda: optimiser.mapper.scans_integrated == index + 1)

@@ -1,0 +1,91 @@
+"""
+The optimiser's sensed map, built from each scan at the pose of its stamp.
+
+Odometry in the ``odom_frame`` (or with no frame) fills a :class:`PoseBuffer`; a scan goes into
+the map from the pose of its stamp composed with its sensor's mount on the base (TF's, else the
+``laser_*`` parameters), once odometry at or after that stamp came (:class:`ScanQueue`). A scan
+without a pose is left out of the map, counted and logged.
+"""
+
+from __future__ import annotations
+
+from typing import Callable
+
+from nav_msgs.msg import Odometry
+import numpy as np
+from sensor_msgs.msg import LaserScan
+
+from ehpf_ros.learning.sensed_map import SensedMap
+from ehpf_ros.nodes import conversions
+from ehpf_ros.nodes.pose_buffer import PoseBuffer, PoseLookup
+from ehpf_ros.nodes.scan_queue import ScanQueue
+from ehpf_ros.nodes.transforms import SensorMount
+from ehpf_ros.world.frames import compose
+from ehpf_ros.world.scan import clean_ranges, fill_invalid_returns
+
+SCANS_WAITING = 50  # scans kept while no odometry at or after their stamp has arrived
+WARN_EVERY_S = 5.0  # [s] throttle of repeated warnings
+
+
+class ScanMapper:
+    """Odometry and scans into the sensed map; calls ``on_integrated`` after each scan added."""
+
+    def __init__(self, node, sensed_map: SensedMap, odom_frame: str,
+                 mount: tuple[float, float, float], max_extrapolation_s: float,
+                 sensor_range_m: float, gap_m: float, on_integrated: Callable[[], None]):
+        self.sensed_map = sensed_map
+        self.odom_frame = odom_frame
+        self.sensor_range_m = sensor_range_m  # [m] the world file's, caps a scan's range_max
+        self.gap_m = gap_m  # [m] invalid returns between returns this close are filled
+        self.on_integrated = on_integrated
+        self.poses = PoseBuffer(max_extrapolation_s)
+        self.queue = ScanQueue(self.poses, SCANS_WAITING)
+        self.mount = SensorMount(node, mount)
+        self.base_frame = ''  # the odometry's child frame, once odometry came
+        self.scans_integrated = 0  # by this node instance
+        self.scans_left_out = 0  # arrived, but without a pose for their stamp
+        self._logger = node.get_logger()
+
+    def add_odometry(self, msg: Odometry):
+        """Keep an odometry's pose; add the scans that waited for it to the map."""
+        frame, child = conversions.odometry_frames(msg)
+        if frame not in ('', self.odom_frame):
+            self._logger.error(f"ignoring odometry in frame '{frame}': expected "
+                               f"'{self.odom_frame}' (odom_frame)",
+                               throttle_duration_sec=WARN_EVERY_S)
+            return
+        placed = self.queue.add_pose(conversions.seconds_from_stamp(msg.header.stamp),
+                                     conversions.pose_from_odometry(msg))
+        if placed is None:
+            return
+        self.base_frame = child or self.base_frame
+        for scan, lookup in placed:
+            self._integrate_at_stamp(scan, lookup)
+
+    def add_scan(self, msg: LaserScan):
+        """Add a scan to the map, or keep it until odometry of its stamp comes."""
+        for scan, lookup in self.queue.add_scan(msg,
+                                                conversions.seconds_from_stamp(msg.header.stamp)):
+            self._integrate_at_stamp(scan, lookup)
+
+    def _integrate_at_stamp(self, msg: LaserScan, lookup: PoseLookup):
+        """Integrate a scan from the pose of its stamp, or leave it out of the map, saying why."""
+        if lookup.found:
+            self._integrate(msg, lookup.pose)
+        else:
+            self.scans_left_out += 1
+            self._logger.warning(f'{lookup.reason}: leaving the scan out of the map '
+                                 f'({self.scans_left_out} left out so far)',
+                                 throttle_duration_sec=WARN_EVERY_S)
+
+    def _integrate(self, msg: LaserScan, pose: np.ndarray):
+        """Add one scan taken with the base at pose (x, y, yaw) to the map."""
+        sensor = compose(pose, self.mount.of(self.base_frame, conversions.frame_of(msg)))
+        angles = conversions.scan_angles(msg)
+        range_min, range_max = conversions.scan_range_limits(msg)
+        range_max = min(range_max, self.sensor_range_m)
+        ranges = fill_invalid_returns(angles, clean_ranges(conversions.ranges_from_scan(msg),
+                                                           range_min, range_max), self.gap_m)
+        self.sensed_map.add_scan(sensor[:2], sensor[2] + angles, ranges, range_max)
+        self.scans_integrated += 1
+        self.on_integrated()
