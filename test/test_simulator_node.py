@@ -132,7 +132,8 @@ def test_scan_odom_clock_walls_and_cmd_vel_are_exchanged(rig, spin_until):
                                      odom_rate_hz=50.0)
     world = simulator.world
     published = []  # (topic, stamp [s]) in the order the simulator publishes
-    for publisher, topic in ((simulator.odom_pub, 'odom'), (simulator.scan_pub, 'scan')):
+    outputs = simulator.outputs
+    for publisher, topic in ((outputs.odom_pub, 'odom'), (outputs.scan_pub, 'scan')):
         publisher.publish = record_then(publisher.publish, topic, published)
     assert spin_until(executor, lambda: probe.has_scans(12), WAIT_S)
 
@@ -234,7 +235,7 @@ def test_lockstep_scans_reach_a_reliable_subscriber(rig, spin_until):
     simulator, probe, executor = rig(answer=forward(0.3), lockstep=True, real_time_factor=1000.0,
                                      scan_qos=QoSProfile(
                                          depth=5, reliability=ReliabilityPolicy.RELIABLE))
-    offered = simulator.get_publishers_info_by_topic(simulator.scan_pub.topic_name)
+    offered = simulator.get_publishers_info_by_topic(simulator.outputs.scan_pub.topic_name)
     assert [info.qos_profile.reliability for info in offered] == [ReliabilityPolicy.RELIABLE]
     assert spin_until(executor, lambda: probe.has_scans(10), WAIT_S)
     np.testing.assert_allclose(probe.scan_times()[:10], 0.1 * np.arange(10), atol=1e-9)

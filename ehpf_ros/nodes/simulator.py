@@ -45,19 +45,17 @@ import sys
 import time
 
 from geometry_msgs.msg import Twist
-from nav_msgs.msg import Odometry
 import numpy as np
 from rclpy.clock import Clock as RosClock, ClockType
 from rclpy.node import Node
-from rosgraph_msgs.msg import Clock
-from sensor_msgs.msg import LaserScan
-from std_msgs.msg import Bool, UInt32
+from std_msgs.msg import Bool
 from std_srvs.srv import Trigger
-from visualization_msgs.msg import MarkerArray
 
 from ehpf_ros.nodes import conversions
 from ehpf_ros.nodes.parameters import declare_settings
-from ehpf_ros.nodes.qos import LATCHED, SENSOR_SOURCE
+from ehpf_ros.nodes.instant_publisher import ESTIMATE_TOPIC, InstantPublisher
+from ehpf_ros.nodes.pacing import Hold, Pacing
+from ehpf_ros.nodes.qos import LATCHED
 from ehpf_ros.nodes.runner import run
 from ehpf_ros.nodes.simulator_parameters import FAULT_SETTINGS, parse_start_pose, SETTINGS
 from ehpf_ros.sim.physics import (beam_increment, DriveLimits, Lidar, MessageLoss, Odometer,
@@ -65,12 +63,13 @@ from ehpf_ros.sim.physics import (beam_increment, DriveLimits, Lidar, MessageLos
 from ehpf_ros.world.frames import compose, IDENTITY, inverse
 from ehpf_ros.world.model import load_world
 
-MAX_LAG_WALL_S = 0.25  # [s] wall time of simulation the node catches up on after a stall
 MAX_TICK_S = 0.01  # [s] longest wall period of the stepping timer
 MIN_TICK_S = 0.001  # [s] shortest wall period of the stepping timer
 WARN_EVERY_S = 5.0  # [s] throttle of repeated warnings
 ODOMETRY_STREAM, SCAN_LOSS_STREAM, CMD_LOSS_STREAM = 1, 2, 3  # random streams beside the seed
-ESTIMATE_TOPIC = 'estimated/odom'  # the odometry seen from map_frame
+
+# ESTIMATE_TOPIC too: the benches take the topic of the estimated pose from the simulator.
+__all__ = ['ESTIMATE_TOPIC', 'main', 'Simulator']
 
 
 class Simulator(Node):
@@ -105,34 +104,18 @@ class Simulator(Node):
         self.rejected_commands = 0  # Twists with NaN or inf fields, ignored
         self.scans_published = 0
         self._last_command_s: float | None = None  # sim time of the last cmd_vel
-        self._awaiting_answer = False  # lockstep: a scan is out, no cmd_vel yet
-        self._discard_answer = False  # lockstep: that scan was taken before a reset
-        self._scan_wall_s = 0.0  # [s] monotonic wall time the last scan went out
-        self._started = False
-        self._credit_s = 0.0  # [s] simulated time the pacing allows ahead
-        self._last_pace_wall_s = time.monotonic()
+        self.pacing = Pacing(self.physics.dt, self.scan_period_s, self.lockstep, time.monotonic())
         self.map_from_odom = np.array(IDENTITY)  # jumps at each reset; odom does not
 
-        # Reliable, as lockstep wants every scan to reach the planner, and as a reliable
-        # link carries Gazebo's lockstep with a flight controller. Sending a scan again after
-        # a wait instead would break lockstep: a Twist does not say which scan it answers, so
-        # a late answer to the first copy would release the next scan, and the planner stops
-        # the robot on a copy (not newer than the scan before).
-        self.scan_pub = self.create_publisher(LaserScan, 'scan', SENSOR_SOURCE)
-        self.odom_pub = self.create_publisher(Odometry, 'odom', 10)
-        self.truth_pub = self.create_publisher(Odometry, 'ground_truth/odom', 10)
-        self.estimate_pub = self.create_publisher(Odometry, ESTIMATE_TOPIC, 10)
-        self.clock_pub = self.create_publisher(Clock, '/clock', 10)
-        self.walls_pub = self.create_publisher(MarkerArray, 'walls', LATCHED)
-        self.collisions_pub = self.create_publisher(UInt32, 'collisions', LATCHED)
+        self.outputs = InstantPublisher(self, self.map_frame, self.odom_frame, self.base_frame,
+                                        self.scan_frame)
         # Latched: planner and simulator each take lockstep as a parameter, and a planner
         # started at any time learns the simulator's and says so if the two disagree.
         self.lockstep_pub = self.create_publisher(Bool, '~/lockstep', LATCHED)
         self.cmd_sub = self.create_subscription(Twist, 'cmd_vel', self._on_cmd_vel, 10)
         self.reset_srv = self.create_service(Trigger, '~/reset', self._on_reset)
-        self.tf_broadcaster = self._make_tf_broadcasters()
-        self.walls_pub.publish(conversions.wall_markers(
-            self.physics.segments, self.world.wall_thickness_m, 0.0, self.map_frame))
+        self.outputs.make_tf_broadcasters()
+        self.outputs.publish_walls(self.physics.segments, self.world.wall_thickness_m)
         self.lockstep_pub.publish(conversions.flag_message(self.lockstep))
         self.add_post_set_parameters_callback(self._on_parameters_set)
         self._wall_clock = RosClock(clock_type=ClockType.STEADY_TIME)
@@ -214,34 +197,28 @@ class Simulator(Node):
     def _advance(self):
         """Step the physics as far as the pacing and the lockstep allow, publishing on the way."""
         now = time.monotonic()
-        elapsed, self._last_pace_wall_s = now - self._last_pace_wall_s, now
-        if not self._started:
+        elapsed = self.pacing.tick(now)
+        if not self.pacing.started:
             if self.lockstep and not self._consumer_present():
                 return
-            self._started = True
+            self.pacing.started = True
             self._publish_instant(scan=True)
             return
-        if self._awaiting_answer:
-            if now - self._scan_wall_s < self.lockstep_timeout_s:
-                return
+        hold = self.pacing.hold(now, self.lockstep_timeout_s)
+        if hold is Hold.TIMED_OUT:
             self.get_logger().warning(
                 f'lockstep: no cmd_vel answered the scan of sim time '
                 f'{self.physics.time_s:.3f} s within {self.lockstep_timeout_s:g} s; going on',
                 throttle_duration_sec=WARN_EVERY_S)
-            self._awaiting_answer = False
+        if hold is not Hold.NONE:
             return
-        self._credit_s += elapsed * self.real_time_factor
-        most = max(self.scan_period_s, MAX_LAG_WALL_S * self.real_time_factor)
-        if self._credit_s > most:
-            if not self.lockstep:
-                self.get_logger().warning(
-                    f'cannot keep up with real_time_factor {self.real_time_factor:g}',
-                    throttle_duration_sec=WARN_EVERY_S)
-            self._credit_s = most
+        if self.pacing.add_credit(elapsed, self.real_time_factor) and not self.lockstep:
+            self.get_logger().warning(
+                f'cannot keep up with real_time_factor {self.real_time_factor:g}',
+                throttle_duration_sec=WARN_EVERY_S)
         # Steps until the next scan at most, then back to the executor so that consumers of
         # the scan run before the simulation goes on.
-        while self._credit_s >= self.physics.dt * (1.0 - 1e-9):
-            self._credit_s -= self.physics.dt
+        while self.pacing.take_step():
             self._step()
             if self.physics.steps % self.steps_per_scan == 0:
                 self._publish_instant(scan=True)
@@ -250,7 +227,7 @@ class Simulator(Node):
                 self._publish_instant(scan=False)
 
     def _consumer_present(self) -> bool:
-        present = (self.scan_pub.get_subscription_count() > 0
+        present = (self.outputs.scan_pub.get_subscription_count() > 0
                    and self.cmd_sub.get_publisher_count() > 0)
         if not present:
             self.get_logger().info('lockstep: waiting for a scan subscriber and a cmd_vel '
@@ -273,45 +250,28 @@ class Simulator(Node):
         """Publish /clock, odom, the ground truth (at a scan instant collisions, scan) now."""
         stamp_s = self.physics.time_s
         pose = self.physics.pose
-        estimate = self.odometer.reading(pose)
-        odom_pose = compose(inverse(self.map_from_odom), estimate)
-        self.clock_pub.publish(conversions.clock_message(stamp_s))
-        self.odom_pub.publish(conversions.odometry_message(
-            odom_pose, self.physics.velocity, stamp_s, self.odom_frame, self.base_frame))
-        self.truth_pub.publish(conversions.odometry_message(
-            pose, self.physics.velocity, stamp_s, self.map_frame, self.base_frame))
-        self.estimate_pub.publish(conversions.odometry_message(
-            estimate, self.physics.velocity, stamp_s, self.map_frame, self.base_frame))
-        if self.tf_broadcaster is not None:
-            self.tf_broadcaster.sendTransform([
-                conversions.transform_message(self.map_from_odom, stamp_s, self.map_frame,
-                                              self.odom_frame),
-                conversions.transform_message(odom_pose, stamp_s, self.odom_frame,
-                                              self.base_frame)])
+        self.outputs.publish_odometry(stamp_s, pose, self.odometer.reading(pose),
+                                      self.physics.velocity, self.map_from_odom)
         if not scan:
             return
-        self.collisions_pub.publish(conversions.count_message(self.physics.contacts))
+        self.outputs.collisions_pub.publish(conversions.count_message(self.physics.contacts))
         ranges = self.lidar.scan(pose)  # taken even when lost, so that its draws stay in step
         if self.scan_loss.drop():
             return
-        self.scan_pub.publish(conversions.laser_scan_message(
+        self.outputs.scan_pub.publish(conversions.laser_scan_message(
             ranges, stamp_s, self.scan_frame, float(self.lidar.angles[0]),
             beam_increment(self.world.sensor), self.lidar.range_min_m, self.lidar.range_max_m,
             scan_time=self.scan_period_s))
         self.scans_published += 1
-        if self.lockstep:
-            self._awaiting_answer = True
-            self._scan_wall_s = time.monotonic()
+        self.pacing.scan_out(time.monotonic())
 
     # --- inputs -------------------------------------------------------------------------
 
     def _on_cmd_vel(self, msg: Twist):
-        answered = self._awaiting_answer
-        self._awaiting_answer = False
+        answered, discard = self.pacing.answer()
         lost = self.cmd_loss.drop()
-        if self._discard_answer and answered:
-            # It answers a scan taken before the reset: the new attempt starts at rest.
-            self._discard_answer = False
+        if discard:
+            pass  # it answers a scan taken before the reset: the new attempt starts at rest
         elif lost:
             pass  # never arrived: the command before stays until cmd_timeout_s
         elif not conversions.twist_is_finite(msg):
@@ -338,28 +298,11 @@ class Simulator(Node):
         self._last_command_s = None
         # In lockstep the scan that is out still gets its answer before time goes on (and
         # nothing is published in between), so every later scan shows the reset robot.
-        self._discard_answer = self._awaiting_answer
+        self.pacing.reset()
         response.success = True
         response.message = f'attempt {attempt} started at sim time {self.physics.time_s:.3f} s'
         self.get_logger().info(response.message)
         return response
-
-    # --- tf -----------------------------------------------------------------------------
-
-    def _make_tf_broadcasters(self):
-        """Return the TF broadcaster and send the static base -> scan; None without tf2_ros."""
-        try:
-            from tf2_ros import StaticTransformBroadcaster, TransformBroadcaster
-        except ImportError:
-            self.get_logger().info(
-                f'tf2_ros cannot be imported here: not broadcasting {self.map_frame} -> '
-                f'{self.odom_frame} -> {self.base_frame} -> {self.scan_frame} (odom and '
-                'ground_truth/odom carry the poses, the scans are taken at the base)')
-            return None
-        self._static_broadcaster = StaticTransformBroadcaster(self)
-        self._static_broadcaster.sendTransform(conversions.transform_message(
-            IDENTITY, 0.0, self.base_frame, self.scan_frame))
-        return TransformBroadcaster(self)
 
 
 def main(args=None) -> int:
