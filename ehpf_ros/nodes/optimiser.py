@@ -24,7 +24,8 @@ a node started from that file evolves the route again (the same route: same memo
 
 Each scan that arrives goes into the sensed map from the pose of its stamp (interpolated between
 the odometry around it) and its sensor's mount on the base. One newer than the odometry waits
-for odometry at or after its stamp; when more than ``SCANS_WAITING`` wait, the oldest is placed
+for odometry at or after its stamp; when more than
+:data:`ehpf_ros.nodes.scan_mapper.SCANS_WAITING` wait, the oldest is placed
 with a pose extrapolated by at most ``max_pose_extrapolation_s`` or, failing that, left out
 (counted in ``scans_left_out`` and logged). A scan lost on the way never arrives: the
 subscription is best effort, as REP 2003 has sensor subscribers take it, so that a best-effort
