@@ -514,6 +514,25 @@ def test_a_scan_that_finds_no_pose_is_left_out_and_counted(rig):
     assert optimiser.memory.sensed_map.counts()['occupied'] == 0
 
 
+def test_a_scan_whose_ranges_disagree_with_its_angles_is_left_out_and_counted(rig):
+    """One beam short of what angle_min, angle_max and the increment declare: not mapped."""
+    optimiser, planner = rig.optimiser(), rig.stand_in()
+    assert rig.spin(planner.connected)
+    drive = Drive(LONG_WAY, 0.0)
+    odom, scan = drive.messages(0)
+    planner.odom_pub.publish(odom)
+    assert rig.spin(lambda: len(optimiser.mapper.poses))
+    scan.ranges = list(scan.ranges)[:-1]
+    planner.scan_pub.publish(scan)
+    assert rig.spin(lambda: optimiser.mapper.scans_left_out == 1)
+    assert optimiser.mapper.scans_integrated == 0
+    assert optimiser.memory.sensed_map.counts()['occupied'] == 0
+    _, scan = drive.messages(0)  # the same scan whole is mapped
+    planner.scan_pub.publish(scan)
+    assert rig.spin(lambda: optimiser.mapper.scans_integrated == 1)
+    assert optimiser.mapper.scans_left_out == 1
+
+
 def test_scans_are_taken_best_effort_and_heard_from_either_kind_of_publisher(
         rig, ros_context, ros_namespace):
     """A best-effort subscription: a reliable publisher (the simulator's) and a best-effort one."""

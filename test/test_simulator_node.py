@@ -128,7 +128,7 @@ def call_reset(probe, executor, spin_until):
 
 def test_scan_odom_clock_walls_and_cmd_vel_are_exchanged(rig, spin_until):
     """A free-running simulator obeys cmd_vel and publishes scan, odom, clock, walls, count."""
-    simulator, probe, executor = rig(answer=forward(0.3), real_time_factor=5.0,
+    simulator, probe, executor = rig(answer=forward(0.3), real_time_factor=2.0,
                                      odom_rate_hz=50.0)
     world = simulator.world
     published = []  # (topic, stamp [s]) in the order the simulator publishes

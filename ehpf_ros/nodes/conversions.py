@@ -100,11 +100,6 @@ def ranges_from_scan(msg: LaserScan) -> np.ndarray:
     return np.asarray(msg.ranges, dtype=float)
 
 
-def scan_angles(msg: LaserScan) -> np.ndarray:
-    """Return the beam angles [rad] of a LaserScan in its own frame."""
-    return msg.angle_min + msg.angle_increment * np.arange(len(msg.ranges))
-
-
 def scan_range_limits(msg: LaserScan) -> tuple[float, float]:
     """Return (range_min, range_max) [m] of a LaserScan: 0 and inf where not positive finite."""
     low = msg.range_min if math.isfinite(msg.range_min) and msg.range_min > 0.0 else 0.0
@@ -405,13 +400,13 @@ def declared_beam_count(msg: LaserScan) -> int | None:
     return int(round(steps)) + 1
 
 
-def declared_scan_angles(msg: LaserScan) -> np.ndarray:
+def scan_angles(msg: LaserScan) -> np.ndarray:
     """
     Return the beam angles [rad] that a LaserScan declares by angle_min, angle_max, increment.
 
-    Unlike :func:`scan_angles` they do not follow the number of ranges, so that a scan whose
-    ranges disagree with its angles can be told apart (empty where
-    :func:`declared_beam_count` gives no count).
+    They do not follow the number of ranges, so that a scan whose ranges disagree with its
+    angles can be told apart and refused (empty where :func:`declared_beam_count` gives no
+    count).
     """
     count = declared_beam_count(msg)
     if count is None:

@@ -247,7 +247,7 @@ class Planner(Node):
         """Return a scan's angles and ranges seen from the base and its sensor (None: refused)."""
         # A scan whose ranges disagree with its declared angles goes to the navigator as it is,
         # which refuses it and says why.
-        angles = conversions.declared_scan_angles(msg)
+        angles = conversions.scan_angles(msg)
         ranges = conversions.ranges_from_scan(msg)
         if len(angles) != len(ranges) or len(ranges) == 0:
             return angles, ranges, None

@@ -94,9 +94,9 @@ class Recorder(Node):
 
     def _on_scan(self, msg: LaserScan):
         stamp = conversions.seconds_from_stamp(msg.header.stamp)
-        if self._first_attempt_running(stamp):
-            self.recording.scans.append(Scan(stamp, conversions.scan_angles(msg),
-                                             conversions.ranges_from_scan(msg),
+        angles = conversions.scan_angles(msg)
+        if self._first_attempt_running(stamp) and len(angles) == len(msg.ranges):
+            self.recording.scans.append(Scan(stamp, angles, conversions.ranges_from_scan(msg),
                                              float(msg.range_max)))
 
     def _on_local_field(self, msg: OccupancyGrid):

@@ -80,8 +80,14 @@ class ScanMapper:
 
     def _integrate(self, msg: LaserScan, pose: np.ndarray):
         """Add one scan taken with the base at pose (x, y, yaw) to the map."""
-        sensor = compose(pose, self.mount.of(self.base_frame, conversions.frame_of(msg)))
         angles = conversions.scan_angles(msg)
+        if len(angles) != len(msg.ranges) or not len(angles):
+            self.scans_left_out += 1
+            self._logger.warning(f'a scan of {len(msg.ranges)} ranges declares {len(angles)} '
+                                 f'angles: leaving it out of the map ({self.scans_left_out} '
+                                 'left out so far)', throttle_duration_sec=WARN_EVERY_S)
+            return
+        sensor = compose(pose, self.mount.of(self.base_frame, conversions.frame_of(msg)))
         range_min, range_max = conversions.scan_range_limits(msg)
         range_max = min(range_max, self.sensor_range_m)
         ranges = fill_invalid_returns(angles, clean_ranges(conversions.ranges_from_scan(msg),
