@@ -494,14 +494,20 @@ def test_scans_between_odometry_and_off_centre_build_the_same_map(rig, tmp_path,
     assert occupied < 0.5  # the same scans placed without their mount: another map
 
 
-def test_a_scan_that_finds_no_pose_is_left_out_and_counted(rig):
-    """Scans far ahead of the odometry wait; past SCANS_WAITING the oldest is counted out."""
+def optimiser_with_odometry(rig):
+    """Return an optimiser, a planner stand-in and its drive, once the first odometry is in."""
     optimiser, planner = rig.optimiser(), rig.stand_in()
     assert rig.spin(planner.connected)
     drive = Drive(LONG_WAY, 0.0)
     odom, _ = drive.messages(0)
     planner.odom_pub.publish(odom)
     assert rig.spin(lambda: len(optimiser.mapper.poses))
+    return optimiser, planner, drive
+
+
+def test_a_scan_that_finds_no_pose_is_left_out_and_counted(rig):
+    """Scans far ahead of the odometry wait; past SCANS_WAITING the oldest is counted out."""
+    optimiser, planner, drive = optimiser_with_odometry(rig)
     # 1 s and more after the only odometry: beyond max_pose_extrapolation_s (0.1 s).
     _, scan = drive.messages(1)
     for k in range(SCANS_WAITING + 1):
@@ -516,12 +522,8 @@ def test_a_scan_that_finds_no_pose_is_left_out_and_counted(rig):
 
 def test_a_scan_whose_ranges_disagree_with_its_angles_is_left_out_and_counted(rig):
     """One beam short of what angle_min, angle_max and the increment declare: not mapped."""
-    optimiser, planner = rig.optimiser(), rig.stand_in()
-    assert rig.spin(planner.connected)
-    drive = Drive(LONG_WAY, 0.0)
-    odom, scan = drive.messages(0)
-    planner.odom_pub.publish(odom)
-    assert rig.spin(lambda: len(optimiser.mapper.poses))
+    optimiser, planner, drive = optimiser_with_odometry(rig)
+    _, scan = drive.messages(0)
     scan.ranges = list(scan.ranges)[:-1]
     planner.scan_pub.publish(scan)
     assert rig.spin(lambda: optimiser.mapper.scans_left_out == 1)
