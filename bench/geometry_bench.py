@@ -4,9 +4,10 @@ Benchmark of the package's own geometry helpers against shapely, which could rep
 Run as ``python bench/geometry_bench.py``. It times (best of several runs, fixed seed) the
 distances of many points to many wall segments
 (:func:`ehpf_ros.world.model.point_segment_distance`, every pair at once, against
-``shapely.distance`` broadcast over points and line strings, with the geometries built once) and the resampling of a polyline at 5 cm
-(:func:`ehpf_ros.learning.routes.resample` against ``shapely.line_interpolate_point``), checks
-that both agree, and prints one line each and a machine-readable summary line.
+``shapely.distance`` broadcast over points and line strings, with the geometries built once)
+and the resampling of a polyline at 5 cm (:func:`ehpf_ros.learning.routes.resample` against
+``shapely.line_interpolate_point``), checks that both agree, and prints one line each and a
+machine-readable summary line.
 """
 
 from __future__ import annotations
