@@ -32,13 +32,16 @@
   <exec_depend>python3-scipy</exec_depend>
   <exec_depend>python3-shapely</exec_depend>
   <exec_depend>python3-yaml</exec_depend>
-  <!-- Optional: TF (map -> odom -> base_link, base_link -> base_scan; the scan's mount). -->
+  <!-- Optional: TF (map -> odom -> base_link, base_link -> base_scan; the scan's mount; the
+       bag records /tf and /tf_static where tf2_msgs imports). -->
   <exec_depend>tf2_ros_py</exec_depend>
+  <exec_depend>tf2_msgs</exec_depend>
   <!-- Optional: `ros2 launch ehpf_ros ehpf.launch.py`. -->
   <exec_depend>launch</exec_depend>
   <exec_depend>launch_ros</exec_depend>
   <!-- Not declared: qdldl, which rosdep has no key for; field.py falls back to SciPy's SuperLU
-       without it (README: pip install qdldl). -->
+       without it (README: pip install qdldl). Nor rosbags, which rosdep has no key for either:
+       only the experiment's bag option imports it, and says to pip install it when missing. -->
 
   <test_depend>ament_flake8</test_depend>
   <test_depend>ament_pep257</test_depend>

@@ -29,12 +29,14 @@ ROSDEP_KEYS = {
     'shapely': 'python3-shapely',
     'std_msgs': 'std_msgs',
     'std_srvs': 'std_srvs',
+    'tf2_msgs': 'tf2_msgs',
     'tf2_ros': 'tf2_ros_py',
     'visualization_msgs': 'visualization_msgs',
     'yaml': 'python3-yaml',
 }
 # Imported, but not declared on purpose: rosdep has no key, and the code works without it.
-UNDECLARED = {'qdldl': 'field.py falls back to SciPy SuperLU'}
+UNDECLARED = {'qdldl': 'field.py falls back to SciPy SuperLU',
+              'rosbags': 'only experiment --bag needs it (bag_recorder.py)'}
 
 
 def third_party_imports() -> dict[str, set[str]]:
