@@ -2,7 +2,7 @@
 The ``experiment`` command: the paper's experiment through the real nodes, then its report.
 
 ``experiment --world NAME_OR_PATH --attempts N --out DIR [--seed S] [--mode explore|conservative]
-[--max-attempt-sim-s T] [--max-attempt-wall-s W] [--quiet]``
+[--max-attempt-sim-s T] [--max-attempt-wall-s W] [--bag] [--quiet]``
 
 One process, one private rclpy Context, one SingleThreadedExecutor: the simulator (lockstep, so
 that the run is a pure function of the seeds and not of the machine's load), the planner, the
@@ -11,7 +11,8 @@ and the recorder, all in a namespace of their own (``/clock`` too is remapped in
 until every attempt has ended, an attempt ends unreachable, or an attempt exceeds its simulated
 or wall-time bound; then it adds the global harmonic field path and the shortest path for the
 disk, writes DIR/results.json and DIR/report.png, prints the table and exits 0 if and only if
-every attempt reached the goal.
+every attempt reached the goal. With ``--bag`` a bag recorder node (nodes/bag_recorder.py)
+writes the run's topics into the MCAP rosbag2 folder DIR/bag.
 """
 
 from __future__ import annotations
@@ -19,6 +20,7 @@ from __future__ import annotations
 import argparse
 from dataclasses import dataclass, field
 import json
+import importlib.util
 import os
 from pathlib import Path
 import secrets
@@ -36,6 +38,8 @@ MODES = ('explore', 'conservative')
 MEMORY_FILE = 'optimiser_memory.json'  # in the output folder
 RESULTS_FILE = 'results.json'
 REPORT_FILE = 'report.png'
+BAG_DIR = 'bag'  # the rosbag2 folder (metadata.yaml and an .mcap file), with --bag
+BAG_FILES = ('metadata.yaml', '*.mcap')  # what a previous run's bag folder may hold
 DEFAULT_MAX_ATTEMPT_SIM_S = 400.0  # [s] simulated time an attempt may take
 DEFAULT_MAX_ATTEMPT_WALL_S = 300.0  # [s] wall time an attempt may take (a stalled system)
 REAL_TIME_FACTOR = 1000.0  # the simulator's cap; lockstep makes the planner the pace
@@ -46,6 +50,8 @@ ODOM_RATE_HZ = SCAN_RATE_HZ  # [Hz]
 LOCKSTEP_TIMEOUT_S = 60.0  # [s] wall time a scan waits for its answer (evolution included)
 SPIN_STEP_S = 0.05  # [s] longest wait of one executor turn
 DRAIN_S = 0.3  # [s] wall time spun after the end, for the messages stamped with it
+BAG_CATCH_UP_S = 5.0  # [s] wall time the bag may take after that to write the last scans
+BAG_QUIET_S = 0.2  # [s] wall time without a message after which the bag has them all
 PROGRESS_EVERY_S = 2.0  # [s] wall time between progress lines
 EXIT_OK, EXIT_FAILED, EXIT_USAGE = 0, 1, 2
 GROUND_TRUTH_TOPIC = 'ground_truth/odom'  # the simulator's true pose, in MAP_FRAME
@@ -71,6 +77,7 @@ class ExperimentConfig:
     # Where planner and optimiser take the robot's pose in the world file's frame: the ground
     # truth, or the simulator's estimated/odom, which carries its odometry noise and drift.
     pose_topic: str = GROUND_TRUTH_TOPIC
+    bag: bool = False  # record the run's topics into out_dir / BAG_DIR
 
 
 @dataclass
@@ -81,7 +88,8 @@ class ExperimentRun:
     outcomes: list[AttemptOutcome]
     message: str  # empty when every attempt reached the goal
     wall_time_s: float
-    files: dict = field(default_factory=dict)  # 'results', 'report' -> Path
+    files: dict = field(default_factory=dict)  # 'results', 'report' (, 'bag') -> Path
+    bag_counts: dict = field(default_factory=dict)  # bag topic -> messages, with --bag
 
     @property
     def succeeded(self) -> bool:
@@ -176,6 +184,41 @@ def _parameters(values: dict) -> list:
     return [Parameter(name, value=value) for name, value in values.items()]
 
 
+def remove_previous_bag(path: Path):
+    """
+    Remove the bag folder a previous run left (rosbag2 writes only new folders).
+
+    Only a folder of a bag's own files is removed: anything else in it raises OSError.
+    """
+    if not path.exists():
+        return
+    for pattern in BAG_FILES:
+        for file in path.glob(pattern):
+            file.unlink()
+    path.rmdir()
+
+
+def catch_up_bag(executor, simulator, bag):
+    """
+    Stop the simulator, let the bag write what is still on its way, then close the bag.
+
+    Spins until the bag holds every scan the simulator published and no message came for
+    BAG_QUIET_S (the odometry of the last instant may arrive after its scan), or BAG_CATCH_UP_S.
+    """
+    executor.remove_node(simulator)
+    now = time.monotonic()
+    give_up_s, quiet_since_s, written = now + BAG_CATCH_UP_S, now, bag.messages_written
+    while now < give_up_s:
+        executor.spin_once(timeout_sec=SPIN_STEP_S)
+        now = time.monotonic()
+        if bag.messages_written != written:
+            quiet_since_s, written = now, bag.messages_written
+        elif (bag.counts['/scan'] >= simulator.scans_published
+              and now - quiet_since_s >= BAG_QUIET_S):
+            break
+    bag.close()
+
+
 def run_experiment(config: ExperimentConfig) -> ExperimentRun:
     """
     Run the nodes on the world, write results.json and report.png, return the outcome.
@@ -189,6 +232,9 @@ def run_experiment(config: ExperimentConfig) -> ExperimentRun:
     out_dir.mkdir(parents=True, exist_ok=True)
     memory_file = out_dir / MEMORY_FILE
     memory_file.unlink(missing_ok=True)
+    bag_path = out_dir / BAG_DIR
+    if config.bag:
+        remove_previous_bag(bag_path)
 
     import rclpy
     from rclpy.context import Context
@@ -211,6 +257,12 @@ def run_experiment(config: ExperimentConfig) -> ExperimentRun:
         common = {'context': context, 'namespace': namespace}
         recorder = Recorder(**common)
         nodes.append(recorder)
+        bag = None
+        if config.bag:
+            from ehpf_ros.nodes.bag_recorder import BagRecorder
+            bag = BagRecorder(bag_path, **common,
+                              parameter_overrides=_parameters({'use_sim_time': True}))
+            nodes.append(bag)
         # Planner and optimiser take the pose in the world file's frame, where every attempt
         # starts at the world's start: the simulator's ground truth (its odom goes on across
         # resets, REP 105, and without TF nothing here would tell them map -> odom).
@@ -222,11 +274,12 @@ def run_experiment(config: ExperimentConfig) -> ExperimentRun:
             'world': world_param, 'attempts': config.attempts, 'lockstep': True,
             'mode': config.mode, 'seed': config.seed, 'use_sim_time': True,
             'odom_frame': MAP_FRAME})))
-        nodes.append(Simulator(**common, parameter_overrides=_parameters({
+        simulator = Simulator(**common, parameter_overrides=_parameters({
             'world': world_param, 'lockstep': True, 'real_time_factor': REAL_TIME_FACTOR,
             'lockstep_timeout_s': LOCKSTEP_TIMEOUT_S, 'seed': config.seed,
             'scan_rate_hz': SCAN_RATE_HZ, 'odom_rate_hz': ODOM_RATE_HZ,
-            **config.simulator_overrides, 'lockstep': True})))
+            **config.simulator_overrides, 'lockstep': True}))
+        nodes.append(simulator)
         for node in nodes:
             executor.add_node(node)
         supervisor = Supervisor(config, world, recorder, start_wall_s)
@@ -236,6 +289,8 @@ def run_experiment(config: ExperimentConfig) -> ExperimentRun:
         while time.monotonic() < drain_until:
             executor.spin_once(timeout_sec=SPIN_STEP_S)
         stop_wall_s = time.monotonic()
+        if bag is not None:
+            catch_up_bag(executor, simulator, bag)
     finally:
         executor.shutdown()
         for node in nodes:
@@ -247,8 +302,11 @@ def run_experiment(config: ExperimentConfig) -> ExperimentRun:
                                config.mode, start_wall_s, stop_wall_s)
     message = failure_message(outcomes, config.attempts)
     results['attempts_planned'] = config.attempts
+    results['scans_published'] = simulator.scans_published
     results['wall_time_s'] = round(time.monotonic() - start_wall_s, 3)
     files = {'results': out_dir / RESULTS_FILE, 'report': out_dir / REPORT_FILE}
+    if bag is not None:
+        files['bag'] = bag_path
     problems = validate_results(results)
     if problems:
         message = '\n'.join([message] * bool(message) + ['results do not match the schema:']
@@ -256,7 +314,8 @@ def run_experiment(config: ExperimentConfig) -> ExperimentRun:
     files['results'].write_text(json.dumps(results, allow_nan=False) + '\n')
     draw_report(results, world, files['report'])
     wall_time_s = time.monotonic() - start_wall_s
-    return ExperimentRun(results, outcomes, message, wall_time_s, files)
+    return ExperimentRun(results, outcomes, message, wall_time_s, files,
+                         dict(bag.counts) if bag is not None else {})
 
 
 def parse_arguments(argv: list[str]) -> ExperimentConfig:
@@ -279,6 +338,9 @@ def parse_arguments(argv: list[str]) -> ExperimentConfig:
     parser.add_argument('--max-attempt-wall-s', type=float, default=DEFAULT_MAX_ATTEMPT_WALL_S,
                         help='wall seconds after which an attempt counts as failed '
                         f'(default {DEFAULT_MAX_ATTEMPT_WALL_S:g})')
+    parser.add_argument('--bag', action='store_true',
+                        help='record the topics into the MCAP rosbag2 folder OUT/bag '
+                        '(needs the rosbags package)')
     parser.add_argument('--quiet', action='store_true',
                         help='no progress lines, and only warnings from the nodes')
     args = parser.parse_args(remove_ros_args(['experiment', *argv])[1:])
@@ -286,11 +348,13 @@ def parse_arguments(argv: list[str]) -> ExperimentConfig:
         parser.error('--attempts must be at least 1')
     if not (args.max_attempt_sim_s > 0 and args.max_attempt_wall_s > 0):
         parser.error('the bounds must be positive')
+    if args.bag and importlib.util.find_spec('rosbags') is None:
+        parser.error('--bag needs the rosbags package: pip install rosbags')
     return ExperimentConfig(world=args.world, attempts=args.attempts, out_dir=args.out,
                             seed=args.seed, mode=args.mode,
                             max_attempt_sim_s=args.max_attempt_sim_s,
                             max_attempt_wall_s=args.max_attempt_wall_s, quiet=args.quiet,
-                            ros_args=tuple(argv))
+                            ros_args=tuple(argv), bag=args.bag)
 
 
 def isolate_dds():
@@ -313,6 +377,10 @@ def main(argv=None) -> int:
     print(format_table(run.results))
     print(f'experiment: {run.wall_time_s:.1f} s wall time; results in {run.files["results"]}, '
           f'figure in {run.files["report"]}')
+    if run.bag_counts:
+        print(f'experiment: bag in {run.files["bag"]}: {sum(run.bag_counts.values())} '
+              f'messages, {run.bag_counts["/scan"]} of {run.results["scans_published"]} '
+              'scans')
     if not run.succeeded:
         print(f'experiment: FAILED on {run.results["world"]}:\n{run.message}', file=sys.stderr)
         return EXIT_FAILED
