@@ -5,6 +5,7 @@ The results dict, written by the experiment (keys marked * are required, the res
 figure and may be absent; lengths in metres, times in seconds unless the key says ms)::
 
     {"world"*: "two_walls", "seed"*: 0, "mode": "explore",
+     "scans_published": 781,             # by the simulator, during the whole run
      "shortest_path_m"*: 12.1,           # null when the goal cannot be reached
      "shortest_path": [[x, y], ...], "straight_line_m": 10.14,
      "attempts"*: [{"attempt"*: 1, "reached_goal"*: true, "collisions"*: 0,
@@ -37,7 +38,8 @@ ATTEMPT_SCHEMA = {'attempt': 'int', 'reached_goal': 'bool', 'collisions': 'int',
                   'wall_time_s': 'number'}
 GLOBAL_SCHEMA = {'path_length_m': 'number?', 'min_clearance_m': 'number?', 'solve_ms': 'number',
                  'path': 'points'}
-OPTIONAL_TOP_SCHEMA = {'mode': 'str', 'shortest_path': 'points', 'straight_line_m': 'number'}
+OPTIONAL_TOP_SCHEMA = {'mode': 'str', 'shortest_path': 'points', 'straight_line_m': 'number',
+                       'scans_published': 'int'}
 
 
 def validate_results(results) -> list[str]:
