@@ -2,7 +2,7 @@
 The experiment command end to end: the real nodes in a subprocess, results.json and report.png.
 
 Slow (tens of seconds per run) but part of the normal suite: the runs of two_walls are shared by
-the tests through a module fixture.
+the tests through a module fixture, which records a bag too (where rosbags is installed).
 """
 
 import importlib.util
@@ -19,7 +19,7 @@ import pytest
 import yaml
 
 from ehpf_ros.evaluation.experiment import ExperimentConfig, Supervisor
-from ehpf_ros.evaluation.recording import EndReason, Recording
+from ehpf_ros.evaluation.recording import attempt_path, DECIMALS, EndReason, Recording
 from ehpf_ros.evaluation.results_schema import validate_results
 from ehpf_ros.evaluation.shortest_path import min_clearance
 from ehpf_ros.planning.status import PlannerState, PlannerStatus
@@ -33,6 +33,7 @@ RUN_TIMEOUT_S = 240.0  # [s] wall bound of one experiment subprocess
 PNG_SIGNATURE = b'\x89PNG\r\n\x1a\n'
 MIN_PNG_BYTES = 50_000  # a drawn 17 x 10 in figure is far larger; an empty one is smaller
 MIN_POINTS_PER_M = 10.0
+HAVE_ROSBAGS = importlib.util.find_spec('rosbags') is not None
 
 
 def end_to_end(test):
@@ -76,10 +77,11 @@ def other_domains(count):
 
 @pytest.fixture(scope='module', name='two_walls_run')
 def two_walls_run_fixture(tmp_path_factory):
-    """Run two_walls with 2 attempts once for the module, over a stale memory file."""
+    """Run two_walls with 2 attempts (and --bag) once for the module, over a stale memory file."""
     out_dir = tmp_path_factory.mktemp('two_walls')
     (out_dir / 'optimiser_memory.json').write_text('{"stale": true}')
-    code, stdout, stderr, results = finish(start_experiment(out_dir))
+    code, stdout, stderr, results = finish(start_experiment(
+        out_dir, extra=('--bag',) * HAVE_ROSBAGS))
     return {'code': code, 'stdout': stdout, 'stderr': stderr, 'results': results,
             'out': out_dir}
 
@@ -118,6 +120,60 @@ def test_two_walls_end_to_end(two_walls_run):
     # The stale memory planted before the run was removed, not moved aside and read.
     assert sorted(p.name for p in run['out'].iterdir()
                   if p.name.startswith('optimiser_memory.json.')) == []
+
+
+def bag_stamp_s(stamp) -> float:
+    """Return a deserialised builtin_interfaces/Time in seconds."""
+    return stamp.sec + stamp.nanosec * 1e-9
+
+
+@end_to_end
+@pytest.mark.skipif(not HAVE_ROSBAGS, reason='rosbags is not installed')
+def test_two_walls_bag_holds_the_run(two_walls_run):
+    """The bag opens with rosbags: its topics and types, every scan, /clock, the driven path."""
+    from rosbags.highlevel import AnyReader
+
+    assert two_walls_run['code'] == 0, two_walls_run['stderr'][-3000:]
+    results = two_walls_run['results']
+    bag = two_walls_run['out'] / 'bag'
+    assert 'experiment: bag in' in two_walls_run['stdout']
+    with AnyReader([bag]) as reader:  # the definitions come from the MCAP file itself
+        topics = {c.topic: c for c in reader.connections}
+        assert {topic: c.msgtype for topic, c in topics.items()} == {
+            '/clock': 'rosgraph_msgs/msg/Clock', '/scan': 'sensor_msgs/msg/LaserScan',
+            '/odom': 'nav_msgs/msg/Odometry', '/ground_truth/odom': 'nav_msgs/msg/Odometry',
+            '/cmd_vel': 'geometry_msgs/msg/Twist', '/walls': 'visualization_msgs/msg/MarkerArray',
+            '/ehpf/status': 'diagnostic_msgs/msg/DiagnosticArray',
+            '/ehpf/path': 'nav_msgs/msg/Path', '/ehpf/local_path': 'nav_msgs/msg/Path',
+            '/ehpf/projected_points': 'geometry_msgs/msg/PoseArray',
+            '/ehpf/local_field': 'nav_msgs/msg/OccupancyGrid',
+            '/ehpf/evolved_path': 'nav_msgs/msg/Path', '/ehpf/proven_path': 'nav_msgs/msg/Path'}
+        # Every scan of the run, as the simulator counted them.
+        assert topics['/scan'].msgcount == results['scans_published'] > 0
+        assert topics['/walls'].msgcount == 1
+        assert topics['/ehpf/evolved_path'].msgcount >= 1
+        assert topics['/ehpf/local_field'].msgcount >= results['attempts'][0]['local_fields']
+
+        def read(topic):
+            return [(t, reader.deserialize(raw, c.msgtype))
+                    for c, t, raw in reader.messages(connections=[topics[topic]])]
+
+        clocks = [bag_stamp_s(msg.clock) for _, msg in read('/clock')]
+        odoms, truths = ([(bag_stamp_s(msg.header.stamp), msg.pose.pose.position.x,
+                           msg.pose.pose.position.y, 0.0) for _, msg in read(topic)]
+                         for topic in ('/odom', '/ground_truth/odom'))
+    assert np.all(np.diff(clocks) > 0) and clocks[0] == 0.0
+    assert len(odoms) == len(clocks)  # one odometry per instant, the last one too
+    # Attempt 1 (the odom frame is the map frame until the first reset, and the odometry has no
+    # noise here): the bag's /odom gives the path results.json recorded, pose by pose.
+    attempt = results['attempts'][0]
+    driven = attempt_path(odoms, 1, [attempt['sim_time_s']])
+    assert driven.tolist() == attempt['path']
+    # One pose at its stamp, half way through attempt 1: the true pose the recorder kept.
+    stamp_s, x, y, _ = odoms[len(driven) // 2]
+    assert 0 < stamp_s < attempt['sim_time_s']
+    assert [(t, tx, ty) for t, tx, ty, _ in truths if t == stamp_s] == [(stamp_s, x, y)]
+    assert [round(x, DECIMALS), round(y, DECIMALS)] in attempt['path']
 
 
 @end_to_end
