@@ -19,8 +19,8 @@ from __future__ import annotations
 
 import argparse
 from dataclasses import dataclass, field
-import json
 import importlib.util
+import json
 import os
 from pathlib import Path
 import secrets
