@@ -47,8 +47,9 @@ import numpy as np
 
 from ehpf_ros.evaluation.experiment import (GROUND_TRUTH_TOPIC, MAP_FRAME, ODOM_RATE_HZ,
                                             REAL_TIME_FACTOR, SCAN_RATE_HZ)
-from ehpf_ros.evaluation.recording import attempt_path
+from ehpf_ros.evaluation.recording import attempt_of_stamps, DECIMALS
 from ehpf_ros.learning.memory import load_memory
+from ehpf_ros.nodes.planner_parameters import SETTINGS as PLANNER_SETTINGS
 from ehpf_ros.planning.status import PlannerState
 from ehpf_ros.world.model import load_world
 
@@ -60,6 +61,9 @@ RUN_WALL_S = 600.0  # [s] wall bound of one run
 SPIN_STEP_S = 0.05  # [s]
 # [m] farther than the robot drives between two ground truth poses (0.5 m/s at 10 Hz, twice)
 MAX_STEP_M = 0.1
+# [m/s] twice the planner's top speed: a step between poses further apart in time than one
+# ground truth period is a jump only beyond this speed
+MAX_SPEED_MPS = 2.0 * PLANNER_SETTINGS['max_linear_speed_mps'].default
 QUIET_S = 1.0  # [s] wall time without ground truth after which the killed node has said all
 DRAIN_BOUND_S = 60.0  # [s]
 MEMORY_WAIT_S = 15.0  # [s] wall time the optimiser has, after the last end, to record it
@@ -282,16 +286,23 @@ def attempt_lengths(odom: list, end_stamps: list[float]) -> tuple[list[float], l
     """
     Return the true length [m] driven in each attempt, and its jumps, from the ground truth.
 
-    A step longer than MAX_STEP_M between two poses is a reset (to the start), not a drive:
-    while a planner waits for its route longer than the lockstep timeout here, time goes on
-    and the reset falls inside the next attempt's stamps.
+    A step longer than MAX_STEP_M between two poses, and faster than MAX_SPEED_MPS, is a reset
+    (to the start), not a drive: while a planner waits for its route longer than the lockstep
+    timeout here, time goes on and the reset falls inside the next attempt's stamps. A longer
+    step over a longer time is a gap in what was heard, driven: a restarted simulator goes on
+    before this process has discovered its new publishers, and what it sends until then is
+    not heard.
     """
+    records = np.array(odom, dtype=float).reshape(-1, 4)
+    records = records[np.argsort(records[:, 0], kind='stable')]
+    attempt_of = attempt_of_stamps(records[:, 0], end_stamps)
     lengths, jumps = [], []
     for attempt in range(1, len(end_stamps) + 1):
-        points = attempt_path(odom, attempt, end_stamps)
-        steps = np.linalg.norm(np.diff(points, axis=0), axis=1) if len(points) > 1 else []
-        lengths.append(float(sum(step for step in steps if step <= MAX_STEP_M)))
-        jumps.append(sum(step > MAX_STEP_M for step in steps))
+        mine = records[attempt_of == attempt]
+        steps = np.linalg.norm(np.diff(np.round(mine[:, 1:3], DECIMALS), axis=0), axis=1)
+        jumped = steps > np.maximum(MAX_STEP_M, MAX_SPEED_MPS * np.diff(mine[:, 0]))
+        lengths.append(float(steps[~jumped].sum()))
+        jumps.append(int(jumped.sum()))
     return lengths, jumps
 
 

@@ -45,3 +45,19 @@ def test_a_killed_node_restarted_mid_attempt_loses_no_attempt(kill_bench, tmp_pa
     assert run.memory_at_kill_ok, run.memory_at_kill
     assert run.memory_at_end_ok and run.memory_attempts == ATTEMPTS, run.message
     assert run.lengths_m[1] <= (1.0 + BUDGET) * run.lengths_m[0]
+
+
+def test_a_gap_in_what_was_heard_is_driven_and_a_reset_is_a_jump(kill_bench):
+    """Poses 1.1 s and 0.4 m apart were driven (not heard); 8 m in 0.1 s is a reset."""
+    odom = [(0.0, 0.0, 0.0, 0.0), (0.1, 0.03, 0.0, 0.0), (0.2, 0.06, 0.0, 0.0),
+            (1.3, 0.46, 0.0, 0.0),  # a restarted simulator went on before it was heard
+            (1.4, 8.0, 7.0, 0.0),  # the reset to the start
+            (1.5, 8.0, 6.95, 0.0)]
+    lengths, jumps = kill_bench.attempt_lengths(odom, [1.35, 2.0])
+    assert lengths == pytest.approx([0.46, 0.05]) and jumps == [0, 0]
+    lengths, jumps = kill_bench.attempt_lengths(odom, [2.0])
+    assert lengths == pytest.approx([0.51]) and jumps == [1]
+    # The same 0.4 m in one ground truth period is a jump too.
+    lengths, jumps = kill_bench.attempt_lengths([(0.0, 0.0, 0.0, 0.0), (0.1, 0.4, 0.0, 0.0)],
+                                                [1.0])
+    assert lengths == [0.0] and jumps == [1]
