@@ -161,7 +161,8 @@ def plan_on_problem(problem: LocalProblem, goal_xy, visited_xy=(),
     projected = choose_projected_point(problem, goal_xy, visited, config.ga, excluded_arcs,
                                        known_hits, bounds)
     projection_ms = (time.perf_counter() - started) * 1e3
-    if projected is None:
+    # A scan of degenerate geometry (beams 1e-20 rad apart, say) can leave no finite q_p.
+    if projected is None or not np.all(np.isfinite(projected.xy)):
         return LocalPlan(PlanStatus.NO_FRONTIER, problem, None, None, np.zeros((0, 2)),
                          StageTimes(problem_ms, projection_ms))
     harmonic, segment, field_ms, descent_ms = solve_segment(problem, projected.xy, config)
