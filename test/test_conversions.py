@@ -153,3 +153,18 @@ def test_an_odometry_of_no_finite_yaw_is_built_with_a_nan_orientation(yaw):
     q = msg.pose.pose.orientation
     assert math.isnan(q.z) and math.isnan(q.w)
     assert not np.isfinite(conv.pose_from_odometry(msg)[2])
+
+
+@pytest.mark.parametrize('increment, beams', [
+    (2 * math.pi / 100_000, 100_000),  # 100 000 beams over the circle: declared
+    (-0.01, 100),  # a clockwise scan: declared
+    (1e-20, None),  # 1000 beams within 1e-17 rad: no sensor, no region with an area
+    (0.0, None),
+    (math.nan, None),
+])
+def test_a_scan_declares_beams_only_at_an_increment_a_sensor_can_have(increment, beams):
+    """Beams 1e-20 rad apart declare none (the planner refuses the scan); real sensors do."""
+    count = 1000 if beams is None else beams
+    msg = conv.laser_scan_message(np.ones(count), 0.0, 'laser', 0.0, increment, 0.02, 1.5)
+    assert conv.declared_beam_count(msg) == beams
+    assert len(conv.scan_angles(msg)) == (beams or 0)

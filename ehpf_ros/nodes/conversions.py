@@ -30,6 +30,10 @@ STAMP_SECONDS = (-2 ** 31, 2 ** 31 - 1)  # builtin_interfaces/Time.sec is an int
 # so that a scan with a wrong declaration is refused with its count, yet the angles of a
 # declaration such as increment 1e-45 rad are never allocated.
 MAX_DECLARED_BEAMS = 1_000_000
+# [rad] finest angle_increment a LaserScan may declare: a hundred times finer than the finest
+# lidars (about 1e-4 rad), so no real sensor is refused, while beams 1e-20 rad apart, which
+# leave the sensed region without an area and q_p without a finite position, are.
+MIN_ANGLE_INCREMENT_RAD = 1e-6
 
 
 def stamp_from_seconds(seconds: float) -> Time:
@@ -386,12 +390,13 @@ def declared_beam_count(msg: LaserScan) -> int | None:
     """
     Return how many beams a LaserScan declares by angle_min, angle_max and angle_increment.
 
-    None where the declaration gives no usable count: a non-finite angle or increment, a zero
-    increment, angle_max on the wrong side of angle_min, or more than
-    :data:`MAX_DECLARED_BEAMS` beams.
+    None where the declaration gives no usable count: a non-finite angle or increment, an
+    increment finer than :data:`MIN_ANGLE_INCREMENT_RAD` (zero included), angle_max on the wrong
+    side of angle_min, or more than :data:`MAX_DECLARED_BEAMS` beams.
     """
     limits = (msg.angle_min, msg.angle_max, msg.angle_increment)
-    if not all(math.isfinite(v) for v in limits) or msg.angle_increment == 0.0:
+    if (not all(math.isfinite(v) for v in limits)
+            or abs(msg.angle_increment) < MIN_ANGLE_INCREMENT_RAD):
         return None
     with np.errstate(over='ignore'):
         steps = (np.float64(msg.angle_max) - msg.angle_min) / msg.angle_increment
