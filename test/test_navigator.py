@@ -13,7 +13,7 @@ from ehpf_ros.learning.clearance import Clearance, WALL_MARGIN_M
 from ehpf_ros.learning.known_way import ProvenPaths
 from ehpf_ros.learning.routes import Mode
 from ehpf_ros.learning.sensed_map import SensedMap
-from ehpf_ros.planning.checks import expected_return, goal_enclosed
+from ehpf_ros.planning.checks import expected_return, goal_enclosed, MIN_EXPECTED_CELLS
 from ehpf_ros.planning.control import lookahead_point
 from ehpf_ros.planning.local_planner import PlannerConfig
 from ehpf_ros.planning.local_problem import line_samples
@@ -528,6 +528,17 @@ def test_after_a_bet_given_up_the_next_attempts_keep_to_the_known_way():
             assert follower.record.bets == 0 and follower.record.kind is RouteKind.PROVEN
 
 
+def mark_wall(sensed: SensedMap, pose, bearing_deg: float, distance_m: float, cells: int):
+    """Mark ``cells`` occupied cells across the bearing at distance_m (a short wall facing)."""
+    bearing = math.radians(bearing_deg)
+    centre = np.array(pose[:2]) + distance_m * np.array([math.cos(bearing), math.sin(bearing)])
+    centre = sensed.grid.centre_of(sensed.grid.cell_of(centre))  # steps of a cell: one each
+    across = np.array([-math.sin(bearing), math.cos(bearing)])
+    for k in np.arange(cells) - (cells - 1) / 2:
+        cell = sensed.grid.cell_of(centre + k * sensed.grid.resolution * across)
+        sensed.state[cell[0], cell[1]] = 2  # occupied
+
+
 def test_a_known_wall_at_the_edge_of_a_narrow_view_does_not_call_for_a_return():
     """A wall 0.36 m off, 89 degrees to the side of a 180 degree sensor: no beam need hit it."""
     world = load_world('house')  # 180 degrees, 3 m
@@ -538,8 +549,20 @@ def test_a_known_wall_at_the_edge_of_a_narrow_view_does_not_call_for_a_return():
     assert expected_return(robot, pose, angles, SensedMap.covering(robot.bounds)) == math.inf
     for bearing_deg, expected in ((89.0, math.inf), (60.0, 0.36)):
         sensed = SensedMap.covering(robot.bounds)
-        wall = np.array(pose[:2]) + 0.36 * np.array([math.cos(math.radians(bearing_deg)),
-                                                     math.sin(math.radians(bearing_deg))])
-        cell = sensed.grid.cell_of(wall)
-        sensed.state[cell[0], cell[1]] = 2  # occupied
+        mark_wall(sensed, pose, bearing_deg, 0.36, MIN_EXPECTED_CELLS + 2)
         assert expected_return(robot, pose, angles, sensed) == pytest.approx(expected, abs=0.04)
+
+
+def test_a_few_noisy_cells_before_a_wall_out_of_range_do_not_call_for_a_return():
+    """Two cells 1.40 m off with a 1.5 m range (5 cm noise marks such): no refusal, no lock."""
+    world = load_world('two_walls')  # 360 degrees, 1.5 m
+    robot = RobotModel(world.robot_radius_m, world.sensor, (0.0, 0.0, 20.0, 20.0), 0.1,
+                       (15.0, 15.0))
+    pose = (10.0, 10.0, 0.0)
+    angles = np.linspace(-math.pi, math.pi, world.sensor.beams, endpoint=False)
+    sensed = SensedMap.covering(robot.bounds)
+    for bearing_deg in (0.0, 6.0):
+        mark_wall(sensed, pose, bearing_deg, 1.40, 1)
+    assert expected_return(robot, pose, angles, sensed) == math.inf
+    mark_wall(sensed, pose, 90.0, 1.30, MIN_EXPECTED_CELLS)  # a wall of them: expected
+    assert expected_return(robot, pose, angles, sensed) == pytest.approx(1.30, abs=0.04)

@@ -22,6 +22,10 @@ from ehpf_ros.world.model import bound_segments
 from ehpf_ros.world.scan import check_scan, clean_ranges, ScanError
 
 EXPECTED_RETURN_SLACK_M = 0.1  # [m] a known wall this far inside the range must give a return
+# Occupied cells in view within the range that call for a return: one or two may be a noisy
+# reading's (a lidar with 5 cm of noise marks cells 15 to 20 cm before a wall just beyond its
+# range, and standing still, refused, the robot would never see why); a wall is many cells.
+MIN_EXPECTED_CELLS = 5
 # [m] odometry this far outside the workspace bounds is a fault (the outer walls lie on them)
 POSE_BOUNDS_SLACK_M = 1.0
 ENCLOSURE_NOISE_M = 0.01  # [m] range noise allowed for before sensed walls count as closed
@@ -160,10 +164,12 @@ def expected_return(robot: RobotModel, pose, angles_world: np.ndarray,
 
     Known walls are the outer walls on the bounds and the cells that earlier scans found
     occupied. Used to refuse a scan without a single return where one must have come back, so
-    an occupied cell counts only well inside the field of view: the return that marked it lies
-    anywhere in the cell, and a beam must pass through it, so the cell's angular half-width and
-    a beam increment are kept from either edge (a narrow sensor beside a wall it has just
-    turned away from would otherwise be refused for ever, standing still).
+    occupied cells count only when at least :data:`MIN_EXPECTED_CELLS` of them lie within the
+    range less :data:`EXPECTED_RETURN_SLACK_M`, and only well inside the field of view: the
+    return that marked a cell lies anywhere in it, and a beam must pass through it, so the
+    cell's angular half-width and a beam increment are kept from either edge (a narrow sensor
+    beside a wall it has just turned away from would otherwise be refused for ever, standing
+    still).
     """
     bounds = WallGeometry.of(bound_segments(robot.bounds), robot.wall_thickness_m / 2)
     nearest = float(np.min(cast_rays(np.asarray(pose[:2], float), angles_world, bounds,
@@ -179,7 +185,7 @@ def expected_return(robot: RobotModel, pose, angles_world: np.ndarray,
                  + robot.sensor.fov_rad / max(robot.sensor.beams - 1, 1))
         in_view = robot.sensor.full_circle | (
             np.abs(bearing) <= robot.sensor.fov_rad / 2.0 - slack)
-        in_view &= distance <= robot.sensor.range_m - half_cell
-        if in_view.any():
+        in_view &= distance < robot.sensor.range_m - EXPECTED_RETURN_SLACK_M
+        if np.count_nonzero(in_view) >= MIN_EXPECTED_CELLS:
             nearest = min(nearest, float(distance[in_view].min()))
     return nearest
