@@ -8,7 +8,7 @@ from ehpf_ros.planning.local_problem import build_local_problem, FrontierKind
 from ehpf_ros.sim.physics import cast_rays, WallGeometry
 from ehpf_ros.world.grid import Grid
 from ehpf_ros.world.scan import (bridge_invalid, clean_ranges, fill_invalid_returns,
-                                 MAX_BRIDGED_INVALID, ScanError, sweep)
+                                 MAX_BRIDGED_INVALID, ScanError, sweep, usable_ranges)
 
 DEGREE = np.pi / 180.0
 FULL_CIRCLE = np.arange(360) * DEGREE  # 360 beams, 1 degree apart
@@ -150,6 +150,20 @@ def test_fill_leaves_a_gap_the_robot_fits_through_open():
     gap = [i % 360 for i in range(-12, 13) if np.isinf(narrow[i])]
     narrow[gap] = np.nan
     assert np.isfinite(fill_invalid_returns(FULL_CIRCLE, narrow, 2 * RADIUS)[gap]).all()
+
+
+def test_usable_ranges_cut_at_the_shorter_range_clean_and_fill():
+    """The scan's or the sensor's range, whichever is shorter; REP 117; short gaps filled."""
+    ranges = scan([[1.0, -2.0, 1.0, 2.0]])  # a wall 1 m ahead, seen within RANGE
+    dropped = ranges.copy()
+    dropped[[3, 4]] = np.nan
+    dropped[5] = -np.inf  # REP 117: too close to measure, so invalid like NaN
+    used, cut = usable_ranges(FULL_CIRCLE, dropped, (0.02, 10.0), RANGE, 2 * RADIUS)
+    assert cut == RANGE
+    assert used[[3, 4, 5]] == pytest.approx(ranges[[3, 4, 5]], abs=1e-9)
+    used, cut = usable_ranges(FULL_CIRCLE, ranges, (0.02, 1.01), RANGE, 2 * RADIUS)
+    assert cut == 1.01
+    assert np.isposinf(used[ranges > 1.01]).all() and (used[ranges <= 1.01] <= 1.01).all()
 
 
 @pytest.mark.parametrize('dropout', [0.1, 0.3])

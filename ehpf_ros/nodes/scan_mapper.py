@@ -21,7 +21,7 @@ from ehpf_ros.nodes.pose_buffer import PoseBuffer, PoseLookup
 from ehpf_ros.nodes.scan_queue import ScanQueue
 from ehpf_ros.nodes.transforms import SensorMount
 from ehpf_ros.world.frames import compose
-from ehpf_ros.world.scan import clean_ranges, fill_invalid_returns
+from ehpf_ros.world.scan import usable_ranges
 
 SCANS_WAITING = 50  # scans kept while no odometry at or after their stamp has arrived
 WARN_EVERY_S = 5.0  # [s] throttle of repeated warnings
@@ -88,10 +88,9 @@ class ScanMapper:
                                  'left out so far)', throttle_duration_sec=WARN_EVERY_S)
             return
         sensor = compose(pose, self.mount.of(self.base_frame, conversions.frame_of(msg)))
-        range_min, range_max = conversions.scan_range_limits(msg)
-        range_max = min(range_max, self.sensor_range_m)
-        ranges = fill_invalid_returns(angles, clean_ranges(conversions.ranges_from_scan(msg),
-                                                           range_min, range_max), self.gap_m)
+        ranges, range_max = usable_ranges(angles, conversions.ranges_from_scan(msg),
+                                          conversions.scan_range_limits(msg),
+                                          self.sensor_range_m, self.gap_m)
         self.sensed_map.add_scan(sensor[:2], sensor[2] + angles, ranges, range_max)
         self.scans_integrated += 1
         self.on_integrated()

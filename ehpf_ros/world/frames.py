@@ -14,7 +14,7 @@ import math
 import numpy as np
 
 from ehpf_ros.world.model import Sensor, wrap_angle
-from ehpf_ros.world.scan import clean_ranges, fill_invalid_returns
+from ehpf_ros.world.scan import usable_ranges
 
 IDENTITY = (0.0, 0.0, 0.0)
 FULL_CIRCLE_SLACK_RAD = 1e-4  # [rad] a scan spanning 2 pi less this is a full circle
@@ -91,14 +91,12 @@ def scan_at_base(angles: np.ndarray, ranges: np.ndarray, range_limits: tuple[flo
 
     The scan's own geometry (``angles`` [rad] in its frame, ``range_limits`` (min, max) [m]),
     cleaned (REP 117) within the smaller of its range and the world file's, short runs of
-    invalid beams between close returns filled in (:func:`fill_invalid_returns`, gaps up to the
+    invalid beams between close returns filled in (:func:`usable_ranges`, gaps up to the
     robot's diameter), then moved to the base frame by the sensor's ``mount``
     (:func:`scan_in_base_frame`); the sensor is :func:`sensor_of_scan`'s.
     """
-    range_min, range_max = range_limits
-    sensor_range = min(world_sensor.range_m, range_max)
-    ranges = fill_invalid_returns(angles, clean_ranges(ranges, range_min, sensor_range),
-                                  2.0 * robot_radius_m)
+    ranges, sensor_range = usable_ranges(angles, ranges, range_limits, world_sensor.range_m,
+                                         2.0 * robot_radius_m)
     angles, ranges, _ = scan_in_base_frame(angles, ranges, mount, sensor_range)
-    sensor = sensor_of_scan(world_sensor, increment_rad, len(ranges), range_max, mount)
+    sensor = sensor_of_scan(world_sensor, increment_rad, len(ranges), range_limits[1], mount)
     return angles, ranges, sensor

@@ -183,6 +183,22 @@ def fill_invalid_returns(angles: np.ndarray, ranges: np.ndarray, max_gap_m: floa
     return filled
 
 
+def usable_ranges(angles: np.ndarray, ranges: np.ndarray, range_limits: tuple[float, float],
+                  sensor_range_m: float, max_gap_m: float) -> tuple[np.ndarray, float]:
+    """
+    Return a scan's ranges as planner and map use them, and the range [m] they are cut at.
+
+    The range is the smaller of the scan's ``range_limits`` (min, max) [m] maximum and
+    ``sensor_range_m``; the ranges are cleaned within it (:func:`clean_ranges`, REP 117) and
+    short runs of invalid beams between returns closer than ``max_gap_m`` filled in
+    (:func:`fill_invalid_returns`).
+    """
+    range_min, range_max = range_limits
+    range_max = min(range_max, sensor_range_m)
+    cleaned = clean_ranges(ranges, range_min, range_max)
+    return fill_invalid_returns(angles, cleaned, max_gap_m), range_max
+
+
 def wedge_bounds(angles_world: np.ndarray, ranges: np.ndarray, range_max: float):
     """
     Return the wedges between angularly adjacent beams and how far each was swept.
