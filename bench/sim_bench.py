@@ -23,8 +23,7 @@ import timeit
 
 import numpy as np
 
-from ehpf_ros.sim.physics import (beam_angles, cast_rays, cast_rays_pymunk, Lidar, PhysicsWorld,
-                                  WallGeometry)
+from ehpf_ros.sim.physics import beam_angles, cast_rays, cast_rays_pymunk, Lidar, PhysicsWorld
 from ehpf_ros.world.model import load_world
 
 TARGET_RTF = 50.0  # the target: headless, 360 beams at 10 Hz, physics at 100 Hz
@@ -49,7 +48,7 @@ def headless_rtf(sim_seconds: float) -> tuple[float, int]:
     """Return (simulated s per wall s, contacts) of the core stepping and scanning alone."""
     world = load_world('two_walls')
     physics = PhysicsWorld(world, 1.0 / PHYSICS_RATE_HZ)
-    lidar = Lidar(world.sensor, WallGeometry.of(physics.segments, physics.half_thickness_m))
+    lidar = Lidar(world.sensor, physics.wall_geometry())
     steps_per_scan = round(PHYSICS_RATE_HZ / SCAN_RATE_HZ)
     scans = round(sim_seconds * SCAN_RATE_HZ)
     start = time.perf_counter()
@@ -112,7 +111,7 @@ def scan_costs_us(world_name: str, poses: int = 50) -> tuple[float, float, float
     """Return (numpy us, pymunk us, max |difference| m over poses off the walls' bands)."""
     world = load_world(world_name)
     physics = PhysicsWorld(world, 0.01)
-    walls = WallGeometry.of(physics.segments, physics.half_thickness_m)
+    walls = physics.wall_geometry()
     angles = beam_angles(world.sensor)
     rng = np.random.default_rng(0)
     origins = []

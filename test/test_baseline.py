@@ -13,7 +13,7 @@ from ehpf_ros.learning.clearance import HARD_MARGIN_M, ROUTE_MARGIN_M
 from ehpf_ros.planning.local_planner import RESOLUTION_M
 from ehpf_ros.planning.robot_model import RobotModel
 from ehpf_ros.planning.status import PlannerState
-from ehpf_ros.sim.physics import Lidar, PhysicsWorld, WallGeometry
+from ehpf_ros.sim.physics import Lidar, PhysicsWorld
 from ehpf_ros.world.model import load_world, path_length, World
 
 # [m] beyond the radius, the farthest a path keeps off a wall it prefers to keep off: the route
@@ -129,7 +129,7 @@ def test_an_enclosed_goal_ends_unreachable_and_the_robot_stops(gap_m):
     assert steps[-1].attempt_ended and steps[-1].command == (0.0, 0.0)
     assert physics.time_s < 60.0  # a lap round the box, not the time bound
     # Afterwards every scan gets a zero twist and the state stays.
-    lidar = Lidar(world.sensor, WallGeometry.of(physics.segments, physics.half_thickness_m))
+    lidar = Lidar(world.sensor, physics.wall_geometry())
     later = planner.step(physics.time_s + 0.1, physics.pose, lidar.angles,
                          lidar.scan(physics.pose), lidar.range_min_m)
     assert later.command == (0.0, 0.0) and planner.state is PlannerState.UNREACHABLE
@@ -151,7 +151,7 @@ def test_bad_input_is_refused_with_a_zero_twist():
     world = wall_ahead()
     planner = OptimisticReplanner(RobotModel.of(world))
     physics = PhysicsWorld(world, PHYSICS_DT_S)
-    lidar = Lidar(world.sensor, WallGeometry.of(physics.segments, physics.half_thickness_m))
+    lidar = Lidar(world.sensor, physics.wall_geometry())
     scan = lidar.scan(physics.pose)
     first = planner.step(1.0, physics.pose, lidar.angles, scan, lidar.range_min_m)
     assert first.accepted and first.command[0] > 0.0  # straight ahead, no turn needed

@@ -24,7 +24,7 @@ from hypothesis import example, given, settings, strategies as st
 from ehpf_ros.evaluation.worldgen import ALL_KINDS, random_world, world_to_dict, write_world
 from ehpf_ros.planning.navigator import Navigator
 from ehpf_ros.planning.robot_model import RobotModel
-from ehpf_ros.sim.physics import Lidar, PhysicsWorld, WallGeometry
+from ehpf_ros.sim.physics import Lidar, PhysicsWorld
 from ehpf_ros.world.model import (load_world, MAX_BEAMS, MAX_SENSOR_RANGE_M, MAX_WORLD_SIDE_M,
                                   parse_world, World, WorldError)
 
@@ -192,7 +192,7 @@ def assert_usable(world: World):
     assert 0.0 < world.sensor.range_m <= MAX_SENSOR_RANGE_M
     assert 2 <= world.sensor.beams <= MAX_BEAMS
     physics = PhysicsWorld(world, 0.01)
-    lidar = Lidar(world.sensor, WallGeometry.of(physics.segments, physics.half_thickness_m))
+    lidar = Lidar(world.sensor, physics.wall_geometry())
     ranges = lidar.scan(physics.pose)
     assert len(ranges) == world.sensor.beams
     assert not np.isnan(ranges).any()

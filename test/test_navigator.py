@@ -31,7 +31,7 @@ SHORTEST_M = {'two_walls': 12.12, 'house': 11.88}  # shortest_path(world).length
 
 def lidar_of(world, physics):
     """Return the lidar of ``world`` that scans the walls of ``physics``."""
-    return Lidar(world.sensor, WallGeometry.of(physics.segments, physics.half_thickness_m))
+    return Lidar(world.sensor, physics.wall_geometry())
 
 
 def drive(world, navigator, physics=None, max_s=150.0):

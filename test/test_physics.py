@@ -101,7 +101,7 @@ def test_pymunk_queries_agree_with_the_numpy_caster_away_from_wall_bands():
     """Both ray casters give the same ranges where the origin is not in line with a wall."""
     world = load_world('house')
     physics = PhysicsWorld(world, DT)
-    walls = WallGeometry.of(physics.segments, physics.half_thickness_m)
+    walls = physics.wall_geometry()
     angles = beam_angles(world.sensor)
     rng = np.random.default_rng(4)
     segments = physics.segments

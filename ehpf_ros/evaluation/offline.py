@@ -13,7 +13,7 @@ import time
 from dataclasses import dataclass, field
 from typing import Callable
 
-from ehpf_ros.sim.physics import Lidar, PhysicsWorld, WallGeometry
+from ehpf_ros.sim.physics import Lidar, PhysicsWorld
 from ehpf_ros.world.model import World
 
 PHYSICS_DT_S = 0.01  # [s] the simulator's default physics step
@@ -42,8 +42,7 @@ class OfflineAttempt:
 def world_physics(world: World, dt_s: float = PHYSICS_DT_S) -> tuple[PhysicsWorld, Lidar]:
     """Return the physics world of a world file and the lidar that scans its walls."""
     physics = PhysicsWorld(world, dt_s)
-    return physics, Lidar(world.sensor, WallGeometry.of(physics.segments,
-                                                        physics.half_thickness_m))
+    return physics, Lidar(world.sensor, physics.wall_geometry())
 
 
 def drive_attempt(planner, physics: PhysicsWorld, lidar: Lidar, max_s: float,

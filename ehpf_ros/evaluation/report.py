@@ -20,6 +20,7 @@ from matplotlib.patches import Circle, Patch, PathPatch
 from matplotlib.path import Path as MplPath
 
 from ehpf_ros.evaluation.results_schema import is_number
+from ehpf_ros.evaluation.shortest_path import wall_shapes
 from ehpf_ros.world.model import World
 
 TABLE_COLUMNS = ('run', 'goal', 'collisions', 'length [m]', 'x shortest', 'min clear. [m]',
@@ -194,14 +195,15 @@ def _fill_shape(axes, shape, **style):
 
 
 def _draw_walls(axes, world: World, with_inflation: bool):
-    """Draw the walls with their thickness, optionally the region the robot centre avoids."""
-    lines = shapely.linestrings(world.segments(include_bounds=True).reshape(-1, 2, 2))
+    """Draw the walls with their widths, optionally the region the robot centre avoids."""
+    shapes = wall_shapes(world.segments(include_bounds=True))
+    half_widths = world.half_widths(include_bounds=True)
     if with_inflation:
         inflated = shapely.union_all(shapely.buffer(
-            lines, world.wall_thickness_m / 2 + world.robot_radius_m, quad_segs=6))
+            shapes, half_widths + world.robot_radius_m, quad_segs=6))
         _fill_shape(axes, shapely.intersection(inflated, shapely.box(*world.bounds)),
                     facecolor=INFLATED_COLOUR, edgecolor='none', zorder=1)
-    walls = shapely.union_all(shapely.buffer(lines, world.wall_thickness_m / 2, quad_segs=6))
+    walls = shapely.union_all(shapely.buffer(shapes, half_widths, quad_segs=6))
     _fill_shape(axes, walls, facecolor=WALL_COLOUR, edgecolor='none', zorder=2)
 
 

@@ -1,11 +1,13 @@
 """
 The exact shortest collision-free path of the disk robot, and the path measures of the reports.
 
-The robot is a disk of radius r among walls of thickness t, so its centre must stay at least
-``r + t / 2`` from every wall centre line: the configuration-space obstacle of a wall is the
-segment buffered with round caps by that distance, and the outer walls shrink the free box by
-the same distance. The shortest path in a plane with polygonal obstacles runs along a visibility
-graph whose nodes are the start, the goal and the convex corners of the obstacles, so:
+The robot is a disk of radius r among walls of half-width h (each wall its own: half the wall
+thickness, half a map cell, a post's radius), so its centre must stay at least ``r + h`` from
+every wall centre line: the configuration-space obstacle of a wall is the segment (a post's
+centre) buffered with round caps by that distance, and the outer walls shrink the free box by
+``r`` plus half the world's wall thickness. The shortest path in a plane with polygonal
+obstacles runs along a visibility graph whose nodes are the start, the goal and the convex
+corners of the obstacles, so:
 
 1. each inflated wall becomes a polygon that *circumscribes* its round caps (vertices pushed
    outward by ``1 / cos(half step)``), so that every chord between two of its vertices stays
@@ -63,10 +65,10 @@ def min_clearance(world: World, path: np.ndarray) -> float:
     p = np.asarray(path, dtype=float).reshape(-1, 2)
     walls = world.segments(include_bounds=True)
     if len(p) == 1:
-        centre = point_segment_distance(p, walls).min()
+        centre = point_segment_distance(p, walls)
     else:
-        centre = segment_segment_distance(np.hstack([p[:-1], p[1:]]), walls).min()
-    return float(centre - world.wall_thickness_m / 2 - world.robot_radius_m)
+        centre = segment_segment_distance(np.hstack([p[:-1], p[1:]]), walls)
+    return float((centre - world.half_widths()).min() - world.robot_radius_m)
 
 
 def segment_segment_distance(a: np.ndarray, b: np.ndarray) -> np.ndarray:
@@ -103,10 +105,21 @@ def free_region(world: World, extra_clearance_m: float = 0.0):
         return inner
     # GEOS divides a round cap into steps of at most (pi / 2) / QUAD_SEGS; a polygon whose
     # vertices lie at inflation / cos(step / 2) has every edge outside the circle of `inflation`.
-    circumscribed = inflation / math.cos(math.pi / 4 / QUAD_SEGS)
-    lines = shapely.linestrings(walls.reshape(-1, 2, 2))
-    obstacles = shapely.union_all(shapely.buffer(lines, circumscribed, quad_segs=QUAD_SEGS))
+    wall_inflation = (world.robot_radius_m + world.half_widths(include_bounds=False)
+                      + extra_clearance_m + SAFETY_MARGIN_M)
+    circumscribed = wall_inflation / math.cos(math.pi / 4 / QUAD_SEGS)
+    obstacles = shapely.union_all(shapely.buffer(wall_shapes(walls), circumscribed,
+                                                 quad_segs=QUAD_SEGS))
     return inner.difference(obstacles)
+
+
+def wall_shapes(segments: np.ndarray) -> np.ndarray:
+    """Return shapely geometries of wall centre lines: a line, or a point where the ends meet."""
+    segments = np.asarray(segments, dtype=float).reshape(-1, 4)
+    post = np.all(segments[:, :2] == segments[:, 2:], axis=1)
+    shapes = shapely.linestrings(segments.reshape(-1, 2, 2))
+    shapes[post] = shapely.points(segments[post, :2])
+    return shapes
 
 
 def shortest_path(world: World, extra_clearance_m: float = 0.0) -> ShortestPath:
@@ -144,8 +157,8 @@ def shortest_path(world: World, extra_clearance_m: float = 0.0) -> ShortestPath:
         raise NoPathError(
             f"world '{world.name}': the goal ({goal[0]:.3f}, {goal[1]:.3f}) cannot be reached "
             f'from the start ({start[0]:.3f}, {start[1]:.3f}): the walls, inflated by the robot '
-            f'radius {world.robot_radius_m} m + half the wall thickness '
-            f'{world.wall_thickness_m / 2} m + {extra_clearance_m} m, separate them')
+            f'radius {world.robot_radius_m} m + their half-widths + {extra_clearance_m} m, '
+            'separate them')
     order = [1]
     while order[-1] != 0:
         order.append(int(predecessor[order[-1]]))

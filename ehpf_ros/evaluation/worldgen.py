@@ -35,11 +35,12 @@ Kinds (all in a 10 m x 10 m box, start and goal on opposite sides):
 ``far_door``
     one wall across the map with a single door at least 3 m off the line of sight.
 
-The world format has one wall thickness per world and refuses zero-length walls, so a post is
-a wall of ``POST_LENGTH_M`` (2 mm) in a world whose ``wall_thickness`` is the post diameter: a
-capsule 2 mm longer than it is wide, which the physics, the ray caster and the shortest path all
-treat as the walls they are (RViz, whose LINE_LIST has square ends, shows a 2 mm sliver). In a
-``posts`` world the outer walls are that thick too.
+A post of a ``posts`` world is a wall of ``POST_LENGTH_M`` (2 mm) in a world whose
+``wall_thickness`` is the post diameter: a capsule 2 mm longer than it is wide, which the
+physics, the ray caster and the shortest path all treat as the walls they are. The world format
+has round posts of their own (``circles``) now; the family keeps its walls so that a seed draws
+the world it always drew, and the suites' figures stay comparable. In a ``posts`` world the
+outer walls are as thick as the posts.
 
 :func:`evaluation_suite` is the classic mix (the first four kinds, two_walls' robot and sensor);
 :func:`backslide_suite` cycles over the families that tempt a later attempt to do worse than an
@@ -186,6 +187,10 @@ def world_to_dict(world: World) -> dict:
     }
     if world.rooms:
         data['rooms'] = [{'name': room.name, 'rect': list(room.rect)} for room in world.rooms]
+    if world.circles:
+        data['circles'] = [list(circle) for circle in world.circles]
+    if world.map_file:
+        data['map'] = str(Path(world.map_file).resolve())
     return data
 
 

@@ -1,7 +1,7 @@
 """
 Masoud's full-knowledge baseline: one harmonic field over the whole world, descended once.
 
-The world is rasterised into its configuration space (walls grown by half their thickness plus
+The world is rasterised into its configuration space (walls grown by their half-widths plus
 the robot radius), the start cell is the source (V = 1) and the goal cell the sink (V = 0). The
 paper notes that Neumann paths run close to the obstacles; the C-space keeps every cell centre of
 the path at least one robot radius from the walls, and ``margin_m`` adds clearance on top.
@@ -38,7 +38,7 @@ def configuration_grid(world: World, resolution: float = DEFAULT_RESOLUTION,
 
     With ``margin_m`` = 0 this is exactly ``grid.world_grid(world, resolution)``.
     """
-    half_width = world.wall_thickness_m / 2 + world.robot_radius_m + margin_m
+    half_width = world.half_widths() + world.robot_radius_m + margin_m
     return rasterise_segments(Grid.covering(world.bounds, resolution),
                               world.segments(include_bounds=True), half_width)
 

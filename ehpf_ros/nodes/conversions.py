@@ -197,24 +197,41 @@ def flag_message(value: bool) -> Bool:
     return Bool(data=bool(value))
 
 
-def wall_markers(segments: np.ndarray, thickness_m: float, stamp_s: float,
+def wall_markers(segments: np.ndarray, widths_m, stamp_s: float,
                  frame_id: str = 'odom', namespace: str = 'walls') -> MarkerArray:
-    """Return a MarkerArray with one LINE_LIST marker drawing wall centre lines (N, 4) [m]."""
-    marker = Marker()
-    marker.header.stamp = stamp_from_seconds(stamp_s)
-    marker.header.frame_id = frame_id
-    marker.ns = namespace
-    marker.id = 0
-    marker.type = Marker.LINE_LIST
-    marker.action = Marker.ADD
-    marker.pose.orientation.w = 1.0
-    marker.scale.x = float(thickness_m)  # line width [m]
-    marker.color.r = marker.color.g = marker.color.b = 0.3
-    marker.color.a = 1.0
-    marker.points = [Point(x=float(x), y=float(y), z=0.0)
-                     for x1, y1, x2, y2 in np.asarray(segments, float).reshape(-1, 4)
-                     for x, y in ((x1, y1), (x2, y2))]
-    return MarkerArray(markers=[marker])
+    """
+    Return a MarkerArray drawing wall centre lines (N, 4) [m] of the given widths (or one).
+
+    One LINE_LIST marker per width of the walls drawn, one SPHERE_LIST per width of the posts
+    (walls whose two ends coincide), ids counting up from 0 in order of width.
+    """
+    segments = np.asarray(segments, float).reshape(-1, 4)
+    widths = np.broadcast_to(np.asarray(widths_m, float), (len(segments),))
+    post = np.all(segments[:, :2] == segments[:, 2:], axis=1)
+    markers = []
+    for width in np.unique(widths):
+        for kind, pick in ((Marker.LINE_LIST, ~post), (Marker.SPHERE_LIST, post)):
+            chosen = segments[pick & (widths == width)]
+            if len(chosen) == 0:
+                continue
+            marker = Marker()
+            marker.header.stamp = stamp_from_seconds(stamp_s)
+            marker.header.frame_id = frame_id
+            marker.ns = namespace
+            marker.id = len(markers)
+            marker.type = kind
+            marker.action = Marker.ADD
+            marker.pose.orientation.w = 1.0
+            marker.scale.x = float(width)  # line width, or sphere diameter [m]
+            if kind == Marker.SPHERE_LIST:
+                marker.scale.y = marker.scale.z = float(width)
+                chosen = chosen[:, :2]
+            marker.color.r = marker.color.g = marker.color.b = 0.3
+            marker.color.a = 1.0
+            marker.points = [Point(x=float(x), y=float(y), z=0.0)
+                             for x, y in chosen.reshape(-1, 2)]
+            markers.append(marker)
+    return MarkerArray(markers=markers)
 
 
 def segments_from_markers(msg: MarkerArray) -> np.ndarray:

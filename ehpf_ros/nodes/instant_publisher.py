@@ -52,9 +52,9 @@ class InstantPublisher:
             IDENTITY, 0.0, self.base_frame, self.scan_frame))
         self.tf_broadcaster = TransformBroadcaster(self.node)
 
-    def publish_walls(self, segments, thickness_m: float):
-        """Publish the walls as markers in the map frame (latched)."""
-        self.walls_pub.publish(conversions.wall_markers(segments, thickness_m, 0.0,
+    def publish_walls(self, segments, widths_m):
+        """Publish the walls (centre lines and their widths) as markers in the map frame."""
+        self.walls_pub.publish(conversions.wall_markers(segments, widths_m, 0.0,
                                                         self.map_frame))
 
     def publish_odometry(self, stamp_s: float, pose: np.ndarray, estimate: np.ndarray,

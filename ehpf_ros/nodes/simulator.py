@@ -59,7 +59,7 @@ from ehpf_ros.nodes.qos import LATCHED
 from ehpf_ros.nodes.runner import run
 from ehpf_ros.nodes.simulator_parameters import FAULT_SETTINGS, parse_start_pose, SETTINGS
 from ehpf_ros.sim.physics import (beam_increment, DriveLimits, Lidar, MessageLoss, Odometer,
-                                  PhysicsWorld, WallGeometry)
+                                  PhysicsWorld)
 from ehpf_ros.world.frames import compose, IDENTITY, inverse
 from ehpf_ros.world.model import load_world
 
@@ -84,8 +84,7 @@ class Simulator(Node):
         start_pose = parse_start_pose(value['start_pose'], self.world.bounds)
         self.physics = PhysicsWorld(self.world, 1.0 / self.physics_rate_hz, self._drive_limits(),
                                     self.start_time_s, start_pose)
-        self.lidar = Lidar(self.world.sensor,
-                           WallGeometry.of(self.physics.segments, self.physics.half_thickness_m),
+        self.lidar = Lidar(self.world.sensor, self.physics.wall_geometry(),
                            noise_std_m=self.range_noise_std_m,
                            dropout_probability=self.dropout_probability, seed=self.seed)
         # Streams of their own: the lidar's draws stay those of seed alone.
@@ -115,7 +114,7 @@ class Simulator(Node):
         self.cmd_sub = self.create_subscription(Twist, 'cmd_vel', self._on_cmd_vel, 10)
         self.reset_srv = self.create_service(Trigger, '~/reset', self._on_reset)
         self.outputs.make_tf_broadcasters()
-        self.outputs.publish_walls(self.physics.segments, self.world.wall_thickness_m)
+        self.outputs.publish_walls(self.physics.segments, 2.0 * self.physics.half_widths_m)
         self.lockstep_pub.publish(conversions.flag_message(self.lockstep))
         self.add_post_set_parameters_callback(self._on_parameters_set)
         self._wall_clock = RosClock(clock_type=ClockType.STEADY_TIME)

@@ -1,9 +1,10 @@
 """
 The simulated robot world: a pymunk space of wall capsules and a disk robot, and its lidar.
 
-Walls are pymunk segment shapes, that is capsules: the centre line of the world file widened by
-half the wall thickness on every side, with round ends (the same model as
-:meth:`ehpf_ros.world.model.World.clearance`). The outer bounds are four more such walls. The robot
+Walls are pymunk segment shapes, that is capsules: a centre line of the world widened by its
+half-width on every side, with round ends (the same model as
+:meth:`ehpf_ros.world.model.World.clearance`); a wall whose ends coincide (a post) is a pymunk
+circle. The outer bounds are four more such walls. The robot
 is a dynamic disk that is driven by setting its velocity before every step; the contact solver
 stops it at a wall and lets it slide along, so that it never passes through one.
 
@@ -100,7 +101,7 @@ class PhysicsWorld:
         self.attempt_start_s = start_time_s
         self.contacts = 0
         self.segments = world.segments(include_bounds=True)  # (N, 4) centre lines [m]
-        self.half_thickness_m = world.wall_thickness_m / 2.0
+        self.half_widths_m = world.half_widths(include_bounds=True)  # (N,) their radii [m]
         self._command = (0.0, 0.0, 0.0)  # (vx, vy, w) asked for, body frame
         self._drive = (0.0, 0.0, 0.0)  # (vx, vy, w) the drive delivers, body frame
         self._substep_s = dt  # [s] length of the last pymunk step
@@ -108,9 +109,11 @@ class PhysicsWorld:
 
         self.space = pymunk.Space()
         self.space.collision_slop = COLLISION_SLOP_M
-        for x1, y1, x2, y2 in self.segments:
-            wall = pymunk.Segment(self.space.static_body, (x1, y1), (x2, y2),
-                                  self.half_thickness_m)
+        for (x1, y1, x2, y2), half_width in zip(self.segments, self.half_widths_m):
+            if x1 == x2 and y1 == y2:
+                wall = pymunk.Circle(self.space.static_body, half_width, (x1, y1))
+            else:
+                wall = pymunk.Segment(self.space.static_body, (x1, y1), (x2, y2), half_width)
             wall.friction, wall.elasticity = 0.0, 0.0
             wall.collision_type = CollisionType.WALL
             self.space.add(wall)
@@ -124,6 +127,10 @@ class PhysicsWorld:
         self.space.on_collision(CollisionType.ROBOT, CollisionType.WALL,
                                 begin=self._on_touch, separate=self._on_release)
         self._place_at(world.start if start_pose is None else start_pose)
+
+    def wall_geometry(self) -> WallGeometry:
+        """Return the walls of this space as the ray caster needs them."""
+        return WallGeometry.of(self.segments, self.half_widths_m)
 
     @property
     def time_s(self) -> float:
@@ -255,27 +262,36 @@ def beam_increment(sensor: Sensor) -> float:
 
 @dataclass(frozen=True)
 class WallGeometry:
-    """Wall capsules as the ray caster needs them: two sides and two round ends each."""
+    """
+    Wall capsules as the ray caster needs them: two sides and two round ends each.
 
-    side_starts: np.ndarray  # (2N, 2) start of each straight side [m]
-    side_edges: np.ndarray  # (2N, 2) side vector, start to end [m]
-    side_boxes: np.ndarray  # (2N, 4) xmin, ymin, xmax, ymax of each side [m]
-    cap_centres: np.ndarray  # (2N, 2) centre of each round end [m]
-    radius_m: float  # half the wall thickness [m]
+    A capsule whose ends coincide (a post) has no sides and one round end.
+    """
+
+    side_starts: np.ndarray  # (S, 2) start of each straight side [m]
+    side_edges: np.ndarray  # (S, 2) side vector, start to end [m]
+    side_boxes: np.ndarray  # (S, 4) xmin, ymin, xmax, ymax of each side [m]
+    cap_centres: np.ndarray  # (C, 2) centre of each round end [m]
+    cap_radii: np.ndarray  # (C,) radius of each round end: its wall's half-width [m]
 
     @classmethod
-    def of(cls, segments: np.ndarray, half_thickness_m: float) -> WallGeometry:
-        """Build it from (N, 4) centre lines x1, y1, x2, y2 and half the thickness."""
+    def of(cls, segments: np.ndarray, half_widths_m) -> WallGeometry:
+        """Build it from (N, 4) centre lines x1, y1, x2, y2 and their half-widths (or one)."""
         segments = np.asarray(segments, float).reshape(-1, 4)
+        half = np.broadcast_to(np.asarray(half_widths_m, float), (len(segments),))
         a, b = segments[:, :2], segments[:, 2:]
         edge = b - a
+        long = np.any(edge != 0.0, axis=1)
+        a, b, edge, side_half = a[long], b[long], edge[long], half[long]
         unit = edge / np.linalg.norm(edge, axis=1, keepdims=True)
-        offset = half_thickness_m * np.column_stack([-unit[:, 1], unit[:, 0]])
+        offset = side_half[:, None] * np.column_stack([-unit[:, 1], unit[:, 0]])
         starts = np.vstack([a + offset, a - offset])
         ends = np.vstack([b + offset, b - offset])
+        posts = segments[~long, :2]
         return cls(side_starts=starts, side_edges=ends - starts,
                    side_boxes=np.hstack([np.minimum(starts, ends), np.maximum(starts, ends)]),
-                   cap_centres=np.vstack([a, b]), radius_m=half_thickness_m)
+                   cap_centres=np.vstack([a, b, posts]),
+                   cap_radii=np.concatenate([side_half, side_half, half[~long]]))
 
 
 def cast_rays(origin: np.ndarray, angles: np.ndarray, walls: WallGeometry,
@@ -291,8 +307,8 @@ def cast_rays(origin: np.ndarray, angles: np.ndarray, walls: WallGeometry,
     dx, dy = np.cos(angles)[:, None], np.sin(angles)[:, None]  # (R, 1)
     nearest = np.full(len(angles), np.inf)
     near_side = _boxes_overlap(walls.side_boxes, ox, oy, max_range_m)
-    near_cap = np.all(np.abs(walls.cap_centres - (ox, oy)) <= max_range_m + walls.radius_m,
-                      axis=1)
+    near_cap = np.all(np.abs(walls.cap_centres - (ox, oy))
+                      <= max_range_m + walls.cap_radii[:, None], axis=1)
     with np.errstate(divide='ignore', invalid='ignore'):
         # Straight sides: o + t d = p + s e with t >= 0 and 0 <= s <= 1 (NaN for parallels
         # fails every comparison, and a ray along a side meets the round end first).
@@ -309,7 +325,8 @@ def cast_rays(origin: np.ndarray, angles: np.ndarray, walls: WallGeometry,
         wx = walls.cap_centres[near_cap, 0] - ox
         wy = walls.cap_centres[near_cap, 1] - oy
         along = wx * dx + wy * dy
-        t = along - np.sqrt(along * along - (wx * wx + wy * wy - walls.radius_m ** 2))
+        radii = walls.cap_radii[near_cap]
+        t = along - np.sqrt(along * along - (wx * wx + wy * wy - radii * radii))
         if t.size:
             nearest = np.minimum(nearest, np.where(t >= 0.0, t, np.inf).min(axis=1))
     return np.where(nearest <= max_range_m, nearest, np.inf)

@@ -88,26 +88,41 @@ class Grid:
         return result
 
 
-def rasterise_segments(grid: Grid, segments: np.ndarray, half_width_m: float) -> Grid:
+def rasterise_segments(grid: Grid, segments: np.ndarray, half_width_m) -> Grid:
     """
-    Mark occupied every cell whose centre lies within ``half_width_m`` of a segment.
+    Mark occupied every cell whose centre lies within its half-width of a segment.
 
-    With ``half_width_m`` = wall thickness / 2 this draws the walls; with wall thickness / 2 plus
-    the robot radius it gives the configuration space of the disk robot directly and exactly.
+    ``half_width_m`` is one for all segments or one per segment. With the walls' half-widths
+    this draws the walls; with the robot radius added it gives the configuration space of the
+    disk robot directly and exactly. Each segment is measured against the cells of its own
+    bounding box only (grown by its half-width and a cell), so that a map of many short walls
+    costs its walls' area, not cells times walls.
     """
     segments = np.asarray(segments, dtype=float).reshape(-1, 4)
-    centres = grid.centres().reshape(-1, 2)
     if len(segments) == 0:
         return grid
-    near = point_segment_distance(centres, segments).min(axis=1) <= half_width_m
-    return grid.with_free(grid.free & ~near.reshape(grid.shape))
+    half = np.broadcast_to(np.asarray(half_width_m, dtype=float), (len(segments),))
+    reach = half + grid.resolution
+    low = grid.cell_of(np.minimum(segments[:, :2], segments[:, 2:]) - reach[:, None])
+    high = grid.cell_of(np.maximum(segments[:, :2], segments[:, 2:]) + reach[:, None]) + 1
+    low = np.maximum(low, 0)
+    high = np.minimum(high, grid.shape)
+    near = np.zeros(grid.shape, dtype=bool)
+    for segment, h, (r0, c0), (r1, c1) in zip(segments, half, low, high):
+        if r1 <= r0 or c1 <= c0:
+            continue
+        rows, cols = np.mgrid[r0:r1, c0:c1]
+        centres = grid.centre_of(np.stack([rows, cols], axis=-1)).reshape(-1, 2)
+        hit = point_segment_distance(centres, segment[None]).reshape(rows.shape) <= h
+        near[r0:r1, c0:c1] |= hit
+    return grid.with_free(grid.free & ~near)
 
 
 def world_grid(world: World, resolution: float = DEFAULT_RESOLUTION,
                inflate_by_robot: bool = True) -> Grid:
     """Rasterise a whole world: walls and bounds, optionally grown by the robot radius."""
     grid = Grid.covering(world.bounds, resolution)
-    half_width = world.wall_thickness_m / 2 + (world.robot_radius_m if inflate_by_robot else 0.0)
+    half_width = world.half_widths() + (world.robot_radius_m if inflate_by_robot else 0.0)
     return rasterise_segments(grid, world.segments(include_bounds=True), half_width)
 
 

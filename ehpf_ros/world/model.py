@@ -12,6 +12,15 @@ A world file (``config/worlds/*.yaml``) gives, in metres and degrees::
     goal: [x, y]
     sensor: {range: 1.5, fov_deg: 360, beams: 360}
     rooms: [{name: kitchen, rect: [xmin, ymin, xmax, ymax]}]   # optional, for reports
+    circles: [[x, y, r], ...]            # optional round posts: centre and radius
+    map: maps/office.yaml                # optional map_server map, relative to this file
+
+A ``map`` adds a wall for every strip of its occupied cells (:mod:`ehpf_ros.world.occupancy_map`),
+half a cell wide on either side of its centre line; with a map, ``bounds`` default to the map's
+area, ``wall_thickness`` (of the outer walls and of ``walls``) to its resolution and ``walls`` to
+none. Every wall is a capsule: a centre line and a half-width, with round ends; a circle is one
+whose two ends coincide. :meth:`World.segments` and :meth:`World.half_widths` list them all, in
+one order, for every consumer.
 
 In the :class:`World` every angle is in radians (REP 103).
 """
@@ -26,10 +35,13 @@ from typing import Any
 import numpy as np
 import yaml
 
+from ehpf_ros.world.occupancy_map import load_occupancy_map, MapError, wall_strips
+
 PACKAGE = 'ehpf_ros'
 WORLD_SUFFIX = '.yaml'
 REQUIRED_KEYS = ('name', 'bounds', 'wall_thickness', 'walls', 'robot', 'start', 'goal', 'sensor')
-OPTIONAL_KEYS = ('rooms',)
+OPTIONAL_KEYS = ('rooms', 'circles', 'map')
+MAP_DEFAULTED_KEYS = ('bounds', 'wall_thickness', 'walls')  # a map world may leave them out
 # Limits beyond which no node can hold the world: the planner's and the optimiser's maps cover
 # the bounds at 5 cm (2000 x 2000 cells at most), a local field covers the sensor's disk, and
 # the simulated lidar casts every beam against every wall.
@@ -81,20 +93,44 @@ class World:
     sensor: Sensor
     rooms: tuple[Room, ...] = ()
     source: str = ''  # the file it was loaded from
+    circles: tuple[tuple[float, float, float], ...] = ()  # posts: x, y, radius [m]
+    map_walls: tuple[tuple[float, float, float, float], ...] = ()  # map cell strips [m]
+    map_half_width_m: float = 0.0  # [m] half-width of the map's walls (half a cell)
+    map_file: str = ''  # the map YAML the map walls came from
 
     def bound_segments(self) -> np.ndarray:
         """Return the four outer walls as an (4, 4) array of x1, y1, x2, y2 [m]."""
         return bound_segments(self.bounds)
 
     def segments(self, include_bounds: bool = True) -> np.ndarray:
-        """Return every wall centre line as an (N, 4) array of x1, y1, x2, y2 [m]."""
-        inner = np.array(self.walls, dtype=float).reshape(-1, 4)
-        return np.vstack([inner, self.bound_segments()]) if include_bounds else inner
+        """
+        Return every wall centre line as an (N, 4) array of x1, y1, x2, y2 [m].
+
+        In order: ``walls``, the map's walls, the circles (both ends at the centre), and with
+        ``include_bounds`` the four outer walls; :meth:`half_widths` follows the same order.
+        """
+        centres = np.array(self.circles, dtype=float).reshape(-1, 3)[:, :2]
+        parts = [np.array(self.walls, dtype=float).reshape(-1, 4),
+                 np.array(self.map_walls, dtype=float).reshape(-1, 4),
+                 np.hstack([centres, centres])]
+        if include_bounds:
+            parts.append(self.bound_segments())
+        return np.vstack(parts)
+
+    def half_widths(self, include_bounds: bool = True) -> np.ndarray:
+        """Return the half-width [m] of each wall of :meth:`segments`: its capsule's radius."""
+        half = self.wall_thickness_m / 2
+        parts = [np.full(len(self.walls), half),
+                 np.full(len(self.map_walls), self.map_half_width_m),
+                 np.array(self.circles, dtype=float).reshape(-1, 3)[:, 2]]
+        if include_bounds:
+            parts.append(np.full(4, half))
+        return np.concatenate(parts)
 
     def clearance(self, points: np.ndarray) -> np.ndarray:
         """Return the distance [m] from each point to the nearest wall surface."""
-        return point_segment_distance(np.asarray(points, float).reshape(-1, 2),
-                                      self.segments()).min(axis=1) - self.wall_thickness_m / 2
+        return (point_segment_distance(np.asarray(points, float).reshape(-1, 2), self.segments())
+                - self.half_widths()).min(axis=1)
 
 
 def bound_segments(bounds) -> np.ndarray:
@@ -165,15 +201,21 @@ def load_world(name_or_path: str | Path) -> World:
         data = yaml.safe_load(path.read_text())
     except (OSError, yaml.YAMLError) as error:
         raise WorldError(f'{path}: cannot read YAML: {error}') from error
-    return parse_world(data, source=str(path))
+    return parse_world(data, source=str(path), folder=path.parent)
 
 
-def parse_world(data: Any, source: str = '<memory>') -> World:
-    """Validate the mapping of a world file and build the :class:`World`."""
+def parse_world(data: Any, source: str = '<memory>', folder: str | Path = '.') -> World:
+    """
+    Validate the mapping of a world file and build the :class:`World`.
+
+    A relative ``map`` path is taken from ``folder`` (the world file's, when loaded from one).
+    """
     check = _Checker(source)
     if not isinstance(data, dict):
         raise WorldError(f'{source}: a world file must be a mapping, got {type(data).__name__}')
-    missing = [k for k in REQUIRED_KEYS if k not in data]
+    has_map = data.get('map') is not None
+    missing = [k for k in REQUIRED_KEYS if k not in data
+               and not (has_map and k in MAP_DEFAULTED_KEYS)]
     if missing:
         raise WorldError(f"{source}: missing key(s) {missing}")
     unknown = sorted(set(data) - set(REQUIRED_KEYS) - set(OPTIONAL_KEYS))
@@ -183,6 +225,11 @@ def parse_world(data: Any, source: str = '<memory>') -> World:
     name = data['name']
     if not isinstance(name, str) or not name:
         check.fail('name', 'must be a non-empty string')
+    occupancy = _read_map(check, data['map'], Path(folder)) if has_map else None
+    if occupancy is not None:
+        corners = occupancy.corners()
+        data = {'bounds': [*corners.min(axis=0).tolist(), *corners.max(axis=0).tolist()],
+                'wall_thickness': occupancy.resolution_m, 'walls': [], **data}
     xmin, ymin, xmax, ymax = check.numbers('bounds', data['bounds'], 4)
     if not (xmax > xmin and ymax > ymin):
         check.fail('bounds', f'need xmin < xmax and ymin < ymax, got {data["bounds"]}')
@@ -225,12 +272,26 @@ def parse_world(data: Any, source: str = '<memory>') -> World:
     for i, room in enumerate(data.get('rooms') or []):
         room = check.mapping(f'rooms[{i}]', room, ('name', 'rect'))
         rooms.append(Room(str(room['name']), check.numbers(f'rooms[{i}].rect', room['rect'], 4)))
+    bounds = (xmin, ymin, xmax, ymax)
+    circles = _circles(check, data.get('circles'), bounds)
+    map_walls, map_half_width = np.zeros((0, 4)), 0.0
+    if occupancy is not None:
+        map_walls, map_half_width = wall_strips(occupancy)
+        ends = map_walls.reshape(-1, 2)
+        outside = ~_inside(ends, bounds)
+        if np.any(outside):
+            x, y = ends[np.argmax(outside)]
+            check.fail('map', f'has occupied cells outside the bounds {bounds}, one at '
+                       f'({x:.3f}, {y:.3f})')
 
-    world = World(name=name, bounds=(xmin, ymin, xmax, ymax), wall_thickness_m=thickness,
+    world = World(name=name, bounds=bounds, wall_thickness_m=thickness,
                   walls=tuple(walls), robot_radius_m=radius,
                   start=(sx, sy, math.radians(syaw_deg)), goal=(gx, gy),
                   sensor=Sensor(sensor_range, math.radians(fov_deg), beams),
-                  rooms=tuple(rooms), source=source)
+                  rooms=tuple(rooms), source=source, circles=circles,
+                  map_walls=tuple(map(tuple, map_walls.tolist())),
+                  map_half_width_m=map_half_width,
+                  map_file=occupancy.source if occupancy is not None else '')
     for key, (x, y) in (('start', (sx, sy)), ('goal', (gx, gy))):
         if not (xmin < x < xmax and ymin < y < ymax):
             check.fail(key, f'({x}, {y}) lies outside the bounds {world.bounds}')
@@ -239,6 +300,39 @@ def parse_world(data: Any, source: str = '<memory>') -> World:
             check.fail(key, f'({x}, {y}) is {clearance:.3f} m from a wall surface, closer '
                        f'than the robot radius {radius} m')
     return world
+
+
+def _read_map(check: _Checker, value: Any, folder: Path):
+    """Return the occupancy map a world's ``map`` names, or fail naming the key."""
+    if not isinstance(value, str) or not value:
+        check.fail('map', f'must be the path of a map_server map YAML, got {value!r}')
+    path = folder / Path(value).expanduser()
+    try:
+        return load_occupancy_map(path)
+    except MapError as error:
+        check.fail('map', f'{value!r}: {error}')
+
+
+def _circles(check: _Checker, value: Any, bounds) -> tuple[tuple[float, float, float], ...]:
+    """Return a world's ``circles`` as (x, y, radius) tuples, or fail naming the entry."""
+    if value is None:
+        return ()
+    if not isinstance(value, list):
+        check.fail('circles', f'must be a list of [x, y, r], got {value!r}')
+    circles = []
+    for i, circle in enumerate(value):
+        x, y, r = check.numbers(f'circles[{i}]', circle, 3)
+        check.size(f'circles[{i}] radius', r)
+        if not _inside(np.array([[x, y]]), bounds)[0]:
+            check.fail(f'circles[{i}]', f'centre ({x}, {y}) leaves the bounds {bounds}')
+        circles.append((x, y, r))
+    return tuple(circles)
+
+
+def _inside(points: np.ndarray, bounds) -> np.ndarray:
+    xmin, ymin, xmax, ymax = bounds
+    return ((points[:, 0] >= xmin) & (points[:, 0] <= xmax)
+            & (points[:, 1] >= ymin) & (points[:, 1] <= ymax))
 
 
 class _Checker:
