@@ -87,6 +87,17 @@ def test_wall_markers_draw_every_segment():
     np.testing.assert_array_equal(conv.segments_from_markers(msg), segments)
 
 
+def test_wall_markers_group_walls_by_width_and_draw_posts_as_spheres():
+    """Walls of two widths: a LINE_LIST each; a post: a SPHERE_LIST of its diameter."""
+    segments = np.array([[0.0, 0.0, 1.0, 0.0], [2.0, 2.0, 2.0, 2.0], [1.0, 0.0, 1.0, 2.0]])
+    msg = conv.wall_markers(segments, np.array([0.1, 0.3, 0.05]), 0.0)
+    kinds = [(m.type, round(m.scale.x, 3), len(m.points)) for m in msg.markers]
+    assert kinds == [(Marker.LINE_LIST, 0.05, 2), (Marker.LINE_LIST, 0.1, 2),
+                     (Marker.SPHERE_LIST, 0.3, 1)]
+    assert [m.id for m in msg.markers] == [0, 1, 2]
+    np.testing.assert_array_equal(conv.segments_from_markers(msg), segments[[2, 0]])
+
+
 def test_count_message():
     """A count becomes a UInt32."""
     assert conv.count_message(3).data == 3

@@ -122,6 +122,64 @@ def test_pymunk_queries_agree_with_the_numpy_caster_away_from_wall_bands():
         compared += 1
 
 
+def post_world(posts, start=(1.0, 2.0, 0.0), walls=()):
+    """Return the box world with round posts (x, y, radius)."""
+    data = {'name': 'posts', 'bounds': [0.0, 0.0, 6.0, 4.0], 'wall_thickness': 2 * HALF,
+            'walls': [list(w) for w in walls], 'circles': [list(p) for p in posts],
+            'robot': {'radius': 0.2}, 'start': [start[0], start[1], math.degrees(start[2])],
+            'goal': [5.0, 3.0], 'sensor': {'range': 10.0, 'fov_deg': 360, 'beams': 360}}
+    return parse_world(data)
+
+
+def test_every_beam_at_a_post_reads_the_analytic_distance_to_its_circle():
+    """Beams that meet a post of radius 0.3 read the nearer root of the ray-circle equation."""
+    centre, radius = np.array([3.0, 2.0]), 0.3
+    world = post_world([(*centre, radius)])
+    origin = np.array([1.0, 2.5])
+    angles = beam_angles(world.sensor)
+    ranges = cast_rays(origin, angles, PhysicsWorld(world, DT).wall_geometry(), 10.0)
+    d = np.column_stack([np.cos(angles), np.sin(angles)])
+    along = d @ (centre - origin)
+    miss = along ** 2 - (np.sum((centre - origin) ** 2) - radius ** 2)
+    hit = (miss > 0) & (along > 0)
+    assert 16 <= hit.sum() <= 17  # 2 asin(0.3 / 2.06 m) = 16.7 deg of 1 deg beams
+    np.testing.assert_allclose(ranges[hit], along[hit] - np.sqrt(miss[hit]), atol=1e-9)
+    assert np.all(ranges[~hit] >= 0.95 - 1e-9)  # the rest meet the box, its nearest side 0.95 m
+
+
+def test_pymunk_and_numpy_casters_agree_among_posts_and_walls():
+    """The pymunk circles of the physics and the numpy caster's round ends are the same posts."""
+    world = post_world([(2.0, 1.0, 0.15), (3.5, 2.5, 0.4), (4.5, 1.2, 0.25)],
+                       walls=[(1.0, 3.0, 2.5, 3.5)])
+    physics = PhysicsWorld(world, DT)
+    rng = np.random.default_rng(7)
+    angles = beam_angles(world.sensor)
+    compared = 0
+    while compared < 15:
+        origin = rng.uniform((0.3, 0.3), (5.7, 3.7))
+        if world.clearance(origin)[0] < 0.05:
+            continue
+        numpy_ranges = cast_rays(origin, angles, physics.wall_geometry(), 10.0)
+        pymunk_ranges = cast_rays_pymunk(physics.space, origin, angles, 10.0)
+        hit = np.isfinite(numpy_ranges)
+        assert hit.all() and np.max(np.abs(numpy_ranges - pymunk_ranges)) < 1e-9
+        compared += 1
+
+
+def test_driving_into_a_post_stops_at_its_radius_plus_the_robots():
+    """Pushed at a post of radius 0.3 the robot stops 0.5 m from its centre; one contact."""
+    world = post_world([(3.0, 2.0, 0.3)], start=(1.0, 2.0, 0.0))
+    physics = PhysicsWorld(world, DT, DriveLimits(max_linear_speed_mps=1.0))
+    physics.set_command(1.0, 0.0)
+    clearance = []
+    for _ in range(400):
+        physics.step()
+        clearance.append(world.clearance(physics.pose[:2])[0])
+    assert physics.contacts == 1 and physics.touching
+    assert min(clearance) > world.robot_radius_m - 0.002
+    assert physics.pose[0] == pytest.approx(3.0 - 0.3 - world.robot_radius_m, abs=0.002)
+
+
 def test_full_circle_beams_spread_over_minus_pi_to_pi():
     """360 beams over a circle: from -pi in steps of 1 degree, pi itself excluded."""
     sensor = Sensor(1.5, 2 * math.pi, 360)

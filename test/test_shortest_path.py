@@ -8,7 +8,8 @@ from scipy.sparse import csr_matrix
 from scipy.sparse.csgraph import dijkstra
 
 from ehpf_ros.evaluation.shortest_path import (min_clearance, NoPathError,
-                                               segment_segment_distance, shortest_path)
+                                               segment_segment_distance, shortest_path,
+                                               wall_shapes)
 from ehpf_ros.world.grid import world_grid
 from ehpf_ros.world.model import load_world, parse_world, path_length, point_segment_distance
 
@@ -123,6 +124,28 @@ def test_single_wall_detour_is_exact():
     assert result.length_m == pytest.approx(exact, abs=2e-3)
     assert result.length_m >= exact
     assert_collision_free(world, result.path)
+
+
+def test_detour_round_a_post_is_the_exact_tangents_and_arc():
+    """A post of radius 0.5 between start and goal: two tangents and the arc between them."""
+    world = parse_world({
+        'name': 'post', 'bounds': [0.0, 0.0, 10.0, 10.0], 'wall_thickness': 0.1, 'walls': [],
+        'circles': [[5.0, 5.0, 0.5]], 'robot': {'radius': 0.2}, 'start': [2.0, 5.0, 0.0],
+        'goal': [8.0, 5.0], 'sensor': {'range': 1.5, 'fov_deg': 360, 'beams': 360}})
+    result = shortest_path(world)
+    r, d = 0.5 + 0.2, 3.0  # inflated radius, start and goal to the centre [m]
+    exact = 2 * math.sqrt(d * d - r * r) + r * (math.pi - 2 * math.acos(r / d))
+    assert exact > 6.0 + 0.1  # a real detour
+    assert result.length_m == pytest.approx(exact, abs=2e-3)
+    assert result.length_m >= exact
+    assert min_clearance(world, result.path) == pytest.approx(0.0, abs=1e-3)
+    assert_collision_free(world, result.path)
+
+
+def test_wall_shapes_are_lines_and_points_for_posts():
+    """A wall is a line string; a post (ends that coincide) a point, so that buffers are round."""
+    shapes = wall_shapes(np.array([[0.0, 0.0, 1.0, 0.0], [2.0, 2.0, 2.0, 2.0]]))
+    assert [shape.geom_type for shape in shapes] == ['LineString', 'Point']
 
 
 def test_blocked_world_raises_no_path_error():

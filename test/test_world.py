@@ -4,6 +4,7 @@ import copy
 import math
 
 import numpy as np
+from PIL import Image
 import pytest
 import yaml
 
@@ -181,3 +182,113 @@ def test_unknown_key_is_refused(tmp_path):
     with pytest.raises(WorldError) as error:
         load_world(path)
     assert 'wals' in str(error.value)
+
+
+# --- circles and maps -------------------------------------------------------------------------
+
+MAP_YAML = {'image': 'map.png', 'resolution': 0.1, 'origin': [-1.0, 2.0, 0.0], 'negate': 0,
+            'occupied_thresh': 0.65, 'free_thresh': 0.196}
+
+
+def _map_world(folder, pixels, **world):
+    """Write a map (image rows top first) and a world file using it; return the world file."""
+    Image.fromarray(np.asarray(pixels, dtype=np.uint8), mode='L').save(folder / 'map.png')
+    (folder / 'map.yaml').write_text(yaml.safe_dump(MAP_YAML))
+    data = {'name': 'mapped', 'map': 'map.yaml', 'robot': {'radius': 0.2},
+            'start': [-0.5, 2.5, 0.0], 'goal': [2.5, 5.5], **world,
+            'sensor': {'range': 1.5, 'fov_deg': 360, 'beams': 90}}
+    path = folder / 'sub' / 'world.yaml'
+    path.parent.mkdir(exist_ok=True)
+    data['map'] = '../map.yaml'  # relative to the world file's own folder
+    path.write_text(yaml.safe_dump(data))
+    return path
+
+
+def test_circles_are_posts_of_their_own_radius():
+    """A circle is a wall whose ends coincide, its half-width the radius; clearance counts it."""
+    world = parse_world(_with(['walls'], []) | {'circles': [[5.0, 5.0, 0.3]]})
+    np.testing.assert_array_equal(world.segments()[0], [5.0, 5.0, 5.0, 5.0])
+    assert world.half_widths().tolist() == [0.3, 0.05, 0.05, 0.05, 0.05]
+    assert world.clearance(np.array([5.0, 6.0]))[0] == pytest.approx(0.7)
+
+
+@pytest.mark.parametrize('circles, fragments', [
+    ('posts', ('circles', 'list of [x, y, r]')),
+    ([[5.0, 5.0]], ('circles[0]', '3 numbers')),
+    ([[5.0, 5.0, -0.1]], ('circles[0] radius', 'positive')),
+    ([[5.0, 5.0, 'big']], ('circles[0]', 'number')),
+    ([[12.0, 5.0, 0.1]], ('circles[0]', 'leaves the bounds')),
+])
+def test_malformed_circles_are_refused(circles, fragments):
+    """Each malformed circle names its entry."""
+    _refused(_with(['walls'], []) | {'circles': circles}, *fragments)
+
+
+def test_a_start_on_a_post_is_refused():
+    """The posts count for the start's clearance."""
+    _refused(_with(['walls'], []) | {'circles': [[8.75, 7.6, 0.2]]}, 'start', 'closer than')
+
+
+def test_a_map_world_takes_walls_and_bounds_from_the_map(tmp_path):
+    """Bounds are the map's area, the outer wall thickness its resolution, a wall per strip."""
+    pixels = np.full((40, 40), 254)
+    pixels[10, 5:30] = 0  # one wall, image row 10: map row 29
+    world = load_world(_map_world(tmp_path, pixels))
+    assert world.bounds == pytest.approx((-1.0, 2.0, 3.0, 6.0))
+    assert world.wall_thickness_m == pytest.approx(0.1) and world.walls == ()
+    np.testing.assert_allclose(world.map_walls, [[-0.45, 4.95, 1.95, 4.95]])
+    assert world.half_widths().tolist() == pytest.approx([0.05] * 5)
+    assert world.map_file == str(tmp_path / 'sub' / '..' / 'map.yaml')
+
+
+def test_a_map_world_may_name_its_own_bounds_and_walls(tmp_path):
+    """Given bounds, thickness and walls are kept beside the map's."""
+    pixels = np.full((40, 40), 254)
+    pixels[10, 5:30] = 0
+    world = load_world(_map_world(tmp_path, pixels, bounds=[-1.0, 2.0, 4.0, 7.0],
+                                  wall_thickness=0.2, walls=[[3.5, 2.0, 3.5, 4.0]]))
+    assert world.bounds == (-1.0, 2.0, 4.0, 7.0) and len(world.segments()) == 6
+    assert world.half_widths().tolist() == pytest.approx([0.1, 0.05, 0.1, 0.1, 0.1, 0.1])
+
+
+def test_a_map_whose_walls_leave_the_bounds_is_refused(tmp_path):
+    """Occupied cells outside given bounds are refused, naming the map."""
+    pixels = np.full((40, 40), 254)
+    pixels[10, 5:30] = 0
+    with pytest.raises(WorldError, match="key 'map' has occupied cells outside the bounds"):
+        load_world(_map_world(tmp_path, pixels, bounds=[-1.0, 2.0, 1.0, 6.0]))
+
+
+def test_a_missing_map_image_is_refused_naming_the_key(tmp_path):
+    """A map whose image is absent fails as the world's 'map' key."""
+    path = _map_world(tmp_path, np.full((40, 40), 254))
+    (tmp_path / 'map.png').unlink()
+    with pytest.raises(WorldError, match="key 'map' '../map.yaml': .*cannot read the map image"):
+        load_world(path)
+
+
+def test_bad_map_thresholds_are_refused_naming_the_key(tmp_path):
+    """Thresholds out of order fail as the world's 'map' key."""
+    path = _map_world(tmp_path, np.full((40, 40), 254))
+    (tmp_path / 'map.yaml').write_text(yaml.safe_dump(MAP_YAML | {'free_thresh': 0.7}))
+    with pytest.raises(WorldError, match="key 'map' .*free_thresh < occupied_thresh"):
+        load_world(path)
+
+
+@pytest.mark.parametrize('value', [3, '', ['map.yaml']])
+def test_a_map_that_is_no_path_is_refused(value):
+    """The map key must be a file name."""
+    _refused(_with(['walls'], []) | {'map': value}, 'map', 'path of a map_server map YAML')
+
+
+def test_without_a_map_bounds_and_walls_stay_required():
+    """Only a map lets bounds, wall_thickness and walls default."""
+    _refused(_with(['wall_thickness'], _DELETE), 'missing', 'wall_thickness')
+
+
+def test_the_shipped_office_is_a_400_by_400_map_at_5_cm():
+    """The office world takes its 20 m x 20 m from its map, with a few hundred walls at most."""
+    world = load_world('office')
+    assert world.bounds == pytest.approx((-2.0, -1.0, 18.0, 19.0))
+    assert world.map_half_width_m == pytest.approx(0.025) and len(world.circles) == 2
+    assert 50 <= len(world.map_walls) <= 500

@@ -28,7 +28,7 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-from PIL import Image, UnidentifiedImageError
+from PIL import Image
 import yaml
 
 OCCUPIED = 100  # cell value of an occupied cell (nav2_util OCC_GRID_OCCUPIED)
@@ -131,7 +131,7 @@ def read_shades(image_path: Path, mode: MapMode) -> tuple[np.ndarray, np.ndarray
         with Image.open(image_path) as opened:
             opened.load()
             image = opened.copy()
-    except (OSError, UnidentifiedImageError) as error:
+    except (OSError, ValueError, SyntaxError) as error:  # Pillow's decoders raise all three
         raise MapError(f'{image_path}: cannot read the map image: {error}') from error
     if image.width * image.height > MAX_CELLS:
         raise MapError(f'{image_path}: {image.width} x {image.height} pixels, more than '
