@@ -20,6 +20,7 @@ ROSDEP_KEYS = {
     'matplotlib': 'python3-matplotlib',
     'nav_msgs': 'nav_msgs',
     'numpy': 'python3-numpy',
+    'PIL': 'python3-pil',
     'pymunk': 'python3-pymunk-pip',
     'rcl_interfaces': 'rcl_interfaces',
     'rclpy': 'rclpy',
