@@ -4,6 +4,7 @@ import dataclasses
 import hashlib
 import json
 import math
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -133,6 +134,15 @@ def test_yaml_round_trip_reads_back_equal(tmp_path):
         loaded = load_world(path)
         assert loaded.source == str(path)
         assert dataclasses.replace(loaded, source=world.source) == world
+
+
+def test_a_world_with_posts_and_a_map_round_trips(tmp_path):
+    """The office's circles and map are written out and read back to the same walls."""
+    world = load_world('office')
+    loaded = load_world(write_world(world, tmp_path / 'office.yaml'))
+    assert loaded.circles == world.circles and loaded.map_walls == world.map_walls
+    assert Path(loaded.map_file).resolve() == Path(world.map_file).resolve()
+    assert dataclasses.replace(loaded, source=world.source, map_file=world.map_file) == world
 
 
 def test_sensor_is_configurable_and_unknown_kind_is_refused():
