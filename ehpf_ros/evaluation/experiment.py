@@ -31,6 +31,7 @@ from ehpf_ros.evaluation.recording import (assemble_results, AttemptEnd, Attempt
                                            failure_message)
 from ehpf_ros.evaluation.report import draw_report, format_table
 from ehpf_ros.evaluation.results_schema import validate_results
+from ehpf_ros.learning.memory import write_atomically
 from ehpf_ros.planning.status import PlannerState
 from ehpf_ros.world.model import load_world, World, WorldError
 
@@ -311,7 +312,8 @@ def run_experiment(config: ExperimentConfig) -> ExperimentRun:
     if problems:
         message = '\n'.join([message] * bool(message) + ['results do not match the schema:']
                             + problems)
-    files['results'].write_text(json.dumps(results, allow_nan=False) + '\n')
+    # Atomic: a campaign takes a valid results file for a finished run.
+    write_atomically(files['results'], json.dumps(results, allow_nan=False) + '\n')
     draw_report(results, world, files['report'])
     wall_time_s = time.monotonic() - start_wall_s
     return ExperimentRun(results, outcomes, message, wall_time_s, files,
@@ -358,9 +360,9 @@ def parse_arguments(argv: list[str]) -> ExperimentConfig:
 
 
 def isolate_dds():
-    """Pick a random DDS domain in 1..100 and discovery on this machine, unless already set."""
+    """Pick a random DDS domain in 1..80 and discovery on this machine, unless already set."""
     if 'ROS_DOMAIN_ID' not in os.environ:
-        os.environ['ROS_DOMAIN_ID'] = str(1 + secrets.randbelow(100))
+        os.environ['ROS_DOMAIN_ID'] = str(1 + secrets.randbelow(80))
     os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
 
 

@@ -178,9 +178,18 @@ def memory_from_dict(data: Any, world_name: str | None = None,
 
 def save_memory(memory: Memory, path: str | Path) -> Path:
     """Write the memory to ``path`` atomically (temp file, fsync, os.replace); return it."""
+    text = json.dumps(memory_to_dict(memory), allow_nan=False, separators=(',', ':'))
+    return write_atomically(path, text)
+
+
+def write_atomically(path: str | Path, text: str) -> Path:
+    """
+    Write ``text`` to ``path`` through a temp file, fsync and os.replace; return the path.
+
+    A crash leaves the old file or the new one, never a part of it.
+    """
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    text = json.dumps(memory_to_dict(memory), allow_nan=False, separators=(',', ':'))
     handle = tempfile.NamedTemporaryFile('w', encoding='utf-8', dir=path.parent,
                                          prefix=f'.{path.name}.', suffix='.tmp', delete=False)
     try:
