@@ -59,10 +59,11 @@ def load_bench(name: str):
     return module
 
 
-# Valid Fast DDS domain ids on Linux are 0..101 and 215..232; 1..100 leaves 0 (the default) to
-# whatever a developer runs by hand. The process id keeps parallel runs apart.
+# Valid Fast DDS domain ids on Linux are 0..101 and 215..232; 1..80 leaves 0 (the default) to
+# whatever a developer runs by hand and 81..101 to campaigns. The process id keeps parallel
+# runs apart.
 _DOMAIN_ID = os.environ.get('EHPF_TEST_DOMAIN_ID') or str(
-    1 + (os.getpid() + random.SystemRandom().randrange(100)) % 100)
+    1 + (os.getpid() + random.SystemRandom().randrange(80)) % 80)
 os.environ['ROS_DOMAIN_ID'] = _DOMAIN_ID
 os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
 os.environ.setdefault('ROS_LOG_DIR', tempfile.mkdtemp(prefix='ehpf_ros_test_log_'))

@@ -70,9 +70,9 @@ def finish(process):
 
 
 def other_domains(count):
-    """Return ``count`` DDS domain ids in 1..100, distinct from each other and from ours."""
+    """Return ``count`` DDS domain ids in 1..80, distinct from each other and from ours."""
     ours = int(os.environ.get('ROS_DOMAIN_ID', '0'))
-    return random.SystemRandom().sample([d for d in range(1, 101) if d != ours], count)
+    return random.SystemRandom().sample([d for d in range(1, 81) if d != ours], count)
 
 
 @pytest.fixture(scope='module', name='two_walls_run')
