@@ -41,7 +41,8 @@
   <exec_depend>launch_ros</exec_depend>
   <!-- Not declared: qdldl, which rosdep has no key for; field.py falls back to SciPy's SuperLU
        without it (README: pip install qdldl). Nor rosbags, which rosdep has no key for either:
-       only the experiment's bag option imports it, and says to pip install it when missing. -->
+       only the experiment's bag option imports it, and says to pip install it when missing.
+       Nor dask[distributed], which only the campaign command imports (the same way). -->
 
   <test_depend>ament_flake8</test_depend>
   <test_depend>ament_pep257</test_depend>

@@ -37,6 +37,7 @@ setup(
     entry_points={
         'console_scripts': [
             'simulator = ehpf_ros.nodes.simulator:main',
+            'campaign = ehpf_ros.evaluation.campaign:main',
             'experiment = ehpf_ros.evaluation.experiment:main',
             'optimiser = ehpf_ros.nodes.optimiser:main',
             'planner = ehpf_ros.nodes.planner:main',

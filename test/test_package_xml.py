@@ -36,7 +36,9 @@ ROSDEP_KEYS = {
 }
 # Imported, but not declared on purpose: rosdep has no key, and the code works without it.
 UNDECLARED = {'qdldl': 'field.py falls back to SciPy SuperLU',
-              'rosbags': 'only experiment --bag needs it (bag_recorder.py)'}
+              'rosbags': 'only experiment --bag needs it (bag_recorder.py)',
+              'dask': 'only the campaign command needs it (campaign.py)',
+              'distributed': 'only the campaign command needs it (campaign.py)'}
 
 
 def third_party_imports() -> dict[str, set[str]]:
