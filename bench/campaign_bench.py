@@ -1,0 +1,128 @@
+"""
+The campaign against its runs one by one: wall time, identical rows, an interrupted resume.
+
+Draws ``--n`` worlds of the backslide suite (``--generate mix:N``) and runs every world x mode
+with ``--attempts`` three ways, each into a folder of its own under ``--out``:
+
+* one by one in this process (the sequential total);
+* as a campaign on a local Dask cluster of ``--workers`` processes;
+* as the ``campaign`` command in a subprocess, interrupted (SIGINT) once half of its runs are
+  done, then resumed in this process on a local cluster.
+
+It prints both wall times and their ratio (target at most TARGET_RATIO), whether the rows of
+the campaign and of the resumed campaign equal those of the runs one by one (all but the wall
+times), and how many runs the resumed campaign skipped::
+
+    .venv/bin/python bench/campaign_bench.py [--n 100] [--modes explore,conservative]
+        [--attempts 3] [--workers N] [--seed 0] [--out DIR]
+"""
+
+import argparse
+import os
+from pathlib import Path
+import signal
+import subprocess
+import sys
+import tempfile
+import time
+
+from ehpf_ros.evaluation import campaign
+from ehpf_ros.evaluation.campaign_report import without_timing
+from ehpf_ros.evaluation.experiment import MODES
+
+TARGET_RATIO = 0.6  # campaign wall time over the sequential total, on this machine's cores
+POLL_S = 1.0  # [s] between looks at the interrupted campaign's folders
+INTERRUPT_GRACE_S = 120.0  # [s] an interrupted campaign may take to close its cluster
+
+
+def campaign_argv(args, out: Path) -> list[str]:
+    """Return the campaign command line of the bench's runs, writing into ``out``."""
+    return ['--out', str(out), '--generate', f'mix:{args.n}', '--world-seed', str(args.seed),
+            '--seeds', str(args.seed), '--modes', ','.join(args.modes),
+            '--attempts', str(args.attempts), '--workers', str(args.workers)]
+
+
+def tasks_for(args, out: Path):
+    """Return the campaign's tasks as the command would build them (worlds are written)."""
+    return campaign.parse_arguments(campaign_argv(args, out))[1]
+
+
+def timed(tasks, out, runner):
+    """Run a campaign pass; return it and its wall time [s]."""
+    started = time.monotonic()
+    result = campaign.run_campaign(tasks, out, runner)
+    return result, time.monotonic() - started
+
+
+def interrupt_halfway(args, out: Path) -> tuple[int, int]:
+    """Start the campaign command, SIGINT it once half its runs are done; return (code, done)."""
+    tasks = tasks_for(args, out)
+    half = max(1, len(tasks) // 2)
+    command = [sys.executable, '-m', 'ehpf_ros.evaluation.campaign', *campaign_argv(args, out)]
+    process = subprocess.Popen(command, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
+                               start_new_session=True)
+    while process.poll() is None:
+        if sum(campaign.run_state(t)[0] is not campaign.RunState.PENDING for t in tasks) >= half:
+            process.send_signal(signal.SIGINT)
+            break
+        time.sleep(POLL_S)
+    try:
+        code = process.wait(timeout=INTERRUPT_GRACE_S)
+    except subprocess.TimeoutExpired:
+        os.killpg(process.pid, signal.SIGKILL)
+        code = process.wait()
+    done = sum(campaign.run_state(t)[0] is not campaign.RunState.PENDING for t in tasks)
+    return code, done
+
+
+def parse_arguments(argv):
+    """Return the command line's options, checked."""
+    parser = argparse.ArgumentParser(description=__doc__.split('\n\n')[0].strip())
+    parser.add_argument('--n', type=int, default=100, help='worlds (default 100)')
+    parser.add_argument('--modes', default=','.join(MODES), help='comma-separated modes')
+    parser.add_argument('--attempts', type=int, default=3, help='attempts per run')
+    parser.add_argument('--workers', type=int, default=os.cpu_count(),
+                        help='local cluster processes (default: one per core)')
+    parser.add_argument('--seed', type=int, default=0, help='world and experiment seed')
+    parser.add_argument('--out', type=Path, default=None, help='folder (default: a temp dir)')
+    args = parser.parse_args(argv)
+    args.modes = tuple(m for m in args.modes.split(',') if m)
+    if args.n < 1 or args.attempts < 1 or args.workers < 1:
+        parser.error('--n, --attempts and --workers must be at least 1')
+    return args
+
+
+def main(argv=None) -> int:
+    """Run the three ways and print the figures."""
+    args = parse_arguments(argv)
+    out = args.out or Path(tempfile.mkdtemp(prefix='ehpf_campaign_bench_'))
+    runs = args.n * len(args.modes)
+    print(f'campaign_bench: {args.n} worlds x {len(args.modes)} modes x {args.attempts} '
+          f'attempts = {runs} runs, {args.workers} workers, out {out}', flush=True)
+    sequential, sequential_s = timed(tasks_for(args, out / 'sequential'), out / 'sequential',
+                                     campaign.run_here())
+    print(f'campaign_bench: sequential (one by one in this process): {sequential_s:.1f} s',
+          flush=True)
+    parallel, parallel_s = timed(tasks_for(args, out / 'campaign'), out / 'campaign',
+                                 campaign.run_on_dask(workers=args.workers))
+    reference = without_timing(sequential.rows)
+    same = without_timing(parallel.rows) == reference
+    print(f'campaign_bench: campaign (local cluster of {args.workers}): {parallel_s:.1f} s')
+    print(f'campaign_bench: ratio {parallel_s / sequential_s:.3f} (target <= {TARGET_RATIO})')
+    print(f'campaign_bench: rows identical: {"yes" if same else "NO"} '
+          f'({len(parallel.rows)} rows; failed {sequential.failed} / {parallel.failed})')
+    code, done = interrupt_halfway(args, out / 'resumed')
+    resumed, resumed_s = timed(tasks_for(args, out / 'resumed'), out / 'resumed',
+                               campaign.run_on_dask(workers=args.workers))
+    same_resumed = without_timing(resumed.rows) == reference
+    print(f'campaign_bench: interrupted with {done} of {runs} runs finished (exit {code}); '
+          f'resumed in {resumed_s:.1f} s: {resumed.skipped} skipped, {resumed.ran} run; rows '
+          f'identical: {"yes" if same_resumed else "NO"}')
+    print(f'campaign_bench: runs={runs} sequential_s={sequential_s:.1f} '
+          f'campaign_s={parallel_s:.1f} ratio={parallel_s / sequential_s:.3f} '
+          f'identical={same} resumed_skipped={resumed.skipped} identical_resumed={same_resumed}')
+    return 0 if same and same_resumed else 1
+
+
+if __name__ == '__main__':
+    sys.exit(main())
