@@ -50,7 +50,7 @@ def tasks_in(out, worlds_folder):
 
 
 def never_entered():
-    """A runner for a campaign that must have nothing to run."""
+    """Fail: the runner of a campaign that must have nothing to run."""
     raise AssertionError('the campaign started runs although every run was done or failed')
 
 
