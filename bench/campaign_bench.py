@@ -6,7 +6,7 @@ with ``--attempts`` three ways, each into a folder of its own under ``--out``:
 
 * one by one in this process (the sequential total);
 * as a campaign on a local Dask cluster of ``--workers`` processes;
-* as the ``campaign`` command in a subprocess, interrupted (SIGINT) once half of its runs are
+* as the ``campaign`` command in a subprocess, interrupted (SIGTERM) once half of its runs are
   done, then resumed in this process on a local cluster.
 
 It prints both wall times and their ratio (target at most TARGET_RATIO), whether the rows of
@@ -55,7 +55,7 @@ def timed(tasks, out, runner):
 
 
 def interrupt_halfway(args, out: Path) -> tuple[int, int]:
-    """Start the campaign command, SIGINT it once half its runs are done; return (code, done)."""
+    """Start the campaign command, SIGTERM it once half its runs are done; return (code, done)."""
     tasks = tasks_for(args, out)
     half = max(1, len(tasks) // 2)
     command = [sys.executable, '-m', 'ehpf_ros.evaluation.campaign', *campaign_argv(args, out)]
@@ -63,7 +63,7 @@ def interrupt_halfway(args, out: Path) -> tuple[int, int]:
                                start_new_session=True)
     while process.poll() is None:
         if sum(campaign.run_state(t)[0] is not campaign.RunState.PENDING for t in tasks) >= half:
-            process.send_signal(signal.SIGINT)
+            process.send_signal(signal.SIGTERM)
             break
         time.sleep(POLL_S)
     try:

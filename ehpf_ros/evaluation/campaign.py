@@ -37,6 +37,7 @@ import importlib.util
 import json
 import os
 from pathlib import Path
+import signal
 import sys
 import time
 import zlib
@@ -406,6 +407,11 @@ def parse_arguments(argv: list[str]) -> tuple[argparse.Namespace, list[Task]]:
     return args, tasks
 
 
+def _interrupt(signum, frame):
+    """Raise KeyboardInterrupt: a campaign ends on SIGTERM as on Ctrl-C."""
+    raise KeyboardInterrupt
+
+
 def main(argv=None) -> int:
     """Run the campaign command; return 0 iff no run failed."""
     args, tasks = parse_arguments(sys.argv[1:] if argv is None else list(argv))
@@ -414,6 +420,8 @@ def main(argv=None) -> int:
           f'worlds x {len(args.modes)} modes x {len(args.seeds)} seeds, {args.attempts} '
           f'attempts) on {where}', file=sys.stderr, flush=True)
     started = time.monotonic()
+    # SIGTERM (a batch system, kill) ends a campaign as Ctrl-C does: the cluster is closed.
+    signal.signal(signal.SIGTERM, _interrupt)
     try:
         campaign = run_campaign(tasks, args.out, run_on_dask(args.scheduler, args.workers),
                                 args.retry_failed)
