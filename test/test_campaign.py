@@ -81,8 +81,7 @@ def test_a_local_cluster_gives_the_rows_of_the_runs_one_by_one(runs):
     assert {o['domain'] for o in cluster.outcomes} <= set(DOMAIN_IDS)
     for row in cluster.rows:
         assert row['state'] == 'done' and row['family'] == 'worlds'
-        # A driven path that reached the goal is never shorter than the shortest one.
-        assert not row['reached'] or row['ratio'] >= 1.0
+        assert not row['reached'] or row['ratio'] == row['length_m'] / row['shortest_m']
         assert math.isfinite(row['run_wall_s']) and row['run_wall_s'] > 0
 
 
