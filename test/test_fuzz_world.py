@@ -39,6 +39,7 @@ BASE = {
     'goal': [9.0, 7.0],
     'sensor': {'range': 1.5, 'fov_deg': 360, 'beams': 360},
     'rooms': [{'name': 'left', 'rect': [0.0, 0.0, 3.0, 8.0]}],
+    'circles': [[4.5, 6.0, 0.3]],
 }
 # Where a value lives in the mapping: the key the error names (sub-keys with their parent).
 LEAVES = {
@@ -49,9 +50,11 @@ LEAVES = {
     ('goal', 1): 'goal', ('sensor',): 'sensor', ('sensor', 'range'): 'sensor.range',
     ('sensor', 'fov_deg'): 'sensor.fov_deg', ('sensor', 'beams'): 'sensor.beams',
     ('rooms',): 'rooms', ('rooms', 0): 'rooms[0]', ('rooms', 0, 'rect'): 'rooms[0].rect',
+    ('circles',): 'circles', ('circles', 0): 'circles[0]', ('circles', 0, 2): 'circles[0]',
+    ('map',): 'map',
 }
 # Keys whose change can make the start or the goal the first thing found wrong.
-SHAPES_THE_FREE_SPACE = {'bounds', 'wall_thickness', 'walls', 'robot'}
+SHAPES_THE_FREE_SPACE = {'bounds', 'wall_thickness', 'walls', 'robot', 'circles', 'map'}
 HUGE = 1e300  # far beyond any size the package can hold a map of
 
 # Values of every kind YAML can carry, with the numbers that break geometry.
@@ -129,6 +132,8 @@ def test_missing_and_unknown_keys_are_named(key, extra):
     del data[key]
     if key == 'rooms':  # optional: still a world
         assert parse_world(data).rooms == ()
+    elif key == 'circles':
+        assert parse_world(data).circles == ()
     else:
         with pytest.raises(WorldError, match=f"'{key}'"):
             parse_world(data)
