@@ -230,7 +230,8 @@ def test_load_world_through_a_file(path, value):
         file = Path(folder) / 'w.yaml'
         file.write_text(yaml.safe_dump(data))
         try:
-            parsed = parse_world(yaml.safe_load(file.read_text()), source=str(file))
+            parsed = parse_world(yaml.safe_load(file.read_text()), source=str(file),
+                                 folder=file.parent)
         except WorldError as error:
             with pytest.raises(WorldError) as loaded:
                 load_world(file)
