@@ -112,6 +112,7 @@ def test_the_base_world_is_valid():
 @example(path=('robot', 'radius'), value=HUGE)
 @example(path=('sensor', 'fov_deg'), value=True)  # a bool is not a number
 @example(path=('rooms',), value=math.nan)  # was a TypeError: rooms not a list
+@example(path=('map',), value='\x00')  # was a ValueError: embedded null byte
 def test_one_bad_value_is_refused_naming_its_key(path, value):
     """Any single replaced value gives a World or a WorldError naming the key, nothing else."""
     key = LEAVES[path]

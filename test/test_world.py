@@ -281,6 +281,11 @@ def test_a_map_that_is_no_path_is_refused(value):
     _refused(_with(['walls'], []) | {'map': value}, 'map', 'path of a map_server map YAML')
 
 
+def test_a_map_path_with_a_nul_is_refused_naming_the_key():
+    """No file system takes a NUL in a name: open raises ValueError, the world says 'map'."""
+    _refused(_with(['walls'], []) | {'map': 'a\x00.yaml'}, 'map', 'cannot read the map YAML')
+
+
 def test_without_a_map_bounds_and_walls_stay_required():
     """Only a map lets bounds, wall_thickness and walls default."""
     _refused(_with(['wall_thickness'], _DELETE), 'missing', 'wall_thickness')

@@ -81,7 +81,7 @@ def load_occupancy_map(path: str | Path) -> OccupancyMap:
     path = Path(path)
     try:
         data = yaml.safe_load(path.read_text())
-    except (OSError, yaml.YAMLError) as error:
+    except (OSError, ValueError, yaml.YAMLError) as error:  # ValueError: a NUL in the path
         raise MapError(f'{path}: cannot read the map YAML: {error}') from error
     if not isinstance(data, dict):
         raise MapError(f'{path}: a map YAML must be a mapping, got {type(data).__name__}')
