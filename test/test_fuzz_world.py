@@ -26,7 +26,7 @@ from ehpf_ros.planning.navigator import Navigator
 from ehpf_ros.planning.robot_model import RobotModel
 from ehpf_ros.sim.physics import Lidar, PhysicsWorld
 from ehpf_ros.world.model import (load_world, MAX_BEAMS, MAX_SENSOR_RANGE_M, MAX_WORLD_SIDE_M,
-                                  parse_world, World, WorldError)
+                                  OPTIONAL_KEYS, parse_world, World, WorldError)
 
 
 BASE = {
@@ -127,6 +127,7 @@ def test_one_bad_value_is_refused_naming_its_key(path, value):
 
 
 @given(key=st.sampled_from(sorted(BASE)), extra=st.text(min_size=1, max_size=10))
+@example(key='bounds', extra='map')  # a known key that BASE does not use is no unknown one
 def test_missing_and_unknown_keys_are_named(key, extra):
     """A missing required key, or an unknown one, is named in the error."""
     data = dict(BASE)
@@ -138,7 +139,7 @@ def test_missing_and_unknown_keys_are_named(key, extra):
     else:
         with pytest.raises(WorldError, match=f"'{key}'"):
             parse_world(data)
-    if extra not in BASE:
+    if extra not in BASE and extra not in OPTIONAL_KEYS:  # 'map' is known, not in BASE
         with pytest.raises(WorldError, match='unknown key') as error:
             parse_world({**BASE, extra: 1})
         assert repr(extra) in str(error.value)
