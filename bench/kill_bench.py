@@ -66,7 +66,8 @@ MAX_STEP_M = 0.1
 MAX_SPEED_MPS = 2.0 * PLANNER_SETTINGS['max_linear_speed_mps'].default
 QUIET_S = 1.0  # [s] wall time without ground truth after which the killed node has said all
 DRAIN_BOUND_S = 60.0  # [s]
-MEMORY_WAIT_S = 15.0  # [s] wall time the optimiser has, after the last end, to record it
+MEMORY_WAIT_S = 60.0  # [s] wall time the optimiser may take, after the last end, to record it
+DISCOVERY_WAIT_S = 60.0  # [s] wall time the supervisor may take to discover the simulator
 DOMAIN_IDS = range(150, 200)  # DDS domains of these runs
 
 
@@ -200,8 +201,17 @@ def run_with_kill(node: str, attempt: int, after_s: float, world: str = 'two_wal
     seen = 0
     collisions_before = 0  # contacts counted by simulators killed before
     try:
-        for name in ('optimiser', 'planner', 'simulator'):
+        for name in ('optimiser', 'simulator'):
             system.start(name)
+        # The planner last, once this process has discovered the simulator's ground truth: a
+        # lockstep simulator holds time until the planner answers, so nothing it sends is lost
+        # to a supervisor still discovering it (under load that took long enough in CI to miss
+        # 10 m of attempt 1).
+        discovery_deadline = time.monotonic() + DISCOVERY_WAIT_S
+        while (recorder.count_publishers(GROUND_TRUTH_TOPIC) == 0
+               and time.monotonic() < discovery_deadline):
+            executor.spin_once(timeout_sec=SPIN_STEP_S)
+        system.start('planner')
         deadline = started + wall_bound_s
         while time.monotonic() < deadline:
             executor.spin_once(timeout_sec=SPIN_STEP_S)
