@@ -361,7 +361,7 @@ def main(argv=None) -> int:
             run = run_with_kill(node, attempt, after_s, args.world, args.attempts, args.seed)
             print(run_line(run), flush=True)
             failed += not (run.completed and run.killed and run.memory_at_kill_ok
-                           and run.memory_at_end_ok)
+                           and run.memory_at_end_ok and run.memory_attempts == len(run.ends))
     print(f'kill_bench: {failed} runs of {len(args.nodes) * len(args.instants)} did not '
           'survive')
     return 1 if failed else 0

@@ -5,7 +5,7 @@ import pytest
 
 from ehpf_ros.learning.routes import Mode
 from ehpf_ros.learning.sensed_map import SensedMap
-from ehpf_ros.nodes.attempt_ends import AttemptEnds
+from ehpf_ros.nodes.attempt_ends import attempt_end, AttemptEnds
 from ehpf_ros.nodes.memory_keeper import MemoryKeeper, status_record
 from ehpf_ros.planning.status import PlannerState, PlannerStatus
 from ehpf_ros.world.model import load_world
@@ -72,3 +72,25 @@ def test_an_earlier_status_starts_a_new_run_and_drops_what_came_later(keeper):
     assert ends.last_end is None and ends.path is None
     assert ends.points[0] == 1 * S
     assert ends.is_new_end(end(1, 3 * S))
+
+
+def test_a_waiting_status_tells_of_the_goal_reached_before_it():
+    waiting = end(2, 7 * S, PlannerState.WAITING_FOR_ROUTE)
+    assert attempt_end(waiting) == end(2, 7 * S)
+    assert attempt_end(end(2, 7 * S, PlannerState.UNREACHABLE)).state is PlannerState.UNREACHABLE
+    assert attempt_end(end(2, 7 * S, PlannerState.DRIVING)) is None
+
+
+def test_an_end_missed_is_recorded_from_the_repeated_waiting_status_and_only_once(keeper):
+    """An optimiser down at the goal hears the waiting status the planner repeats after it."""
+    ends = AttemptEnds(keeper)
+    ends.add_path(2 * S, PATH)
+    ends.add_points(2 * S, POINTS)
+    status = attempt_end(end(1, 2 * S, PlannerState.WAITING_FOR_ROUTE))
+    assert ends.is_new_end(status) and ends.await_data(status, 2 * S)
+    assert ends.record() == (end(1, 2 * S), 2 * S)
+    [attempt] = keeper.memory.attempts
+    assert attempt.reached_goal
+    np.testing.assert_array_equal(attempt.driven_path, PATH)
+    # The same end once more (the planner repeats it until the route comes), or its goal status.
+    assert not ends.is_new_end(status) and not ends.is_new_end(end(1, 2 * S))

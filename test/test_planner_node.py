@@ -166,6 +166,12 @@ def test_second_attempt_follows_a_published_route(rig, spin_until):
     assert spin_until(executor, lambda: PlannerState.WAITING_FOR_ROUTE in watcher.states(),
                       WAIT_S)
     first_end = [s for s in watcher.statuses if s.state is PlannerState.GOAL_REACHED][0]
+    # While it waits, the waiting status comes again (for an optimiser that missed the end),
+    # stamped with the goal's instant.
+    assert spin_until(executor, lambda: sum(
+        s.state is PlannerState.WAITING_FOR_ROUTE for s in watcher.statuses) >= 2, WAIT_S)
+    assert {s.stamp_s for s in watcher.statuses
+            if s.state is PlannerState.WAITING_FOR_ROUTE} == {first_end.stamp_s}
     # A route answering another attempt end (an earlier run's, remembered) is not this one's.
     watcher.route_pub.publish(conv.path_message(route[::-1], first_end.stamp_s + 50.0))
     spin_until(executor, lambda: False, 1.0)

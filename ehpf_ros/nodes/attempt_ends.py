@@ -2,7 +2,9 @@
 The optimiser's attempts as the planner reports them: the one in progress, its end, new runs.
 
 The planner sends the whole driven path and projected points of the attempt so far with every
-status. A status that ends attempt k (once per k) is recorded once the path and points of its
+status. A status that ends attempt k (once per k), or the waiting status that follows a goal
+reached (repeated while the planner waits for the route, so that an optimiser that was down at
+the end hears it), is recorded once the path and points of its
 instant (stamped at or after it) are in, or with the latest ones received when they are late;
 until then it is pending. A status with a lower attempt number or an earlier stamp than the
 last attempt end handled starts a new run. The memory's status text records the last attempt
@@ -12,12 +14,28 @@ nanoseconds, paths and points numpy arrays.
 
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 
 from ehpf_ros.learning.evolution import Attempt
 from ehpf_ros.nodes.memory_keeper import (MemoryKeeper, NANOSECONDS_PER_SECOND,
                                           parse_status_record, status_record)
 from ehpf_ros.planning.status import PlannerState, PlannerStatus
+
+
+def attempt_end(status: PlannerStatus) -> PlannerStatus | None:
+    """
+    Return the attempt end a status tells of, None if it tells of none.
+
+    A status that ends an attempt tells of its own end; a planner waits for the route only after
+    a goal reached, so its waiting status tells of that goal reached, at the same instant.
+    """
+    if status.state.ends_attempt:
+        return status
+    if status.state is PlannerState.WAITING_FOR_ROUTE:
+        return dataclasses.replace(status, state=PlannerState.GOAL_REACHED)
+    return None
 
 
 class AttemptEnds:

@@ -5,12 +5,14 @@ Subscribes ``odom`` and ``scan`` (both best effort), ``ehpf/projected_points`` (
 ``ehpf/path`` (Path) and ``ehpf/status`` (DiagnosticArray); publishes ``ehpf/evolved_path``
 (Path, transient local, depth 1). From the world file it takes only what the robot knows before
 it moves: start, goal, bounds and its own radius, never the walls. On a status that ends attempt
-k (once per k) it waits for the path and projected points of that instant (stamp >= the status
-stamp, at most ``attempt_data_timeout_s`` wall seconds), records the attempt, evolves a route
-(:func:`ehpf_ros.learning.evolution.evolve_route`), publishes it stamped with the status stamp and
-saves the memory file atomically. The memory (attempts, the attempt in progress, the map, the last
-route) is also saved every ``save_every_scans`` integrated scans and when the node is destroyed.
-On start-up the node loads it and republishes the last route at once for a late planner, if it
+k (once per k), or the planner's waiting status after the goal of attempt k (repeated every
+second while it waits for the route, so that an optimiser down at the end still hears of it),
+it waits for the path and projected points of that instant (stamp >= the status stamp, at most
+``attempt_data_timeout_s`` wall seconds), records the attempt, evolves a route
+(:func:`ehpf_ros.learning.evolution.evolve_route`), publishes it stamped with the status stamp
+and saves the memory file atomically. The memory (attempts, the attempt in progress, the map,
+the last route) is also saved every ``save_every_scans`` integrated scans and when the node is
+destroyed. On start-up the node loads it and republishes the last route at once for a late planner, if it
 still passes the safety check on the remembered map, stamped with the attempt end it answers
 (the planner takes a route only for the attempt end of the same stamp).
 
@@ -19,6 +21,8 @@ more: fewer than ``save_every_scans`` integrated scans of the map (with the scan
 or waiting for odometry), the path and projected points of the attempt in progress received
 since (the planner sends both whole with every status, so a planner that runs on makes them
 good), and an attempt end that was still waiting for them (at most ``attempt_data_timeout_s``).
+An attempt end that came while the node was down is recorded if it is back while the planner
+still waits for the route (the planner's ``route_timeout_s``, 60 s by default).
 An attempt, once recorded, is saved before its route is evolved, marked so in the status text;
 a node started from that file evolves the route again (the same route: same memory and seed).
 
@@ -54,7 +58,7 @@ from ehpf_ros.learning.evolution import evolve_route, NoSafeRouteError
 from ehpf_ros.learning.routes import Mode, route_is_safe
 from ehpf_ros.learning.sensed_map import SensedMap
 from ehpf_ros.nodes import conversions
-from ehpf_ros.nodes.attempt_ends import AttemptEnds
+from ehpf_ros.nodes.attempt_ends import attempt_end, AttemptEnds
 from ehpf_ros.nodes.memory_keeper import MemoryKeeper, NANOSECONDS_PER_SECOND
 from ehpf_ros.nodes.optimiser_parameters import default_memory_file, evolution_settings, SETTINGS
 from ehpf_ros.nodes.parameters import declare_settings
@@ -190,7 +194,8 @@ class Optimiser(Node):
                 f'attempt end handled (attempt {last[0]} at '
                 f'{last[1] / NANOSECONDS_PER_SECOND:.3f} s): a new run; its attempts add to the '
                 'memory')
-        if not self.attempts.is_new_end(status):
+        status = attempt_end(status)
+        if status is None or not self.attempts.is_new_end(status):
             return
         if self.attempts.pending is not None:
             self._finish(timed_out=True)

@@ -29,7 +29,9 @@ asynchronously and leaves the goal scan unanswered until the response (so a lock
 holds the world still), then waits at most ``route_timeout_s`` wall seconds for an evolved path
 stamped with the instant the goal was reached (the optimiser stamps its answer with the status
 it answers, so a route of an earlier run or attempt is never taken for this one), holding the
-next scan unanswered in lockstep (answering zero otherwise). Attempt k + 1 follows that route
+next scan unanswered in lockstep (answering zero otherwise). While it waits it repeats its
+waiting status, after the attempt's path and points, every ``WAITING_REPEAT_S``: an optimiser
+that was down at the attempt end still records it. Attempt k + 1 follows that route
 if it passes the clearance check on the planner's own map; an empty path (the optimiser found
 no route), a refused route or none at all means the known way: the best path that reached the
 goal, and what the scans showed free.
@@ -74,6 +76,9 @@ ODOM_WAIT_S = 2.0  # [s] wall time a scan waits for odometry at or after its sta
 # deep enough for a fast odometry while a scan is being planned on.
 ODOM_STREAM = sensor_stream(50)
 TIMER_PERIOD_S = 0.05  # [s] wall period of the timer that bounds the waits
+# [s] wall period at which the waiting status goes out again, with the attempt's path and
+# points: an optimiser that was down at the attempt end still records it
+WAITING_REPEAT_S = 1.0
 
 
 class Planner(Node):
@@ -86,6 +91,7 @@ class Planner(Node):
         self.lockstep = value['lockstep']
         self.route_timeout_s = value['route_timeout_s']
         self.handover = Handover(self.route_timeout_s)
+        self._waiting = None  # (the waiting step, its stamp [s], next repeat wall [s])
         self.odom_frame = value['odom_frame']
         self.poses = PoseBuffer(value['max_pose_extrapolation_s'])
         self.matcher = ScanMatcher(self.poses, self.odom_frame, value['odom_timeout_s'],
@@ -215,6 +221,10 @@ class Planner(Node):
                                       f'attempt {self.navigator.attempt + 1} explores as '
                                       'attempt 1 did')
             self._begin_attempt(None)
+        elif self._waiting is not None and now >= self._waiting[2]:
+            step, stamp, _ = self._waiting
+            self.outputs.publish_statuses(step, stamp)
+            self._waiting = (step, stamp, now + WAITING_REPEAT_S)
 
     # --- one scan -----------------------------------------------------------------------
 
@@ -288,7 +298,9 @@ class Planner(Node):
         if held is not None:
             self._publish_command((0.0, 0.0), held[1])
         stamp = self.handover.goal_stamp_s
-        self.outputs.publish(self.navigator.wait_for_route(stamp), stamp)
+        step = self.navigator.wait_for_route(stamp)
+        self.outputs.publish(step, stamp)
+        self._waiting = (step, stamp, time.monotonic() + WAITING_REPEAT_S)
         self._try_route()
 
     def _try_route(self):
@@ -304,6 +316,7 @@ class Planner(Node):
                 f'{self.handover.goal_stamp_s:.3f} s (an earlier run or attempt): still waiting')
 
     def _begin_attempt(self, route):
+        self._waiting = None
         held = self.handover.begin()
         stamp = self.navigator.last_stamp_s or 0.0
         self.outputs.publish(self.navigator.begin_attempt(route, stamp), stamp)

@@ -33,14 +33,7 @@ class StepPublisher:
         if step.segment is not None:
             self.local_path_pub.publish(conversions.path_message(step.segment, stamp,
                                                                  self.frame))
-        if step.statuses:
-            # Path and points first: whoever acts on an attempt-ending status finds them in.
-            self.path_pub.publish(conversions.path_message(self.navigator.path.points, stamp,
-                                                           self.frame))
-            self.points_pub.publish(conversions.pose_array_message(
-                self.navigator.projected_points, stamp, self.frame))
-            for status in step.statuses:
-                self.status_pub.publish(conversions.status_message(status))
+        self.publish_statuses(step, stamp)
         logger = self.node.get_logger()
         for level, text in step.logs:
             # One call site per severity: rclpy refuses to change it at a site.
@@ -52,3 +45,15 @@ class StepPublisher:
                 logger.warning(text)
             else:
                 logger.error(text)
+
+    def publish_statuses(self, step: Step, stamp: float):
+        """Publish a step's statuses, after the attempt's path and points (none: nothing)."""
+        if not step.statuses:
+            return
+        # Path and points first: whoever acts on an attempt-ending status finds them in.
+        self.path_pub.publish(conversions.path_message(self.navigator.path.points, stamp,
+                                                       self.frame))
+        self.points_pub.publish(conversions.pose_array_message(
+            self.navigator.projected_points, stamp, self.frame))
+        for status in step.statuses:
+            self.status_pub.publish(conversions.status_message(status))
