@@ -12,9 +12,9 @@ it waits for the path and projected points of that instant (stamp >= the status 
 (:func:`ehpf_ros.learning.evolution.evolve_route`), publishes it stamped with the status stamp
 and saves the memory file atomically. The memory (attempts, the attempt in progress, the map,
 the last route) is also saved every ``save_every_scans`` integrated scans and when the node is
-destroyed. On start-up the node loads it and republishes the last route at once for a late planner, if it
-still passes the safety check on the remembered map, stamped with the attempt end it answers
-(the planner takes a route only for the attempt end of the same stamp).
+destroyed. On start-up the node loads it and republishes the last route at once for a late
+planner, if it still passes the safety check on the remembered map, stamped with the attempt end
+it answers (the planner takes a route only for the attempt end of the same stamp).
 
 A stop that saves nothing (kill -9, a power cut) loses what came after the last save, and no
 more: fewer than ``save_every_scans`` integrated scans of the map (with the scans still queued
