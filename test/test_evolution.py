@@ -227,6 +227,22 @@ def test_a_fixed_seed_gives_the_same_route_and_leaves_global_random_alone():
     assert np.array_equal(first.via_points, second.via_points)
 
 
+def test_the_route_does_not_depend_on_draws_from_the_module_level_random(monkeypatch):
+    """Another thread drawing from ``random`` while the GA runs does not change the route."""
+    import random
+    sensed = detour_map()
+    quiet = evolve_route([], sensed, (3.0, 3.0), (7.0, 3.0), RADIUS, seed=5, settings=FAST)
+    figures = RouteCostModel.figures
+
+    def drawing_figures(self, route):
+        random.random()  # as a thread beside it would, once per route priced
+        return figures(self, route)
+
+    monkeypatch.setattr(RouteCostModel, 'figures', drawing_figures)
+    drawn = evolve_route([], sensed, (3.0, 3.0), (7.0, 3.0), RADIUS, seed=5, settings=FAST)
+    assert np.array_equal(drawn.via_points, quiet.via_points)
+
+
 def test_no_route_in_conservative_mode_on_an_unseen_map_raises():
     sensed = SensedMap.covering((0.0, 0.0, 5.0, 5.0))
     with pytest.raises(NoSafeRouteError, match='conservative'):

@@ -67,6 +67,21 @@ def test_the_ga_finds_the_minimum_of_a_smooth_function_reproducibly():
     assert random.getstate() == before
 
 
+def test_the_ga_does_not_depend_on_draws_from_the_module_level_random():
+    """Another thread drawing from ``random`` while the GA runs does not change its answer."""
+    def fitness(u):
+        return np.abs(np.asarray(u) - 0.6179)
+
+    def drawing_fitness(u):
+        random.random()  # as a thread beside it would, once per generation
+        return fitness(u)
+
+    seeds = np.linspace(0.0, 1.0, 10)
+    config = GAConfig(seed=2)
+    assert ga_minimise(drawing_fitness, seeds, config, stream=3) == ga_minimise(
+        fitness, seeds, config, stream=3)
+
+
 def test_a_frontier_line_runs_straight_between_beams_and_jumps_across_gaps():
     """Joined positions interpolate point and value; across a gap or arcs it takes an end."""
     points = np.array([[0.0, 1.0], [0.1, 1.0], [0.2, 1.0], [0.9, 1.0], [1.0, 1.0]])

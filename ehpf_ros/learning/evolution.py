@@ -30,16 +30,15 @@ included.
 
 from __future__ import annotations
 
-import contextlib
 import math
 import random
-import threading
 from dataclasses import dataclass
-from typing import Iterator, Sequence
+from typing import Sequence
 
 import numpy as np
 from deap import base, creator, tools
 
+from ehpf_ros.learning.genetic import mutate_gaussian, select_tournament
 from ehpf_ros.learning.routes import (EvolutionSettings, grid_route, INFEASIBLE_COST,
                                       INFEASIBLE_COST_PER_M, Mode, remove_loops, resample,
                                       route_is_safe, RouteCostModel, shortcut, smooth_corners)
@@ -99,20 +98,6 @@ if not hasattr(creator, 'ViaGenome'):
     # Interior via points flattened: [x1, y1, x2, y2, ...] [m].
     creator.create('ViaGenome', list, fitness=creator.RouteCost)
 
-# DEAP draws from the module-level `random`; it is seeded per run under this lock and restored.
-_GLOBAL_RANDOM_LOCK = threading.Lock()
-
-
-@contextlib.contextmanager
-def _seeded_global_random(seed: int) -> Iterator[None]:
-    with _GLOBAL_RANDOM_LOCK:
-        saved = random.getstate()
-        random.seed(seed)
-        try:
-            yield
-        finally:
-            random.setstate(saved)
-
 
 def _genome(via: np.ndarray):
     return creator.ViaGenome(np.asarray(via, dtype=float).reshape(-1).tolist())
@@ -122,10 +107,10 @@ def _route_of(genome, start: np.ndarray, goal: np.ndarray) -> np.ndarray:
     return np.vstack([start, np.asarray(genome, dtype=float).reshape(-1, 2), goal])
 
 
-def _cx_splice(first, second):
+def _cx_splice(first, second, rng: random.Random):
     """Cut both parents at the same fraction of their via points and swap the tails."""
     n1, n2 = len(first) // 2, len(second) // 2
-    u = random.random()
+    u = rng.random()
     i, j = int(round(u * n1)), int(round(u * n2))
     head1, tail1 = first[:2 * i], first[2 * i:]
     head2, tail2 = second[:2 * j], second[2 * j:]
@@ -134,29 +119,31 @@ def _cx_splice(first, second):
     return first, second
 
 
-def _mut_insert(genome, start: np.ndarray, goal: np.ndarray, sigma: float, limit: int):
+def _mut_insert(genome, start: np.ndarray, goal: np.ndarray, sigma: float, limit: int,
+                rng: random.Random):
     """Insert a via point near the middle of a random edge of the route."""
     if len(genome) // 2 >= limit:
         return genome,
     route = _route_of(genome, start, goal)
-    k = random.randrange(len(route) - 1)
+    k = rng.randrange(len(route) - 1)
     middle = 0.5 * (route[k] + route[k + 1])
-    point = [middle[0] + random.gauss(0.0, sigma), middle[1] + random.gauss(0.0, sigma)]
+    point = [middle[0] + rng.gauss(0.0, sigma), middle[1] + rng.gauss(0.0, sigma)]
     genome[2 * k:2 * k] = point
     return genome,
 
 
-def _mut_delete(genome):
+def _mut_delete(genome, rng: random.Random):
     """Delete a random via point."""
     if len(genome) >= 2:
-        k = random.randrange(len(genome) // 2)
+        k = rng.randrange(len(genome) // 2)
         del genome[2 * k:2 * k + 2]
     return genome,
 
 
 def _evolve_population(seeds: list[np.ndarray], model: RouteCostModel, start: np.ndarray,
-                       goal: np.ndarray, length_cap: float, settings: EvolutionSettings):
-    """Run the GA from the seed routes; return the best genome found."""
+                       goal: np.ndarray, length_cap: float, settings: EvolutionSettings,
+                       rng: random.Random):
+    """Run the GA from the seed routes, drawing from ``rng``; return the best genome found."""
     known = {}  # genome -> cost: with mutation this rare, most offspring repeat a parent
 
     def evaluate(genome):
@@ -172,19 +159,19 @@ def _evolve_population(seeds: list[np.ndarray], model: RouteCostModel, start: np
 
     toolbox = base.Toolbox()
     toolbox.register('evaluate', evaluate)
-    toolbox.register('mate', _cx_splice)
-    toolbox.register('mutate', tools.mutGaussian, mu=0.0, sigma=settings.mutation_sigma_m,
-                     indpb=settings.gene_mutation_probability)
+    toolbox.register('mate', _cx_splice, rng=rng)
+    toolbox.register('mutate', mutate_gaussian, mu=0.0, sigma=settings.mutation_sigma_m,
+                     indpb=settings.gene_mutation_probability, rng=rng)
     toolbox.register('insert', _mut_insert, start=start, goal=goal,
-                     sigma=settings.mutation_sigma_m, limit=settings.max_via_points)
-    toolbox.register('delete', _mut_delete)
-    toolbox.register('select', tools.selTournament, tournsize=settings.tournament_size)
+                     sigma=settings.mutation_sigma_m, limit=settings.max_via_points, rng=rng)
+    toolbox.register('delete', _mut_delete, rng=rng)
+    toolbox.register('select', select_tournament, tournsize=settings.tournament_size, rng=rng)
 
     # The seeds, then jittered copies of them (every coordinate moved) to fill the population.
     population = [_genome(seed[1:-1]) for seed in seeds]
     while len(population) < settings.population:
-        parent = toolbox.clone(population[random.randrange(len(seeds))])
-        tools.mutGaussian(parent, mu=0.0, sigma=settings.mutation_sigma_m, indpb=1.0)
+        parent = toolbox.clone(population[rng.randrange(len(seeds))])
+        mutate_gaussian(parent, mu=0.0, sigma=settings.mutation_sigma_m, indpb=1.0, rng=rng)
         population.append(parent)
     population = population[:max(settings.population, len(seeds))]
     for genome in population:
@@ -197,14 +184,14 @@ def _evolve_population(seeds: list[np.ndarray], model: RouteCostModel, start: np
         chosen = toolbox.select(population, len(population) - elite)
         offspring = [toolbox.clone(g) for g in chosen]
         for a, b in zip(offspring[::2], offspring[1::2]):
-            if random.random() < settings.crossover_probability:
+            if rng.random() < settings.crossover_probability:
                 toolbox.mate(a, b)
                 del a.fitness.values, b.fitness.values
         for genome in offspring:
             toolbox.mutate(genome)
-            if random.random() < settings.insert_probability:
+            if rng.random() < settings.insert_probability:
                 toolbox.insert(genome)
-            if random.random() < settings.delete_probability:
+            if rng.random() < settings.delete_probability:
                 toolbox.delete(genome)
             del genome.fitness.values
         for genome in offspring:
@@ -298,8 +285,9 @@ def _evolve_new_route(attempts, sensed_map, start, goal, robot_radius_m, mode, s
         shortest_seed = min(path_length(s) for s in feasible)
         # Keep CONSERVATIVE's cap when a seed meets it; otherwise the GA would only chase it.
         cap = length_cap if shortest_seed <= length_cap + LENGTH_CAP_SLACK_M else math.inf
-        with _seeded_global_random(seed):
-            genome = _evolve_population(seeds, model, start, goal, cap, settings)
+        # A generator of its own: the module-level one is shared with every thread.
+        genome = _evolve_population(seeds, model, start, goal, cap, settings,
+                                    random.Random(seed))
         # The GA keeps its best and the seeds are feasible, so the fallbacks only guard.
         for route in [_route_of(genome, start, goal)] + sorted(
                 feasible, key=lambda s: model.figures(s)['cost']):

@@ -16,8 +16,9 @@ only at them (:class:`FrontierLine`). The beams' own positions, which a scan can
 are the exhaustive baseline (``GAConfig.exhaustive``). Fitness at a position between two beams
 takes the way on to the goal interpolated between theirs (it changes by at most the distance
 moved) and the distance from the robot, the visited penalty and eq. 6's safety term exactly.
-DEAP does the selection, crossover and mutation. Its operators draw from the global ``random``
-module, so each GA seeds it from :attr:`GAConfig.seed` and restores its state afterwards.
+DEAP's operators do the selection, crossover and mutation, as
+:mod:`ehpf_ros.learning.genetic` has them: each GA draws from a generator of its own seeded from
+:attr:`GAConfig.seed`, never from the module-level ``random`` that other threads share.
 
 Points already visited count against a candidate (:func:`visited_penalty`), added to both
 fitness functions, so that the robot does not oscillate between two frontiers.
@@ -39,9 +40,10 @@ import random
 from dataclasses import dataclass
 from enum import Enum
 
-from deap import base, creator, tools
+from deap import base, creator
 import numpy as np
 
+from ehpf_ros.learning.genetic import cross_one_point, mutate_flip_bit, select_tournament
 from ehpf_ros.planning.known_geometry import KnownGeometry, SEALED_COST_M, wall_continuations
 from ehpf_ros.planning.local_problem import LocalProblem
 
@@ -206,15 +208,17 @@ def ga_minimise(fitness, seeds_u: np.ndarray, config: GAConfig, stream: int) -> 
 
     ``fitness`` maps an array of u (N,) to values (N,) in one call. Individuals are bit strings
     of :data:`GENE_BITS` bits, a position u = code / (2^bits - 1); DEAP's tournament selection,
-    one-point crossover and bit-flip mutation breed them, the best so far kept (elitism). The
-    population starts on ``seeds_u`` (the beam positions, as the paper's population), spread
-    evenly when there are more than ``config.population``, random genes for the rest. Made cheap
-    for several GAs per scan: the population is evaluated in one call (its bits decoded by one
-    matrix product), and no individual is created or cloned after the first generation
-    (offspring are plain lists that DEAP's operators accept and that replace the population's
-    bits in place). It stops after ``config.generations``, or once the best has not improved
-    for ``config.stall_generations``. ``stream`` separates the random streams of the GAs of
-    one planning step, so that each is reproducible.
+    one-point crossover and bit-flip mutation (:mod:`ehpf_ros.learning.genetic`) breed them,
+    the best so far kept (elitism). The population starts on ``seeds_u`` (the beam positions,
+    as the paper's population), spread evenly when there are more than ``config.population``,
+    random genes for the rest. Made cheap for several GAs per scan: the population is evaluated
+    in one call (its bits decoded by one matrix product), and no individual is created or cloned
+    after the first generation (offspring are plain lists that the operators accept and that
+    replace the population's bits in place). It stops after ``config.generations``, or once
+    the best has not improved for ``config.stall_generations``. ``stream`` separates the random
+    streams of the GAs of one planning step: each draws from
+    ``random.Random(seed * 1_000_003 + stream)``, so that it is reproducible whatever other
+    threads draw.
     """
     bits = GENE_BITS
     place_values = 2 ** np.arange(bits - 1, -1, -1)
@@ -231,46 +235,44 @@ def ga_minimise(fitness, seeds_u: np.ndarray, config: GAConfig, stream: int) -> 
     def fittest(individuals):  # tools.selBest(individuals, 1)[0] without the sort
         return max(individuals, key=attrgetter('fitness'))
 
-    saved = random.getstate()
-    random.seed(config.seed * 1_000_003 + stream)
-    try:
-        seeds_u = np.asarray(seeds_u, dtype=float).reshape(-1)
-        if len(seeds_u) > config.population:
-            seeds_u = seeds_u[np.rint(np.linspace(0, len(seeds_u) - 1,
-                                                  config.population)).astype(int)]
-        codes = np.rint(seeds_u * top).astype(np.int64).tolist()
-        population = [creator.EhpfViaPoint((code >> shift) & 1
-                                           for shift in range(bits - 1, -1, -1))
-                      for code in codes]
-        population += [creator.EhpfViaPoint(random.getrandbits(1) for _ in range(bits))
-                       for _ in range(config.population - len(population))]
+    # A generator of its own: the module-level one is shared with every thread.
+    rng = random.Random(config.seed * 1_000_003 + stream)
+    seeds_u = np.asarray(seeds_u, dtype=float).reshape(-1)
+    if len(seeds_u) > config.population:
+        seeds_u = seeds_u[np.rint(np.linspace(0, len(seeds_u) - 1,
+                                              config.population)).astype(int)]
+    codes = np.rint(seeds_u * top).astype(np.int64).tolist()
+    population = [creator.EhpfViaPoint((code >> shift) & 1
+                                       for shift in range(bits - 1, -1, -1))
+                  for code in codes]
+    population += [creator.EhpfViaPoint(rng.getrandbits(1) for _ in range(bits))
+                   for _ in range(config.population - len(population))]
+    evaluate(population)
+    champion = fittest(population)
+    best, best_fitness = champion[:], champion.fitness.values[0]
+    stall = 0
+    for _ in range(config.generations):
+        offspring = [individual[:] for individual in
+                     select_tournament(population, len(population), TOURNAMENT_SIZE,
+                                       rng=rng)]
+        for k in range(0, len(offspring) - 1, 2):
+            if rng.random() < config.crossover:
+                cross_one_point(offspring[k], offspring[k + 1], rng=rng)
+        for child in offspring:
+            mutate_flip_bit(child, config.mutation, rng=rng)
+        offspring[0] = best[:]  # elitism: the best so far survives
+        for individual, child in zip(population, offspring):
+            individual[:] = child
         evaluate(population)
         champion = fittest(population)
-        best, best_fitness = champion[:], champion.fitness.values[0]
-        stall = 0
-        for _ in range(config.generations):
-            offspring = [individual[:] for individual in
-                         tools.selTournament(population, len(population), TOURNAMENT_SIZE)]
-            for k in range(0, len(offspring) - 1, 2):
-                if random.random() < config.crossover:
-                    tools.cxOnePoint(offspring[k], offspring[k + 1])
-            for child in offspring:
-                tools.mutFlipBit(child, config.mutation)
-            offspring[0] = best[:]  # elitism: the best so far survives
-            for individual, child in zip(population, offspring):
-                individual[:] = child
-            evaluate(population)
-            champion = fittest(population)
-            if champion.fitness.values[0] < best_fitness:
-                best, best_fitness = champion[:], champion.fitness.values[0]
-                stall = 0
-            else:
-                stall += 1
-                if stall >= config.stall_generations:
-                    break
-        return float(decode([best])[0])
-    finally:
-        random.setstate(saved)
+        if champion.fitness.values[0] < best_fitness:
+            best, best_fitness = champion[:], champion.fitness.values[0]
+            stall = 0
+        else:
+            stall += 1
+            if stall >= config.stall_generations:
+                break
+    return float(decode([best])[0])
 
 
 def search_line(line: FrontierLine, exact_terms, problem: LocalProblem, config: GAConfig,
