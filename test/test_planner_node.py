@@ -253,6 +253,16 @@ def test_bad_scans_and_odometry_stop_the_robot_and_say_why(rig, spin_until):
     assert watcher.statuses[-1].state is PlannerState.DRIVING
 
 
+@pytest.mark.parametrize('lockstep', [True, False])
+def test_in_lockstep_the_scans_and_the_odometry_are_taken_reliably(rig, lockstep):
+    """In lockstep neither may be lost: the scan would wait ODOM_WAIT_S of wall time."""
+    planner, _, _ = rig(simulator=False, lockstep=lockstep)
+    wanted = ReliabilityPolicy.RELIABLE if lockstep else ReliabilityPolicy.BEST_EFFORT
+    taken = {sub.topic_name.rsplit('/', 1)[-1]: sub.qos_profile.reliability
+             for sub in planner.subscriptions}
+    assert (taken['odom'], taken['scan']) == (wanted, wanted)
+
+
 def test_a_scan_without_its_odometry_is_answered_with_zero(rig, spin_until):
     """No odometry of the scan's stamp: after a bounded wait, zero twist and the reason."""
     _, watcher, _, play = bad_input_rig(rig, spin_until)

@@ -4,7 +4,7 @@ The ``planner`` node: local harmonic fields on each scan (EHPF's first attempt),
 Subscribes ``odom`` (Odometry in ``odom_frame``, at any rate: the pose at a scan's stamp is
 interpolated between the odometry around it, :class:`ehpf_ros.nodes.pose_buffer.PoseBuffer`),
 ``scan`` (any LaserScan: its own angles and range limits, its sensor where TF or the laser_*
-parameters put it on the base; best effort, reliable in ``lockstep``), ``goal_pose``
+parameters put it on the base; both best effort, reliable in ``lockstep``), ``goal_pose``
 (PoseStamped; without one the goal comes from the ``world`` parameter), ``ehpf/evolved_path``,
 ``ehpf/proven_path`` (Path, latched, from the optimiser) and ``simulator/lockstep``
 (Bool, latched: the simulator's ``lockstep``; one that differs from its own is logged as an
@@ -74,7 +74,7 @@ from ehpf_ros.world.model import load_world
 ODOM_WAIT_S = 2.0  # [s] wall time a scan waits for odometry at or after its stamp
 # Odometry is a sensor stream (best effort matches reliable and best-effort publishers alike),
 # deep enough for a fast odometry while a scan is being planned on.
-ODOM_STREAM = sensor_stream(50)
+ODOM_DEPTH = 50  # messages
 TIMER_PERIOD_S = 0.05  # [s] wall period of the timer that bounds the waits
 # [s] wall period at which the waiting status goes out again, with the attempt's path and
 # points: an optimiser that was down at the attempt end still records it
@@ -109,7 +109,11 @@ class Planner(Node):
         self.lockstep_mismatch = ''  # why the two lockstep settings disagree; '' if they do not
 
         # Odometry first: the executor then takes the odometry of an instant before its scan.
-        self.create_subscription(Odometry, 'odom', self._on_odom, ODOM_STREAM)
+        # In lockstep reliable too: a lost odometry would have the scan of its instant wait
+        # ODOM_WAIT_S of wall time (the next comes only after the answer) and go on with an
+        # extrapolated pose, so that the run would depend on the machine.
+        self.create_subscription(Odometry, 'odom', self._on_odom,
+                                 sensor_stream(ODOM_DEPTH, reliable=self.lockstep))
         # In lockstep the simulator waits for the answer to every scan: reliable, so that a
         # lost scan is sent again by DDS rather than stalling it (it publishes reliably).
         self.create_subscription(LaserScan, 'scan', self._on_scan,

@@ -35,9 +35,9 @@ SETTINGS = {
                              'attempts): a planner restarted in the middle of a run goes on '
                              'counting from the attempt it takes over, as the optimiser counts '
                              'them', 1, 1000),
-    'lockstep': Setting(False, 'the simulator runs lockstep: take the scans reliably (it waits '
-                        'for the answer to each) and between attempts hold them unanswered so '
-                        'that its time stands still'),
+    'lockstep': Setting(False, 'the simulator runs lockstep: take the scans (it waits for the '
+                        'answer to each) and the odometry reliably, and between attempts hold '
+                        'the scans unanswered so that its time stands still'),
     'goal_tolerance_m': Setting(GOAL_TOLERANCE_M, 'distance to the goal at which it counts as '
                                 'reached [m]', 0.01, 2.0),
     'max_linear_speed_mps': Setting(_CONTROL.max_linear_mps, 'largest forward speed commanded '
