@@ -133,8 +133,9 @@ class System:
         self.memory_file = folder / 'optimiser_memory.json'
         self.log_folder = folder
         self.parameters = {
-            'optimiser': {'world': world, 'mode': mode, 'seed': seed, 'use_sim_time': True,
-                          'memory_file': str(self.memory_file), 'odom_frame': MAP_FRAME},
+            'optimiser': {'world': world, 'mode': mode, 'seed': seed, 'lockstep': True,
+                          'use_sim_time': True, 'memory_file': str(self.memory_file),
+                          'odom_frame': MAP_FRAME},
             'planner': {'world': world, 'attempts': attempts, 'lockstep': True, 'mode': mode,
                         'seed': seed, 'use_sim_time': True, 'odom_frame': MAP_FRAME},
             'simulator': {'world': world, 'lockstep': True, 'seed': seed,

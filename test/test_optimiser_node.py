@@ -535,6 +535,16 @@ def test_a_scan_whose_ranges_disagree_with_its_angles_is_left_out_and_counted(ri
     assert optimiser.mapper.scans_left_out == 1
 
 
+@pytest.mark.parametrize('lockstep', [True, False])
+def test_in_lockstep_the_scans_and_the_odometry_are_taken_reliably(rig, lockstep):
+    """In lockstep none may be lost: a scan missing from the map changes the routes."""
+    optimiser = rig.optimiser(lockstep=lockstep)
+    wanted = ReliabilityPolicy.RELIABLE if lockstep else ReliabilityPolicy.BEST_EFFORT
+    taken = {sub.topic_name.rsplit('/', 1)[-1]: sub.qos_profile.reliability
+             for sub in optimiser.subscriptions}
+    assert (taken['odom'], taken['scan']) == (wanted, wanted)
+
+
 def test_scans_are_taken_best_effort_and_heard_from_either_kind_of_publisher(
         rig, ros_context, ros_namespace):
     """A best-effort subscription: a reliable publisher (the simulator's) and a best-effort one."""

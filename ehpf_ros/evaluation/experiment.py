@@ -269,7 +269,7 @@ def run_experiment(config: ExperimentConfig) -> ExperimentRun:
         # resets, REP 105, and without TF nothing here would tell them map -> odom).
         in_map = {'cli_args': ['--ros-args', '-r', f'odom:={config.pose_topic}']}
         nodes.append(Optimiser(**common, **in_map, parameter_overrides=_parameters({
-            'world': world_param, 'mode': config.mode, 'seed': config.seed,
+            'world': world_param, 'mode': config.mode, 'seed': config.seed, 'lockstep': True,
             'memory_file': str(memory_file), 'use_sim_time': True, 'odom_frame': MAP_FRAME})))
         nodes.append(Planner(**common, **in_map, parameter_overrides=_parameters({
             'world': world_param, 'attempts': config.attempts, 'lockstep': True,

@@ -1,20 +1,20 @@
 """
 The ``optimiser`` node: remembers every attempt and evolves the route for the next one.
 
-Subscribes ``odom`` and ``scan`` (both best effort), ``ehpf/projected_points`` (PoseArray),
-``ehpf/path`` (Path) and ``ehpf/status`` (DiagnosticArray); publishes ``ehpf/evolved_path``
-(Path, transient local, depth 1). From the world file it takes only what the robot knows before
-it moves: start, goal, bounds and its own radius, never the walls. On a status that ends attempt
-k (once per k), or the planner's waiting status after the goal of attempt k (repeated every
-second while it waits for the route, so that an optimiser down at the end still hears of it),
-it waits for the path and projected points of that instant (stamp >= the status stamp, at most
-``attempt_data_timeout_s`` wall seconds), records the attempt, evolves a route
-(:func:`ehpf_ros.learning.evolution.evolve_route`), publishes it stamped with the status stamp
-and saves the memory file atomically. The memory (attempts, the attempt in progress, the map,
-the last route) is also saved every ``save_every_scans`` integrated scans and when the node is
-destroyed. On start-up the node loads it and republishes the last route at once for a late
-planner, if it still passes the safety check on the remembered map, stamped with the attempt end
-it answers (the planner takes a route only for the attempt end of the same stamp).
+Subscribes ``odom`` and ``scan`` (both best effort, reliable in ``lockstep``),
+``ehpf/projected_points`` (PoseArray), ``ehpf/path`` (Path) and ``ehpf/status`` (DiagnosticArray);
+publishes ``ehpf/evolved_path`` (Path, transient local, depth 1). From the world file it takes only
+what the robot knows before it moves: start, goal, bounds and its own radius, never the walls. On a
+status that ends attempt k (once per k), or the planner's waiting status after the goal of attempt
+k (repeated every second while it waits for the route, so that an optimiser down at the end still
+hears of it), it waits for the path and projected points of that instant (stamp >= the status
+stamp, at most ``attempt_data_timeout_s`` wall seconds), records the attempt, evolves a route
+(:func:`ehpf_ros.learning.evolution.evolve_route`), publishes it stamped with the status stamp and
+saves the memory file atomically. The memory (attempts, the attempt in progress, the map, the last
+route) is also saved every ``save_every_scans`` integrated scans and when the node is destroyed. On
+start-up the node loads it and republishes the last route at once for a late planner, if it still
+passes the safety check on the remembered map, stamped with the attempt end it answers (the planner
+takes a route only for the attempt end of the same stamp).
 
 A stop that saves nothing (kill -9, a power cut) loses what came after the last save, and no
 more: fewer than ``save_every_scans`` integrated scans of the map (with the scans still queued
@@ -35,6 +35,8 @@ with a pose extrapolated by at most ``max_pose_extrapolation_s`` or, failing tha
 subscription is best effort, as REP 2003 has sensor subscribers take it, so that a best-effort
 driver is heard too (a reliable subscription would match none). A map of many overlapping scans
 needs no particular one: what only a lost scan saw stays unknown until another scan sees it.
+With ``lockstep`` (a simulator that publishes reliably and holds its time for the planner) both
+are reliable: the map then holds every scan, and the routes do not depend on the machine.
 
 The memory's status text is :mod:`ehpf_ros.nodes.memory_keeper`'s.
 """
@@ -70,11 +72,9 @@ from ehpf_ros.planning.status import PlannerStatus
 from ehpf_ros.world.model import load_world
 
 # Scans (and odoms) queued per subscription while a route is evolved: 5 s at 10 Hz; beyond
-# that the oldest are dropped.
+# that the oldest are dropped. Best effort unless in lockstep (the module docstring says why).
 SCAN_QUEUE_DEPTH = 50
 WARN_EVERY_S = 5.0  # [s] throttle of repeated warnings
-# Best effort (the module docstring says why), with a deeper queue than a sensor's.
-SENSOR_STREAM = sensor_stream(SCAN_QUEUE_DEPTH)
 RESUME_DELAY_S = 1e-3  # [s] wall time from start-up to evolving a route a stop interrupted
 
 
@@ -124,8 +124,9 @@ class Optimiser(Node):
 
         self.routes = RoutePublisher(self, self.odom_frame)
         # odom first: the odometry of a scan's instant is published just before the scan.
-        self.create_subscription(Odometry, 'odom', self.mapper.add_odometry, SENSOR_STREAM)
-        self.create_subscription(LaserScan, 'scan', self.mapper.add_scan, SENSOR_STREAM)
+        sensors = sensor_stream(SCAN_QUEUE_DEPTH, reliable=value['lockstep'])
+        self.create_subscription(Odometry, 'odom', self.mapper.add_odometry, sensors)
+        self.create_subscription(LaserScan, 'scan', self.mapper.add_scan, sensors)
         self.create_subscription(PoseArray, 'ehpf/projected_points', self._on_points, 10)
         self.create_subscription(Path, 'ehpf/path', self._on_path, 10)
         self.create_subscription(DiagnosticArray, 'ehpf/status', self._on_status, 10)

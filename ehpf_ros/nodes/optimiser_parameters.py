@@ -22,6 +22,9 @@ SETTINGS = {
                                         "received a scan's pose may be extrapolated when no "
                                         'later odometry comes [s]', 0.0, 1.0),
     **MOUNT_SETTINGS,
+    'lockstep': Setting(False, 'the simulator runs lockstep: take the scans and the odometry '
+                        'reliably, so that the map holds every scan published (one lost would '
+                        'change the routes evolved)'),
     'mode': Setting('explore', "route evolution mode: 'explore' (may cross unknown space at "
                     "a price) or 'conservative' (sensed free space only, the paper's)"),
     'memory_file': Setting('', 'path of the memory file; empty means '
