@@ -387,9 +387,11 @@ def test_a_goal_behind_a_detour_is_not_declared_unreachable(kind, seed, ratio):
 
 def test_a_way_on_grown_dearer_is_replanned_before_q_p():
     """
-    A U trap facing the start (trap_r22_fov270_9 of the backslide suite): the robot replans as
-    soon as the walls it sees make the known way on from q_p dearer by replan_dearer_m, and
-    drives less than it does when that cue is off (only q_p reached, a blocked segment).
+    A U trap: replanned once the way on grows dearer, and driven shorter than without that cue.
+
+    trap_r22_fov270_9 of the backslide suite faces the start: the robot replans as soon as the
+    walls it sees make the known way on from q_p dearer by replan_dearer_m, and drives less than
+    it does when that cue is off (only q_p reached, a blocked segment).
     """
     world = backslide_suite(10, 0)[9]
     assert world.name == 'trap_r22_fov270_9'

@@ -6,12 +6,13 @@ On the first scan, on reaching q_p, when a newly seen return blocks the rest of 
 returns seen since make the known way on from q_p to the goal dearer by more than
 ``replan_dearer_m`` (the cue on which D* Lite and the baseline replan: a wall that runs on past
 where q_p hoped to round it), or after ``progress_timeout_s`` simulated seconds without
-progress along it (STUCK: the frontiers near that q_p are excluded), the scan's local problem is built, q_p chosen and the local field
-(eq. 3) solved for the segment (:func:`ehpf_ros.planning.local_planner.plan_on_problem`). q_p is
-chosen with the returns of every scan so far
-(:attr:`ehpf_ros.learning.sensed_map.SensedMap.returns`) and the outer walls, so that the way round
-what has already been seen counts. On reaching q_p a narrow sensor first turns towards the way
-on round what is known (:func:`ehpf_ros.planning.local_planner.way_on_yaw`).
+progress along it (STUCK: the frontiers near that q_p are excluded), the scan's local problem
+is built, q_p chosen and the local field (eq. 3) solved for the segment
+(:func:`ehpf_ros.planning.local_planner.plan_on_problem`). q_p is chosen with the returns of
+every scan so far (:attr:`ehpf_ros.learning.sensed_map.SensedMap.returns`) and the outer walls,
+so that the way round what has already been seen counts. On reaching q_p a narrow sensor first
+turns towards the way on round what is known
+(:func:`ehpf_ros.planning.local_planner.way_on_yaw`).
 
 The wall margin is a cost, not a wall. Where the plan at the wall margin is a detour (q_p not by
 the goal or the line of sight) or finds no way on (after turning to look, for a narrow sensor),
