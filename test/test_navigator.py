@@ -63,13 +63,13 @@ def test_shortest_reference_lengths():
 
 
 def test_two_walls_first_attempt_reaches_the_goal_short_and_clear(two_walls):
-    """The goal, no contact, at most 1.35 x the shortest path (1.21 here), clear of the walls."""
+    """The goal, no contact, at most 1.35 x the shortest path (1.17 here), clear of the walls."""
     world, navigator, physics, steps = two_walls
     assert navigator.state is PlannerState.GOAL_REACHED
     assert physics.contacts == 0
     path = navigator.path.points
     assert np.linalg.norm(path[-1] - world.goal) <= navigator.config.goal_tolerance_m
-    assert path_length(path) <= 1.35 * SHORTEST_M['two_walls']  # 1.20-1.33 perturbed
+    assert path_length(path) <= 1.35 * SHORTEST_M['two_walls']  # the perturbed starts below print theirs
     assert min_clearance(world, path) > 0.05
     # Every local field became a q_p, and the goal came into view before the end.
     assert len(navigator.projected_points) == navigator.local_fields
@@ -381,7 +381,7 @@ def test_a_goal_behind_a_detour_is_not_declared_unreachable(kind, seed, ratio):
     physics, steps = drive(world, navigator, max_s=150.0)
     assert steps[-1].statuses[-1].state is PlannerState.FINISHED
     assert physics.contacts == 0
-    # Here 1.08, 1.20 and 1.72 x the shortest path.
+    # Here 1.10, 1.19 and 1.73 x the shortest path.
     assert path_length(navigator.path.points) <= ratio * shortest_path(world).length_m
 
 
