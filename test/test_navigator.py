@@ -69,7 +69,7 @@ def test_two_walls_first_attempt_reaches_the_goal_short_and_clear(two_walls):
     assert physics.contacts == 0
     path = navigator.path.points
     assert np.linalg.norm(path[-1] - world.goal) <= navigator.config.goal_tolerance_m
-    assert path_length(path) <= 1.35 * SHORTEST_M['two_walls']  # the perturbed starts below print theirs
+    assert path_length(path) <= 1.35 * SHORTEST_M['two_walls']  # perturbed: the test below
     assert min_clearance(world, path) > 0.05
     # Every local field became a q_p, and the goal came into view before the end.
     assert len(navigator.projected_points) == navigator.local_fields
