@@ -24,7 +24,7 @@ driven, contacts, whether the memory loaded at the kill and at the end, its fini
 and what the kill lost::
 
     .venv/bin/python bench/kill_bench.py [--nodes simulator,planner,optimiser]
-        [--instants 1:5,2:5,3:5] [--world two_walls] [--attempts 3]
+        [--instants 1:5,2:5,3:5] [--world two_walls] [--attempts 3] [--down-until-end]
 """
 
 from __future__ import annotations
@@ -176,11 +176,15 @@ class System:
 
 def run_with_kill(node: str, attempt: int, after_s: float, world: str = 'two_walls',
                   attempts: int = 3, seed: int = 0, mode: str = 'explore',
-                  folder: Path | None = None, wall_bound_s: float = RUN_WALL_S) -> KillRun:
+                  folder: Path | None = None, wall_bound_s: float = RUN_WALL_S,
+                  down_until_end: bool = False) -> KillRun:
     """
     Run ``attempts`` attempts, kill ``node`` ``after_s`` simulated seconds into ``attempt``.
 
-    The caller chooses the DDS domain (ROS_DOMAIN_ID) and keeps discovery local.
+    With ``down_until_end`` a killed optimiser starts again only once that attempt has ended:
+    down at its end, as a node whose restart is slow (the planner and the simulator cannot be:
+    the attempt ends only with them). The caller chooses the DDS domain (ROS_DOMAIN_ID) and
+    keeps discovery local.
     """
     import rclpy
     from rclpy.context import Context
@@ -201,6 +205,7 @@ def run_with_kill(node: str, attempt: int, after_s: float, world: str = 'two_wal
     executor.add_node(recorder)
     seen = 0
     collisions_before = 0  # contacts counted by simulators killed before
+    pending_restart = False  # the killed node waits for the attempt's end (down_until_end)
     try:
         for name in ('optimiser', 'simulator'):
             system.start(name)
@@ -225,6 +230,9 @@ def run_with_kill(node: str, attempt: int, after_s: float, world: str = 'two_wal
                 if status.state.ends_attempt and number == len(run.ends) + 1:
                     run.ends.append((number, status.state, status.stamp_s))
                 finished |= status.state is PlannerState.FINISHED
+            if pending_restart and len(run.ends) >= attempt:
+                pending_restart = False
+                system.start(node)
             if finished or len(run.ends) >= attempts or (
                     run.ends and run.ends[-1][1] is PlannerState.UNREACHABLE):
                 break
@@ -241,6 +249,9 @@ def run_with_kill(node: str, attempt: int, after_s: float, world: str = 'two_wal
                 # Only a dead simulator falls silent; the others are down for DOWN_S.
                 drain(executor, recorder.recording.odom if node == 'simulator' else [],
                       DOWN_S)
+                if down_until_end and node == 'optimiser':
+                    pending_restart = True
+                    continue
                 if node == 'planner':
                     system.start('planner', first_attempt=len(run.ends) + 1)
                 elif node == 'simulator':
@@ -340,6 +351,8 @@ def parse_arguments(argv):
     parser.add_argument('--world', default='two_walls')
     parser.add_argument('--attempts', type=int, default=3)
     parser.add_argument('--seed', type=int, default=0)
+    parser.add_argument('--down-until-end', action='store_true',
+                        help='start a killed optimiser again only once its attempt has ended')
     args = parser.parse_args(argv)
     args.nodes = [n for n in args.nodes.split(',') if n]
     if set(args.nodes) - set(NODES):
@@ -359,7 +372,8 @@ def main(argv=None) -> int:
     failed = 0
     for node in args.nodes:
         for attempt, after_s in args.instants:
-            run = run_with_kill(node, attempt, after_s, args.world, args.attempts, args.seed)
+            run = run_with_kill(node, attempt, after_s, args.world, args.attempts, args.seed,
+                                down_until_end=args.down_until_end)
             print(run_line(run), flush=True)
             failed += not (run.completed and run.killed and run.memory_at_kill_ok
                            and run.memory_at_end_ok and run.memory_attempts == len(run.ends))

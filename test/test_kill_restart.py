@@ -5,9 +5,10 @@ The three nodes run as separate processes, as their console scripts run them, on
 domain. Each test kills one node 5 simulated seconds into an attempt of 2 (the planner in
 attempt 2, where it must go on counting from 2, the others in attempt 1) and starts it again
 (the planner at that attempt, the simulator where the world stood, the optimiser as it was).
-The optimiser is also killed 42 s into attempt 1, which ends at 44.7 s: it is down at the goal
-and must learn of it from the waiting status the planner repeats (in CI a restart slowed by load
-once missed the end of attempt 1 so, and the memory kept only attempt 2).
+The optimiser is also killed 5 s into attempt 1 and started again only once attempt 1 has
+ended: down at the goal, it must learn of it from the waiting status the planner repeats (in CI
+a restart slowed by load once missed the end of attempt 1 so, and the memory kept only attempt
+2).
 Whatever is lost, the run must complete: both attempts at the goal, no contact, the memory file
 loading at the kill and at the end with both attempts in it, and attempt 2 within the explore
 budget of attempt 1, the planner's own promise, kill or no kill.
@@ -23,7 +24,6 @@ pytestmark = [pytest.mark.ros, pytest.mark.slow]
 
 ATTEMPTS = 2
 KILL_AFTER_S = 5.0  # [s] simulated time into the attempt
-KILL_NEAR_END_S = 42.0  # [s] into attempt 1 of two_walls, 2.7 s before its goal
 WALL_BOUND_S = 300.0  # [s] a run that has not completed by then has failed
 BUDGET = PLANNER_SETTINGS['explore_budget'].default
 
@@ -34,14 +34,15 @@ def kill_bench():
     return load_bench('kill_bench')
 
 
-@pytest.mark.parametrize('node, attempt, after_s', [
-    ('simulator', 1, KILL_AFTER_S), ('planner', 2, KILL_AFTER_S), ('optimiser', 1, KILL_AFTER_S),
-    ('optimiser', 1, KILL_NEAR_END_S)])
+@pytest.mark.parametrize('node, attempt, down_until_end', [
+    ('simulator', 1, False), ('planner', 2, False), ('optimiser', 1, False),
+    ('optimiser', 1, True)])
 def test_a_killed_node_restarted_mid_attempt_loses_no_attempt(kill_bench, tmp_path, node,
-                                                              attempt, after_s):
+                                                              attempt, down_until_end):
     """SIGKILL mid-attempt, restart: both attempts reach the goal, the memory always loads."""
-    run = kill_bench.run_with_kill(node, attempt, after_s, 'two_walls', ATTEMPTS,
-                                   folder=tmp_path, wall_bound_s=WALL_BOUND_S)
+    run = kill_bench.run_with_kill(node, attempt, KILL_AFTER_S, 'two_walls', ATTEMPTS,
+                                   folder=tmp_path, wall_bound_s=WALL_BOUND_S,
+                                   down_until_end=down_until_end)
     print('\n' + kill_bench.run_line(run))
     assert run.killed, run.message
     assert [(k, state) for k, state, _ in run.ends] == [
