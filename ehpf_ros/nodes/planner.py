@@ -91,7 +91,7 @@ class Planner(Node):
         self.lockstep = value['lockstep']
         self.route_timeout_s = value['route_timeout_s']
         self.handover = Handover(self.route_timeout_s)
-        self._waiting = None  # (the waiting step, its stamp [s], next repeat wall [s])
+        self._waiting = None  # (the waiting step, the wall time [s] it goes out again)
         self.odom_frame = value['odom_frame']
         self.poses = PoseBuffer(value['max_pose_extrapolation_s'])
         self.matcher = ScanMatcher(self.poses, self.odom_frame, value['odom_timeout_s'],
@@ -225,10 +225,10 @@ class Planner(Node):
                                       f'attempt {self.navigator.attempt + 1} explores as '
                                       'attempt 1 did')
             self._begin_attempt(None)
-        elif self._waiting is not None and now >= self._waiting[2]:
-            step, stamp, _ = self._waiting
-            self.outputs.publish_statuses(step, stamp)
-            self._waiting = (step, stamp, now + WAITING_REPEAT_S)
+        elif self.handover.phase is Phase.WAITING_FOR_ROUTE and now >= self._waiting[1]:
+            step = self._waiting[0]
+            self.outputs.publish_statuses(step, self.handover.goal_stamp_s)
+            self._waiting = (step, now + WAITING_REPEAT_S)
 
     # --- one scan -----------------------------------------------------------------------
 
@@ -304,7 +304,7 @@ class Planner(Node):
         stamp = self.handover.goal_stamp_s
         step = self.navigator.wait_for_route(stamp)
         self.outputs.publish(step, stamp)
-        self._waiting = (step, stamp, time.monotonic() + WAITING_REPEAT_S)
+        self._waiting = (step, time.monotonic() + WAITING_REPEAT_S)
         self._try_route()
 
     def _try_route(self):
@@ -320,7 +320,6 @@ class Planner(Node):
                 f'{self.handover.goal_stamp_s:.3f} s (an earlier run or attempt): still waiting')
 
     def _begin_attempt(self, route):
-        self._waiting = None
         held = self.handover.begin()
         stamp = self.navigator.last_stamp_s or 0.0
         self.outputs.publish(self.navigator.begin_attempt(route, stamp), stamp)
