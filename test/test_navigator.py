@@ -433,6 +433,32 @@ def test_after_a_restart_the_proven_path_alone_leads_to_the_goal():
     assert path_length(restarted.path.points) == pytest.approx(path_length(proven), rel=0.03)
 
 
+def test_a_planner_started_mid_run_takes_the_known_way_once_it_hears_of_it():
+    """
+    As a planner restarted in attempt 2: the proven path arrives after a few scans explored.
+
+    The node starts its navigator before the optimiser's latched proven path reaches it; from
+    then on the attempt follows the known way (the explore budget's promise), where it explored
+    on to the end before (16.13 m after a kill 5 s into attempt 2 of two_walls, against 14.12 m
+    for attempt 1 in kill_bench).
+    """
+    world = load_world('two_walls')
+    navigator, _ = first_attempt(world)
+    proven = navigator.path.points
+    restarted = Navigator(RobotModel.of(world), NavigatorConfig(attempts=2))
+    restarted.attempt = 2  # first_attempt 2: numbering only, the attempt begun explores
+    physics, lidar = world_physics(world)
+    drive_attempt(restarted, physics, lidar, 3.0)  # the first scans, before the proven path
+    assert restarted.local_fields >= 1 and restarted.route is None
+    fields = restarted.local_fields
+    assert restarted.add_proven_path(proven)
+    physics, steps = drive(world, restarted, physics)
+    assert restarted.state is PlannerState.FINISHED and physics.contacts == 0
+    assert any('the known way' in text for step in steps for _, text in step.logs)
+    assert restarted.local_fields == fields
+    assert restarted.path.length_m <= 1.05 * path_length(proven)
+
+
 def bet_world():
     """Return a world with a wall across it and a door at the top: below it stays unseen."""
     return World(name='door_high', bounds=(0.0, 0.0, 10.0, 16.0), wall_thickness_m=0.1,

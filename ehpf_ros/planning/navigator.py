@@ -164,8 +164,17 @@ class Navigator:
         return self.follower.route
 
     def add_proven_path(self, path) -> bool:
-        """Keep a driven path that reached the goal (from the optimiser's memory, say)."""
-        return self.proven.add(path)
+        """
+        Keep a driven path that reached the goal (from the optimiser's memory, say).
+
+        An attempt after the first that is exploring for want of one (a planner started in the
+        middle of a run, which hears the optimiser's proven path only once it runs) takes the
+        known way from its next scan on, as an attempt begun without a route does.
+        """
+        added = self.proven.add(path)
+        if added and self.attempt > 1 and not (self.follower.active or self.follower.pending):
+            self.follower.offer(None)
+        return added
 
     @property
     def projected_points(self) -> np.ndarray:
