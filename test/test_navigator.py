@@ -8,7 +8,7 @@ import pytest
 
 from ehpf_ros.evaluation.offline import drive_attempt, PHYSICS_DT_S, world_physics
 from ehpf_ros.evaluation.shortest_path import min_clearance, shortest_path
-from ehpf_ros.evaluation.worldgen import random_world
+from ehpf_ros.evaluation.worldgen import backslide_suite, random_world
 from ehpf_ros.learning.clearance import Clearance, WALL_MARGIN_M
 from ehpf_ros.learning.known_way import ProvenPaths
 from ehpf_ros.learning.routes import Mode
@@ -63,13 +63,13 @@ def test_shortest_reference_lengths():
 
 
 def test_two_walls_first_attempt_reaches_the_goal_short_and_clear(two_walls):
-    """The goal, no contact, at most 1.35 x the shortest path (1.21 here), clear of the walls."""
+    """The goal, no contact, at most 1.35 x the shortest path (1.17 here), clear of the walls."""
     world, navigator, physics, steps = two_walls
     assert navigator.state is PlannerState.GOAL_REACHED
     assert physics.contacts == 0
     path = navigator.path.points
     assert np.linalg.norm(path[-1] - world.goal) <= navigator.config.goal_tolerance_m
-    assert path_length(path) <= 1.35 * SHORTEST_M['two_walls']  # 1.20-1.33 perturbed
+    assert path_length(path) <= 1.35 * SHORTEST_M['two_walls']  # perturbed: the test below
     assert min_clearance(world, path) > 0.05
     # Every local field became a q_p, and the goal came into view before the end.
     assert len(navigator.projected_points) == navigator.local_fields
@@ -381,8 +381,31 @@ def test_a_goal_behind_a_detour_is_not_declared_unreachable(kind, seed, ratio):
     physics, steps = drive(world, navigator, max_s=150.0)
     assert steps[-1].statuses[-1].state is PlannerState.FINISHED
     assert physics.contacts == 0
-    # Here 1.08, 1.20 and 1.72 x the shortest path.
+    # Here 1.10, 1.19 and 1.73 x the shortest path.
     assert path_length(navigator.path.points) <= ratio * shortest_path(world).length_m
+
+
+def test_a_way_on_grown_dearer_is_replanned_before_q_p():
+    """
+    A U trap: replanned once the way on grows dearer, and driven shorter than without that cue.
+
+    trap_r22_fov270_9 of the backslide suite faces the start: the robot replans as soon as the
+    walls it sees make the known way on from q_p dearer by replan_dearer_m, and drives less than
+    it does when that cue is off (only q_p reached, a blocked segment).
+    """
+    world = backslide_suite(10, 0)[9]
+    assert world.name == 'trap_r22_fov270_9'
+    driven = {}
+    for dearer_m in (1000.0, NavigatorConfig().replan_dearer_m):
+        navigator = Navigator(RobotModel.of(world),
+                              NavigatorConfig(attempts=1, replan_dearer_m=dearer_m))
+        physics, steps = drive(world, navigator, max_s=200.0)
+        assert steps[-1].statuses[-1].state is PlannerState.FINISHED and physics.contacts == 0
+        replans = [text for s in steps for _, text in s.logs if 'grew dearer' in text]
+        assert bool(replans) == (dearer_m < 1000.0)
+        driven[dearer_m] = path_length(navigator.path.points)
+    # Here 14.56 m with the cue off, 10.67 m with it (the shortest path is 8.36 m).
+    assert driven[NavigatorConfig().replan_dearer_m] < driven[1000.0] - 2.0
 
 
 # --- routes from attempt 2 on: the clearance check, the known way, bets and their budget ------

@@ -7,6 +7,7 @@ from ehpf_ros.learning.routes import Mode
 from ehpf_ros.nodes.parameters import MOUNT_SETTINGS, Setting
 from ehpf_ros.nodes.pose_buffer import MAX_EXTRAPOLATION_S
 from ehpf_ros.planning.control import ControllerConfig
+from ehpf_ros.planning.exploring import DEARER_M
 from ehpf_ros.planning.local_planner import PlannerConfig
 from ehpf_ros.planning.navigator import (EXPLORE_BUDGET, GOAL_TOLERANCE_M, MAX_BETS,
                                          NavigatorConfig, PROGRESS_TIMEOUT_S)
@@ -46,6 +47,9 @@ SETTINGS = {
                                        'commanded [rad/s]', 0.05, 10.0),
     'lookahead_m': Setting(_CONTROL.lookahead_m, 'pure pursuit look-ahead distance [m]', 0.02,
                            2.0),
+    'replan_dearer_m': Setting(DEARER_M, 'exploring, a new local field is solved once the '
+                               'returns seen since q_p was chosen make the known way on from it '
+                               'to the goal longer by this [m]', 0.05, 1000.0),
     'wall_margin_m': Setting(WALL_MARGIN_M, 'clearance kept from sensed walls beyond the robot '
                              'radius by every local field segment [m]', 0.0, 0.5),
     'hard_margin_m': Setting(HARD_MARGIN_M, 'clearance beyond the robot radius below which '
@@ -103,6 +107,7 @@ def navigator_config(value: dict) -> NavigatorConfig:
                                     lookahead_m=value['lookahead_m']),
         attempts=value['attempts'], goal_tolerance_m=value['goal_tolerance_m'],
         progress_timeout_s=value['progress_timeout_s'], route_mode=mode,
+        replan_dearer_m=value['replan_dearer_m'],
         hard_margin_m=value['hard_margin_m'], check_margin_m=value['check_margin_m'],
         explore_budget=value['explore_budget'], max_bets=value['max_bets'])
 

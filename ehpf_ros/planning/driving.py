@@ -81,7 +81,8 @@ class Driver:
                 return
         why = nav.explorer.replan_reason(
             self.tracker, stamp_s, xy, view, goal, nav.config.waypoint_tolerance_m,
-            nav.config.replan_in_view, nav.config.progress_timeout_s)
+            nav.config.replan_in_view, nav.config.progress_timeout_s,
+            nav.config.replan_dearer_m)
         if why == 'stuck':
             self._say_stuck()
             nav.report(step, stamp_s)

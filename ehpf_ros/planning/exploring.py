@@ -2,14 +2,17 @@
 Exploring with local fields: attempt 1, and any attempt without a route (the paper's 2.2).
 
 On the first scan, on reaching q_p, when a newly seen return blocks the rest of the segment
-(:meth:`ehpf_ros.planning.scan_view.ScanView.blocks`), when the goal comes into view, or after
-``progress_timeout_s`` simulated seconds without progress along it (STUCK: the frontiers near
-that q_p are excluded), the scan's local problem is built, q_p chosen and the local field
-(eq. 3) solved for the segment (:func:`ehpf_ros.planning.local_planner.plan_on_problem`). q_p is
-chosen with the returns of every scan so far
-(:attr:`ehpf_ros.learning.sensed_map.SensedMap.returns`) and the outer walls, so that the way round
-what has already been seen counts. On reaching q_p a narrow sensor first turns towards the way
-on round what is known (:func:`ehpf_ros.planning.local_planner.way_on_yaw`).
+(:meth:`ehpf_ros.planning.scan_view.ScanView.blocks`), when the goal comes into view, when the
+returns seen since make the known way on from q_p to the goal dearer by more than
+``replan_dearer_m`` (the cue on which D* Lite and the baseline replan: a wall that runs on past
+where q_p hoped to round it), or after ``progress_timeout_s`` simulated seconds without
+progress along it (STUCK: the frontiers near that q_p are excluded), the scan's local problem
+is built, q_p chosen and the local field (eq. 3) solved for the segment
+(:func:`ehpf_ros.planning.local_planner.plan_on_problem`). q_p is chosen with the returns of
+every scan so far (:attr:`ehpf_ros.learning.sensed_map.SensedMap.returns`) and the outer walls,
+so that the way round what has already been seen counts. On reaching q_p a narrow sensor first
+turns towards the way on round what is known
+(:func:`ehpf_ros.planning.local_planner.way_on_yaw`).
 
 The wall margin is a cost, not a wall. Where the plan at the wall margin is a detour (q_p not by
 the goal or the line of sight) or finds no way on (after turning to look, for a narrow sensor),
@@ -27,6 +30,7 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
+from ehpf_ros.planning.known_geometry import KnownGeometry
 from ehpf_ros.planning.local_planner import (LocalPlan, plan_on_problem, PlannerConfig,
                                              PlanStatus, way_on_yaw)
 from ehpf_ros.planning.progress import SegmentTracker
@@ -39,6 +43,10 @@ STUCK_RADIUS_M = 0.4  # [m] arcs with a point this close to a q_p that led nowhe
 # [m] of eq. 6 a plan at the hard margin must save to be taken over one at the wall margin:
 # about a robot's width, so that only a way on, not a few centimetres, is worth the clearance.
 NARROW_GAIN_M = 0.5
+# [m] the known way on from q_p may grow by this before a new field is solved (default of
+# NavigatorConfig.replan_dearer_m): about a robot's few widths, so that a wall seen a little
+# longer does not, but one that closes the way does
+DEARER_M = 1.0
 
 
 class Outcome(enum.Enum):
@@ -77,11 +85,17 @@ class Explorer:
         self.local_fields = 0
         self.fields_before_goal_in_view: int | None = None
         self.turns = 0  # turns by the field of view since the last plan with a way on
+        self.way_on = None  # (q_p, the known way on from it to the goal [m] when chosen)
 
     def replan_reason(self, tracker: SegmentTracker, stamp_s: float, xy, view: ScanView,
                       goal: np.ndarray, waypoint_tolerance_m: float, replan_in_view: bool,
-                      progress_timeout_s: float) -> str | None:
-        """Return why a new segment is needed now, or None to go on along this one."""
+                      progress_timeout_s: float, dearer_m: float = DEARER_M) -> str | None:
+        """
+        Return why a new segment is needed now, or None to go on along this one.
+
+        ``dearer_m`` [m]: a new field is solved once the returns seen since q_p was chosen make
+        the known way on from it to the goal longer by more than this.
+        """
         if tracker.segment is None:
             return 'no segment yet'
         # The segment to the goal ends with the attempt (goal_tolerance_m), not with a new field.
@@ -92,10 +106,27 @@ class Explorer:
             return 'a newly seen obstacle blocks the segment'
         if replan_in_view and not tracker.to_goal and self.goal_in_view(view, goal):
             return 'the goal came into view'
+        if not tracker.to_goal and self.way_on is not None:
+            q_p, cost = self.way_on
+            if self.known_cost(view, goal, q_p) > cost + dearer_m:
+                return 'the known way on from q_p grew dearer'
         if tracker.stalled(stamp_s, xy, progress_timeout_s):
             self.dead_ends.append(tracker.segment[-1].copy())
             return 'stuck'
         return None
+
+    def known_cost(self, view: ScanView, goal: np.ndarray, q_p: np.ndarray) -> float:
+        """
+        Return the length [m] of the known way on from q_p to the goal, as scanned now.
+
+        The way round every return so far (:class:`KnownGeometry`, unknown space free, no wall
+        continued): what the choice of q_p hoped for, without the guesses that only rank the
+        arcs of one scan.
+        """
+        known = KnownGeometry(np.vstack([view.known_hits, view.hits]), goal,
+                              np.vstack([view.robot_xy, q_p]), self.robot.radius_m,
+                              bounds=self.robot.bounds)
+        return float(known.cost_to_goal(q_p[None, :])[0])
 
     def goal_in_view(self, view: ScanView, goal: np.ndarray) -> bool:
         """
@@ -177,6 +208,8 @@ class Explorer:
             self.fields_before_goal_in_view = self.local_fields - (plan.field is not None)
         self.projected.append(np.array(plan.projected.xy))
         self.visited.append(xy)
+        q_p = np.array(plan.projected.xy)
+        self.way_on = None if to_goal else (q_p, self.known_cost(view, goal, q_p))
         logs.append(('debug', f'{why}: local field {self.local_fields}, q_p by '
                      f'{plan.projected.method.value} at ({plan.projected.xy[0]:.2f}, '
                      f'{plan.projected.xy[1]:.2f}), {plan.times.total_ms:.1f} ms'))

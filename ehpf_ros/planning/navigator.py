@@ -48,7 +48,7 @@ from ehpf_ros.learning.sensed_map import SensedMap
 from ehpf_ros.planning.checks import goal_problem, read_scan, Refusal
 from ehpf_ros.planning.control import ControllerConfig
 from ehpf_ros.planning.driving import Driver
-from ehpf_ros.planning.exploring import Explorer
+from ehpf_ros.planning.exploring import DEARER_M, Explorer
 from ehpf_ros.planning.local_planner import LocalPlan, PlannerConfig, StageTimes
 from ehpf_ros.planning.progress import DrivenPath
 from ehpf_ros.planning.robot_model import RobotModel
@@ -87,6 +87,8 @@ class NavigatorConfig:
     explore_budget: float = EXPLORE_BUDGET  # fraction of the best proven length
     max_bets: int = MAX_BETS
     replan_in_view: bool = True  # replan as soon as the goal (a later via point) is in view
+    # [m] replan once the known way on from q_p has grown by this (Explorer.replan_reason)
+    replan_dearer_m: float = DEARER_M
     # A new segment starting more than this off the heading [rad] is turned to on the spot
     # first (None: pure pursuit alone); see Navigator._align_with_segment.
     align_rad: float | None = ALIGN_RAD
