@@ -1,6 +1,7 @@
 """The navigator driven directly by the physics world and its lidar, as the lockstep system."""
 
 import math
+from types import SimpleNamespace
 
 from conftest import load_bench
 import numpy as np
@@ -13,6 +14,7 @@ from ehpf_ros.learning.clearance import Clearance, WALL_MARGIN_M
 from ehpf_ros.learning.known_way import ProvenPaths
 from ehpf_ros.learning.routes import Mode
 from ehpf_ros.learning.sensed_map import SensedMap
+from ehpf_ros.planning.exploring import DEARER_M, Explorer
 from ehpf_ros.planning.checks import expected_return, goal_enclosed, MIN_EXPECTED_CELLS
 from ehpf_ros.planning.control import lookahead_point
 from ehpf_ros.planning.local_planner import PlannerConfig
@@ -406,6 +408,44 @@ def test_a_way_on_grown_dearer_is_replanned_before_q_p():
         driven[dearer_m] = path_length(navigator.path.points)
     # Here 14.56 m with the cue off, 10.67 m with it (the shortest path is 8.36 m).
     assert driven[NavigatorConfig().replan_dearer_m] < driven[1000.0] - 2.0
+
+
+def wall_hits(x0, x1, y=5.0):
+    """Return returns every 5 cm along a wall at ``y`` from x0 to x1 [m]."""
+    xs = np.arange(x0, x1 + 1e-9, 0.05)
+    return np.column_stack([xs, np.full_like(xs, y)])
+
+
+@pytest.mark.parametrize('seen_later, off', [
+    ((3.0, 9.5), True),  # it runs on past q_p's end: the left end is the better way now
+    ((0.0, 8.5), False),  # longer on both sides, the left one closed: q_p is still the way
+])
+def test_q_p_off_the_known_way_only_when_another_way_is_better(seen_later, off):
+    """
+    The dearer cue needs both: q_p's way on grown, and a better known way than through q_p.
+
+    q_p (7.5, 4.5) was chosen to round a wall seen from x = 3 to 7 m at its right end. Seen
+    later, the wall runs on to x = 9.5 m: the way on from q_p grows and the way round the left
+    end is now shorter (off the known way). Or it runs on to 8.5 m and all the way to the left
+    boundary: the way on from q_p grows as much, but q_p is still on the only way (kept).
+    """
+    world = World(name='one_wall', bounds=(0.0, 0.0, 10.0, 10.0), wall_thickness_m=0.1,
+                  walls=(), robot_radius_m=0.2, start=(5.0, 2.0, 0.0), goal=(5.0, 8.0),
+                  sensor=load_world('two_walls').sensor)
+    robot = RobotModel.of(world)
+    explorer = Explorer(robot, PlannerConfig(), 0.05, 100)
+    goal, q_p = np.array(world.goal), np.array([7.5, 4.5])
+
+    def view(hits):
+        return SimpleNamespace(known_hits=np.zeros((0, 2)), hits=hits,
+                               robot_xy=np.array([5.0, 2.5]))
+
+    chosen_m = float(explorer.known_costs(view(wall_hits(3.0, 7.0)), goal, q_p)[0])
+    explorer.way_on = (q_p, chosen_m)
+    later = view(wall_hits(*seen_later))
+    grown_m = float(explorer.known_costs(later, goal, q_p)[0]) - chosen_m
+    assert grown_m > DEARER_M  # the way on from q_p grew in both cases
+    assert explorer.off_the_known_way(later, goal, DEARER_M) is off
 
 
 # --- routes from attempt 2 on: the clearance check, the known way, bets and their budget ------

@@ -49,7 +49,8 @@ SETTINGS = {
                            2.0),
     'replan_dearer_m': Setting(DEARER_M, 'exploring, a new local field is solved once the '
                                'returns seen since q_p was chosen make the known way on from it '
-                               'to the goal longer by this [m]', 0.05, 1000.0),
+                               'to the goal longer by this, and the way through it longer by '
+                               'this than the best known way from the robot [m]', 0.05, 1000.0),
     'wall_margin_m': Setting(WALL_MARGIN_M, 'clearance kept from sensed walls beyond the robot '
                              'radius by every local field segment [m]', 0.0, 0.5),
     'hard_margin_m': Setting(HARD_MARGIN_M, 'clearance beyond the robot radius below which '

@@ -4,8 +4,9 @@ Exploring with local fields: attempt 1, and any attempt without a route (the pap
 On the first scan, on reaching q_p, when a newly seen return blocks the rest of the segment
 (:meth:`ehpf_ros.planning.scan_view.ScanView.blocks`), when the goal comes into view, when the
 returns seen since make the known way on from q_p to the goal dearer by more than
-``replan_dearer_m`` (the cue on which D* Lite and the baseline replan: a wall that runs on past
-where q_p hoped to round it), or after ``progress_timeout_s`` simulated seconds without
+``replan_dearer_m`` and take q_p off the best known way (a wall that runs on past where q_p
+hoped to round it: the cue on which D* Lite and the baseline replan,
+:meth:`Explorer.off_the_known_way`), or after ``progress_timeout_s`` simulated seconds without
 progress along it (STUCK: the frontiers near that q_p are excluded), the scan's local problem
 is built, q_p chosen and the local field (eq. 3) solved for the segment
 (:func:`ehpf_ros.planning.local_planner.plan_on_problem`). q_p is chosen with the returns of
@@ -43,9 +44,10 @@ STUCK_RADIUS_M = 0.4  # [m] arcs with a point this close to a q_p that led nowhe
 # [m] of eq. 6 a plan at the hard margin must save to be taken over one at the wall margin:
 # about a robot's width, so that only a way on, not a few centimetres, is worth the clearance.
 NARROW_GAIN_M = 0.5
-# [m] the known way on from q_p may grow by this before a new field is solved (default of
-# NavigatorConfig.replan_dearer_m): about a robot's few widths, so that a wall seen a little
-# longer does not, but one that closes the way does
+# [m] the known way on from q_p may grow, and the way through q_p exceed the best known one, by
+# this before a new field is solved (default of NavigatorConfig.replan_dearer_m): about a
+# robot's few widths, so that a wall seen a little longer does not, but one that closes the
+# way does
 DEARER_M = 1.0
 
 
@@ -93,8 +95,8 @@ class Explorer:
         """
         Return why a new segment is needed now, or None to go on along this one.
 
-        ``dearer_m`` [m]: a new field is solved once the returns seen since q_p was chosen make
-        the known way on from it to the goal longer by more than this.
+        ``dearer_m`` [m]: a new field is solved once the returns seen since q_p was chosen take
+        it off the known way by more than this (:meth:`off_the_known_way`).
         """
         if tracker.segment is None:
             return 'no segment yet'
@@ -106,27 +108,42 @@ class Explorer:
             return 'a newly seen obstacle blocks the segment'
         if replan_in_view and not tracker.to_goal and self.goal_in_view(view, goal):
             return 'the goal came into view'
-        if not tracker.to_goal and self.way_on is not None:
-            q_p, cost = self.way_on
-            if self.known_cost(view, goal, q_p) > cost + dearer_m:
-                return 'the known way on from q_p grew dearer'
+        if not tracker.to_goal and self.way_on is not None and \
+                self.off_the_known_way(view, goal, dearer_m):
+            return 'the known way on from q_p grew dearer'
         if tracker.stalled(stamp_s, xy, progress_timeout_s):
             self.dead_ends.append(tracker.segment[-1].copy())
             return 'stuck'
         return None
 
-    def known_cost(self, view: ScanView, goal: np.ndarray, q_p: np.ndarray) -> float:
+    def off_the_known_way(self, view: ScanView, goal: np.ndarray, dearer_m: float) -> bool:
         """
-        Return the length [m] of the known way on from q_p to the goal, as scanned now.
+        Whether the scans since q_p was chosen have taken it off the known way to the goal.
+
+        Both by more than ``dearer_m`` [m]: the known way on from q_p has grown since it was
+        chosen (a wall runs on past where q_p hoped to round it), and going through q_p is now
+        longer than the best known way from the robot (q_p no longer lies on it). The second
+        keeps a q_p whose way on grew with every other (more of a wall seen from its side):
+        replanning then only turns the robot to and fro where two ways cost about the same.
+        """
+        q_p, chosen_m = self.way_on
+        here_m, there_m = self.known_costs(view, goal, np.vstack([view.robot_xy, q_p]))
+        through_m = float(np.linalg.norm(q_p - view.robot_xy)) + there_m
+        return bool(there_m > chosen_m + dearer_m and through_m > here_m + dearer_m)
+
+    def known_costs(self, view: ScanView, goal: np.ndarray, points) -> np.ndarray:
+        """
+        Return the lengths [m] of the known ways on from ``points`` (K, 2) to the goal, as now.
 
         The way round every return so far (:class:`KnownGeometry`, unknown space free, no wall
         continued): what the choice of q_p hoped for, without the guesses that only rank the
         arcs of one scan.
         """
+        points = np.asarray(points, dtype=float).reshape(-1, 2)
         known = KnownGeometry(np.vstack([view.known_hits, view.hits]), goal,
-                              np.vstack([view.robot_xy, q_p]), self.robot.radius_m,
+                              np.vstack([view.robot_xy, points]), self.robot.radius_m,
                               bounds=self.robot.bounds)
-        return float(known.cost_to_goal(q_p[None, :])[0])
+        return known.cost_to_goal(points).astype(float)
 
     def goal_in_view(self, view: ScanView, goal: np.ndarray) -> bool:
         """
@@ -209,7 +226,7 @@ class Explorer:
         self.projected.append(np.array(plan.projected.xy))
         self.visited.append(xy)
         q_p = np.array(plan.projected.xy)
-        self.way_on = None if to_goal else (q_p, self.known_cost(view, goal, q_p))
+        self.way_on = None if to_goal else (q_p, float(self.known_costs(view, goal, q_p)[0]))
         logs.append(('debug', f'{why}: local field {self.local_fields}, q_p by '
                      f'{plan.projected.method.value} at ({plan.projected.xy[0]:.2f}, '
                      f'{plan.projected.xy[1]:.2f}), {plan.times.total_ms:.1f} ms'))
