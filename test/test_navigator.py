@@ -1,6 +1,7 @@
 """The navigator driven directly by the physics world and its lidar, as the lockstep system."""
 
 import math
+from types import SimpleNamespace
 
 from conftest import load_bench
 import numpy as np
@@ -8,11 +9,12 @@ import pytest
 
 from ehpf_ros.evaluation.offline import drive_attempt, PHYSICS_DT_S, world_physics
 from ehpf_ros.evaluation.shortest_path import min_clearance, shortest_path
-from ehpf_ros.evaluation.worldgen import random_world
+from ehpf_ros.evaluation.worldgen import backslide_suite, random_world
 from ehpf_ros.learning.clearance import Clearance, WALL_MARGIN_M
 from ehpf_ros.learning.known_way import ProvenPaths
 from ehpf_ros.learning.routes import Mode
 from ehpf_ros.learning.sensed_map import SensedMap
+from ehpf_ros.planning.exploring import DEARER_M, Explorer
 from ehpf_ros.planning.checks import expected_return, goal_enclosed, MIN_EXPECTED_CELLS
 from ehpf_ros.planning.control import lookahead_point
 from ehpf_ros.planning.local_planner import PlannerConfig
@@ -63,13 +65,13 @@ def test_shortest_reference_lengths():
 
 
 def test_two_walls_first_attempt_reaches_the_goal_short_and_clear(two_walls):
-    """The goal, no contact, at most 1.35 x the shortest path (1.21 here), clear of the walls."""
+    """The goal, no contact, at most 1.35 x the shortest path (1.17 here), clear of the walls."""
     world, navigator, physics, steps = two_walls
     assert navigator.state is PlannerState.GOAL_REACHED
     assert physics.contacts == 0
     path = navigator.path.points
     assert np.linalg.norm(path[-1] - world.goal) <= navigator.config.goal_tolerance_m
-    assert path_length(path) <= 1.35 * SHORTEST_M['two_walls']  # 1.20-1.33 perturbed
+    assert path_length(path) <= 1.35 * SHORTEST_M['two_walls']  # perturbed: the test below
     assert min_clearance(world, path) > 0.05
     # Every local field became a q_p, and the goal came into view before the end.
     assert len(navigator.projected_points) == navigator.local_fields
@@ -381,8 +383,69 @@ def test_a_goal_behind_a_detour_is_not_declared_unreachable(kind, seed, ratio):
     physics, steps = drive(world, navigator, max_s=150.0)
     assert steps[-1].statuses[-1].state is PlannerState.FINISHED
     assert physics.contacts == 0
-    # Here 1.08, 1.20 and 1.72 x the shortest path.
+    # Here 1.10, 1.19 and 1.73 x the shortest path.
     assert path_length(navigator.path.points) <= ratio * shortest_path(world).length_m
+
+
+def test_a_way_on_grown_dearer_is_replanned_before_q_p():
+    """
+    A U trap: replanned once the way on grows dearer, and driven shorter than without that cue.
+
+    trap_r22_fov270_9 of the backslide suite faces the start: the robot replans as soon as the
+    walls it sees make the known way on from q_p dearer by replan_dearer_m, and drives less than
+    it does when that cue is off (only q_p reached, a blocked segment).
+    """
+    world = backslide_suite(10, 0)[9]
+    assert world.name == 'trap_r22_fov270_9'
+    driven = {}
+    for dearer_m in (1000.0, NavigatorConfig().replan_dearer_m):
+        navigator = Navigator(RobotModel.of(world),
+                              NavigatorConfig(attempts=1, replan_dearer_m=dearer_m))
+        physics, steps = drive(world, navigator, max_s=200.0)
+        assert steps[-1].statuses[-1].state is PlannerState.FINISHED and physics.contacts == 0
+        replans = [text for s in steps for _, text in s.logs if 'grew dearer' in text]
+        assert bool(replans) == (dearer_m < 1000.0)
+        driven[dearer_m] = path_length(navigator.path.points)
+    # Here 14.56 m with the cue off, 10.67 m with it (the shortest path is 8.36 m).
+    assert driven[NavigatorConfig().replan_dearer_m] < driven[1000.0] - 2.0
+
+
+def wall_hits(x0, x1, y=5.0):
+    """Return returns every 5 cm along a wall at ``y`` from x0 to x1 [m]."""
+    xs = np.arange(x0, x1 + 1e-9, 0.05)
+    return np.column_stack([xs, np.full_like(xs, y)])
+
+
+@pytest.mark.parametrize('seen_later, off', [
+    ((3.0, 9.5), True),  # it runs on past q_p's end: the left end is the better way now
+    ((0.0, 8.5), False),  # longer on both sides, the left one closed: q_p is still the way
+])
+def test_q_p_off_the_known_way_only_when_another_way_is_better(seen_later, off):
+    """
+    The dearer cue needs both: q_p's way on grown, and a better known way than through q_p.
+
+    q_p (7.5, 4.5) was chosen to round a wall seen from x = 3 to 7 m at its right end. Seen
+    later, the wall runs on to x = 9.5 m: the way on from q_p grows and the way round the left
+    end is now shorter (off the known way). Or it runs on to 8.5 m and all the way to the left
+    boundary: the way on from q_p grows as much, but q_p is still on the only way (kept).
+    """
+    world = World(name='one_wall', bounds=(0.0, 0.0, 10.0, 10.0), wall_thickness_m=0.1,
+                  walls=(), robot_radius_m=0.2, start=(5.0, 2.0, 0.0), goal=(5.0, 8.0),
+                  sensor=load_world('two_walls').sensor)
+    robot = RobotModel.of(world)
+    explorer = Explorer(robot, PlannerConfig(), 0.05, 100)
+    goal, q_p = np.array(world.goal), np.array([7.5, 4.5])
+
+    def view(hits):
+        return SimpleNamespace(known_hits=np.zeros((0, 2)), hits=hits,
+                               robot_xy=np.array([5.0, 2.5]))
+
+    chosen_m = float(explorer.known_costs(view(wall_hits(3.0, 7.0)), goal, q_p)[0])
+    explorer.way_on = (q_p, chosen_m)
+    later = view(wall_hits(*seen_later))
+    grown_m = float(explorer.known_costs(later, goal, q_p)[0]) - chosen_m
+    assert grown_m > DEARER_M  # the way on from q_p grew in both cases
+    assert explorer.off_the_known_way(later, goal, DEARER_M) is off
 
 
 # --- routes from attempt 2 on: the clearance check, the known way, bets and their budget ------
