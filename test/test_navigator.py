@@ -65,7 +65,7 @@ def test_shortest_reference_lengths():
 
 
 def test_two_walls_first_attempt_reaches_the_goal_short_and_clear(two_walls):
-    """The goal, no contact, at most 1.35 x the shortest path (1.17 here), clear of the walls."""
+    """The goal, no contact, at most 1.35 x the shortest path (1.29 here), clear of the walls."""
     world, navigator, physics, steps = two_walls
     assert navigator.state is PlannerState.GOAL_REACHED
     assert physics.contacts == 0
@@ -383,7 +383,7 @@ def test_a_goal_behind_a_detour_is_not_declared_unreachable(kind, seed, ratio):
     physics, steps = drive(world, navigator, max_s=150.0)
     assert steps[-1].statuses[-1].state is PlannerState.FINISHED
     assert physics.contacts == 0
-    # Here 1.10, 1.19 and 1.73 x the shortest path.
+    # Here 1.10, 1.20 and 1.78 x the shortest path.
     assert path_length(navigator.path.points) <= ratio * shortest_path(world).length_m
 
 
