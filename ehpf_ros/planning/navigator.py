@@ -87,7 +87,8 @@ class NavigatorConfig:
     explore_budget: float = EXPLORE_BUDGET  # fraction of the best proven length
     max_bets: int = MAX_BETS
     replan_in_view: bool = True  # replan as soon as the goal (a later via point) is in view
-    # [m] replan once the known way on from q_p has grown by this (Explorer.replan_reason)
+    # [m] replan once the known way on from q_p has grown by this and the way through q_p
+    # exceeds the best known one by as much (Explorer.off_the_known_way)
     replan_dearer_m: float = DEARER_M
     # A new segment starting more than this off the heading [rad] is turned to on the spot
     # first (None: pure pursuit alone); see Navigator._align_with_segment.
