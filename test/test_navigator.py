@@ -502,8 +502,8 @@ def test_a_planner_started_mid_run_takes_the_known_way_once_it_hears_of_it():
 
     The node starts its navigator before the optimiser's latched proven path reaches it; from
     then on the attempt follows the known way (the explore budget's promise), where it explored
-    on to the end before (16.13 m after a kill 5 s into attempt 2 of two_walls, against 14.12 m
-    for attempt 1 in kill_bench).
+    on to the end before (kill_bench, a kill 5 s into attempt 2 of two_walls: attempt 2 16.99 m
+    then, 14.54 m now, attempt 1 15.63 m).
     """
     world = load_world('two_walls')
     navigator, _ = first_attempt(world)

@@ -91,7 +91,7 @@ class Explorer:
 
     def replan_reason(self, tracker: SegmentTracker, stamp_s: float, xy, view: ScanView,
                       goal: np.ndarray, waypoint_tolerance_m: float, replan_in_view: bool,
-                      progress_timeout_s: float, dearer_m: float = DEARER_M) -> str | None:
+                      progress_timeout_s: float, dearer_m: float) -> str | None:
         """
         Return why a new segment is needed now, or None to go on along this one.
 
