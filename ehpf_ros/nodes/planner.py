@@ -179,8 +179,8 @@ class Planner(Node):
     def _refuse(self, msg: LaserScan, arrival: float, reason: str):
         stamp = self._stamp(msg)
         step = self.navigator.refuse(stamp, reason)
-        self.outputs.publish(step, stamp)
         self._publish_command(step.command, arrival)
+        self.outputs.publish(step, stamp)
 
     def _on_goal(self, msg: PoseStamped):
         goal = conversions.goal_from_pose_stamped(msg)
@@ -249,13 +249,16 @@ class Planner(Node):
                                    f'{math.degrees(self.world.sensor.fov_rad):g} deg)')
             self.navigator.robot = dataclasses.replace(self.navigator.robot, sensor=sensor)
         step = self.navigator.step(stamp, pose, angles, ranges)
-        self.outputs.publish(step, stamp)
         if (step.attempt_ended and self.navigator.state is PlannerState.GOAL_REACHED
                 and self.navigator.more_attempts):
+            self.outputs.publish(step, stamp)
             self._start_reset(msg, arrival, stamp)
             return
+        # The command first: the robot should not wait for the pictures (the attempt's path,
+        # the local field), whose messages cost milliseconds more than the plan itself.
         self._publish_command(step.command, arrival)
         self.scan_timings.append((self.latencies_ms[-1], step.times, bool(step.plans)))
+        self.outputs.publish(step, stamp)
 
     def _scan_at_base(self, msg: LaserScan):
         """Return a scan's angles and ranges seen from the base and its sensor (None: refused)."""
