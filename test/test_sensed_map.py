@@ -5,6 +5,7 @@ import math
 
 import numpy as np
 import pytest
+from scipy import ndimage
 
 from ehpf_ros.learning.sensed_map import CellState, Returns, SensedMap
 from ehpf_ros.sim.physics import beam_angles, cast_rays, WallGeometry
@@ -125,6 +126,20 @@ def test_distance_at_matches_the_grid_distance_at_cell_centres():
     beside = sensed.grid.centre_of(np.array([[60, c] for c in range(62, 78)] + [[50, 70]]))
     face = point_segment_distance(beside, np.array([[3.95, 1.0, 3.95, 5.0]])).min(axis=1)
     assert np.all(np.abs(sensed.distance_at(beside) - face) < RESOLUTION)
+
+
+def test_near_occupied_is_the_distance_transform_below_a_threshold():
+    world = make_world([(4.0, 1.0, 4.0, 5.0), (1.0, 4.5, 3.0, 4.5)])
+    sensed = SensedMap.for_world(world, RESOLUTION)
+    scan(world, sensed, (3.0, 3.0))
+    sensed.state[0, 0] = CellState.OCCUPIED  # a disk stamped beyond the grid's edge
+    distance = RESOLUTION * ndimage.distance_transform_edt(~sensed.occupied)
+    # A cell or two, or the root of five cells, away: exactly on the threshold, not nearer.
+    for distance_m in (0.0, RESOLUTION, 2 * RESOLUTION, math.sqrt(5) * RESOLUTION, 0.1193):
+        near = sensed.near_occupied(distance_m)
+        assert np.array_equal(near, distance < distance_m)
+    assert np.count_nonzero(sensed.near_occupied(RESOLUTION)) == np.count_nonzero(
+        sensed.occupied)
 
 
 def test_serialisation_round_trip_through_json_and_bad_data_is_refused():

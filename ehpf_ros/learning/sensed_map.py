@@ -24,6 +24,7 @@ are derived from the same scans and are not written to the memory file, which ke
 from __future__ import annotations
 
 import base64
+import math
 import zlib
 from enum import IntEnum
 from typing import Any, Callable
@@ -196,6 +197,26 @@ class SensedMap:
                 edge = np.minimum(edge, res * ndimage.distance_transform_edt(~self.occupied))
             self._distance_cache = edge
         return self._distance_cache
+
+    def near_occupied(self, distance_m: float) -> np.ndarray:
+        """
+        Return the cells whose centre lies nearer than ``distance_m`` [m] to an occupied one's.
+
+        What thresholding :meth:`obstacle_distance` below ``distance_m`` gives without the
+        grid's edge, at the cost of the occupied cells (a disk of offsets stamped round each)
+        rather than of a distance transform of the whole grid.
+        """
+        reach = max(0, int(math.ceil(distance_m / self.grid.resolution)))
+        rows, cols = np.mgrid[-reach:reach + 1, -reach:reach + 1]
+        # As the distance transform measures: the resolution times the root of a whole number.
+        within = self.grid.resolution * np.sqrt((rows ** 2 + cols ** 2).astype(float)) \
+            < distance_m
+        offsets = np.stack([rows[within], cols[within]], axis=-1)
+        cells = (np.argwhere(self.occupied)[:, None, :] + offsets[None, :, :]).reshape(-1, 2)
+        cells = cells[self.grid.contains(cells)]
+        near = np.zeros(self.grid.shape, dtype=bool)
+        near[cells[:, 0], cells[:, 1]] = True
+        return near
 
     def distance_at(self, points: np.ndarray) -> np.ndarray:
         """Return the exact distance [m] of each (x, y) point to the nearest obstacle."""

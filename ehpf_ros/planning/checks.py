@@ -133,10 +133,12 @@ def goal_enclosed(sensed: SensedMap, start_xy, goal_xy, robot_radius_m: float,
     resolution = sensed.grid.resolution
     closed_within = robot_radius_m - resolution * math.sqrt(2.0) - ENCLOSURE_NOISE_M
     rows, cols = sensed.grid.shape
-    row, col = np.indices(sensed.grid.shape)
+    row, col = np.arange(rows)[:, None], np.arange(cols)[None, :]
     to_edge = resolution * np.minimum(np.minimum(row + 0.5, rows - row - 0.5),
                                       np.minimum(col + 0.5, cols - col - 0.5))
-    passable = ((sensed.obstacle_distance() >= closed_within)
+    # Only the cells near an occupied one close: stamping those costs far less than the
+    # distance transform of the whole map, on every scan that plans.
+    passable = (~sensed.near_occupied(closed_within)
                 & (to_edge - outer_wall_thickness_m / 2.0 >= closed_within))
     labels, _ = ndimage.label(passable, structure=np.ones((3, 3), dtype=bool))
     sides = []
