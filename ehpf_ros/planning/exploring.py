@@ -31,11 +31,12 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
-from ehpf_ros.planning.known_geometry import KnownGeometry
-from ehpf_ros.planning.local_planner import (LocalPlan, plan_on_problem, PlannerConfig,
-                                             PlanStatus, way_on_yaw)
+from ehpf_ros.planning.known_geometry import KnownGeometry, KnownGeometryCache
+from ehpf_ros.planning.local_planner import (LocalPlan, plan_on_problem, plan_to,
+                                             PlannerConfig, PlanStatus, project_on_problem,
+                                             way_on_yaw)
 from ehpf_ros.planning.progress import SegmentTracker
-from ehpf_ros.planning.projection import ProjectionMethod
+from ehpf_ros.planning.projection import ProjectedPoint, ProjectionMethod
 from ehpf_ros.planning.robot_model import RobotModel
 from ehpf_ros.planning.scan_view import arcs_near, ScanView
 from ehpf_ros.world.model import wrap_angle
@@ -88,6 +89,7 @@ class Explorer:
         self.fields_before_goal_in_view: int | None = None
         self.turns = 0  # turns by the field of view since the last plan with a way on
         self.way_on = None  # (q_p, the known way on from it to the goal [m] when chosen)
+        self.known_cache = KnownGeometryCache()  # shared by the plans of one scan
 
     def replan_reason(self, tracker: SegmentTracker, stamp_s: float, xy, view: ScanView,
                       goal: np.ndarray, waypoint_tolerance_m: float, replan_in_view: bool,
@@ -174,7 +176,8 @@ class Explorer:
 
         def plan_with(excluded_arcs):
             return plan_on_problem(problem, goal, visited, self.planner, excluded_arcs,
-                                   view.known_hits, self.robot.bounds)
+                                   view.known_hits, self.robot.bounds,
+                                   known_cache=self.known_cache)
 
         plan = plan_with(excluded)
         if plan.status is PlanStatus.NO_PATH and plan.projected is not None:
@@ -193,13 +196,8 @@ class Explorer:
             ProjectionMethod.GOAL, ProjectionMethod.LINE_OF_SIGHT)
         if (detour and not (plan.status is not PlanStatus.SEGMENT and turn_first)
                 and self.hard_margin_m < self.planner.wall_margin_m):
-            narrow = self._plan_narrow(view, goal, visited)
-            if narrow.status is PlanStatus.SEGMENT and (
-                    plan.status is not PlanStatus.SEGMENT
-                    or narrow.projected.fitness < plan.projected.fitness - NARROW_GAIN_M
-                    or (plan.projected.method is ProjectionMethod.APPROACH
-                        and narrow.projected.method is not ProjectionMethod.APPROACH
-                        and narrow.projected.fitness <= plan.projected.fitness)):
+            narrow = self._plan_narrow(view, goal, visited, plan)
+            if narrow is not None and narrow.status is PlanStatus.SEGMENT:
                 plans.append(narrow)
                 plan = narrow
                 logs.append(('info', f'a narrow way, at the hard margin {self.hard_margin_m:g} '
@@ -233,10 +231,35 @@ class Explorer:
         return Decision(Outcome.SEGMENT, plan, to_goal=to_goal, plans=tuple(plans),
                         logs=tuple(logs))
 
-    def _plan_narrow(self, view: ScanView, goal: np.ndarray, visited: np.ndarray) -> LocalPlan:
-        """Plan the scan again at the hard margin."""
+    def _plan_narrow(self, view: ScanView, goal: np.ndarray, visited: np.ndarray,
+                     plan: LocalPlan) -> LocalPlan | None:
+        """
+        Plan the scan again at the hard margin; None where its q_p would not replace ``plan``'s.
+
+        Its field is solved only for a q_p that would: most detours keep the wall margin.
+        """
         wide_open = view.problem_with_margin(self.hard_margin_m)
-        return plan_on_problem(wide_open, goal, visited,
-                               replace(self.planner, wall_margin_m=self.hard_margin_m),
-                               arcs_near(wide_open, np.array(self.dead_ends), STUCK_RADIUS_M),
-                               view.known_hits, self.robot.bounds)
+        config = replace(self.planner, wall_margin_m=self.hard_margin_m)
+        projected, projection_ms = project_on_problem(
+            wide_open, goal, visited, config,
+            arcs_near(wide_open, np.array(self.dead_ends), STUCK_RADIUS_M), view.known_hits,
+            self.robot.bounds, self.known_cache)
+        if projected is None or not np.all(np.isfinite(projected.xy)) \
+                or not narrow_beats(plan, projected):
+            return None
+        return plan_to(wide_open, projected, config, projection_ms=projection_ms)
+
+
+def narrow_beats(plan: LocalPlan, narrow: ProjectedPoint) -> bool:
+    """
+    Return whether a q_p at the hard margin is taken over ``plan`` at the wall margin.
+
+    Where the plan has no way on, where the q_p saves more than :data:`NARROW_GAIN_M` of eq. 6,
+    or where the plan only gets closer to a passage (APPROACH) and the q_p reaches a frontier
+    or the goal at no greater cost; and only if its field then gives a segment.
+    """
+    return (plan.status is not PlanStatus.SEGMENT
+            or narrow.fitness < plan.projected.fitness - NARROW_GAIN_M
+            or (plan.projected.method is ProjectionMethod.APPROACH
+                and narrow.method is not ProjectionMethod.APPROACH
+                and narrow.fitness <= plan.projected.fitness))

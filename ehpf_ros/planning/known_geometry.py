@@ -214,6 +214,38 @@ class KnownGeometry:
         return result
 
 
+class KnownGeometryCache:
+    """
+    The last :class:`KnownGeometry` built, handed out again for the very same inputs.
+
+    The plans of one scan at two wall margins look at the same returns from the same places:
+    where their inputs are equal (compared exactly, never assumed), they share one grid and one
+    search.
+    """
+
+    def __init__(self):
+        self._inputs: tuple | None = None
+        self._known: KnownGeometry | None = None
+
+    def get(self, hits, goal_xy, around_xy, radius_m: float, likely_hits=(),
+            bounds=None) -> KnownGeometry:
+        """Return ``KnownGeometry(hits, goal_xy, around_xy, radius_m, ...)``, built if new."""
+        inputs = (np.array(hits, dtype=float).reshape(-1, 2),
+                  np.array(goal_xy, dtype=float),
+                  np.array(around_xy, dtype=float).reshape(-1, 2),
+                  np.array(radius_m, dtype=float),
+                  np.array(likely_hits, dtype=float).reshape(-1, 2),
+                  None if bounds is None else np.array(bounds, dtype=float))
+        if self._inputs is None or not all(
+                (a is None and b is None) or (a is not None and b is not None
+                                              and np.array_equal(a, b))
+                for a, b in zip(inputs, self._inputs)):
+            self._known = KnownGeometry(*inputs[:3], float(radius_m), likely_hits=inputs[4],
+                                        bounds=bounds)
+            self._inputs = inputs
+        return self._known
+
+
 def wall_continuations(problem: LocalProblem, length_m: float = WALL_RUN_M) -> np.ndarray:
     """
     Return points (K, 2) [m] that continue the walls this scan saw running out of its range.

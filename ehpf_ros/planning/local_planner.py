@@ -18,7 +18,7 @@ import numpy as np
 from ehpf_ros.field import harmonic as field
 from ehpf_ros.field.descent import descend
 from ehpf_ros.learning.clearance import WALL_MARGIN_M
-from ehpf_ros.planning.known_geometry import KnownGeometry
+from ehpf_ros.planning.known_geometry import KnownGeometry, KnownGeometryCache
 from ehpf_ros.planning.local_problem import LocalProblem
 from ehpf_ros.planning.projection import (choose_projected_point, GAConfig, ProjectedPoint,
                                           ProjectionMethod)
@@ -145,7 +145,8 @@ def solve_segment(problem: LocalProblem, target_xy, config: PlannerConfig):
 
 def plan_on_problem(problem: LocalProblem, goal_xy, visited_xy=(),
                     config: PlannerConfig = PlannerConfig(), excluded_arcs=(), known_hits=None,
-                    bounds=None, problem_ms: float = 0.0) -> LocalPlan:
+                    bounds=None, problem_ms: float = 0.0,
+                    known_cache: KnownGeometryCache | None = None) -> LocalPlan:
     """
     Plan a segment on a local problem already built: q_p, then the local field and its descent.
 
@@ -154,13 +155,30 @@ def plan_on_problem(problem: LocalProblem, goal_xy, visited_xy=(),
     (:attr:`ehpf_ros.learning.sensed_map.SensedMap.returns`), for the look at the known geometry in
     :func:`ehpf_ros.planning.projection.choose_projected_point`, and ``bounds`` (xmin, ymin,
     xmax, ymax) [m] the outer walls it may assume; ``problem_ms`` is what building the problem
-    cost.
+    cost. ``known_cache`` hands that look's geometry on to other plans of the same scan.
     """
+    projected, projection_ms = project_on_problem(problem, goal_xy, visited_xy, config,
+                                                  excluded_arcs, known_hits, bounds,
+                                                  known_cache)
+    return plan_to(problem, projected, config, problem_ms, projection_ms)
+
+
+def project_on_problem(problem: LocalProblem, goal_xy, visited_xy=(),
+                       config: PlannerConfig = PlannerConfig(), excluded_arcs=(),
+                       known_hits=None, bounds=None,
+                       known_cache: KnownGeometryCache | None = None
+                       ) -> tuple[ProjectedPoint | None, float]:
+    """Return the q_p of :func:`plan_on_problem` (None: no free arc) and what it cost [ms]."""
     started = time.perf_counter()
     visited = np.asarray(visited_xy, dtype=float).reshape(-1, 2)
     projected = choose_projected_point(problem, goal_xy, visited, config.ga, excluded_arcs,
-                                       known_hits, bounds)
-    projection_ms = (time.perf_counter() - started) * 1e3
+                                       known_hits, bounds, known_cache)
+    return projected, (time.perf_counter() - started) * 1e3
+
+
+def plan_to(problem: LocalProblem, projected: ProjectedPoint | None, config: PlannerConfig,
+            problem_ms: float = 0.0, projection_ms: float = 0.0) -> LocalPlan:
+    """Return the plan to a q_p already chosen: its local field solved and descended."""
     # A scan of degenerate geometry (beams 1e-20 rad apart, say) can leave no finite q_p.
     if projected is None or not np.all(np.isfinite(projected.xy)):
         return LocalPlan(PlanStatus.NO_FRONTIER, problem, None, None, np.zeros((0, 2)),

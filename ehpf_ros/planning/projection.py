@@ -44,7 +44,8 @@ from deap import base, creator
 import numpy as np
 
 from ehpf_ros.learning.genetic import cross_one_point, mutate_flip_bit, select_tournament
-from ehpf_ros.planning.known_geometry import KnownGeometry, SEALED_COST_M, wall_continuations
+from ehpf_ros.planning.known_geometry import (KnownGeometry, KnownGeometryCache, SEALED_COST_M,
+                                              wall_continuations)
 from ehpf_ros.planning.local_problem import LocalProblem
 
 QUADRANT_RAD = math.pi / 2.0
@@ -333,8 +334,9 @@ def line_of_sight_point(problem: LocalProblem, goal_xy, usable_arcs,
 
 
 def choose_projected_point(problem: LocalProblem, goal_xy, visited_xy, config: GAConfig,
-                           excluded_arcs=(), known_hits=None,
-                           bounds=None) -> ProjectedPoint | None:
+                           excluded_arcs=(), known_hits=None, bounds=None,
+                           known_cache: KnownGeometryCache | None = None
+                           ) -> ProjectedPoint | None:
     """
     Return q_p for this scan, or None when no free arc is left (stuck, or the goal unreachable).
 
@@ -347,6 +349,7 @@ def choose_projected_point(problem: LocalProblem, goal_xy, visited_xy, config: G
     line of sight is taken only where its straight way on to the goal is clear of them. None
     keeps the paper's purely local choice.
     ``bounds`` (xmin, ymin, xmax, ymax) [m] are the outer walls, known before any scan.
+    ``known_cache`` shares the known geometry with another choice on the same scan.
     """
     robot = problem.robot_xy
     goal = np.asarray(goal_xy, dtype=float)
@@ -361,11 +364,10 @@ def choose_projected_point(problem: LocalProblem, goal_xy, visited_xy, config: G
     visited_xy = visited_xy[np.linalg.norm(visited_xy - robot, axis=1) > problem.grid.resolution]
     known = None
     if known_hits is not None:
-        known = KnownGeometry(np.vstack([np.asarray(known_hits, float).reshape(-1, 2),
-                                         problem.hits]),
-                              goal, np.vstack([robot[None, :], visited_xy]),
-                              problem.robot_radius_m, likely_hits=wall_continuations(problem),
-                              bounds=bounds)
+        known = (known_cache or KnownGeometryCache()).get(
+            np.vstack([np.asarray(known_hits, float).reshape(-1, 2), problem.hits]), goal,
+            np.vstack([robot[None, :], visited_xy]), problem.robot_radius_m,
+            likely_hits=wall_continuations(problem), bounds=bounds)
 
     weight = config.visited_weight if known is None else config.visited_weight_known
 
