@@ -57,10 +57,13 @@ def test_a_step_in_the_open_is_one_straight_segment_to_q_p():
     assert len(plan.segment) == 2  # straightened: the chord is free
     # The free C-space: the sensed disc less the robot radius and the wall margin at its rim.
     disc_cells = np.pi * (SENSOR.range_m - RADIUS - PlannerConfig().wall_margin_m) ** 2 / 0.05 ** 2
+    # The chord needed no field: it is solved on the first read, not in the step's time.
+    times = plan.times
+    assert plan.has_field and times.field_ms == 0.0
     assert np.isfinite(plan.field.potential).sum() == plan.problem.reachable.sum() \
         > 0.9 * disc_cells
-    times = plan.times
-    assert min(times.projection_ms, times.field_ms, times.descent_ms) > 0.0
+    assert plan.field is plan.field and plan.field.solve_ms > 0.0
+    assert min(times.projection_ms, times.descent_ms) > 0.0
     assert times.total_ms == pytest.approx(times.local_problem_ms + times.projection_ms
                                            + times.field_ms + times.descent_ms)
 

@@ -203,7 +203,7 @@ class Explorer:
                 logs.append(('info', f'a narrow way, at the hard margin {self.hard_margin_m:g} '
                              f'm (the wall margin {self.planner.wall_margin_m:g} m leaves no '
                              'way on, or a longer one)'))
-        self.local_fields += sum(p.field is not None for p in plans)
+        self.local_fields += sum(p.has_field for p in plans)
         said = {'plans': tuple(plans), 'logs': tuple(logs)}
         if plan.status is not PlanStatus.SEGMENT:
             if turn_first:
@@ -220,7 +220,7 @@ class Explorer:
         self.turns = 0
         to_goal = plan.projected.method is ProjectionMethod.GOAL
         if to_goal and self.fields_before_goal_in_view is None:
-            self.fields_before_goal_in_view = self.local_fields - (plan.field is not None)
+            self.fields_before_goal_in_view = self.local_fields - plan.has_field
         self.projected.append(np.array(plan.projected.xy))
         self.visited.append(xy)
         q_p = np.array(plan.projected.xy)

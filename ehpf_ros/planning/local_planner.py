@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import time
 from dataclasses import dataclass, field as dataclass_field
+from functools import cached_property
 from enum import Enum
 
 import numpy as np
@@ -70,14 +71,30 @@ class StageTimes:
 
 @dataclass(frozen=True)
 class LocalPlan:
-    """The result of one planning step; ``segment`` is (N, 2) [m], empty without a segment."""
+    """
+    The result of one planning step; ``segment`` is (N, 2) [m], empty without a segment.
+
+    ``has_field`` says whether the step has a local field (none without a q_p, nor in q_p's
+    own cell). Where the segment is the straight chord to q_p the field decides nothing the
+    robot does: it is solved on the first read of :attr:`field` (the node draws it after the
+    command has gone out), not before the segment is known. ``solved`` is a field solved at
+    once, for the descent.
+    """
 
     status: PlanStatus
     problem: LocalProblem
     projected: ProjectedPoint | None
-    field: field.HarmonicField | None
+    solved: field.HarmonicField | None
     segment: np.ndarray
     times: StageTimes
+    has_field: bool = False
+
+    @cached_property
+    def field(self) -> field.HarmonicField | None:
+        """Return the local harmonic potential of eq. 3, solved on the first read if it waited."""
+        if self.solved is not None or not self.has_field:
+            return self.solved
+        return solve_local_field(self.problem, self.projected.xy)
 
     @property
     def goal_in_view(self) -> bool:
@@ -111,26 +128,45 @@ def straighten(polyline: np.ndarray, problem: LocalProblem) -> np.ndarray:
     return points[kept]
 
 
-def solve_segment(problem: LocalProblem, target_xy, config: PlannerConfig):
-    """Return (field, segment, field_ms, descent_ms): eq. 3 solved, then descended."""
-    robot = problem.robot_xy
-    target = np.asarray(target_xy, dtype=float)
+def in_robot_cell(problem: LocalProblem, target_xy) -> bool:
+    """Return whether a point lies in the robot's own cell of the problem's grid."""
+    cell = problem.grid.cell_of(np.asarray(target_xy, dtype=float))
+    return tuple(int(v) for v in cell) == problem.robot_cell
+
+
+def solve_local_field(problem: LocalProblem, target_xy) -> field.HarmonicField | None:
+    """Return eq. 3's field on the reachable cells, from the robot to q_p; None in its cell."""
+    if in_robot_cell(problem, target_xy):
+        return None
     grid = problem.grid.with_free(problem.reachable)
-    target_cell = tuple(int(v) for v in grid.cell_of(target))
-    if target_cell == problem.robot_cell:  # already in q_p's cell: no field to solve
-        return None, np.array([robot, target]), 0.0, 0.0
     sources = np.zeros(grid.shape, dtype=bool)
     sinks = np.zeros(grid.shape, dtype=bool)
     sources[problem.robot_cell] = True
-    sinks[target_cell] = True
-    started = time.perf_counter()
-    harmonic = field.solve_field(grid, sources, sinks, field.ObstacleCondition.NEUMANN)
-    field_ms = (time.perf_counter() - started) * 1e3
+    sinks[tuple(int(v) for v in grid.cell_of(np.asarray(target_xy, dtype=float)))] = True
+    return field.solve_field(grid, sources, sinks, field.ObstacleCondition.NEUMANN)
+
+
+def solve_segment(problem: LocalProblem, target_xy, config: PlannerConfig):
+    """
+    Return (field, segment, field_ms, descent_ms): eq. 3 solved, then descended.
+
+    The field is None where the segment needs none: in q_p's own cell, and where the straight
+    chord to q_p stays reachable, which straightening would put in place of any descent.
+    """
+    robot = problem.robot_xy
+    target = np.asarray(target_xy, dtype=float)
+    chord = np.array([robot, target])
+    if in_robot_cell(problem, target):  # already in q_p's cell: no field to solve
+        return None, chord, 0.0, 0.0
     started = time.perf_counter()
     if config.straighten and problem.line_is_reachable(robot, target):
-        # Straightening would replace any descent by this chord: skip the descent.
-        return harmonic, np.array([robot, target]), field_ms, \
-            (time.perf_counter() - started) * 1e3
+        return None, chord, 0.0, (time.perf_counter() - started) * 1e3
+    started = time.perf_counter()
+    harmonic = solve_local_field(problem, target)
+    field_ms = (time.perf_counter() - started) * 1e3
+    started = time.perf_counter()
+    grid = harmonic.grid
+    target_cell = tuple(int(v) for v in grid.cell_of(target))
     descent = np.asarray(descend(harmonic, robot), dtype=float).reshape(-1, 2)
     if len(descent) == 0 or tuple(grid.cell_of(descent[-1])) != target_cell:
         segment = np.zeros((0, 2))
@@ -186,7 +222,8 @@ def plan_to(problem: LocalProblem, projected: ProjectedPoint | None, config: Pla
     harmonic, segment, field_ms, descent_ms = solve_segment(problem, projected.xy, config)
     status = PlanStatus.SEGMENT if len(segment) >= 2 else PlanStatus.NO_PATH
     return LocalPlan(status, problem, projected, harmonic, segment,
-                     StageTimes(problem_ms, projection_ms, field_ms, descent_ms))
+                     StageTimes(problem_ms, projection_ms, field_ms, descent_ms),
+                     has_field=not in_robot_cell(problem, projected.xy))
 
 
 def way_on_yaw(known_hits, goal_xy, segment: np.ndarray, robot_radius_m: float,
