@@ -7,7 +7,7 @@ from ehpf_ros.learning.routes import Mode
 from ehpf_ros.nodes.parameters import MOUNT_SETTINGS, Setting
 from ehpf_ros.nodes.pose_buffer import MAX_EXTRAPOLATION_S
 from ehpf_ros.planning.control import ControllerConfig
-from ehpf_ros.planning.exploring import DEARER_M
+from ehpf_ros.planning.exploring import DEARER_M, HORIZON
 from ehpf_ros.planning.local_planner import PlannerConfig
 from ehpf_ros.planning.navigator import (EXPLORE_BUDGET, GOAL_TOLERANCE_M, MAX_BETS,
                                          NavigatorConfig, PROGRESS_TIMEOUT_S)
@@ -51,6 +51,11 @@ SETTINGS = {
                                'returns seen since q_p was chosen make the known way on from it '
                                'to the goal longer by this, and the way through it longer by '
                                'this than the best known way from the robot [m]', 0.05, 1000.0),
+    'replan_horizon': Setting(HORIZON, 'exploring, a new local field is solved once this '
+                              'fraction of the sensor range has been driven along a segment '
+                              'with more than as much left (a receding horizon); 0 drives '
+                              'each segment to its q_p, as the paper does [fraction]', 0.0,
+                              1.0),
     'wall_margin_m': Setting(WALL_MARGIN_M, 'clearance kept from sensed walls beyond the robot '
                              'radius by every local field segment [m]', 0.0, 0.5),
     'hard_margin_m': Setting(HARD_MARGIN_M, 'clearance beyond the robot radius below which '
@@ -108,7 +113,7 @@ def navigator_config(value: dict) -> NavigatorConfig:
                                     lookahead_m=value['lookahead_m']),
         attempts=value['attempts'], goal_tolerance_m=value['goal_tolerance_m'],
         progress_timeout_s=value['progress_timeout_s'], route_mode=mode,
-        replan_dearer_m=value['replan_dearer_m'],
+        replan_dearer_m=value['replan_dearer_m'], replan_horizon=value['replan_horizon'],
         hard_margin_m=value['hard_margin_m'], check_margin_m=value['check_margin_m'],
         explore_budget=value['explore_budget'], max_bets=value['max_bets'])
 

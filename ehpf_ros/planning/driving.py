@@ -19,7 +19,7 @@ import numpy as np
 
 from ehpf_ros.planning.checks import goal_enclosed
 from ehpf_ros.planning.control import ControllerConfig
-from ehpf_ros.planning.exploring import Outcome
+from ehpf_ros.planning.exploring import HORIZON_DRIVEN, Outcome
 from ehpf_ros.planning.looking import alignment_bearing, facing, turn_command
 from ehpf_ros.planning.progress import SegmentTracker
 from ehpf_ros.planning.scan_view import ScanView
@@ -82,7 +82,7 @@ class Driver:
         why = nav.explorer.replan_reason(
             self.tracker, stamp_s, xy, view, goal, nav.config.waypoint_tolerance_m,
             nav.config.replan_in_view, nav.config.progress_timeout_s,
-            nav.config.replan_dearer_m)
+            nav.config.replan_dearer_m, nav.config.replan_horizon * nav.robot.sensor.range_m)
         if why == 'stuck':
             self._say_stuck()
             nav.report(step, stamp_s)
@@ -200,10 +200,13 @@ class Driver:
         """Solve a local field for a new segment (the explorer's); False if the robot stands."""
         nav = self.nav
         xy = np.array(pose[:2])
-        decision = nav.explorer.plan(view, pose, nav.goal, why)
+        decision = nav.explorer.plan(view, pose, nav.goal, why, horizon=why == HORIZON_DRIVEN)
         step.plans.extend(decision.plans)
         step.logs.extend(decision.logs)
         step.times = decision.plan.times
+        if decision.outcome is Outcome.KEEP:
+            self.tracker.renew_horizon(xy)
+            return True
         if decision.outcome is Outcome.TURN:
             self.turn_to = decision.turn_to
             self.tracker.drop()

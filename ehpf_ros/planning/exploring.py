@@ -7,7 +7,9 @@ returns seen since make the known way on from q_p to the goal dearer by more tha
 ``replan_dearer_m`` and take q_p off the best known way (a wall that runs on past where q_p
 hoped to round it: the cue on which D* Lite and the baseline replan,
 :meth:`Explorer.off_the_known_way`), or after ``progress_timeout_s`` simulated seconds without
-progress along it (STUCK: the frontiers near that q_p are excluded), the scan's local problem
+progress along it (STUCK: the frontiers near that q_p are excluded), and, beyond the paper,
+once ``replan_horizon`` of the sensor range has been driven along a segment with more than as
+much left (a receding horizon, :meth:`Explorer.horizon_driven`), the scan's local problem
 is built, q_p chosen and the local field (eq. 3) solved for the segment
 (:func:`ehpf_ros.planning.local_planner.plan_on_problem`). q_p is chosen with the returns of
 every scan so far (:attr:`ehpf_ros.learning.sensed_map.SensedMap.returns`) and the outer walls,
@@ -39,7 +41,7 @@ from ehpf_ros.planning.progress import SegmentTracker
 from ehpf_ros.planning.projection import ProjectedPoint, ProjectionMethod
 from ehpf_ros.planning.robot_model import RobotModel
 from ehpf_ros.planning.scan_view import arcs_near, ScanView
-from ehpf_ros.world.model import wrap_angle
+from ehpf_ros.world.model import path_length, wrap_angle
 
 STUCK_RADIUS_M = 0.4  # [m] arcs with a point this close to a q_p that led nowhere are excluded
 # [m] of eq. 6 a plan at the hard margin must save to be taken over one at the wall margin:
@@ -50,6 +52,13 @@ NARROW_GAIN_M = 0.5
 # robot's few widths, so that a wall seen a little longer does not, but one that closes the
 # way does
 DEARER_M = 1.0
+# Of the sensor range driven along a segment after which a new field is solved (default of
+# NavigatorConfig.replan_horizon). Driven to its end, a segment that rounds a wall seen only in
+# part ends beside the wall, and the next runs along it; solved again every third of the range,
+# the way bends towards the wall's end as more of the wall comes into view, as continuous
+# replanning does. Tuned on the backslide suite's families (not on one world).
+HORIZON = 0.33
+HORIZON_DRIVEN = 'a receding horizon driven'  # the reason replan_reason gives for it
 
 
 class Outcome(enum.Enum):
@@ -58,6 +67,7 @@ class Outcome(enum.Enum):
     SEGMENT = 'segment'  # drive the plan's segment
     TURN = 'turn'  # no way on in view: turn by the field of view to look
     UNREACHABLE = 'unreachable'  # no way on at all, or too many local fields
+    KEEP = 'keep'  # a plan on the receding horizon found no way on: drive on as planned
 
 
 @dataclass(frozen=True)
@@ -90,15 +100,18 @@ class Explorer:
         self.turns = 0  # turns by the field of view since the last plan with a way on
         self.way_on = None  # (q_p, the known way on from it to the goal [m] when chosen)
         self.known_cache = KnownGeometryCache()  # shared by the plans of one scan
+        self.horizon_fields = 0  # of local_fields, those solved on the receding horizon
 
     def replan_reason(self, tracker: SegmentTracker, stamp_s: float, xy, view: ScanView,
                       goal: np.ndarray, waypoint_tolerance_m: float, replan_in_view: bool,
-                      progress_timeout_s: float, dearer_m: float) -> str | None:
+                      progress_timeout_s: float, dearer_m: float,
+                      horizon_m: float) -> str | None:
         """
         Return why a new segment is needed now, or None to go on along this one.
 
         ``dearer_m`` [m]: a new field is solved once the returns seen since q_p was chosen take
-        it off the known way by more than this (:meth:`off_the_known_way`).
+        it off the known way by more than this (:meth:`off_the_known_way`); ``horizon_m`` [m]:
+        once this much of the segment has been driven (:meth:`horizon_driven`; 0: never).
         """
         if tracker.segment is None:
             return 'no segment yet'
@@ -113,10 +126,24 @@ class Explorer:
         if not tracker.to_goal and self.way_on is not None and \
                 self.off_the_known_way(view, goal, dearer_m):
             return 'the known way on from q_p grew dearer'
+        if not tracker.to_goal and self.horizon_driven(tracker, xy, horizon_m):
+            return HORIZON_DRIVEN
         if tracker.stalled(stamp_s, xy, progress_timeout_s):
             self.dead_ends.append(tracker.segment[-1].copy())
             return 'stuck'
         return None
+
+    @staticmethod
+    def horizon_driven(tracker: SegmentTracker, xy, horizon_m: float) -> bool:
+        """
+        Whether ``horizon_m`` [m] (> 0) of the segment was driven since it was last planned on.
+
+        Not with less than that left: q_p is as near as the next plan's horizon would be.
+        """
+        if horizon_m <= 0.0:
+            return False
+        left_m = path_length(tracker.remaining(xy))
+        return bool(tracker.horizon_left_m - left_m >= horizon_m and left_m > horizon_m)
 
     def off_the_known_way(self, view: ScanView, goal: np.ndarray, dearer_m: float) -> bool:
         """
@@ -165,8 +192,15 @@ class Explorer:
         return way_on_yaw(np.vstack([view.known_hits, view.hits]), goal, segment,
                           self.robot.radius_m, self.robot.bounds)
 
-    def plan(self, view: ScanView, pose, goal: np.ndarray, why: str) -> Decision:
-        """Solve a local field for a new segment, and decide what it leads to."""
+    def plan(self, view: ScanView, pose, goal: np.ndarray, why: str,
+             horizon: bool = False) -> Decision:
+        """
+        Solve a local field for a new segment, and decide what it leads to.
+
+        ``horizon``: the plan is on the receding horizon, with a segment being driven. Where it
+        finds no way on that segment is kept (KEEP), not turned from; its fields do not count
+        towards the local fields after which the attempt is given up.
+        """
         plans: list[LocalPlan] = []
         logs: list[tuple[str, str]] = []
         problem = view.problem
@@ -203,8 +237,13 @@ class Explorer:
                 logs.append(('info', f'a narrow way, at the hard margin {self.hard_margin_m:g} '
                              f'm (the wall margin {self.planner.wall_margin_m:g} m leaves no '
                              'way on, or a longer one)'))
-        self.local_fields += sum(p.has_field for p in plans)
+        solved = sum(p.has_field for p in plans)
+        self.local_fields += solved
         said = {'plans': tuple(plans), 'logs': tuple(logs)}
+        if horizon:
+            self.horizon_fields += solved
+            if plan.status is not PlanStatus.SEGMENT:
+                return Decision(Outcome.KEEP, plan, **said)
         if plan.status is not PlanStatus.SEGMENT:
             if turn_first:
                 self.turns += 1
@@ -213,7 +252,7 @@ class Explorer:
             return Decision(Outcome.UNREACHABLE, plan, **said, message=(
                 f'no free frontier left and the goal not in view after {why}: unreachable, '
                 f'stopped at ({xy[0]:.2f}, {xy[1]:.2f})'))
-        if self.local_fields > self.max_local_fields:
+        if self.local_fields - self.horizon_fields > self.max_local_fields:
             return Decision(Outcome.UNREACHABLE, plan, **said, message=(
                 f'{self.local_fields} local fields without reaching the goal: given up as '
                 f'unreachable at ({xy[0]:.2f}, {xy[1]:.2f})'))

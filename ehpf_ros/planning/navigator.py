@@ -48,7 +48,7 @@ from ehpf_ros.learning.sensed_map import SensedMap
 from ehpf_ros.planning.checks import goal_problem, read_scan, Refusal
 from ehpf_ros.planning.control import ControllerConfig
 from ehpf_ros.planning.driving import Driver
-from ehpf_ros.planning.exploring import DEARER_M, Explorer
+from ehpf_ros.planning.exploring import DEARER_M, Explorer, HORIZON
 from ehpf_ros.planning.local_planner import LocalPlan, PlannerConfig, StageTimes
 from ehpf_ros.planning.progress import DrivenPath
 from ehpf_ros.planning.robot_model import RobotModel
@@ -90,6 +90,10 @@ class NavigatorConfig:
     # [m] replan once the known way on from q_p has grown by this and the way through q_p
     # exceeds the best known one by as much (Explorer.off_the_known_way)
     replan_dearer_m: float = DEARER_M
+    # Exploring, a new field is solved once this fraction of the sensor range has been driven
+    # along a segment with more left (Explorer.horizon_driven); 0: each segment to its q_p, as
+    # in the paper.
+    replan_horizon: float = HORIZON
     # A new segment starting more than this off the heading [rad] is turned to on the spot
     # first (None: pure pursuit alone); see Navigator._align_with_segment.
     align_rad: float | None = ALIGN_RAD

@@ -60,6 +60,7 @@ class SegmentTracker:
         self.progress = 0  # index of the segment point pure pursuit has passed
         self.best_remaining_m = math.inf
         self.progress_stamp_s: float | None = None
+        self.horizon_left_m = math.inf  # [m] of the segment left when it was last planned on
 
     def start(self, segment: np.ndarray, stamp_s: float, to_goal: bool):
         """Drive a new segment from ``stamp_s`` [s] on."""
@@ -68,6 +69,11 @@ class SegmentTracker:
         self.progress = 0
         self.best_remaining_m = path_length(segment)
         self.progress_stamp_s = stamp_s
+        self.horizon_left_m = self.best_remaining_m
+
+    def renew_horizon(self, xy):
+        """Count the receding horizon from ``xy`` on: a plan there kept this segment."""
+        self.horizon_left_m = path_length(self.remaining(xy))
 
     def drop(self):
         """Forget the segment: a new one is needed."""
