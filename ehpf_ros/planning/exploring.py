@@ -9,7 +9,8 @@ hoped to round it: the cue on which D* Lite and the baseline replan,
 :meth:`Explorer.off_the_known_way`), or after ``progress_timeout_s`` simulated seconds without
 progress along it (STUCK: the frontiers near that q_p are excluded), and, beyond the paper,
 once ``replan_horizon`` of the sensor range has been driven along a segment with more than as
-much left (a receding horizon, :meth:`Explorer.horizon_driven`), the scan's local problem
+much left (a receding horizon,
+:meth:`ehpf_ros.planning.progress.SegmentTracker.horizon_driven`), the scan's local problem
 is built, q_p chosen and the local field (eq. 3) solved for the segment
 (:func:`ehpf_ros.planning.local_planner.plan_on_problem`). q_p is chosen with the returns of
 every scan so far (:attr:`ehpf_ros.learning.sensed_map.SensedMap.returns`) and the outer walls,
@@ -41,7 +42,7 @@ from ehpf_ros.planning.progress import SegmentTracker
 from ehpf_ros.planning.projection import ProjectedPoint, ProjectionMethod
 from ehpf_ros.planning.robot_model import RobotModel
 from ehpf_ros.planning.scan_view import arcs_near, ScanView
-from ehpf_ros.world.model import path_length, wrap_angle
+from ehpf_ros.world.model import wrap_angle
 
 STUCK_RADIUS_M = 0.4  # [m] arcs with a point this close to a q_p that led nowhere are excluded
 # [m] of eq. 6 a plan at the hard margin must save to be taken over one at the wall margin:
@@ -111,7 +112,8 @@ class Explorer:
 
         ``dearer_m`` [m]: a new field is solved once the returns seen since q_p was chosen take
         it off the known way by more than this (:meth:`off_the_known_way`); ``horizon_m`` [m]:
-        once this much of the segment has been driven (:meth:`horizon_driven`; 0: never).
+        once this much of the segment has been driven
+        (:meth:`SegmentTracker.horizon_driven`; 0: never).
         """
         if tracker.segment is None:
             return 'no segment yet'
@@ -126,24 +128,12 @@ class Explorer:
         if not tracker.to_goal and self.way_on is not None and \
                 self.off_the_known_way(view, goal, dearer_m):
             return 'the known way on from q_p grew dearer'
-        if not tracker.to_goal and self.horizon_driven(tracker, xy, horizon_m):
+        if not tracker.to_goal and tracker.horizon_driven(xy, horizon_m):
             return HORIZON_DRIVEN
         if tracker.stalled(stamp_s, xy, progress_timeout_s):
             self.dead_ends.append(tracker.segment[-1].copy())
             return 'stuck'
         return None
-
-    @staticmethod
-    def horizon_driven(tracker: SegmentTracker, xy, horizon_m: float) -> bool:
-        """
-        Whether ``horizon_m`` [m] (> 0) of the segment was driven since it was last planned on.
-
-        Not with less than that left: q_p is as near as the next plan's horizon would be.
-        """
-        if horizon_m <= 0.0:
-            return False
-        left_m = path_length(tracker.remaining(xy))
-        return bool(tracker.horizon_left_m - left_m >= horizon_m and left_m > horizon_m)
 
     def off_the_known_way(self, view: ScanView, goal: np.ndarray, dearer_m: float) -> bool:
         """

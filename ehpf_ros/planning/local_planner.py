@@ -87,7 +87,11 @@ class LocalPlan:
     solved: field.HarmonicField | None
     segment: np.ndarray
     times: StageTimes
-    has_field: bool = False
+
+    @property
+    def has_field(self) -> bool:
+        """Whether the step has a local field: a q_p outside the robot's own cell."""
+        return self.projected is not None and not in_robot_cell(self.problem, self.projected.xy)
 
     @cached_property
     def field(self) -> field.HarmonicField | None:
@@ -222,8 +226,7 @@ def plan_to(problem: LocalProblem, projected: ProjectedPoint | None, config: Pla
     harmonic, segment, field_ms, descent_ms = solve_segment(problem, projected.xy, config)
     status = PlanStatus.SEGMENT if len(segment) >= 2 else PlanStatus.NO_PATH
     return LocalPlan(status, problem, projected, harmonic, segment,
-                     StageTimes(problem_ms, projection_ms, field_ms, descent_ms),
-                     has_field=not in_robot_cell(problem, projected.xy))
+                     StageTimes(problem_ms, projection_ms, field_ms, descent_ms))
 
 
 def way_on_yaw(known_hits, goal_xy, segment: np.ndarray, robot_radius_m: float,

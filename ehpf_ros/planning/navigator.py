@@ -91,8 +91,8 @@ class NavigatorConfig:
     # exceeds the best known one by as much (Explorer.off_the_known_way)
     replan_dearer_m: float = DEARER_M
     # Exploring, a new field is solved once this fraction of the sensor range has been driven
-    # along a segment with more left (Explorer.horizon_driven); 0: each segment to its q_p, as
-    # in the paper.
+    # along a segment with more left (SegmentTracker.horizon_driven); 0: each segment to its
+    # q_p, as in the paper.
     replan_horizon: float = HORIZON
     # A new segment starting more than this off the heading [rad] is turned to on the spot
     # first (None: pure pursuit alone); see Navigator._align_with_segment.

@@ -83,6 +83,17 @@ class SegmentTracker:
         """Return what is left of the segment from ``xy`` on (M, 2)."""
         return np.vstack([xy, self.segment[self.progress + 1:]])
 
+    def horizon_driven(self, xy, horizon_m: float) -> bool:
+        """
+        Whether ``horizon_m`` [m] (> 0) of the segment was driven since it was last planned on.
+
+        Not with less than that left: q_p is as near as the next plan's horizon would be.
+        """
+        if horizon_m <= 0.0:
+            return False
+        left_m = path_length(self.remaining(xy))
+        return bool(self.horizon_left_m - left_m >= horizon_m and left_m > horizon_m)
+
     def stalled(self, stamp_s: float, xy, timeout_s: float) -> bool:
         """Whether the segment has not got :data:`PROGRESS_STEP_M` shorter for ``timeout_s``."""
         remaining = path_length(self.remaining(xy))
