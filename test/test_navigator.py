@@ -20,6 +20,7 @@ from ehpf_ros.planning.control import lookahead_point
 from ehpf_ros.planning.local_planner import PlannerConfig
 from ehpf_ros.planning.local_problem import line_samples
 from ehpf_ros.planning.navigator import ALIGN_RAD, Navigator, NavigatorConfig
+from ehpf_ros.planning.projection import ProjectionMethod
 from ehpf_ros.planning.robot_model import RobotModel
 from ehpf_ros.planning.route_following import RouteFollower, RouteKind
 from ehpf_ros.planning.scan_view import ScanView
@@ -65,7 +66,7 @@ def test_shortest_reference_lengths():
 
 
 def test_two_walls_first_attempt_reaches_the_goal_short_and_clear(two_walls):
-    """The goal, no contact, at most 1.35 x the shortest path (1.29 here), clear of the walls."""
+    """The goal, no contact, at most 1.35 x the shortest path (1.26 here), clear of the walls."""
     world, navigator, physics, steps = two_walls
     assert navigator.state is PlannerState.GOAL_REACHED
     assert physics.contacts == 0
@@ -73,8 +74,12 @@ def test_two_walls_first_attempt_reaches_the_goal_short_and_clear(two_walls):
     assert np.linalg.norm(path[-1] - world.goal) <= navigator.config.goal_tolerance_m
     assert path_length(path) <= 1.35 * SHORTEST_M['two_walls']  # perturbed: the test below
     assert min_clearance(world, path) > 0.05
-    # Every local field became a q_p, and the goal came into view before the end.
-    assert len(navigator.projected_points) == navigator.local_fields
+    # Every local field became a q_p but those of plans on the horizon that kept the segment,
+    # and the goal came into view before the end.
+    kept = sum(plan.has_field for step in steps if step.plans and step.segment is None
+               for plan in step.plans)
+    assert 0 < kept < 0.2 * navigator.local_fields
+    assert len(navigator.projected_points) == navigator.local_fields - kept
     assert 0 < navigator.explorer.fields_before_goal_in_view < navigator.local_fields
     # One command per scan, and the statuses: driving, then the goal with the attempt's figures.
     assert all(len(s.command) == 2 for s in steps)
@@ -86,7 +91,7 @@ def test_two_walls_first_attempt_reaches_the_goal_short_and_clear(two_walls):
     assert navigator.local_fields <= navigator.problems_built < 0.2 * navigator.scans_used
 
 
-def test_two_walls_first_attempts_from_perturbed_starts_all_stay_within_1_35():
+def test_two_walls_first_attempts_from_perturbed_starts_all_stay_within_1_5():
     """
     Starts moved by 5 cm in x and y and turned by 10 degrees: every attempt is short and clear.
 
@@ -108,9 +113,10 @@ def test_two_walls_first_attempts_from_perturbed_starts_all_stay_within_1_35():
     ratios = np.array(ratios)
     print(f'two_walls perturbed starts: {len(ratios)} attempts, ratio min {ratios.min():.3f} '
           f'median {np.median(ratios):.3f} max {ratios.max():.3f}')
-    # Here min 1.223, median 1.271, max 1.458; 1.198, 1.245 and 1.333 without the receding
+    # Here min 1.223, median 1.263, max 1.384; 1.198, 1.245 and 1.333 without the receding
     # horizon, whose plans every half metre (a third of this short range) meet the tie more
-    # often. Over the suite's families it shortens attempt 1 (README).
+    # often (max 1.458 where they switched ways for any saving, replan_horizon_keep_m 0). Over
+    # the suite's families it shortens attempt 1 (README).
     assert ratios.max() <= 1.5  # the target
 
 
@@ -416,9 +422,10 @@ def test_a_way_on_grown_dearer_is_replanned_before_q_p():
 
 def stretches_between_plans(world, config: NavigatorConfig) -> tuple[list[float], float]:
     """
-    Drive attempt 1; return the distances driven between new segments, and the whole length.
+    Drive attempt 1; return the distances driven between plans, and the whole length.
 
-    The last stretch, on from the last new segment (to the goal), is left out.
+    A plan is any scan that chose a q_p, whether its segment was taken or kept. The last
+    stretch, on from the last plan (to the goal), is left out.
     """
     navigator = Navigator(RobotModel.of(world), config)
     physics, lidar = world_physics(world)
@@ -426,7 +433,7 @@ def stretches_between_plans(world, config: NavigatorConfig) -> tuple[list[float]
     steps = drive_attempt(navigator, physics, lidar, 300.0,
                           lambda pose, ranges: poses.append(pose[:2].copy())).steps
     assert navigator.state is PlannerState.FINISHED and physics.contacts == 0
-    starts = [k for k, step in enumerate(steps) if step.segment is not None]
+    starts = [k for k, step in enumerate(steps) if step.plans]
     return ([path_length(np.array(poses[a:b + 1])) for a, b in zip(starts, starts[1:])],
             path_length(navigator.path.points))
 
@@ -477,6 +484,49 @@ def test_a_plan_on_the_horizon_that_finds_no_way_on_keeps_the_segment():
         outcomes[horizon] = explorer.plan(view, pose, goal, 'test', horizon=horizon).outcome
         assert explorer.horizon_fields == (explorer.local_fields if horizon else 0)
     assert outcomes == {False: Outcome.UNREACHABLE, True: Outcome.KEEP}
+
+
+def test_a_plan_on_the_horizon_switches_ways_only_where_it_saves_the_margin():
+    """
+    On the horizon, a q_p round the other end of a wall replaces the segment's only for a saving.
+
+    A wall ahead between the robot and the goal, seen in its middle. Kept is the segment's q_p:
+    its mirror image round the other end (a switch that eq. 5 scores about the same: kept), a
+    point a metre back from it (a switch the new q_p saves about a metre on: taken, unless the
+    margin is larger still), or a point a metre back from the new q_p (the same way, bent:
+    taken for any saving).
+    """
+    sensor = load_world('two_walls').sensor
+    robot = RobotModel(0.2, sensor, (0.0, 0.0, 10.0, 10.0), 0.1, (5.0, 8.0))
+    wall = WallGeometry.of(np.array([[3.0, 4.0, 8.0, 4.0]]), 0.05)
+    angles = np.arange(sensor.beams) * sensor.fov_rad / sensor.beams
+    pose, goal = (5.0, 3.0, math.pi / 2), np.array(robot.goal)
+    ranges = cast_rays(np.array(pose[:2]), pose[2] + angles, wall, sensor.range_m)
+    visited = np.array([[5.0, 2.0]])
+
+    def plan_on_horizon(kept_xy, keep_m=NavigatorConfig().replan_horizon_keep_m):
+        explorer = Explorer(robot, PlannerConfig(), 0.05, 100, horizon_keep_m=keep_m)
+        explorer.projected, explorer.visited = [np.array(kept_xy)], list(visited)
+        view = ScanView(pose, angles, ranges, clean_ranges(ranges, 0.0, sensor.range_m), 0.0,
+                        robot, PlannerConfig(), known_hits=np.zeros((0, 2)))
+        decision = explorer.plan(view, pose, goal, 'test', horizon=True)
+        assert decision.plan.projected.method is ProjectionMethod.GA  # round the wall's end
+        saving = explorer.horizon_saving(view, goal, visited, decision.plan, kept_xy)
+        return decision.outcome, saving
+
+    explorer = Explorer(robot, PlannerConfig(), 0.05, 100)
+    view = ScanView(pose, angles, ranges, clean_ranges(ranges, 0.0, sensor.range_m), 0.0,
+                    robot, PlannerConfig(), known_hits=np.zeros((0, 2)))
+    explorer.visited = list(visited)
+    q_p = explorer.plan(view, pose, goal, 'test').plan.projected.xy
+    mirror = (2.0 * pose[0] - q_p[0], q_p[1])
+    outcome, saving = plan_on_horizon(mirror)
+    assert abs(saving) < NavigatorConfig().replan_horizon_keep_m and outcome is Outcome.KEEP
+    back = (mirror[0], visited[0, 1])
+    outcome, saving = plan_on_horizon(back)
+    assert saving > 0.5 and outcome is Outcome.SEGMENT
+    assert plan_on_horizon(back, keep_m=saving + 0.1)[0] is Outcome.KEEP
+    assert plan_on_horizon((q_p[0], visited[0, 1]), keep_m=10.0)[0] is Outcome.SEGMENT
 
 
 def wall_hits(x0, x1, y=5.0):

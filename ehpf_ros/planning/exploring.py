@@ -10,7 +10,9 @@ hoped to round it: the cue on which D* Lite and the baseline replan,
 progress along it (STUCK: the frontiers near that q_p are excluded), and, beyond the paper,
 once ``replan_horizon`` of the sensor range has been driven along a segment with more than as
 much left (a receding horizon,
-:meth:`ehpf_ros.planning.progress.SegmentTracker.horizon_driven`), the scan's local problem
+:meth:`ehpf_ros.planning.progress.SegmentTracker.horizon_driven`; a plan there that switches to
+another way, more than :data:`HORIZON_SWITCH_RAD` off the direction to the segment's q_p, is
+taken only if it saves more than ``replan_horizon_keep_m``), the scan's local problem
 is built, q_p chosen and the local field (eq. 3) solved for the segment
 (:func:`ehpf_ros.planning.local_planner.plan_on_problem`). q_p is chosen with the returns of
 every scan so far (:attr:`ehpf_ros.learning.sensed_map.SensedMap.returns`) and the outer walls,
@@ -39,7 +41,7 @@ from ehpf_ros.planning.local_planner import (LocalPlan, plan_on_problem, plan_to
                                              PlannerConfig, PlanStatus, project_on_problem,
                                              way_on_yaw)
 from ehpf_ros.planning.progress import SegmentTracker
-from ehpf_ros.planning.projection import ProjectedPoint, ProjectionMethod
+from ehpf_ros.planning.projection import fitness_at, ProjectedPoint, ProjectionMethod
 from ehpf_ros.planning.robot_model import RobotModel
 from ehpf_ros.planning.scan_view import arcs_near, ScanView
 from ehpf_ros.world.model import wrap_angle
@@ -59,6 +61,16 @@ DEARER_M = 1.0
 # the way bends towards the wall's end as more of the wall comes into view, as continuous
 # replanning does. Tuned on the backslide suite's families (not on one world).
 HORIZON = 0.33
+# [m] of eq. 5 a plan on the receding horizon must save over driving on through the segment's
+# q_p before it switches to another way (default of NavigatorConfig.replan_horizon_keep_m).
+# Where two ways round a wall cost about the same, the estimate of each swings by tens of
+# centimetres from scan to scan, and taking whichever is ahead turned the robot to and fro; the
+# margin keeps it on the way it chose. Tuned on the backslide suite's families.
+HORIZON_KEEP_M = 0.25
+# [rad] a plan on the horizon whose q_p lies more than this off the direction to the segment's
+# is a switch to another way (round the other end of a wall), which the margin above applies
+# to; closer, it bends the way it is on, and is taken for any saving.
+HORIZON_SWITCH_RAD = math.pi / 2.0
 HORIZON_DRIVEN = 'a receding horizon driven'  # the reason replan_reason gives for it
 
 
@@ -88,11 +100,12 @@ class Explorer:
     """One attempt's exploration: its q_p, the places it planned from, dead ends, the returns."""
 
     def __init__(self, robot: RobotModel, planner: PlannerConfig, hard_margin_m: float,
-                 max_local_fields: int):
+                 max_local_fields: int, horizon_keep_m: float = HORIZON_KEEP_M):
         self.robot = robot
         self.planner = planner
         self.hard_margin_m = hard_margin_m
         self.max_local_fields = max_local_fields
+        self.horizon_keep_m = horizon_keep_m
         self.projected: list[np.ndarray] = []  # q_p in the order they were set
         self.visited: list[np.ndarray] = []  # where each segment was planned from
         self.dead_ends: list[np.ndarray] = []  # q_p that led nowhere
@@ -234,6 +247,13 @@ class Explorer:
             self.horizon_fields += solved
             if plan.status is not PlanStatus.SEGMENT:
                 return Decision(Outcome.KEEP, plan, **said)
+            kept = self.projected[-1]
+            switch = turn_between(xy, kept, plan.projected.xy) > HORIZON_SWITCH_RAD
+            saves_m = self.horizon_saving(view, goal, visited, plan, kept) if switch else 0.0
+            if switch and saves_m <= self.horizon_keep_m:
+                logs.append(('debug', f'{why}: q_p kept; the new one, another way, saves '
+                             f'{saves_m:.2f} m of eq. 5 (at most {self.horizon_keep_m:g} m)'))
+                return Decision(Outcome.KEEP, plan, plans=tuple(plans), logs=tuple(logs))
         if plan.status is not PlanStatus.SEGMENT:
             if turn_first:
                 self.turns += 1
@@ -260,6 +280,19 @@ class Explorer:
         return Decision(Outcome.SEGMENT, plan, to_goal=to_goal, plans=tuple(plans),
                         logs=tuple(logs))
 
+    def horizon_saving(self, view: ScanView, goal: np.ndarray, visited: np.ndarray,
+                       plan: LocalPlan, kept_xy) -> float:
+        """
+        Return what [m] the plan's q_p saves over driving on through ``kept_xy``, the segment's.
+
+        Both scored by eq. 5 with this scan's terms (:func:`fitness_at`): the distance from the
+        robot, the way on round what is known, the visited penalty.
+        """
+        new, kept = fitness_at(view.problem, goal, visited, self.planner.ga,
+                               np.vstack([plan.projected.xy, kept_xy]),
+                               view.known_hits, self.robot.bounds, self.known_cache)
+        return float(kept - new)
+
     def _plan_narrow(self, view: ScanView, goal: np.ndarray, visited: np.ndarray,
                      plan: LocalPlan) -> LocalPlan | None:
         """
@@ -277,6 +310,12 @@ class Explorer:
                 or not narrow_beats(plan, projected):
             return None
         return plan_to(wide_open, projected, config, projection_ms=projection_ms)
+
+
+def turn_between(xy, a, b) -> float:
+    """Return the angle [rad] between the directions from ``xy`` to ``a`` and to ``b``."""
+    (ax, ay), (bx, by) = np.subtract(a, xy), np.subtract(b, xy)
+    return abs(math.atan2(ax * by - ay * bx, ax * bx + ay * by))
 
 
 def narrow_beats(plan: LocalPlan, narrow: ProjectedPoint) -> bool:

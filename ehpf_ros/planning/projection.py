@@ -358,21 +358,8 @@ def choose_projected_point(problem: LocalProblem, goal_xy, visited_xy, config: G
         return ProjectedPoint((float(goal[0]), float(goal[1])), ProjectionMethod.GOAL, None,
                               float(np.linalg.norm(goal - robot)))
     usable = [i for i in range(len(problem.arcs)) if i not in set(excluded_arcs)]
-    radius = config.visited_radius_m or problem.usable_radius_m
-    # Where the robot stands now is not "already visited": only earlier points count.
-    visited_xy = np.asarray(visited_xy, dtype=float).reshape(-1, 2)
-    visited_xy = visited_xy[np.linalg.norm(visited_xy - robot, axis=1) > problem.grid.resolution]
-    known = None
-    if known_hits is not None:
-        known = (known_cache or KnownGeometryCache()).get(
-            np.vstack([np.asarray(known_hits, float).reshape(-1, 2), problem.hits]), goal,
-            np.vstack([robot[None, :], visited_xy]), problem.robot_radius_m,
-            likely_hits=wall_continuations(problem), bounds=bounds)
-
-    weight = config.visited_weight if known is None else config.visited_weight_known
-
-    def penalty(points):
-        return visited_penalty(points, visited_xy, weight, radius)
+    terms = ChoiceTerms.of(problem, goal, visited_xy, config, known_hits, bounds, known_cache)
+    known, penalty, way_on = terms.known, terms.penalty, terms.way_on
 
     sight = line_of_sight_point(problem, goal, usable, penalty)
     if sight is not None and (known is None or known.clear_to_goal(np.array([sight.xy]))[0]):
@@ -382,14 +369,6 @@ def choose_projected_point(problem: LocalProblem, goal_xy, visited_xy, config: G
 
     positions = np.vstack([problem.arcs[i].points for i in usable])
     owner = np.concatenate([np.full(len(problem.arcs[i].points), i) for i in usable])
-
-    def way_on(points):
-        to_goal = np.linalg.norm(goal - points, axis=1)
-        if known is not None:
-            detour = known.cost_to_goal(points)
-            if np.isfinite(detour).any():  # else the known obstacles seal the goal off: eq. 5
-                to_goal = np.minimum(detour, SEALED_COST_M)
-        return to_goal
 
     def eq5_terms(points):  # eq. 5's first term, and the visited penalty
         return np.linalg.norm(points - robot, axis=1) + penalty(points)
@@ -422,6 +401,74 @@ def choose_projected_point(problem: LocalProblem, goal_xy, visited_xy, config: G
         if closer is not None:
             return closer
     return ProjectedPoint((float(xy[0]), float(xy[1])), ProjectionMethod.GA, arc_index, value)
+
+
+def fitness_at(problem: LocalProblem, goal_xy, visited_xy, config: GAConfig, points,
+               known_hits=None, bounds=None,
+               known_cache: KnownGeometryCache | None = None) -> np.ndarray:
+    """
+    Return eq. 5's fitness [m] of any ``points`` (K, 2), as :func:`choose_projected_point` scores.
+
+    The same terms with the same arguments: the distance from the robot, the way on to the goal
+    (round the known geometry where ``known_hits`` is given) and the visited penalty. For a
+    point off the frontier, such as the q_p of a segment being driven, this is what going on
+    through it is worth against this scan's choice.
+    """
+    terms = ChoiceTerms.of(problem, np.asarray(goal_xy, dtype=float), visited_xy, config,
+                           known_hits, bounds, known_cache)
+    points = np.asarray(points, dtype=float).reshape(-1, 2)
+    return (np.linalg.norm(points - problem.robot_xy, axis=1) + terms.way_on(points)
+            + terms.penalty(points))
+
+
+@dataclass(frozen=True)
+class ChoiceTerms:
+    """
+    The terms of the q_p choice on one scan but its distance from the robot.
+
+    ``known`` is the known geometry looked at (None: the paper's purely local choice, the way on
+    the straight distance); the visited points exclude where the robot stands.
+    """
+
+    goal: np.ndarray  # (2,) [m]
+    known: KnownGeometry | None
+    visited_xy: np.ndarray  # (V, 2) [m]
+    visited_weight_m: float
+    visited_radius_m: float
+
+    @classmethod
+    def of(cls, problem: LocalProblem, goal: np.ndarray, visited_xy, config: GAConfig,
+           known_hits=None, bounds=None,
+           known_cache: KnownGeometryCache | None = None) -> ChoiceTerms:
+        """Return the terms for the arguments of :func:`choose_projected_point`."""
+        robot = problem.robot_xy
+        # Where the robot stands now is not "already visited": only earlier points count.
+        visited_xy = np.asarray(visited_xy, dtype=float).reshape(-1, 2)
+        visited_xy = visited_xy[np.linalg.norm(visited_xy - robot, axis=1)
+                                > problem.grid.resolution]
+        known = None
+        if known_hits is not None:
+            known = (known_cache or KnownGeometryCache()).get(
+                np.vstack([np.asarray(known_hits, float).reshape(-1, 2), problem.hits]), goal,
+                np.vstack([robot[None, :], visited_xy]), problem.robot_radius_m,
+                likely_hits=wall_continuations(problem), bounds=bounds)
+        return cls(goal, known, visited_xy,
+                   config.visited_weight if known is None else config.visited_weight_known,
+                   config.visited_radius_m or problem.usable_radius_m)
+
+    def penalty(self, points) -> np.ndarray:
+        """Return the visited penalty [m] of ``points`` (K, 2) (:func:`visited_penalty`)."""
+        return visited_penalty(points, self.visited_xy, self.visited_weight_m,
+                               self.visited_radius_m)
+
+    def way_on(self, points) -> np.ndarray:
+        """Return the way on [m] from ``points`` (K, 2) to the goal: round the known, or direct."""
+        to_goal = np.linalg.norm(self.goal - points, axis=1)
+        if self.known is not None:
+            detour = self.known.cost_to_goal(points)
+            if np.isfinite(detour).any():  # else the known obstacles seal the goal off: eq. 5
+                to_goal = np.minimum(detour, SEALED_COST_M)
+        return to_goal
 
 
 def approach_point(problem: LocalProblem, known: KnownGeometry, penalty,
