@@ -122,10 +122,13 @@ def test_first_attempt_reaches_the_two_walls_goal_without_collision(rig, spin_un
     assert np.linalg.norm(path[-1] - world.goal) <= 0.1
     assert length == pytest.approx(end.path_length_m, rel=1e-9)
     assert length <= 1.35 * TWO_WALLS_SHORTEST_M  # 1.214 (as test_navigator's physics run)
-    # One local field published per field solved, and every q_p published at the end.
+    # One local field published per field solved, and every q_p published at the end: one per
+    # field but those of plans on the receding horizon that kept the segment (a few).
     assert len(watcher.fields) == end.local_fields
     points = [p for p in watcher.points if conv.seconds_from_stamp(p.header.stamp) == end.stamp_s]
-    assert len(conv.points_from_pose_array(points[-1])) >= end.local_fields
+    published = conv.points_from_pose_array(points[-1])
+    assert published == pytest.approx(planner.navigator.projected_points)
+    assert 0.8 * end.local_fields <= len(published) <= end.local_fields
     # Exactly one cmd_vel per scan the simulator published (its lockstep depends on it): the
     # last scan may still be on its way.
     assert planner.simulator.scans_published - planner.cmd_count in (0, 1)
