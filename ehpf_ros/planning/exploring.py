@@ -248,12 +248,12 @@ class Explorer:
             if plan.status is not PlanStatus.SEGMENT:
                 return Decision(Outcome.KEEP, plan, **said)
             kept = self.projected[-1]
-            switch = turn_between(xy, kept, plan.projected.xy) > HORIZON_SWITCH_RAD
-            saves_m = self.horizon_saving(view, goal, visited, plan, kept) if switch else 0.0
-            if switch and saves_m <= self.horizon_keep_m:
-                logs.append(('debug', f'{why}: q_p kept; the new one, another way, saves '
-                             f'{saves_m:.2f} m of eq. 5 (at most {self.horizon_keep_m:g} m)'))
-                return Decision(Outcome.KEEP, plan, plans=tuple(plans), logs=tuple(logs))
+            if turn_between(xy, kept, plan.projected.xy) > HORIZON_SWITCH_RAD:  # another way
+                saves_m = self.horizon_saving(view, goal, visited, plan, kept)
+                if saves_m <= self.horizon_keep_m:
+                    logs.append(('debug', f'{why}: q_p kept; the new one, another way, saves '
+                                 f'{saves_m:.2f} m of eq. 5 (at most {self.horizon_keep_m:g} m)'))
+                    return Decision(Outcome.KEEP, plan, plans=tuple(plans), logs=tuple(logs))
         if plan.status is not PlanStatus.SEGMENT:
             if turn_first:
                 self.turns += 1

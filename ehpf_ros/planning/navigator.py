@@ -95,7 +95,7 @@ class NavigatorConfig:
     # q_p, as in the paper.
     replan_horizon: float = HORIZON
     # [m] of eq. 5 a plan on that horizon must save over driving on to the segment's q_p before
-    # it replaces the segment (Explorer.horizon_saving)
+    # it switches to another way (Explorer.horizon_saving)
     replan_horizon_keep_m: float = HORIZON_KEEP_M
     # A new segment starting more than this off the heading [rad] is turned to on the spot
     # first (None: pure pursuit alone); see Navigator._align_with_segment.

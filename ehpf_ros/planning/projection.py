@@ -359,7 +359,7 @@ def choose_projected_point(problem: LocalProblem, goal_xy, visited_xy, config: G
                               float(np.linalg.norm(goal - robot)))
     usable = [i for i in range(len(problem.arcs)) if i not in set(excluded_arcs)]
     terms = ChoiceTerms.of(problem, goal, visited_xy, config, known_hits, bounds, known_cache)
-    known, penalty, way_on = terms.known, terms.penalty, terms.way_on
+    known, penalty, way_on, eq5_terms = terms.known, terms.penalty, terms.way_on, terms.leg
 
     sight = line_of_sight_point(problem, goal, usable, penalty)
     if sight is not None and (known is None or known.clear_to_goal(np.array([sight.xy]))[0]):
@@ -369,9 +369,6 @@ def choose_projected_point(problem: LocalProblem, goal_xy, visited_xy, config: G
 
     positions = np.vstack([problem.arcs[i].points for i in usable])
     owner = np.concatenate([np.full(len(problem.arcs[i].points), i) for i in usable])
-
-    def eq5_terms(points):  # eq. 5's first term, and the visited penalty
-        return np.linalg.norm(points - robot, axis=1) + penalty(points)
 
     max_gap = PIECE_GAP_CELLS * problem.grid.resolution
     to_goal = way_on(positions)
@@ -417,19 +414,19 @@ def fitness_at(problem: LocalProblem, goal_xy, visited_xy, config: GAConfig, poi
     terms = ChoiceTerms.of(problem, np.asarray(goal_xy, dtype=float), visited_xy, config,
                            known_hits, bounds, known_cache)
     points = np.asarray(points, dtype=float).reshape(-1, 2)
-    return (np.linalg.norm(points - problem.robot_xy, axis=1) + terms.way_on(points)
-            + terms.penalty(points))
+    return terms.leg(points) + terms.way_on(points)
 
 
 @dataclass(frozen=True)
 class ChoiceTerms:
     """
-    The terms of the q_p choice on one scan but its distance from the robot.
+    The terms of eq. 5 on one scan, as the choice of q_p scores a candidate.
 
     ``known`` is the known geometry looked at (None: the paper's purely local choice, the way on
     the straight distance); the visited points exclude where the robot stands.
     """
 
+    robot_xy: np.ndarray  # (2,) [m]
     goal: np.ndarray  # (2,) [m]
     known: KnownGeometry | None
     visited_xy: np.ndarray  # (V, 2) [m]
@@ -452,9 +449,13 @@ class ChoiceTerms:
                 np.vstack([np.asarray(known_hits, float).reshape(-1, 2), problem.hits]), goal,
                 np.vstack([robot[None, :], visited_xy]), problem.robot_radius_m,
                 likely_hits=wall_continuations(problem), bounds=bounds)
-        return cls(goal, known, visited_xy,
+        return cls(robot, goal, known, visited_xy,
                    config.visited_weight if known is None else config.visited_weight_known,
                    config.visited_radius_m or problem.usable_radius_m)
+
+    def leg(self, points) -> np.ndarray:
+        """Return eq. 5's first term, the distance from the robot, and the visited penalty [m]."""
+        return np.linalg.norm(points - self.robot_xy, axis=1) + self.penalty(points)
 
     def penalty(self, points) -> np.ndarray:
         """Return the visited penalty [m] of ``points`` (K, 2) (:func:`visited_penalty`)."""
