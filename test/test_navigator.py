@@ -113,9 +113,10 @@ def test_two_walls_first_attempts_from_perturbed_starts_all_stay_within_1_5():
     ratios = np.array(ratios)
     print(f'two_walls perturbed starts: {len(ratios)} attempts, ratio min {ratios.min():.3f} '
           f'median {np.median(ratios):.3f} max {ratios.max():.3f}')
-    # Here min 1.223, median 1.263, max 1.384; 1.198, 1.245 and 1.333 without the receding
+    # Here min 1.223, median 1.262, max 1.362; 1.198, 1.245 and 1.333 without the receding
     # horizon, whose plans every half metre (a third of this short range) meet the tie more
-    # often (max 1.458 where they switched ways for any saving, replan_horizon_keep_m 0). Over
+    # often (max 1.458 where they switched ways for any saving, replan_switch_margin_m 0; 1.384
+    # where the margin held on the horizon only, not on reaching q_p). Over
     # the suite's families it shortens attempt 1 (README).
     assert ratios.max() <= 1.5  # the target
 
@@ -504,8 +505,8 @@ def test_a_plan_on_the_horizon_switches_ways_only_where_it_saves_the_margin():
     ranges = cast_rays(np.array(pose[:2]), pose[2] + angles, wall, sensor.range_m)
     visited = np.array([[5.0, 2.0]])
 
-    def plan_on_horizon(kept_xy, keep_m=NavigatorConfig().replan_horizon_keep_m):
-        explorer = Explorer(robot, PlannerConfig(), 0.05, 100, horizon_keep_m=keep_m)
+    def plan_on_horizon(kept_xy, keep_m=NavigatorConfig().replan_switch_margin_m):
+        explorer = Explorer(robot, PlannerConfig(), 0.05, 100, switch_margin_m=keep_m)
         explorer.projected, explorer.visited = [np.array(kept_xy)], list(visited)
         view = ScanView(pose, angles, ranges, clean_ranges(ranges, 0.0, sensor.range_m), 0.0,
                         robot, PlannerConfig(), known_hits=np.zeros((0, 2)))
@@ -521,12 +522,46 @@ def test_a_plan_on_the_horizon_switches_ways_only_where_it_saves_the_margin():
     q_p = explorer.plan(view, pose, goal, 'test').plan.projected.xy
     mirror = (2.0 * pose[0] - q_p[0], q_p[1])
     outcome, saving = plan_on_horizon(mirror)
-    assert abs(saving) < NavigatorConfig().replan_horizon_keep_m and outcome is Outcome.KEEP
+    assert abs(saving) < NavigatorConfig().replan_switch_margin_m and outcome is Outcome.KEEP
     back = (mirror[0], visited[0, 1])
     outcome, saving = plan_on_horizon(back)
     assert saving > 0.5 and outcome is Outcome.SEGMENT
     assert plan_on_horizon(back, keep_m=saving + 0.1)[0] is Outcome.KEEP
     assert plan_on_horizon((q_p[0], visited[0, 1]), keep_m=10.0)[0] is Outcome.SEGMENT
+
+
+def test_on_reaching_q_p_a_detour_turns_back_only_where_it_saves_the_margin():
+    """
+    On reaching q_p, a detour behind the way just driven is taken only for a saving.
+
+    A wall ahead between the robot and the goal, its left end in view, its right end not. The
+    segment just driven ran to the right, ending here: the q_p round the left end turns back,
+    and is kept where it saves more than the margin over the best q_p ahead (towards the right
+    end; here it saves about 1.4 m), but not with a larger margin. Driven to the left, the left
+    end is ahead: kept for any margin.
+    """
+    sensor = load_world('two_walls').sensor
+    robot = RobotModel(0.2, sensor, (0.0, 0.0, 10.0, 10.0), 0.1, (5.0, 8.0))
+    wall = WallGeometry.of(np.array([[4.4, 4.0, 6.8, 4.0]]), 0.05)  # its left end in view
+    angles = np.arange(sensor.beams) * sensor.fov_rad / sensor.beams
+    pose, goal = (5.2, 3.0, math.pi / 2), np.array(robot.goal)
+    ranges = cast_rays(np.array(pose[:2]), pose[2] + angles, wall, sensor.range_m)
+
+    def plan_on_reaching(planned_from, keep_m=NavigatorConfig().replan_switch_margin_m):
+        explorer = Explorer(robot, PlannerConfig(), 0.05, 100, switch_margin_m=keep_m)
+        explorer.projected, explorer.visited = [np.array(pose[:2])], [np.array(planned_from)]
+        view = ScanView(pose, angles, ranges, clean_ranges(ranges, 0.0, sensor.range_m), 0.0,
+                        robot, PlannerConfig(), known_hits=np.zeros((0, 2)))
+        decision = explorer.plan(view, pose, goal, 'test', reached=True)
+        assert decision.outcome is Outcome.SEGMENT
+        return decision.plan.projected.xy[0], len(decision.plans)
+
+    x, plans = plan_on_reaching((4.2, 3.0))  # driven to the right: left is behind
+    assert x < pose[0] and plans == 1  # it saves more than the margin: taken
+    x, plans = plan_on_reaching((4.2, 3.0), keep_m=10.0)
+    assert x > pose[0] and plans == 2  # planned again ahead, towards the right end
+    x, plans = plan_on_reaching((6.2, 3.0), keep_m=10.0)  # driven to the left: left is ahead
+    assert x < pose[0] and plans == 1
 
 
 def wall_hits(x0, x1, y=5.0):

@@ -7,7 +7,7 @@ from ehpf_ros.learning.routes import Mode
 from ehpf_ros.nodes.parameters import MOUNT_SETTINGS, Setting
 from ehpf_ros.nodes.pose_buffer import MAX_EXTRAPOLATION_S
 from ehpf_ros.planning.control import ControllerConfig
-from ehpf_ros.planning.exploring import DEARER_M, HORIZON, HORIZON_KEEP_M
+from ehpf_ros.planning.exploring import DEARER_M, HORIZON, SWITCH_MARGIN_M
 from ehpf_ros.planning.local_planner import PlannerConfig
 from ehpf_ros.planning.navigator import (EXPLORE_BUDGET, GOAL_TOLERANCE_M, MAX_BETS,
                                          NavigatorConfig, PROGRESS_TIMEOUT_S)
@@ -56,11 +56,13 @@ SETTINGS = {
                               'with more than as much left (a receding horizon); 0 drives '
                               'each segment to its q_p, as the paper does [fraction]', 0.0,
                               1.0),
-    'replan_horizon_keep_m': Setting(HORIZON_KEEP_M, 'a plan on that horizon that switches '
-                                     'to another way (its q_p more than 90 degrees off the '
-                                     'segment\'s) is taken only where it is shorter by this '
-                                     '(eq. 5) than going on through the segment\'s q_p [m]',
-                                     0.0, 10.0),
+    'replan_switch_margin_m': Setting(SWITCH_MARGIN_M, 'a plan that switches to another way '
+                                      'is taken only where it is shorter by this (eq. 5): on '
+                                      'that horizon (its q_p more than 90 degrees off the '
+                                      'segment\'s) than going on through the segment\'s q_p, '
+                                      'on reaching q_p (a detour more than 90 degrees off the '
+                                      'segment just driven) than the best q_p ahead [m]',
+                                      0.0, 10.0),
     'wall_margin_m': Setting(WALL_MARGIN_M, 'clearance kept from sensed walls beyond the robot '
                              'radius by every local field segment [m]', 0.0, 0.5),
     'hard_margin_m': Setting(HARD_MARGIN_M, 'clearance beyond the robot radius below which '
@@ -119,7 +121,7 @@ def navigator_config(value: dict) -> NavigatorConfig:
         attempts=value['attempts'], goal_tolerance_m=value['goal_tolerance_m'],
         progress_timeout_s=value['progress_timeout_s'], route_mode=mode,
         replan_dearer_m=value['replan_dearer_m'], replan_horizon=value['replan_horizon'],
-        replan_horizon_keep_m=value['replan_horizon_keep_m'],
+        replan_switch_margin_m=value['replan_switch_margin_m'],
         hard_margin_m=value['hard_margin_m'], check_margin_m=value['check_margin_m'],
         explore_budget=value['explore_budget'], max_bets=value['max_bets'])
 

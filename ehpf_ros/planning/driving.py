@@ -19,7 +19,7 @@ import numpy as np
 
 from ehpf_ros.planning.checks import goal_enclosed
 from ehpf_ros.planning.control import ControllerConfig
-from ehpf_ros.planning.exploring import HORIZON_DRIVEN, Outcome
+from ehpf_ros.planning.exploring import HORIZON_DRIVEN, Outcome, Q_P_REACHED
 from ehpf_ros.planning.looking import alignment_bearing, facing, turn_command
 from ehpf_ros.planning.progress import SegmentTracker
 from ehpf_ros.planning.scan_view import ScanView
@@ -86,7 +86,7 @@ class Driver:
         if why == 'stuck':
             self._say_stuck()
             nav.report(step, stamp_s)
-        if why == 'q_p reached' and self._look_along_the_way_on(step, pose, view):
+        if why == Q_P_REACHED and self._look_along_the_way_on(step, pose, view):
             return
         if why is not None:
             if goal_enclosed(nav.sensed, xy, goal, nav.robot.radius_m,
@@ -200,7 +200,8 @@ class Driver:
         """Solve a local field for a new segment (the explorer's); False if the robot stands."""
         nav = self.nav
         xy = np.array(pose[:2])
-        decision = nav.explorer.plan(view, pose, nav.goal, why, horizon=why == HORIZON_DRIVEN)
+        decision = nav.explorer.plan(view, pose, nav.goal, why, horizon=why == HORIZON_DRIVEN,
+                                     reached=why == Q_P_REACHED)
         step.plans.extend(decision.plans)
         step.logs.extend(decision.logs)
         step.times = decision.plan.times

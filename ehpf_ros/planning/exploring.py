@@ -12,12 +12,14 @@ once ``replan_horizon`` of the sensor range has been driven along a segment with
 much left (a receding horizon,
 :meth:`ehpf_ros.planning.progress.SegmentTracker.horizon_driven`; a plan there that switches to
 another way, more than :data:`HORIZON_SWITCH_RAD` off the direction to the segment's q_p, is
-taken only if it saves more than ``replan_horizon_keep_m``), the scan's local problem
+taken only if it saves more than ``replan_switch_margin_m``), the scan's local problem
 is built, q_p chosen and the local field (eq. 3) solved for the segment
 (:func:`ehpf_ros.planning.local_planner.plan_on_problem`). q_p is chosen with the returns of
 every scan so far (:attr:`ehpf_ros.learning.sensed_map.SensedMap.returns`) and the outer walls,
-so that the way round what has already been seen counts. On reaching q_p a narrow sensor first
-turns towards the way on round what is known
+so that the way round what has already been seen counts. On reaching q_p, a detour back the
+way the segment came (more than :data:`HORIZON_SWITCH_RAD` off it) is taken only if it saves
+the same margin over the best q_p ahead, and a narrow sensor first turns towards the way on
+round what is known
 (:func:`ehpf_ros.planning.local_planner.way_on_yaw`).
 
 The wall margin is a cost, not a wall. Where the plan at the wall margin is a detour (q_p not by
@@ -61,17 +63,21 @@ DEARER_M = 1.0
 # the way bends towards the wall's end as more of the wall comes into view, as continuous
 # replanning does. Tuned on the backslide suite's families (not on one world).
 HORIZON = 0.33
-# [m] of eq. 5 a plan on the receding horizon must save over driving on through the segment's
-# q_p before it switches to another way (default of NavigatorConfig.replan_horizon_keep_m).
-# Where two ways round a wall cost about the same, the estimate of each swings by tens of
+# [m] of eq. 5 a plan must save before it switches to another way (default of
+# NavigatorConfig.replan_switch_margin_m): on the receding horizon, over driving on through the
+# segment's q_p; on reaching q_p, a detour back the way the segment came over the best q_p
+# ahead. Where two ways round a wall cost about the same, the estimate of each swings by tens of
 # centimetres from scan to scan, and taking whichever is ahead turned the robot to and fro; the
-# margin keeps it on the way it chose. Tuned on the backslide suite's families.
-HORIZON_KEEP_M = 0.25
+# margin keeps it on the way it chose. Tuned on the backslide suite's families: 0.5 m on the
+# horizon held far_door_r18_fov360_53 to a way that was worse by more (attempt 1 1.22 -> 1.65)
+# and put the suite's mean over 1.25; the turns back on reaching q_p saved 0.02-0.05 m.
+SWITCH_MARGIN_M = 0.25
 # [rad] a plan on the horizon whose q_p lies more than this off the direction to the segment's
 # is a switch to another way (round the other end of a wall), which the margin above applies
 # to; closer, it bends the way it is on, and is taken for any saving.
 HORIZON_SWITCH_RAD = math.pi / 2.0
 HORIZON_DRIVEN = 'a receding horizon driven'  # the reason replan_reason gives for it
+Q_P_REACHED = 'q_p reached'  # the reason replan_reason gives on reaching q_p
 
 
 class Outcome(enum.Enum):
@@ -100,12 +106,12 @@ class Explorer:
     """One attempt's exploration: its q_p, the places it planned from, dead ends, the returns."""
 
     def __init__(self, robot: RobotModel, planner: PlannerConfig, hard_margin_m: float,
-                 max_local_fields: int, horizon_keep_m: float = HORIZON_KEEP_M):
+                 max_local_fields: int, switch_margin_m: float = SWITCH_MARGIN_M):
         self.robot = robot
         self.planner = planner
         self.hard_margin_m = hard_margin_m
         self.max_local_fields = max_local_fields
-        self.horizon_keep_m = horizon_keep_m
+        self.switch_margin_m = switch_margin_m
         self.projected: list[np.ndarray] = []  # q_p in the order they were set
         self.visited: list[np.ndarray] = []  # where each segment was planned from
         self.dead_ends: list[np.ndarray] = []  # q_p that led nowhere
@@ -133,7 +139,7 @@ class Explorer:
         # The segment to the goal ends with the attempt (goal_tolerance_m), not with a new field.
         if not tracker.to_goal and \
                 np.linalg.norm(tracker.segment[-1] - xy) <= waypoint_tolerance_m:
-            return 'q_p reached'
+            return Q_P_REACHED
         if view.blocks(tracker.remaining(xy)):
             return 'a newly seen obstacle blocks the segment'
         if replan_in_view and not tracker.to_goal and self.goal_in_view(view, goal):
@@ -196,13 +202,15 @@ class Explorer:
                           self.robot.radius_m, self.robot.bounds)
 
     def plan(self, view: ScanView, pose, goal: np.ndarray, why: str,
-             horizon: bool = False) -> Decision:
+             horizon: bool = False, reached: bool = False) -> Decision:
         """
         Solve a local field for a new segment, and decide what it leads to.
 
         ``horizon``: the plan is on the receding horizon, with a segment being driven. Where it
         finds no way on that segment is kept (KEEP), not turned from; its fields do not count
-        towards the local fields after which the attempt is given up.
+        towards the local fields after which the attempt is given up. ``reached``: the plan is
+        on reaching the segment's q_p; a detour that turns back is taken only where it saves the
+        margin (:meth:`_plan_on_ahead`).
         """
         plans: list[LocalPlan] = []
         logs: list[tuple[str, str]] = []
@@ -240,6 +248,15 @@ class Explorer:
                 logs.append(('info', f'a narrow way, at the hard margin {self.hard_margin_m:g} '
                              f'm (the wall margin {self.planner.wall_margin_m:g} m leaves no '
                              'way on, or a longer one)'))
+        if reached and plan.status is PlanStatus.SEGMENT:
+            ahead = self._plan_on_ahead(view, goal, visited, plan, excluded)
+            if ahead is not None:
+                ahead, saves_m = ahead
+                logs.append(('debug', f'{why}: the q_p that turned back, another way, saved '
+                             f'{saves_m:.2f} m of eq. 5 (at most {self.switch_margin_m:g} m): '
+                             'on ahead instead'))
+                plans.append(ahead)
+                plan = ahead
         solved = sum(p.has_field for p in plans)
         self.local_fields += solved
         said = {'plans': tuple(plans), 'logs': tuple(logs)}
@@ -250,9 +267,9 @@ class Explorer:
             kept = self.projected[-1]
             if turn_between(xy, kept, plan.projected.xy) > HORIZON_SWITCH_RAD:  # another way
                 saves_m = self.horizon_saving(view, goal, visited, plan, kept)
-                if saves_m <= self.horizon_keep_m:
+                if saves_m <= self.switch_margin_m:
                     logs.append(('debug', f'{why}: q_p kept; the new one, another way, saves '
-                                 f'{saves_m:.2f} m of eq. 5 (at most {self.horizon_keep_m:g} m)'))
+                                 f'{saves_m:.2f} m of eq. 5 (at most {self.switch_margin_m:g} m)'))
                     return Decision(Outcome.KEEP, plan, plans=tuple(plans), logs=tuple(logs))
         if plan.status is not PlanStatus.SEGMENT:
             if turn_first:
@@ -292,6 +309,39 @@ class Explorer:
                                np.vstack([plan.projected.xy, kept_xy]),
                                view.known_hits, self.robot.bounds, self.known_cache)
         return float(kept - new)
+
+    def _plan_on_ahead(self, view: ScanView, goal: np.ndarray, visited: np.ndarray,
+                       plan: LocalPlan, excluded) -> tuple[LocalPlan, float] | None:
+        """
+        Return a plan on ahead where ``plan``, on reaching q_p, turns back by a small saving.
+
+        The segment just driven ran from where it was planned to q_p. A detour (not to the goal
+        nor along the line of sight) whose q_p lies more than :data:`HORIZON_SWITCH_RAD` off that
+        direction switches to another way, as on the horizon: q_p is chosen again among the
+        frontier positions ahead (within that angle), and taken unless the one behind saves more
+        than the margin of eq. 5 (:meth:`horizon_saving`'s terms). Returns that plan and what
+        the one behind saves [m]; None: ``plan`` stands.
+        """
+        xy = view.robot_xy
+        if not self.projected or not self.visited or plan.projected.method in (
+                ProjectionMethod.GOAL, ProjectionMethod.LINE_OF_SIGHT):
+            return None
+        driven = self.projected[-1] - self.visited[-1]
+        if np.dot(plan.projected.xy - xy, driven) >= 0.0 or not np.any(driven):
+            return None
+        problem = view.problem
+        projected, projection_ms = project_on_problem(
+            problem, goal, visited, self.planner, excluded, view.known_hits, self.robot.bounds,
+            self.known_cache, ahead=driven)
+        if projected is None or not np.all(np.isfinite(projected.xy)):
+            return None
+        back, on = fitness_at(problem, goal, visited, self.planner.ga,
+                              np.vstack([plan.projected.xy, projected.xy]), view.known_hits,
+                              self.robot.bounds, self.known_cache)
+        if on - back > self.switch_margin_m:
+            return None
+        ahead = plan_to(problem, projected, self.planner, projection_ms=projection_ms)
+        return (ahead, float(on - back)) if ahead.status is PlanStatus.SEGMENT else None
 
     def _plan_narrow(self, view: ScanView, goal: np.ndarray, visited: np.ndarray,
                      plan: LocalPlan) -> LocalPlan | None:

@@ -206,13 +206,17 @@ def plan_on_problem(problem: LocalProblem, goal_xy, visited_xy=(),
 def project_on_problem(problem: LocalProblem, goal_xy, visited_xy=(),
                        config: PlannerConfig = PlannerConfig(), excluded_arcs=(),
                        known_hits=None, bounds=None,
-                       known_cache: KnownGeometryCache | None = None
+                       known_cache: KnownGeometryCache | None = None, ahead=None
                        ) -> tuple[ProjectedPoint | None, float]:
-    """Return the q_p of :func:`plan_on_problem` (None: no free arc) and what it cost [ms]."""
+    """
+    Return the q_p of :func:`plan_on_problem` (None: no free arc) and what it cost [ms].
+
+    ``ahead`` (2,): only frontier positions on its side of the robot are candidates.
+    """
     started = time.perf_counter()
     visited = np.asarray(visited_xy, dtype=float).reshape(-1, 2)
     projected = choose_projected_point(problem, goal_xy, visited, config.ga, excluded_arcs,
-                                       known_hits, bounds, known_cache)
+                                       known_hits, bounds, known_cache, ahead)
     return projected, (time.perf_counter() - started) * 1e3
 
 

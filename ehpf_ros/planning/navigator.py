@@ -48,7 +48,7 @@ from ehpf_ros.learning.sensed_map import SensedMap
 from ehpf_ros.planning.checks import goal_problem, read_scan, Refusal
 from ehpf_ros.planning.control import ControllerConfig
 from ehpf_ros.planning.driving import Driver
-from ehpf_ros.planning.exploring import DEARER_M, Explorer, HORIZON, HORIZON_KEEP_M
+from ehpf_ros.planning.exploring import DEARER_M, Explorer, HORIZON, SWITCH_MARGIN_M
 from ehpf_ros.planning.local_planner import LocalPlan, PlannerConfig, StageTimes
 from ehpf_ros.planning.progress import DrivenPath
 from ehpf_ros.planning.robot_model import RobotModel
@@ -94,9 +94,10 @@ class NavigatorConfig:
     # along a segment with more left (SegmentTracker.horizon_driven); 0: each segment to its
     # q_p, as in the paper.
     replan_horizon: float = HORIZON
-    # [m] of eq. 5 a plan on that horizon must save over driving on to the segment's q_p before
-    # it switches to another way (Explorer.horizon_saving)
-    replan_horizon_keep_m: float = HORIZON_KEEP_M
+    # [m] of eq. 5 a plan must save before it switches to another way: on that horizon over
+    # driving on to the segment's q_p (Explorer.horizon_saving), on reaching q_p over the best
+    # q_p ahead
+    replan_switch_margin_m: float = SWITCH_MARGIN_M
     # A new segment starting more than this off the heading [rad] is turned to on the spot
     # first (None: pure pursuit alone); see Navigator._align_with_segment.
     align_rad: float | None = ALIGN_RAD
@@ -155,7 +156,7 @@ class Navigator:
         self.path = DrivenPath()  # this attempt at its scans: points (N, 2), length_m
         self.explorer = Explorer(self.robot, self.config.planner, self.clearance.hard_margin_m,
                                  self.config.max_local_fields,
-                                 self.config.replan_horizon_keep_m)
+                                 self.config.replan_switch_margin_m)
         self.driver = Driver(self)
 
     def _start_following(self, route: np.ndarray | None):

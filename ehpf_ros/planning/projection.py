@@ -335,8 +335,8 @@ def line_of_sight_point(problem: LocalProblem, goal_xy, usable_arcs,
 
 def choose_projected_point(problem: LocalProblem, goal_xy, visited_xy, config: GAConfig,
                            excluded_arcs=(), known_hits=None, bounds=None,
-                           known_cache: KnownGeometryCache | None = None
-                           ) -> ProjectedPoint | None:
+                           known_cache: KnownGeometryCache | None = None,
+                           ahead=None) -> ProjectedPoint | None:
     """
     Return q_p for this scan, or None when no free arc is left (stuck, or the goal unreachable).
 
@@ -350,6 +350,7 @@ def choose_projected_point(problem: LocalProblem, goal_xy, visited_xy, config: G
     keeps the paper's purely local choice.
     ``bounds`` (xmin, ymin, xmax, ymax) [m] are the outer walls, known before any scan.
     ``known_cache`` shares the known geometry with another choice on the same scan.
+    ``ahead`` (2,): only positions on its side of the robot are candidates (None: all).
     """
     robot = problem.robot_xy
     goal = np.asarray(goal_xy, dtype=float)
@@ -370,6 +371,13 @@ def choose_projected_point(problem: LocalProblem, goal_xy, visited_xy, config: G
     positions = np.vstack([problem.arcs[i].points for i in usable])
     owner = np.concatenate([np.full(len(problem.arcs[i].points), i) for i in usable])
 
+    def is_ahead(points):
+        return np.ones(len(points), bool) if ahead is None else (points - robot) @ ahead >= 0.0
+
+    positions, owner = positions[is_ahead(positions)], owner[is_ahead(positions)]
+    if not len(positions):
+        return None
+
     max_gap = PIECE_GAP_CELLS * problem.grid.resolution
     to_goal = way_on(positions)
     quadrant = quadrant_of(robot, positions)
@@ -389,13 +397,13 @@ def choose_projected_point(problem: LocalProblem, goal_xy, visited_xy, config: G
         return eq5_terms(points) + obstacle_repulsion(points, arc.obstacle_ends,
                                                       config.obstacle_weight)
 
-    line = FrontierLine(arc.points, np.full(len(arc.points), arc_index), way_on(arc.points),
-                        max_gap)
+    points = arc.points[is_ahead(arc.points)]
+    line = FrontierLine(points, np.full(len(points), arc_index), way_on(points), max_gap)
     xy, value, _ = search_line(line, eq6_terms, problem, config, stream=4)
     if known is not None:
         closer = approach_point(problem, known, penalty,
                                 best[0] - APPROACH_GAIN * problem.usable_radius_m)
-        if closer is not None:
+        if closer is not None and is_ahead(np.array([closer.xy]))[0]:
             return closer
     return ProjectedPoint((float(xy[0]), float(xy[1])), ProjectionMethod.GA, arc_index, value)
 
