@@ -318,7 +318,7 @@ class Explorer:
         The segment just driven ran from where it was planned to q_p. A detour (not to the goal
         nor along the line of sight) whose q_p lies more than :data:`HORIZON_SWITCH_RAD` off that
         direction switches to another way, as on the horizon: q_p is chosen again among the
-        frontier positions ahead (within that angle), and taken unless the one behind saves more
+        frontier positions ahead (within 90 degrees), and taken unless the one behind saves more
         than the margin of eq. 5 (:meth:`horizon_saving`'s terms). Returns that plan and what
         the one behind saves [m]; None: ``plan`` stands.
         """
@@ -327,7 +327,7 @@ class Explorer:
                 ProjectionMethod.GOAL, ProjectionMethod.LINE_OF_SIGHT):
             return None
         driven = self.projected[-1] - self.visited[-1]
-        if np.dot(plan.projected.xy - xy, driven) >= 0.0 or not np.any(driven):
+        if turn_between(xy, xy + driven, plan.projected.xy) <= HORIZON_SWITCH_RAD:
             return None
         problem = view.problem
         projected, projection_ms = project_on_problem(

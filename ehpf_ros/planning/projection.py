@@ -374,7 +374,8 @@ def choose_projected_point(problem: LocalProblem, goal_xy, visited_xy, config: G
     def is_ahead(points):
         return np.ones(len(points), bool) if ahead is None else (points - robot) @ ahead >= 0.0
 
-    positions, owner = positions[is_ahead(positions)], owner[is_ahead(positions)]
+    keep = is_ahead(positions)
+    positions, owner = positions[keep], owner[keep]
     if not len(positions):
         return None
 
