@@ -302,6 +302,8 @@ class Explorer:
         """
         Return what [m] the plan's q_p saves over driving on through ``kept_xy``, the segment's.
 
+        (On reaching q_p, ``kept_xy`` is the best q_p ahead instead: :meth:`_plan_on_ahead`.)
+
         Both scored by eq. 5 with this scan's terms (:func:`fitness_at`): the distance from the
         robot, the way on round what is known, the visited penalty.
         """
@@ -319,7 +321,7 @@ class Explorer:
         nor along the line of sight) whose q_p lies more than :data:`HORIZON_SWITCH_RAD` off that
         direction switches to another way, as on the horizon: q_p is chosen again among the
         frontier positions ahead (within 90 degrees), and taken unless the one behind saves more
-        than the margin of eq. 5 (:meth:`horizon_saving`'s terms). Returns that plan and what
+        than the margin of eq. 5 (:meth:`horizon_saving`). Returns that plan and what
         the one behind saves [m]; None: ``plan`` stands.
         """
         xy = view.robot_xy
@@ -335,13 +337,11 @@ class Explorer:
             self.known_cache, ahead=driven)
         if projected is None or not np.all(np.isfinite(projected.xy)):
             return None
-        back, on = fitness_at(problem, goal, visited, self.planner.ga,
-                              np.vstack([plan.projected.xy, projected.xy]), view.known_hits,
-                              self.robot.bounds, self.known_cache)
-        if on - back > self.switch_margin_m:
+        saves_m = self.horizon_saving(view, goal, visited, plan, projected.xy)
+        if saves_m > self.switch_margin_m:
             return None
         ahead = plan_to(problem, projected, self.planner, projection_ms=projection_ms)
-        return (ahead, float(on - back)) if ahead.status is PlanStatus.SEGMENT else None
+        return (ahead, saves_m) if ahead.status is PlanStatus.SEGMENT else None
 
     def _plan_narrow(self, view: ScanView, goal: np.ndarray, visited: np.ndarray,
                      plan: LocalPlan) -> LocalPlan | None:
