@@ -256,6 +256,34 @@ def test_no_route_in_conservative_mode_on_an_unseen_map_raises():
 
 # --- property tests over random sensed maps ---------------------------------------------------
 
+@pytest.mark.parametrize('seed', range(3))
+def test_the_cost_model_forbids_exactly_the_samples_within_the_hard_margin(seed):
+    """Its shortcut through the cells' centre distances decides as the exact distance does."""
+    rng = np.random.default_rng(seed)
+    world = make_world([[3.0, 2.0, 3.0, 8.0], [5.0, 5.0, 8.5, 6.5], [6.0, 1.0, 7.0, 3.5]])
+    sensed = SensedMap.for_world(world)
+    hits = scan_along(world, sensed, np.array([[1.0, 1.0], [2.0, 8.5], [9.0, 9.0], [8.0, 1.0]]))
+    hard = 0.06
+    limit = RADIUS + hard
+    model = RouteCostModel(sensed, RADIUS, hard, Mode.EXPLORE, EvolutionSettings())
+    # Points about the limit from sensed returns, where a bound of the wrong size would err.
+    near = hits[rng.integers(len(hits), size=8000)]
+    bearing = rng.uniform(0.0, 2.0 * math.pi, size=len(near))
+    reach = limit + rng.uniform(-0.05, 0.05, size=len(near))
+    points = near + reach[:, None] * np.column_stack([np.cos(bearing), np.sin(bearing)])
+    points = np.vstack([points, rng.uniform(-0.5, 10.5, size=(2000, 2))])
+    _, feasible = model.segment_cost(points, points)
+    cells = sensed.grid.cell_of(points)
+    inside = sensed.grid.contains(cells)
+    distance = sensed.distance_at(points)
+    assert np.array_equal(feasible, inside & (distance > limit))
+    # Samples the cells' centres leave undecided (within half a diagonal of the limit) were
+    # tried, on both sides of it.
+    undecided = np.abs(distance - limit) < sensed.grid.resolution * math.sqrt(0.5)
+    assert np.count_nonzero(undecided & feasible) > 100
+    assert np.count_nonzero(undecided & ~feasible) > 100
+
+
 @pytest.mark.parametrize('seed', range(6))
 def test_routes_on_random_sensed_maps_never_cross_a_sensed_obstacle(seed):
     rng = np.random.default_rng(seed)

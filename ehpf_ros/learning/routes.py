@@ -29,6 +29,7 @@ INFEASIBLE_COST = 1.0e3  # added to the cost of a route that crosses a forbidden
 INFEASIBLE_COST_PER_M = 1.0e2  # [1/m] and this per metre of it, so the GA can climb out
 MIN_CLEARANCE_M = CHECK_MARGIN_M  # [m] robot edge to sensed obstacle every route keeps
 ENDPOINT_ESCAPE_M = 0.15  # [m] around start and goal only contact is forbidden (to leave a wall)
+ROUNDING_M = 1e-9  # [m] beyond the floating-point error of a distance on the map
 CUMULATIVE_SLACK = 1e-9  # relative slack when a shortcut is compared with the path it replaces
 
 
@@ -226,6 +227,9 @@ class RouteCostModel:
         self.unknown = unknown
         self.price = 1.0 + self.unknown_price * unknown + settings.near_cost_per_m * near
         self._distance = sensed_map.distance_function()
+        self._centre_distance = sensed_map.obstacle_distance()
+        # Half a cell's diagonal [m], widened by far more than the rounding of the distances.
+        self._half_diagonal = self.grid.resolution * math.sqrt(0.5) + ROUNDING_M
 
     def _lookup(self, points: np.ndarray):
         """
@@ -239,7 +243,13 @@ class RouteCostModel:
         inside = self.grid.contains(cells)
         rows = np.where(inside, cells[:, 0], 0)
         cols = np.where(inside, cells[:, 1], 0)
-        close = self._distance(points) <= self._limit[rows, cols]
+        # The distance to the nearest obstacle changes by at most the way from the cell's centre
+        # (half its diagonal): only samples that bound leaves undecided are measured.
+        limit = self._limit[rows, cols]
+        centre = self._centre_distance[rows, cols]
+        close = centre + self._half_diagonal < limit
+        unsure = ~close & (centre - self._half_diagonal <= limit)
+        close[unsure] = self._distance(points[unsure]) <= limit[unsure]
         return (close | self._unknown_forbidden[rows, cols] | ~inside,
                 self.unknown[rows, cols] & inside, self.price[rows, cols])
 
