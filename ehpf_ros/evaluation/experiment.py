@@ -4,15 +4,15 @@ The ``experiment`` command: the paper's experiment through the real nodes, then 
 ``experiment --world NAME_OR_PATH --attempts N --out DIR [--seed S] [--mode explore|conservative]
 [--max-attempt-sim-s T] [--max-attempt-wall-s W] [--bag] [--quiet]``
 
-One process, one private rclpy Context, one SingleThreadedExecutor: the simulator (lockstep, so
-that the run is a pure function of the seeds and not of the machine's load), the planner, the
-optimiser (its memory file in DIR, removed at the start so that every run starts from scratch)
-and the recorder, all in a namespace of their own (``/clock`` too is remapped into it). It spins
-until every attempt has ended, an attempt ends unreachable, or an attempt exceeds its simulated
-or wall-time bound; then it adds the global harmonic field path and the shortest path for the
-disk, writes DIR/results.json and DIR/report.png, prints the table and exits 0 if and only if
-every attempt reached the goal. With ``--bag`` a bag recorder node (nodes/bag_recorder.py)
-writes the run's topics into the MCAP rosbag2 folder DIR/bag.
+One process, one private rclpy Context, one executor (:func:`run_executor`): the simulator
+(lockstep, so that the run is a pure function of the seeds and not of the machine's load), the
+planner, the optimiser (its memory file in DIR, removed at the start so that every run starts
+from scratch) and the recorder, all in a namespace of their own (``/clock`` too is remapped into
+it). It spins until every attempt has ended, an attempt ends unreachable, or an attempt exceeds
+its simulated or wall-time bound; then it adds the global harmonic field path and the shortest
+path for the disk, writes DIR/results.json and DIR/report.png, prints the table and exits 0 if
+and only if every attempt reached the goal. With ``--bag`` a bag recorder node
+(nodes/bag_recorder.py) writes the run's topics into the MCAP rosbag2 folder DIR/bag.
 """
 
 from __future__ import annotations
@@ -220,6 +220,23 @@ def catch_up_bag(executor, simulator, bag):
     bag.close()
 
 
+def run_executor(context):
+    """
+    Return the executor of a run: rclpy's EventsExecutor where it has one, else single-threaded.
+
+    rclpy has the EventsExecutor from Jazzy's 7.1.4 on (``rclpy.experimental``). It dispatches
+    each message as it comes instead of rebuilding a wait set of every node's entities on every
+    turn, which took a third of a run. In lockstep the executor does not change a run: 20 runs
+    of the backslide suite (10 worlds, both modes, 3 attempts) gave the same rows with both.
+    """
+    try:
+        from rclpy.experimental import EventsExecutor
+    except ImportError:
+        from rclpy.executors import SingleThreadedExecutor
+        return SingleThreadedExecutor(context=context)
+    return EventsExecutor(context=context)
+
+
 def run_experiment(config: ExperimentConfig) -> ExperimentRun:
     """
     Run the nodes on the world, write results.json and report.png, return the outcome.
@@ -239,7 +256,6 @@ def run_experiment(config: ExperimentConfig) -> ExperimentRun:
 
     import rclpy
     from rclpy.context import Context
-    from rclpy.executors import SingleThreadedExecutor
 
     from ehpf_ros.nodes.optimiser import Optimiser
     from ehpf_ros.nodes.planner import Planner
@@ -253,7 +269,7 @@ def run_experiment(config: ExperimentConfig) -> ExperimentRun:
     rclpy.init(args=ros_args + ['--log-level', 'warn'] * config.quiet, context=context)
     start_wall_s = time.monotonic()
     nodes = []
-    executor = SingleThreadedExecutor(context=context)
+    executor = run_executor(context)
     try:
         common = {'context': context, 'namespace': namespace}
         recorder = Recorder(**common)
