@@ -9,11 +9,15 @@ with ``--attempts`` three ways, each into a folder of its own under ``--out``:
 * as the ``campaign`` command in a subprocess, interrupted (SIGTERM) once half of its runs are
   done, then resumed in this process on a local cluster.
 
-It prints both wall times and their ratio (target at most TARGET_RATIO), whether the rows of
-the campaign and of the resumed campaign equal those of the runs one by one (all but the wall
-times), and how many runs the resumed campaign skipped::
+The first two are timed side by side: the worlds are cut into ``--blocks`` blocks, and each
+block runs one by one and as a campaign (a local cluster of its own, started and closed within
+its time), in turn first and second, so that a machine whose speed drifts in the meantime (these
+are shared) weighs on both totals alike. It prints both wall times and their ratio (target at
+most TARGET_RATIO), each block's, whether the rows of the campaign and of the resumed campaign
+equal those of the runs one by one (all but the wall times), and how many runs the resumed
+campaign skipped::
 
-    .venv/bin/python bench/campaign_bench.py [--n 100] [--modes explore,conservative]
+    .venv/bin/python bench/campaign_bench.py [--n 100] [--blocks 5] [--modes explore,conservative]
         [--attempts 3] [--workers N] [--seed 0] [--out DIR]
 """
 
@@ -54,6 +58,44 @@ def timed(tasks, out, runner):
     return result, time.monotonic() - started
 
 
+def world_blocks(tasks, blocks: int) -> list[list[int]]:
+    """Return the task positions cut into ``blocks`` runs of whole worlds (all their modes)."""
+    worlds = list(dict.fromkeys(task.world for task in tasks))
+    cut = [worlds[k * len(worlds) // blocks:(k + 1) * len(worlds) // blocks]
+           for k in range(blocks)]
+    return [[i for i, task in enumerate(tasks) if task.world in chosen]
+            for chosen in cut if chosen]
+
+
+def side_by_side(args, out: Path):
+    """
+    Run every block one by one and as a campaign, alternating which goes first.
+
+    Return (sequential, campaign, blocks): both full passes (read back from their folders once
+    every block ran) and per block its (runs, sequential [s], campaign [s]).
+    """
+    sequential_tasks = tasks_for(args, out / 'sequential')
+    campaign_tasks = tasks_for(args, out / 'campaign')
+    timings = []
+    for number, block in enumerate(world_blocks(sequential_tasks, args.blocks)):
+        passes = {
+            'sequential': lambda: timed([sequential_tasks[i] for i in block],
+                                        out / 'sequential', campaign.run_here())[1],
+            'campaign': lambda: timed([campaign_tasks[i] for i in block], out / 'campaign',
+                                      campaign.run_on_dask(workers=args.workers))[1]}
+        order = ('sequential', 'campaign') if number % 2 == 0 else ('campaign', 'sequential')
+        seconds = {name: passes[name]() for name in order}
+        timings.append((len(block), seconds['sequential'], seconds['campaign']))
+        print(f'campaign_bench: block {number + 1}: {len(block)} runs, {order[0]} first: '
+              f'sequential {seconds["sequential"]:.1f} s, campaign {seconds["campaign"]:.1f} s, '
+              f'ratio {seconds["campaign"] / seconds["sequential"]:.3f}', flush=True)
+    # Every run is done: these only read the rows back and write each pass's table and figure.
+    sequential = campaign.run_campaign(sequential_tasks, out / 'sequential', campaign.run_here())
+    parallel = campaign.run_campaign(campaign_tasks, out / 'campaign',
+                                     campaign.run_on_dask(workers=args.workers))
+    return sequential, parallel, timings
+
+
 def interrupt_halfway(args, out: Path) -> tuple[int, int]:
     """Start the campaign command, SIGTERM it once half its runs are done; return (code, done)."""
     tasks = tasks_for(args, out)
@@ -79,6 +121,8 @@ def parse_arguments(argv):
     """Return the command line's options, checked."""
     parser = argparse.ArgumentParser(description=__doc__.split('\n\n')[0].strip())
     parser.add_argument('--n', type=int, default=100, help='worlds (default 100)')
+    parser.add_argument('--blocks', type=int, default=5,
+                        help='blocks of worlds timed side by side (default 5)')
     parser.add_argument('--modes', default=','.join(MODES), help='comma-separated modes')
     parser.add_argument('--attempts', type=int, default=3, help='attempts per run')
     parser.add_argument('--workers', type=int, default=os.cpu_count(),
@@ -87,8 +131,9 @@ def parse_arguments(argv):
     parser.add_argument('--out', type=Path, default=None, help='folder (default: a temp dir)')
     args = parser.parse_args(argv)
     args.modes = tuple(m for m in args.modes.split(',') if m)
-    if args.n < 1 or args.attempts < 1 or args.workers < 1:
-        parser.error('--n, --attempts and --workers must be at least 1')
+    if min(args.n, args.blocks, args.attempts, args.workers) < 1:
+        parser.error('--n, --blocks, --attempts and --workers must be at least 1')
+    args.blocks = min(args.blocks, args.n)
     return args
 
 
@@ -99,15 +144,14 @@ def main(argv=None) -> int:
     runs = args.n * len(args.modes)
     print(f'campaign_bench: {args.n} worlds x {len(args.modes)} modes x {args.attempts} '
           f'attempts = {runs} runs, {args.workers} workers, out {out}', flush=True)
-    sequential, sequential_s = timed(tasks_for(args, out / 'sequential'), out / 'sequential',
-                                     campaign.run_here())
-    print(f'campaign_bench: sequential (one by one in this process): {sequential_s:.1f} s',
-          flush=True)
-    parallel, parallel_s = timed(tasks_for(args, out / 'campaign'), out / 'campaign',
-                                 campaign.run_on_dask(workers=args.workers))
+    sequential, parallel, timings = side_by_side(args, out)
+    sequential_s = sum(block[1] for block in timings)
+    parallel_s = sum(block[2] for block in timings)
     reference = without_timing(sequential.rows)
     same = without_timing(parallel.rows) == reference
-    print(f'campaign_bench: campaign (local cluster of {args.workers}): {parallel_s:.1f} s')
+    print(f'campaign_bench: sequential (one by one in this process): {sequential_s:.1f} s')
+    print(f'campaign_bench: campaign (local clusters of {args.workers}, one per block): '
+          f'{parallel_s:.1f} s')
     print(f'campaign_bench: ratio {parallel_s / sequential_s:.3f} (target <= {TARGET_RATIO})')
     print(f'campaign_bench: rows identical: {"yes" if same else "NO"} '
           f'({len(parallel.rows)} rows; failed {sequential.failed} / {parallel.failed})')
