@@ -17,13 +17,19 @@ most TARGET_RATIO), each block's, whether the rows of the campaign and of the re
 equal those of the runs one by one (all but the wall times), and how many runs the resumed
 campaign skipped::
 
-    .venv/bin/python bench/campaign_bench.py [--n 100] [--blocks 5] [--modes explore,conservative]
-        [--attempts 3] [--workers N] [--seed 0] [--out DIR]
+    .venv/bin/python bench/campaign_bench.py [--n 100] [--blocks 5] [--max-blocks K]
+        [--modes explore,conservative] [--attempts 3] [--workers N] [--seed 0] [--out DIR]
+
+With ``--max-blocks K`` it times at most K blocks not timed yet and stops; the same command
+into the same ``--out`` times the next ones (the blocks timed are kept in TIMINGS_FILE), and the
+one that times the last block goes on to the interrupted campaign and the figures.
 """
 
 import argparse
+import json
 import os
 from pathlib import Path
+import shutil
 import signal
 import subprocess
 import sys
@@ -37,6 +43,7 @@ from ehpf_ros.evaluation.experiment import MODES
 TARGET_RATIO = 0.6  # campaign wall time over the sequential total, on this machine's cores
 POLL_S = 1.0  # [s] between looks at the interrupted campaign's folders
 INTERRUPT_GRACE_S = 120.0  # [s] an interrupted campaign may take to close its cluster
+TIMINGS_FILE = 'block_timings.json'  # in --out: the blocks timed so far, and for what settings
 
 
 def campaign_argv(args, out: Path) -> list[str]:
@@ -67,28 +74,70 @@ def world_blocks(tasks, blocks: int) -> list[list[int]]:
             for chosen in cut if chosen]
 
 
+def settings_of(args) -> dict:
+    """Return what a folder's block timings hold for: a rerun must ask for the same."""
+    return {'n': args.n, 'blocks': args.blocks, 'modes': list(args.modes),
+            'attempts': args.attempts, 'workers': args.workers, 'seed': args.seed}
+
+
+def read_timings(args, out: Path) -> dict:
+    """Return the block timings kept in ``out`` by an earlier run of the same settings."""
+    path = out / TIMINGS_FILE
+    if not path.exists():
+        return {}
+    kept = json.loads(path.read_text())
+    if kept.get('settings') != settings_of(args):
+        sys.exit(f'campaign_bench: {path} holds timings of {kept.get("settings")}, not of '
+                 f'{settings_of(args)}: use another --out')
+    return {int(k): v for k, v in kept['blocks'].items()}
+
+
+def fresh(tasks):
+    """Remove what an interrupted block left of these runs: its time is taken from nothing."""
+    for task in tasks:
+        shutil.rmtree(task.out_dir, ignore_errors=True)
+
+
 def side_by_side(args, out: Path):
     """
     Run every block one by one and as a campaign, alternating which goes first.
 
-    Return (sequential, campaign, blocks): both full passes (read back from their folders once
-    every block ran) and per block its (runs, sequential [s], campaign [s]).
+    A block's times are kept in ``out``/TIMINGS_FILE as soon as both its passes ended, so that
+    a rerun into the same folder (after ``--max-blocks``, or an interruption) times only the
+    blocks left. Return (sequential, campaign, timings), both passes read back from their
+    folders once every block ran (None before), and per block timed its runs, sequential and
+    campaign wall times [s].
     """
     sequential_tasks = tasks_for(args, out / 'sequential')
     campaign_tasks = tasks_for(args, out / 'campaign')
-    timings = []
-    for number, block in enumerate(world_blocks(sequential_tasks, args.blocks)):
+    timings = read_timings(args, out)
+    blocks = world_blocks(sequential_tasks, args.blocks)
+    started = 0
+    for number, block in enumerate(blocks):
+        if number in timings:
+            continue
+        if args.max_blocks is not None and started == args.max_blocks:
+            break
+        started += 1
+        chosen = ([sequential_tasks[i] for i in block], [campaign_tasks[i] for i in block])
+        fresh(chosen[0] + chosen[1])
         passes = {
-            'sequential': lambda: timed([sequential_tasks[i] for i in block],
-                                        out / 'sequential', campaign.run_here())[1],
-            'campaign': lambda: timed([campaign_tasks[i] for i in block], out / 'campaign',
+            'sequential': lambda: timed(chosen[0], out / 'sequential', campaign.run_here())[1],
+            'campaign': lambda: timed(chosen[1], out / 'campaign',
                                       campaign.run_on_dask(workers=args.workers))[1]}
         order = ('sequential', 'campaign') if number % 2 == 0 else ('campaign', 'sequential')
         seconds = {name: passes[name]() for name in order}
-        timings.append((len(block), seconds['sequential'], seconds['campaign']))
-        print(f'campaign_bench: block {number + 1}: {len(block)} runs, {order[0]} first: '
-              f'sequential {seconds["sequential"]:.1f} s, campaign {seconds["campaign"]:.1f} s, '
-              f'ratio {seconds["campaign"] / seconds["sequential"]:.3f}', flush=True)
+        timings[number] = {'runs': len(block), 'first': order[0], **seconds}
+        (out / TIMINGS_FILE).write_text(json.dumps(
+            {'settings': settings_of(args), 'blocks': timings}, indent=1) + '\n')
+    for number in sorted(timings):
+        block = timings[number]
+        print(f'campaign_bench: block {number + 1} of {len(blocks)}: {block["runs"]} runs, '
+              f'{block["first"]} first: sequential {block["sequential"]:.1f} s, campaign '
+              f'{block["campaign"]:.1f} s, ratio {block["campaign"] / block["sequential"]:.3f}',
+              flush=True)
+    if len(timings) < len(blocks):
+        return None, None, timings
     # Every run is done: these only read the rows back and write each pass's table and figure.
     sequential = campaign.run_campaign(sequential_tasks, out / 'sequential', campaign.run_here())
     parallel = campaign.run_campaign(campaign_tasks, out / 'campaign',
@@ -128,11 +177,16 @@ def parse_arguments(argv):
     parser.add_argument('--workers', type=int, default=os.cpu_count(),
                         help='local cluster processes (default: one per core)')
     parser.add_argument('--seed', type=int, default=0, help='world and experiment seed')
+    parser.add_argument('--max-blocks', type=int, default=None,
+                        help='time at most this many blocks not timed yet, then stop (a rerun '
+                        'into the same --out goes on)')
     parser.add_argument('--out', type=Path, default=None, help='folder (default: a temp dir)')
     args = parser.parse_args(argv)
     args.modes = tuple(m for m in args.modes.split(',') if m)
     if min(args.n, args.blocks, args.attempts, args.workers) < 1:
         parser.error('--n, --blocks, --attempts and --workers must be at least 1')
+    if args.max_blocks is not None and args.max_blocks < 1:
+        parser.error('--max-blocks must be at least 1')
     args.blocks = min(args.blocks, args.n)
     return args
 
@@ -145,8 +199,12 @@ def main(argv=None) -> int:
     print(f'campaign_bench: {args.n} worlds x {len(args.modes)} modes x {args.attempts} '
           f'attempts = {runs} runs, {args.workers} workers, out {out}', flush=True)
     sequential, parallel, timings = side_by_side(args, out)
-    sequential_s = sum(block[1] for block in timings)
-    parallel_s = sum(block[2] for block in timings)
+    if sequential is None:
+        print(f'campaign_bench: {len(timings)} of {args.blocks} blocks timed; the same command '
+              'times the rest')
+        return 0
+    sequential_s = sum(block['sequential'] for block in timings.values())
+    parallel_s = sum(block['campaign'] for block in timings.values())
     reference = without_timing(sequential.rows)
     same = without_timing(parallel.rows) == reference
     print(f'campaign_bench: sequential (one by one in this process): {sequential_s:.1f} s')
@@ -155,6 +213,7 @@ def main(argv=None) -> int:
     print(f'campaign_bench: ratio {parallel_s / sequential_s:.3f} (target <= {TARGET_RATIO})')
     print(f'campaign_bench: rows identical: {"yes" if same else "NO"} '
           f'({len(parallel.rows)} rows; failed {sequential.failed} / {parallel.failed})')
+    fresh(tasks_for(args, out / 'resumed'))  # the interruption cuts a campaign from nothing
     code, done = interrupt_halfway(args, out / 'resumed')
     resumed, resumed_s = timed(tasks_for(args, out / 'resumed'), out / 'resumed',
                                campaign.run_on_dask(workers=args.workers))
