@@ -13,7 +13,9 @@ The first two are timed side by side: the worlds are cut into ``--blocks`` block
 block runs one by one and as a campaign (a local cluster of its own, started and closed within
 its time), in turn first and second, so that a machine whose speed drifts in the meantime (these
 are shared) weighs on both totals alike. It prints both wall times and their ratio (target at
-most TARGET_RATIO), each block's, whether the rows of the campaign and of the resumed campaign
+most TARGET_RATIO), each block's with the share of CPU time the hypervisor stole meanwhile
+(Linux ``/proc/stat``: on a virtual machine whose host is busy, two cores busy do not get twice
+the CPU of one), whether the rows of the campaign and of the resumed campaign
 equal those of the runs one by one (all but the wall times), and how many runs the resumed
 campaign skipped::
 
@@ -44,6 +46,7 @@ TARGET_RATIO = 0.6  # campaign wall time over the sequential total, on this mach
 POLL_S = 1.0  # [s] between looks at the interrupted campaign's folders
 INTERRUPT_GRACE_S = 120.0  # [s] an interrupted campaign may take to close its cluster
 TIMINGS_FILE = 'block_timings.json'  # in --out: the blocks timed so far, and for what settings
+STAT_FILE = Path('/proc/stat')  # Linux: CPU ticks per state since boot, steal the 8th
 
 
 def campaign_argv(args, out: Path) -> list[str]:
@@ -58,11 +61,27 @@ def tasks_for(args, out: Path):
     return campaign.parse_arguments(campaign_argv(args, out))[1]
 
 
+def cpu_ticks() -> tuple[int, int] | None:
+    """Return the CPU ticks stolen by the hypervisor and all ticks since boot; None off Linux."""
+    try:
+        fields = STAT_FILE.read_text().split('\n', 1)[0].split()
+    except OSError:
+        return None
+    # cpu user nice system idle iowait irq softirq steal ...: summed over the cores.
+    ticks = [int(value) for value in fields[1:9]]
+    return ticks[7], sum(ticks)
+
+
 def timed(tasks, out, runner):
-    """Run a campaign pass; return it and its wall time [s]."""
+    """Run a campaign pass; return it, its wall time [s] and the CPU share stolen meanwhile."""
+    before = cpu_ticks()
     started = time.monotonic()
     result = campaign.run_campaign(tasks, out, runner)
-    return result, time.monotonic() - started
+    seconds = time.monotonic() - started
+    after = cpu_ticks()
+    stolen = None if before is None or after is None or after[1] == before[1] else \
+        (after[0] - before[0]) / (after[1] - before[1])
+    return result, seconds, stolen
 
 
 def world_blocks(tasks, blocks: int) -> list[list[int]]:
@@ -90,6 +109,13 @@ def read_timings(args, out: Path) -> dict:
         sys.exit(f'campaign_bench: {path} holds timings of {kept.get("settings")}, not of '
                  f'{settings_of(args)}: use another --out')
     return {int(k): v for k, v in kept['blocks'].items()}
+
+
+def stolen_text(block: dict) -> str:
+    """Return what the hypervisor took of the CPU during a block's passes, where it was read."""
+    shares = [(name, block.get(f'{name}_stolen')) for name in ('sequential', 'campaign')]
+    known = [f'{name} {share:.0%}' for name, share in shares if share is not None]
+    return f' (CPU stolen by the hypervisor: {", ".join(known)})' if known else ''
 
 
 def fresh(tasks):
@@ -122,20 +148,22 @@ def side_by_side(args, out: Path):
         chosen = ([sequential_tasks[i] for i in block], [campaign_tasks[i] for i in block])
         fresh(chosen[0] + chosen[1])
         passes = {
-            'sequential': lambda: timed(chosen[0], out / 'sequential', campaign.run_here())[1],
+            'sequential': lambda: timed(chosen[0], out / 'sequential', campaign.run_here())[1:],
             'campaign': lambda: timed(chosen[1], out / 'campaign',
-                                      campaign.run_on_dask(workers=args.workers))[1]}
+                                      campaign.run_on_dask(workers=args.workers))[1:]}
         order = ('sequential', 'campaign') if number % 2 == 0 else ('campaign', 'sequential')
-        seconds = {name: passes[name]() for name in order}
-        timings[number] = {'runs': len(block), 'first': order[0], **seconds}
+        measured = {name: passes[name]() for name in order}
+        timings[number] = {'runs': len(block), 'first': order[0],
+                           **{name: measured[name][0] for name in order},
+                           **{f'{name}_stolen': measured[name][1] for name in order}}
         (out / TIMINGS_FILE).write_text(json.dumps(
             {'settings': settings_of(args), 'blocks': timings}, indent=1) + '\n')
     for number in sorted(timings):
         block = timings[number]
         print(f'campaign_bench: block {number + 1} of {len(blocks)}: {block["runs"]} runs, '
               f'{block["first"]} first: sequential {block["sequential"]:.1f} s, campaign '
-              f'{block["campaign"]:.1f} s, ratio {block["campaign"] / block["sequential"]:.3f}',
-              flush=True)
+              f'{block["campaign"]:.1f} s, ratio {block["campaign"] / block["sequential"]:.3f}'
+              f'{stolen_text(block)}', flush=True)
     if len(timings) < len(blocks):
         return None, None, timings
     # Every run is done: these only read the rows back and write each pass's table and figure.
@@ -215,8 +243,8 @@ def main(argv=None) -> int:
           f'({len(parallel.rows)} rows; failed {sequential.failed} / {parallel.failed})')
     fresh(tasks_for(args, out / 'resumed'))  # the interruption cuts a campaign from nothing
     code, done = interrupt_halfway(args, out / 'resumed')
-    resumed, resumed_s = timed(tasks_for(args, out / 'resumed'), out / 'resumed',
-                               campaign.run_on_dask(workers=args.workers))
+    resumed, resumed_s, _ = timed(tasks_for(args, out / 'resumed'), out / 'resumed',
+                                  campaign.run_on_dask(workers=args.workers))
     same_resumed = without_timing(resumed.rows) == reference
     print(f'campaign_bench: interrupted with {done} of {runs} runs finished (exit {code}); '
           f'resumed in {resumed_s:.1f} s: {resumed.skipped} skipped, {resumed.ran} run; rows '
