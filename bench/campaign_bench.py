@@ -15,9 +15,11 @@ its time), in turn first and second, so that a machine whose speed drifts in the
 are shared) weighs on both totals alike. It prints both wall times and their ratio (target at
 most TARGET_RATIO), each block's with the share of CPU time the hypervisor stole meanwhile
 (Linux ``/proc/stat``: on a virtual machine whose host is busy, two cores busy do not get twice
-the CPU of one), whether the rows of the campaign and of the resumed campaign
-equal those of the runs one by one (all but the wall times), and how many runs the resumed
-campaign skipped::
+the CPU of one) and the machine's floor: the same ratio for copies of a CPU-bound Python loop,
+one per worker against one alone, taken before the block and after it (what no scheduling can
+beat where the cores share caches or a clock that boosts one busy core higher), whether the
+rows of the campaign and of the resumed campaign equal those of the runs one by one (all but
+the wall times), and how many runs the resumed campaign skipped::
 
     .venv/bin/python bench/campaign_bench.py [--n 100] [--blocks 5] [--max-blocks K]
         [--modes explore,conservative] [--attempts 3] [--workers N] [--seed 0] [--out DIR]
@@ -29,6 +31,7 @@ one that times the last block goes on to the interrupted campaign and the figure
 
 import argparse
 import json
+import multiprocessing
 import os
 from pathlib import Path
 import shutil
@@ -47,6 +50,8 @@ POLL_S = 1.0  # [s] between looks at the interrupted campaign's folders
 INTERRUPT_GRACE_S = 120.0  # [s] an interrupted campaign may take to close its cluster
 TIMINGS_FILE = 'block_timings.json'  # in --out: the blocks timed so far, and for what settings
 STAT_FILE = Path('/proc/stat')  # Linux: CPU ticks per state since boot, steal the 8th
+CONTROL_LOOPS = 10_000_000  # iterations of the control loop (about 1 s of one core)
+CONTROL_ROUNDS = 3  # control loops alone and together, before a block and after it
 
 
 def campaign_argv(args, out: Path) -> list[str]:
@@ -111,11 +116,46 @@ def read_timings(args, out: Path) -> dict:
     return {int(k): v for k, v in kept['blocks'].items()}
 
 
+def spin(loops: int) -> int:
+    """Burn CPU in pure Python, as a run does: the control workload of :func:`pairing_ratio`."""
+    total = 0
+    for i in range(loops):
+        total += i * i % 7
+    return total
+
+
+def pairing_ratio(workers: int, rounds: int = CONTROL_ROUNDS) -> float:
+    """
+    Return the wall time of ``workers`` copies of a CPU-bound loop at once over ``workers`` x one.
+
+    What this machine gives that many processes now: the ratio no campaign of that many workers
+    can beat however well it schedules (1 / workers on as many idle cores of their own; more
+    where the cores share caches, a clock that boosts fewer busy cores, or a busy host).
+    """
+    context = multiprocessing.get_context('spawn')
+    alone = together = 0.0
+    with context.Pool(workers) as pool:
+        pool.map(spin, [1000] * workers)  # every worker started
+        for _ in range(rounds):
+            started = time.monotonic()
+            pool.apply(spin, (CONTROL_LOOPS,))
+            alone += time.monotonic() - started
+            started = time.monotonic()
+            pool.map(spin, [CONTROL_LOOPS] * workers, chunksize=1)
+            together += time.monotonic() - started
+    return together / (workers * alone)
+
+
 def stolen_text(block: dict) -> str:
     """Return what the hypervisor took of the CPU during a block's passes, where it was read."""
     shares = [(name, block.get(f'{name}_stolen')) for name in ('sequential', 'campaign')]
     known = [f'{name} {share:.0%}' for name, share in shares if share is not None]
     return f' (CPU stolen by the hypervisor: {", ".join(known)})' if known else ''
+
+
+def floor_text(block: dict) -> str:
+    """Return the machine's pairing ratio about a block (:func:`pairing_ratio`), if measured."""
+    return f', machine floor {block["floor"]:.3f}' if 'floor' in block else ''
 
 
 def fresh(tasks):
@@ -152,8 +192,10 @@ def side_by_side(args, out: Path):
             'campaign': lambda: timed(chosen[1], out / 'campaign',
                                       campaign.run_on_dask(workers=args.workers))[1:]}
         order = ('sequential', 'campaign') if number % 2 == 0 else ('campaign', 'sequential')
+        floor_before = pairing_ratio(args.workers)
         measured = {name: passes[name]() for name in order}
-        timings[number] = {'runs': len(block), 'first': order[0],
+        floor = (floor_before + pairing_ratio(args.workers)) / 2.0
+        timings[number] = {'runs': len(block), 'first': order[0], 'floor': floor,
                            **{name: measured[name][0] for name in order},
                            **{f'{name}_stolen': measured[name][1] for name in order}}
         (out / TIMINGS_FILE).write_text(json.dumps(
@@ -163,7 +205,7 @@ def side_by_side(args, out: Path):
         print(f'campaign_bench: block {number + 1} of {len(blocks)}: {block["runs"]} runs, '
               f'{block["first"]} first: sequential {block["sequential"]:.1f} s, campaign '
               f'{block["campaign"]:.1f} s, ratio {block["campaign"] / block["sequential"]:.3f}'
-              f'{stolen_text(block)}', flush=True)
+              f'{floor_text(block)}{stolen_text(block)}', flush=True)
     if len(timings) < len(blocks):
         return None, None, timings
     # Every run is done: these only read the rows back and write each pass's table and figure.
