@@ -117,7 +117,7 @@ def read_timings(args, out: Path) -> dict:
 
 
 def spin(loops: int) -> int:
-    """Burn CPU in pure Python, as a run does: the control workload of :func:`pairing_ratio`."""
+    """Burn CPU in pure Python: the control workload of :func:`pairing_ratio`."""
     total = 0
     for i in range(loops):
         total += i * i % 7
@@ -128,9 +128,9 @@ def pairing_ratio(workers: int, rounds: int = CONTROL_ROUNDS) -> float:
     """
     Return the wall time of ``workers`` copies of a CPU-bound loop at once over ``workers`` x one.
 
-    What this machine gives that many processes now: the ratio no campaign of that many workers
-    can beat however well it schedules (1 / workers on as many idle cores of their own; more
-    where the cores share caches, a clock that boosts fewer busy cores, or a busy host).
+    What this machine's cores give that many processes of plain arithmetic now (1 / workers on
+    as many idle cores of their own; more where a clock boosts fewer busy cores, or the host is
+    busy). Runs that also contend for caches and memory slow each other more than this.
     """
     context = multiprocessing.get_context('spawn')
     alone = together = 0.0
