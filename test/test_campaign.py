@@ -182,3 +182,21 @@ def test_arguments_build_every_combination_and_refuse_what_cannot_run(tmp_path):
         with pytest.raises(SystemExit) as exit_info:
             campaign.parse_arguments(['--out', str(out), *argv])
         assert exit_info.value.code == 2, argv
+
+
+def test_the_local_cluster_workers_keep_glibc_trim_default_and_no_profiler():
+    """The local cluster drops Dask's 64 KiB glibc trim threshold and its stack sampler."""
+    import dask
+    from distributed import Client, LocalCluster
+
+    def worker_view():
+        import os
+        return (os.environ.get('MALLOC_TRIM_THRESHOLD_'), os.environ.get('OMP_NUM_THREADS'),
+                dask.config.get('distributed.worker.profile.enabled'))
+
+    assert 'MALLOC_TRIM_THRESHOLD_' in dask.config.get('distributed.nanny.pre-spawn-environ')
+    with dask.config.set(campaign.local_cluster_settings()), LocalCluster(
+            n_workers=1, threads_per_worker=1, processes=True, dashboard_address=None,
+            memory_limit=0) as cluster, Client(cluster) as client:
+        views = client.run(worker_view)
+    assert list(views.values()) == [(None, '1', False)]

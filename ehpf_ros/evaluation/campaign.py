@@ -207,13 +207,33 @@ def run_here(domain_ids=DOMAIN_IDS):
     return runner
 
 
+def local_cluster_settings() -> dict:
+    """
+    Return the Dask settings of the local cluster: spawned workers that run a run as fast as alone.
+
+    Dask's nanny starts its workers with glibc's ``MALLOC_TRIM_THRESHOLD_`` at 64 KiB, so that
+    every free of a scan's grid arrays gives the memory back and the next scan faults it in
+    again: two runs side by side each took about 1.13 times as long with it as without it. The
+    workers' statistical profiler walks the run's Python stack every 10 ms while holding the GIL.
+    Both go; Dask's other worker variables (one thread for OpenMP and BLAS) stay.
+    """
+    import dask
+    environ = dict(dask.config.get('distributed.nanny.pre-spawn-environ'))
+    environ.pop('MALLOC_TRIM_THRESHOLD_', None)
+    return {'distributed.worker.multiprocessing-method': 'spawn',
+            'distributed.scheduler.worker-saturation': 1.0,
+            'distributed.nanny.pre-spawn-environ': environ,
+            'distributed.worker.profile.enabled': False}
+
+
 def run_on_dask(scheduler: str | None = None, workers: int | None = None,
                 domain_ids=DOMAIN_IDS):
     """
     Return a runner on Dask: the cluster at ``scheduler``, else a local one of ``workers``.
 
     The local cluster's workers are spawned processes (rclpy and DDS do not survive a fork) of
-    one thread each, without a memory limit (a run's memory is bounded by its attempts).
+    one thread each, without a memory limit (a run's memory is bounded by its attempts), in
+    :func:`local_cluster_settings`. Workers of another cluster run what their own settings say.
     """
     @contextmanager
     def runner():
@@ -223,9 +243,7 @@ def run_on_dask(scheduler: str | None = None, workers: int | None = None,
             with Client(scheduler) as client:
                 yield lambda tasks: _completed(client, tasks, domain_ids)
             return
-        settings = {'distributed.worker.multiprocessing-method': 'spawn',
-                    'distributed.scheduler.worker-saturation': 1.0}
-        with dask.config.set(settings), LocalCluster(
+        with dask.config.set(local_cluster_settings()), LocalCluster(
                 n_workers=workers or os.cpu_count(), threads_per_worker=1, processes=True,
                 dashboard_address=None, memory_limit=0) as cluster, Client(cluster) as client:
             yield lambda tasks: _completed(client, tasks, domain_ids)
