@@ -33,7 +33,7 @@ def test_rviz_topics_are_relative_so_that_a_namespace_shows_them():
     """No topic name starts with '/', and the fixed frame is the world file's (map)."""
     config = yaml.safe_load((ROOT / 'config' / 'ehpf.rviz').read_text())
     topics = list(topic_values(config))
-    assert {'scan', 'walls', 'ehpf/evolved_path', 'goal_pose'} <= set(topics)
+    assert {'scan', 'walls', 'changing', 'ehpf/evolved_path', 'goal_pose'} <= set(topics)
     assert [t for t in topics if t.startswith('/')] == []
     assert config['Visualization Manager']['Global Options']['Fixed Frame'] == 'map'
 

@@ -472,3 +472,93 @@ def test_message_loss_drops_the_asked_share_from_a_seeded_stream():
     assert sum(lost) / len(lost) == pytest.approx(0.2, abs=0.015)
     assert [again.drop() for _ in range(10000)] == lost
     assert not any(MessageLoss(seed=7).drop() for _ in range(1000))
+
+
+# --- a changing world ----------------------------------------------------------------------
+
+def corridor_with(**changes):
+    """Return a 6 m x 3 m corridor (robot at (1, 1.5) facing +x) with the given change keys."""
+    return parse_world({
+        'name': 'corridor', 'bounds': [0.0, 0.0, 6.0, 3.0], 'wall_thickness': 2 * HALF,
+        'walls': [], 'robot': {'radius': 0.2}, 'start': [1.0, 1.5, 0.0], 'goal': [5.0, 1.5],
+        'sensor': {'range': 3.0, 'fov_deg': 360, 'beams': 360}, **changes})
+
+
+def ahead(physics, lidar):
+    """Return the range [m] of the beam straight ahead, changes included."""
+    ranges = lidar.scan(physics.pose, physics.changing_geometry())
+    return float(ranges[np.argmin(np.abs(lidar.angles))])
+
+
+def test_the_lidar_sees_a_door_only_while_it_is_shut():
+    """A door 2 m ahead, open 5 s of every 10: the beam ahead reads it, then nothing in range."""
+    world = corridor_with(doors=[{'wall': [3.0, 0.0, 3.0, 3.0], 'period': 10.0, 'open': 5.0}])
+    physics = PhysicsWorld(world, DT)
+    lidar = Lidar(world.sensor, physics.wall_geometry())
+    assert ahead(physics, lidar) == math.inf
+    physics.step(600)  # 6 s: shut
+    assert ahead(physics, lidar) == pytest.approx(2.0 - HALF)
+    physics.reset()  # a new attempt starts its doors' clock again: open
+    assert ahead(physics, lidar) == math.inf
+
+
+def test_an_attempt_wall_stands_from_its_attempt_on():
+    """Nothing ahead in attempt 1; from attempt 2 on a wall 2.5 m ahead."""
+    world = corridor_with(attempt_walls=[{'wall': [3.5, 0.0, 3.5, 3.0], 'from_attempt': 2}])
+    physics = PhysicsWorld(world, DT)
+    lidar = Lidar(world.sensor, physics.wall_geometry())
+    readings = [ahead(physics, lidar)]
+    for _ in range(2):
+        physics.reset()
+        readings.append(ahead(physics, lidar))
+    assert readings == [math.inf, pytest.approx(2.5 - HALF), pytest.approx(2.5 - HALF)]
+
+
+def test_a_static_world_scans_as_before():
+    """Without changes there is nothing extra to cast against, and the scan is the same."""
+    world = box_world()
+    physics = PhysicsWorld(world, DT)
+    assert physics.changing_capsules() is None and physics.changing_geometry() is None
+    lidar = Lidar(world.sensor, physics.wall_geometry())
+    assert np.array_equal(lidar.scan(physics.pose), lidar.scan(physics.pose, None))
+
+
+def test_a_disc_that_runs_into_the_standing_robot_is_struck_not_a_contact():
+    """The robot stands on the disc's loop: it is pushed, counted in struck, not in contacts."""
+    world = corridor_with(moving=[{'radius': 0.2, 'speed': 0.5,
+                                   'waypoints': [[1.0, 0.3], [1.0, 2.7], [0.5, 2.7]]}])
+    physics = PhysicsWorld(world, DT)
+    lidar = Lidar(world.sensor, physics.wall_geometry())
+    physics.step(150)  # the disc comes up from below at 0.5 m/s, 5 cm short of the robot
+    assert physics.struck == 0 and ahead(physics, lidar) == math.inf
+    physics.step(100)
+    assert physics.struck == 1 and physics.contacts == 0
+    assert physics.pose[1] > 1.5 + 0.1  # it was pushed up
+
+
+def test_driving_into_a_disc_is_the_robots_contact():
+    """A disc bouncing across the corridor ahead, and a robot that drives straight at it."""
+    world = corridor_with(moving=[{'radius': 0.3, 'start': [2.5, 1.5], 'velocity': [0.0, 0.0],
+                                   'box': [2.0, 1.0, 3.0, 2.0]}])
+    physics = PhysicsWorld(world, DT, FAST)
+    for _ in range(300):
+        physics.set_command(0.5, 0.0)
+        physics.step()
+    assert physics.contacts == 1 and physics.struck == 0
+    assert physics.pose[0] == pytest.approx(2.5 - 0.3 - 0.2, abs=0.01)  # stopped at the disc
+
+
+def test_a_door_does_not_shut_on_the_robot():
+    """The robot is in the doorway when its door should shut: it stays open until it left."""
+    world = corridor_with(doors=[{'wall': [1.5, 0.0, 1.5, 3.0], 'open_at': [[0.0, 1.0]]}])
+    physics = PhysicsWorld(world, DT, FAST)
+    for _ in range(110):  # 1.1 s at 0.5 m/s: the robot's centre is 5 cm past the door
+        physics.set_command(0.5, 0.0)
+        physics.step()
+    assert physics.changing_capsules()[0].shape == (0, 4)  # still open
+    for _ in range(100):  # by 1.5 s its disk has left the door's capsule
+        physics.set_command(0.5, 0.0)
+        physics.step()
+    segments, half_widths = physics.changing_capsules()
+    assert segments.tolist() == [[1.5, 0.0, 1.5, 3.0]] and half_widths.tolist() == [HALF]
+    assert physics.contacts == 0 and physics.pose[0] == pytest.approx(2.05, abs=0.02)

@@ -209,3 +209,17 @@ def test_failure_message_names_the_attempt_and_the_reason():
     assert 'attempt 2 of 3 did not reach the goal' in message
     assert 'no frontier left' in message and 'attempts 3..3 did not run' in message
     assert failure_message(outcomes[:1], 1) == ''
+
+
+def test_strikes_of_a_changing_world_are_kept_per_attempt_apart_from_contacts(two_walls):
+    """The struck counts pair with odom as the contact counts do; a static world has none."""
+    rec, end1, end2 = synthetic_recording(two_walls)
+    outcomes = [AttemptOutcome(1, True, EndReason.GOAL), AttemptOutcome(2, True, EndReason.GOAL)]
+    static = assemble_results(rec, two_walls, outcomes, [end1, end2], 0, 'explore', 1.0, 2.0)
+    assert all('struck' not in attempt for attempt in static['attempts'])
+    first = sum(stamp <= end1 for stamp, *_ in rec.odom)
+    rec.struck = [min(i // 10, 2) for i in range(first)] + [0] * (len(rec.odom) - first - 1) + [1]
+    results = assemble_results(rec, two_walls, outcomes, [end1, end2], 0, 'explore', 1.0, 2.0)
+    assert validate_results(results) == []
+    assert [a['struck'] for a in results['attempts']] == [2, 1]
+    assert [a['collisions'] for a in results['attempts']] == [0, 0]

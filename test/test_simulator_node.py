@@ -431,3 +431,39 @@ def test_estimated_odometry_is_the_truth_without_faults_and_drifts_with_them(
         executor.shutdown()
         for node in nodes:
             node.destroy_node()
+
+
+CHANGING_CORRIDOR = """name: changing_corridor
+bounds: [0.0, 0.0, 6.0, 3.0]
+wall_thickness: 0.1
+walls: []
+robot: {radius: 0.2}
+start: [1.0, 1.5, 0.0]
+goal: [5.0, 1.5]
+sensor: {range: 3.0, fov_deg: 360, beams: 360}
+doors:
+  - {wall: [3.0, 0.0, 3.0, 3.0], open_at: [[0.0, 1.0]]}
+moving:
+  - {radius: 0.2, speed: 0.5, waypoints: [[1.0, 0.3], [1.0, 2.7], [0.5, 2.7]]}
+"""
+
+
+def test_a_changing_world_is_scanned_drawn_and_its_strikes_counted(rig, spin_until, tmp_path):
+    """A door that shuts at 1 s and a disc that runs into the standing robot at about 1.6 s."""
+    world_file = tmp_path / 'changing.yaml'
+    world_file.write_text(CHANGING_CORRIDOR)
+    simulator, probe, executor = rig(answer=forward(0.0), world=str(world_file), lockstep=True)
+    changing, struck = [], []
+    probe.create_subscription(MarkerArray, 'changing', changing.append, 100)
+    probe.create_subscription(UInt32, 'struck', struck.append, LATCHED)
+    assert spin_until(executor, lambda: probe.has_scans(25) and len(changing) >= 25, WAIT_S)
+    ahead = [float(scan.ranges[len(scan.ranges) // 2]) for scan in probe.scans]
+    stamps = probe.scan_times()
+    assert all(r == math.inf for r, t in zip(ahead, stamps) if t < 1.0)
+    assert all(r == pytest.approx(1.95) for r, t in zip(ahead, stamps) if 1.0 <= t <= 1.5)
+    first, shut = changing[0].markers, changing[15].markers
+    assert first[0].action == first[0].DELETEALL
+    assert [m.type for m in first[1:]] == [first[0].SPHERE_LIST]  # the disc only
+    assert {m.type for m in shut[1:]} == {shut[0].LINE_LIST, shut[0].SPHERE_LIST}
+    assert conv.count_from_message(struck[-1]) >= 1
+    assert conv.count_from_message(probe.collisions[-1]) == 0

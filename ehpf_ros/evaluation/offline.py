@@ -58,7 +58,7 @@ def drive_attempt(planner, physics: PhysicsWorld, lidar: Lidar, max_s: float,
     began, contacts = physics.time_s, physics.contacts
     while physics.time_s - began < max_s:
         pose = physics.pose
-        ranges = lidar.scan(pose)
+        ranges = lidar.scan(pose, physics.changing_geometry())
         if on_scan is not None:
             on_scan(pose, ranges)
         started = time.perf_counter()

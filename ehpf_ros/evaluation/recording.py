@@ -67,6 +67,7 @@ class Recording:
 
     odom: list = field(default_factory=list)  # (stamp [s], x [m], y [m], yaw [rad])
     collisions: list = field(default_factory=list)  # contact counts, one per scan instant
+    struck: list = field(default_factory=list)  # in a changing world, as collisions
     statuses: list = field(default_factory=list)  # (PlannerStatus, wall arrival [s])
     projected_points: list = field(default_factory=list)  # (stamp [s], (N, 2) points)
     local_paths: list = field(default_factory=list)  # (stamp [s], (N, 2) points)
@@ -374,6 +375,9 @@ def attempt_records(recording: Recording, world: World, outcomes: list[AttemptOu
             'wall_time_s': round(wall_end - wall_begin, 3),
             'end': outcome.reason if not outcome.detail
             else f'{outcome.reason} ({outcome.detail})'}
+        if recording.struck:
+            record['struck'] = attempt_collisions(recording.odom, recording.struck, k,
+                                                  end_stamps)
         segments = distinct_segments(recording.local_paths, k, end_stamps)
         if segments:
             record['segments'] = [_json_points(s) for s in segments]

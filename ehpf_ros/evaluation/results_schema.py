@@ -12,6 +12,7 @@ figure and may be absent; lengths in metres, times in seconds unless the key say
                     "path_length_m"*: 13.9, "min_clearance_m"*: 0.11, "local_fields"*: 9,
                     "projected_points"*: [[x, y], ...], "path"*: [[x, y], ...],
                     "sim_time_s"*: 41.0, "wall_time_s"*: 6.2,
+                    "struck": 0,        # a changing world: times a disc ran into it standing
                     "segments": [[[x, y], ...], ...],        # local segments of this attempt
                     "sensed_regions": [[[x, y], ...], ...],  # one polygon per scan
                     "route": [[x, y], ...]}],                # the evolved route it followed
@@ -38,6 +39,7 @@ ATTEMPT_SCHEMA = {'attempt': 'int', 'reached_goal': 'bool', 'collisions': 'int',
                   'wall_time_s': 'number'}
 GLOBAL_SCHEMA = {'path_length_m': 'number?', 'min_clearance_m': 'number?', 'solve_ms': 'number',
                  'path': 'points'}
+OPTIONAL_ATTEMPT_SCHEMA = {'struck': 'int'}
 OPTIONAL_TOP_SCHEMA = {'mode': 'str', 'shortest_path': 'points', 'straight_line_m': 'number',
                        'scans_published': 'int'}
 
@@ -58,6 +60,7 @@ def validate_results(results) -> list[str]:
                 problems.append(f'{where}: expected a mapping, got {type(attempt).__name__}')
                 continue
             problems += _check_mapping(where, attempt, ATTEMPT_SCHEMA, required=True)
+            problems += _check_mapping(where, attempt, OPTIONAL_ATTEMPT_SCHEMA, required=False)
             if attempt.get('attempt') != i + 1 and _is_kind(attempt.get('attempt'), 'int'):
                 problems.append(f'{where}.attempt: expected {i + 1}, got {attempt["attempt"]}')
     if isinstance(results.get('global_hpf'), dict):

@@ -59,6 +59,7 @@ import yaml
 from ehpf_ros.evaluation.shortest_path import NoPathError, shortest_path
 from ehpf_ros.evaluation.world_layouts import (DECIMALS, DRAWERS, GAP_MARGIN_M, POSE_MARGIN_M,
                                                Redraw, ROBOT_RADIUS_M, SIZE_M, WALL_THICKNESS_M)
+from ehpf_ros.world.changes import changes_to_dict
 from ehpf_ros.world.model import parse_world, World, WorldError
 
 KINDS = ('clutter', 'trap', 'gaps', 'rooms')  # the classic kinds, evaluation_suite's mix
@@ -191,7 +192,7 @@ def world_to_dict(world: World) -> dict:
         data['circles'] = [list(circle) for circle in world.circles]
     if world.map_file:
         data['map'] = str(Path(world.map_file).resolve())
-    return data
+    return {**data, **changes_to_dict(world.changes)}
 
 
 def write_world(world: World, path: str | Path) -> Path:

@@ -201,8 +201,13 @@ def flag_message(value: bool) -> Bool:
     return Bool(data=bool(value))
 
 
+WALL_GREY = (0.3, 0.3, 0.3)  # RGB of the walls that never change
+CHANGING_ORANGE = (1.0, 0.5, 0.0)  # RGB of what moves or changes
+
+
 def wall_markers(segments: np.ndarray, widths_m, stamp_s: float,
-                 frame_id: str = 'odom', namespace: str = 'walls') -> MarkerArray:
+                 frame_id: str = 'odom', namespace: str = 'walls',
+                 color=WALL_GREY) -> MarkerArray:
     """
     Return a MarkerArray drawing wall centre lines (N, 4) [m] of the given widths (or one).
 
@@ -230,12 +235,30 @@ def wall_markers(segments: np.ndarray, widths_m, stamp_s: float,
             if kind == Marker.SPHERE_LIST:
                 marker.scale.y = marker.scale.z = float(width)
                 chosen = chosen[:, :2]
-            marker.color.r = marker.color.g = marker.color.b = 0.3
+            marker.color.r, marker.color.g, marker.color.b = (float(c) for c in color)
             marker.color.a = 1.0
             marker.points = [Point(x=float(x), y=float(y), z=0.0)
                              for x, y in chosen.reshape(-1, 2)]
             markers.append(marker)
     return MarkerArray(markers=markers)
+
+
+def changing_markers(segments: np.ndarray, widths_m, stamp_s: float,
+                     frame_id: str = 'map') -> MarkerArray:
+    """
+    Return a MarkerArray of what stands of a changing world now: shut doors, discs, walls.
+
+    A DELETEALL marker of the namespace ``changing`` goes first, so that a door that opened
+    or a disc that moved on leaves nothing behind in RViz.
+    """
+    clear = Marker()
+    clear.header.stamp = stamp_from_seconds(stamp_s)
+    clear.header.frame_id = frame_id
+    clear.ns = 'changing'
+    clear.action = Marker.DELETEALL
+    markers = wall_markers(segments, widths_m, stamp_s, frame_id, 'changing', CHANGING_ORANGE)
+    markers.markers.insert(0, clear)
+    return markers
 
 
 def segments_from_markers(msg: MarkerArray) -> np.ndarray:

@@ -35,6 +35,8 @@ class InstantPublisher:
         self.clock_pub = node.create_publisher(Clock, '/clock', 10)
         self.walls_pub = node.create_publisher(MarkerArray, 'walls', LATCHED)
         self.collisions_pub = node.create_publisher(UInt32, 'collisions', LATCHED)
+        self.struck_pub = node.create_publisher(UInt32, 'struck', LATCHED)
+        self.changing_pub = node.create_publisher(MarkerArray, 'changing', 10)
         self.tf_broadcaster = None  # made by make_tf_broadcasters
 
     def make_tf_broadcasters(self):
@@ -56,6 +58,11 @@ class InstantPublisher:
         """Publish the walls (centre lines and their widths) as markers in the map frame."""
         self.walls_pub.publish(conversions.wall_markers(segments, widths_m, 0.0,
                                                         self.map_frame))
+
+    def publish_changing(self, stamp_s: float, segments: np.ndarray, half_widths_m):
+        """Publish what stands of a changing world now (capsules) as markers in the map frame."""
+        self.changing_pub.publish(conversions.changing_markers(
+            segments, 2.0 * np.asarray(half_widths_m), stamp_s, self.map_frame))
 
     def publish_odometry(self, stamp_s: float, pose: np.ndarray, estimate: np.ndarray,
                          velocity, map_from_odom: np.ndarray):

@@ -2,12 +2,13 @@
 The experiment's ``recorder`` node: hears simulator and planner, keeps what the report needs.
 
 Subscribes ``ground_truth/odom`` (every message: the simulator's true pose in the world file's
-frame, which a reset puts back at the start while ``odom`` goes on), ``collisions``,
-``ehpf/status``, ``ehpf/projected_points``, ``ehpf/local_path``, ``ehpf/evolved_path``, and,
-during attempt 1 only, ``scan`` (the sensed regions) and ``ehpf/local_field`` (the example field
-of the report). It publishes nothing and never answers a scan, so it cannot change the run.
-Messages are converted and appended to a :class:`ehpf_ros.evaluation.recording.Recording`; turning
-that into results is ROS-free (recording.py).
+frame, which a reset puts back at the start while ``odom`` goes on), ``collisions``, ``struck``
+(in a changing world), ``ehpf/status``, ``ehpf/projected_points``, ``ehpf/local_path``,
+``ehpf/evolved_path``, and, during attempt 1 only, ``scan`` (the sensed regions) and
+``ehpf/local_field`` (the example field of the report). It publishes nothing and never answers
+a scan, so it cannot change the run. Messages are converted and appended to a
+:class:`ehpf_ros.evaluation.recording.Recording`; turning that into results is ROS-free
+(recording.py).
 """
 
 from __future__ import annotations
@@ -49,6 +50,7 @@ class Recorder(Node):
         self.first_end_s: float | None = None  # [s] stamp of the status ending attempt 1
         self.create_subscription(Odometry, 'ground_truth/odom', self._on_odom, DEEP_RELIABLE)
         self.create_subscription(UInt32, 'collisions', self._on_collisions, DEEP_RELIABLE)
+        self.create_subscription(UInt32, 'struck', self._on_struck, DEEP_RELIABLE)
         self.create_subscription(DiagnosticArray, 'ehpf/status', self._on_status, DEEP_RELIABLE)
         self.create_subscription(PoseArray, 'ehpf/projected_points', self._on_projected,
                                  DEEP_RELIABLE)
@@ -70,6 +72,9 @@ class Recorder(Node):
 
     def _on_collisions(self, msg: UInt32):
         self.recording.collisions.append(conversions.count_from_message(msg))
+
+    def _on_struck(self, msg: UInt32):
+        self.recording.struck.append(conversions.count_from_message(msg))
 
     def _on_status(self, msg: DiagnosticArray):
         status = conversions.status_from_message(msg)

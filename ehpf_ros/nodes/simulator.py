@@ -3,8 +3,12 @@ The ``simulator`` node: a pymunk world that publishes LaserScan and Odometry and
 
 Publishes ``scan`` (LaserScan, frame ``scan_frame``), ``odom`` (Odometry ``odom_frame`` ->
 ``base_frame``), ``ground_truth/odom`` (Odometry ``map_frame`` -> ``base_frame``: the true pose
-in the world file's frame), ``/clock``, ``walls`` (MarkerArray in ``map_frame``, latched) and
-``collisions`` (UInt32, contacts in this attempt), ``estimated/odom`` (Odometry ``map_frame`` ->
+in the world file's frame), ``/clock``, ``walls`` (MarkerArray in ``map_frame``, latched: the
+walls that never change) and ``collisions`` (UInt32, contacts the robot made in this attempt),
+in a changing world (:mod:`ehpf_ros.world.changes`) ``changing`` (MarkerArray in ``map_frame``
+at every scan: the shut doors, standing attempt walls and moving discs) and ``struck`` (UInt32,
+latched: the times a moving disc ran into the robot standing still in this attempt),
+``estimated/odom`` (Odometry ``map_frame`` ->
 ``base_frame``: the odometry seen through ``map_frame`` -> ``odom_frame``, the robot's own
 estimate of its pose in the world file's frame) and ``~/lockstep`` (Bool, latched: the
 ``lockstep`` parameter, for the planner to check that it agrees); subscribes ``cmd_vel``
@@ -59,7 +63,7 @@ from ehpf_ros.nodes.qos import LATCHED
 from ehpf_ros.nodes.runner import run
 from ehpf_ros.nodes.simulator_parameters import FAULT_SETTINGS, parse_start_pose, SETTINGS
 from ehpf_ros.sim.physics import (beam_increment, DriveLimits, Lidar, MessageLoss, Odometer,
-                                  PhysicsWorld)
+                                  PhysicsWorld, WallGeometry)
 from ehpf_ros.world.frames import compose, IDENTITY, inverse
 from ehpf_ros.world.model import load_world
 
@@ -254,7 +258,13 @@ class Simulator(Node):
         if not scan:
             return
         self.outputs.collisions_pub.publish(conversions.count_message(self.physics.contacts))
-        ranges = self.lidar.scan(pose)  # taken even when lost, so that its draws stay in step
+        changing = self.physics.changing_capsules()
+        if changing is not None:
+            self.outputs.struck_pub.publish(conversions.count_message(self.physics.struck))
+            self.outputs.publish_changing(stamp_s, *changing)
+            changing = WallGeometry.of(*changing)
+        # Taken even when lost, so that the lidar's draws stay in step.
+        ranges = self.lidar.scan(pose, changing)
         if self.scan_loss.drop():
             return
         self.outputs.scan_pub.publish(conversions.laser_scan_message(

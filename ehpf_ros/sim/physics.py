@@ -8,6 +8,12 @@ circle. The outer bounds are four more such walls. The robot
 is a dynamic disk that is driven by setting its velocity before every step; the contact solver
 stops it at a wall and lets it slide along, so that it never passes through one.
 
+What changes in a world (:mod:`ehpf_ros.world.changes`) is in the space too: a moving disc is a
+kinematic body put where its motion says at every step (it pushes the robot, nothing pushes
+it); a door or attempt wall is a static capsule that is in the space while it is shut or
+standing. A door does not shut on the robot: it stays open while the robot's disk overlaps it,
+as an automatic door's safety sensor holds it.
+
 States and units (REP 103): a pose is ``(x [m], y [m], yaw [rad])`` in the world frame, which
 is also the ``odom`` frame; a velocity is ``(vx [m/s], vy [m/s], w [rad/s])`` in the robot's
 own frame (x forward, y to the left). Simulated time is ``steps * dt``, so that a run is a pure
@@ -23,7 +29,7 @@ from enum import IntEnum
 import numpy as np
 import pymunk
 
-from ehpf_ros.world.model import Sensor, World, wrap_angle
+from ehpf_ros.world.model import point_segment_distance, Sensor, World, wrap_angle
 
 ROBOT_MASS_KG = 1.0  # [kg]; walls are static, so the mass only scales internal impulses
 COLLISION_SLOP_M = 0.0005  # [m] overlap pymunk tolerates; its default (0.1) is half a robot
@@ -32,11 +38,15 @@ MAX_TRAVEL_PER_SUBSTEP_M = 0.002  # [m] a pymunk step moves the robot at most th
 RANGE_MIN_M = 0.02  # [m] nearest range the lidar measures; nearer reads -inf
 
 
+STANDING_SPEED_MPS = 1e-3  # [m/s] the robot drives slower than this: it stands still
+
+
 class CollisionType(IntEnum):
-    """pymunk collision types of the two kinds of shapes."""
+    """pymunk collision types of the kinds of shapes."""
 
     ROBOT = 1
-    WALL = 2
+    WALL = 2  # walls, posts, doors and attempt walls
+    MOVER = 3  # moving discs
 
 
 ROBOT_CATEGORY = 0b1  # pymunk ShapeFilter category of the robot; rays ignore it
@@ -83,9 +93,10 @@ class PhysicsWorld:
     """
     A pymunk space built from a :class:`World`: static wall capsules, the disk robot, contacts.
 
-    ``contacts`` counts, in the current attempt, the times the robot began to touch a wall
-    after touching none (touching two walls at a corner is one contact). :meth:`reset` starts a
-    new attempt.
+    ``contacts`` counts, in the current attempt, the times the robot began to touch a wall or
+    a moving disc after touching none while it drove (touching two walls at a corner is one
+    contact); ``struck`` counts the times a moving disc began to touch it while it stood still
+    (:data:`STANDING_SPEED_MPS`): contacts it did not cause. :meth:`reset` starts a new attempt.
     """
 
     def __init__(self, world: World, dt: float, limits: DriveLimits = DriveLimits(),
@@ -100,6 +111,7 @@ class PhysicsWorld:
         self.attempt = 1
         self.attempt_start_s = start_time_s
         self.contacts = 0
+        self.struck = 0
         self.segments = world.segments(include_bounds=True)  # (N, 4) centre lines [m]
         self.half_widths_m = world.half_widths(include_bounds=True)  # (N,) their radii [m]
         self._command = (0.0, 0.0, 0.0)  # (vx, vy, w) asked for, body frame
@@ -109,14 +121,8 @@ class PhysicsWorld:
 
         self.space = pymunk.Space()
         self.space.collision_slop = COLLISION_SLOP_M
-        for (x1, y1, x2, y2), half_width in zip(self.segments, self.half_widths_m):
-            if x1 == x2 and y1 == y2:
-                wall = pymunk.Circle(self.space.static_body, half_width, (x1, y1))
-            else:
-                wall = pymunk.Segment(self.space.static_body, (x1, y1), (x2, y2), half_width)
-            wall.friction, wall.elasticity = 0.0, 0.0
-            wall.collision_type = CollisionType.WALL
-            self.space.add(wall)
+        for segment, half_width in zip(self.segments, self.half_widths_m):
+            self._wall_shape(self.space, segment, half_width)
         radius = world.robot_radius_m
         self.body = pymunk.Body(ROBOT_MASS_KG, pymunk.moment_for_circle(ROBOT_MASS_KG, 0, radius))
         self.robot = pymunk.Circle(self.body, radius)
@@ -126,11 +132,95 @@ class PhysicsWorld:
         self.space.add(self.body, self.robot)
         self.space.on_collision(CollisionType.ROBOT, CollisionType.WALL,
                                 begin=self._on_touch, separate=self._on_release)
+        self.space.on_collision(CollisionType.ROBOT, CollisionType.MOVER,
+                                begin=self._on_touch, separate=self._on_release)
+        self._changing = [self._wall_shape(None, wall, world.wall_thickness_m / 2)
+                          for wall in world.changes.all_walls()]  # doors, then attempt walls
+        self._movers = []
+        for disc in world.changes.moving:
+            body = pymunk.Body(body_type=pymunk.Body.KINEMATIC)
+            shape = pymunk.Circle(body, disc.radius_m)
+            shape.friction, shape.elasticity = 0.0, 0.0
+            shape.collision_type = CollisionType.MOVER
+            self.space.add(body, shape)
+            self._movers.append((disc, body))
         self._place_at(world.start if start_pose is None else start_pose)
+        self._move_changes()
+
+    def _wall_shape(self, space, segment, half_width: float) -> pymunk.Shape:
+        """Return a static capsule (a circle if its ends coincide), added to ``space`` if any."""
+        x1, y1, x2, y2 = (float(v) for v in segment)
+        if x1 == x2 and y1 == y2:
+            wall = pymunk.Circle(self.space.static_body, half_width, (x1, y1))
+        else:
+            wall = pymunk.Segment(self.space.static_body, (x1, y1), (x2, y2), half_width)
+        wall.friction, wall.elasticity = 0.0, 0.0
+        wall.collision_type = CollisionType.WALL
+        if space is not None:
+            space.add(wall)
+        return wall
 
     def wall_geometry(self) -> WallGeometry:
-        """Return the walls of this space as the ray caster needs them."""
+        """Return the walls that never change as the ray caster needs them."""
         return WallGeometry.of(self.segments, self.half_widths_m)
+
+    @property
+    def attempt_time_s(self) -> float:
+        """Return the simulated time [s] since the current attempt started."""
+        return self.time_s - self.attempt_start_s
+
+    def changing_capsules(self) -> tuple[np.ndarray, np.ndarray] | None:
+        """
+        Return what stands of the world's changes now, or None for a world that never changes.
+
+        (N, 4) centre lines [m] (a disc's two ends at its centre) and their (N,) half-widths [m]:
+        the shut doors, the standing attempt walls and the moving discs.
+        """
+        if not self.world.changes:
+            return None
+        shapes = [s for s in self._changing if s.space is not None]
+        segments = [(*s.a, *s.b) for s in shapes]
+        half_widths = [s.radius for s in shapes]
+        for disc, body in self._movers:
+            x, y = body.position
+            segments.append((x, y, x, y))
+            half_widths.append(disc.radius_m)
+        return np.array(segments, float).reshape(-1, 4), np.array(half_widths, float)
+
+    def changing_geometry(self) -> WallGeometry | None:
+        """Return :meth:`changing_capsules` as the ray caster needs them, or None."""
+        capsules = self.changing_capsules()
+        return None if capsules is None else WallGeometry.of(*capsules)
+
+    def _move_changes(self):
+        """Put the moving discs, doors and attempt walls where the attempt's time says."""
+        if not self.world.changes:
+            return
+        t = self.attempt_time_s
+        changes = self.world.changes
+        standing = ([not door.is_open(t) for door in changes.doors]
+                    + [wall.present(self.attempt) for wall in changes.attempt_walls])
+        for shape, stands in zip(self._changing, standing):
+            if stands and shape.space is None:
+                if not self._on_robot(shape):
+                    self.space.add(shape)
+            elif not stands and shape.space is not None:
+                self._touching.discard(shape)
+                self.space.remove(shape)
+        for disc, body in self._movers:
+            body.position = tuple(disc.position(t))
+            body.velocity = tuple(disc.velocity_at(t))
+            self.space.reindex_shapes_for_body(body)
+
+    def _on_robot(self, shape: pymunk.Shape) -> bool:
+        """Tell whether a capsule out of the space would overlap the robot's disk."""
+        if isinstance(shape, pymunk.Segment):
+            a, b = np.array(shape.a), np.array(shape.b)
+        else:
+            a = b = np.array(shape.offset)
+        centre = np.array(self.body.position)
+        distance = point_segment_distance(centre[None], np.concatenate([a, b])[None])[0, 0]
+        return distance < shape.radius + self.robot.radius
 
     @property
     def time_s(self) -> float:
@@ -199,6 +289,7 @@ class PhysicsWorld:
                 body.torque = body.moment * (w - omega) / h
                 self.space.step(h)
             self.steps += 1
+            self._move_changes()
 
     def _substeps(self, travel_m: float) -> int:
         # Short moves keep the robot from entering a wall deeper than MAX_TRAVEL_PER_SUBSTEP_M
@@ -220,8 +311,10 @@ class PhysicsWorld:
         self._drive = (0.0, 0.0, 0.0)
         self._place_at(self.world.start)
         self.contacts = 0
+        self.struck = 0
         self.attempt += 1
         self.attempt_start_s = self.time_s
+        self._move_changes()
         return self.attempt
 
     def _place_at(self, pose):
@@ -234,7 +327,12 @@ class PhysicsWorld:
 
     def _on_touch(self, arbiter: pymunk.Arbiter, space: pymunk.Space, data):
         if not self._touching:
-            self.contacts += 1
+            standing = (math.hypot(*self._drive[:2]) < STANDING_SPEED_MPS
+                        and math.hypot(*self._command[:2]) < STANDING_SPEED_MPS)
+            if standing and arbiter.shapes[1].collision_type == CollisionType.MOVER:
+                self.struck += 1
+            else:
+                self.contacts += 1
         self._touching.add(arbiter.shapes[1])
 
     def _on_release(self, arbiter: pymunk.Arbiter, space: pymunk.Space, data):
@@ -383,9 +481,18 @@ class Lidar:
         """Return the largest range [m] a return can have."""
         return self.sensor.range_m
 
-    def scan(self, pose: np.ndarray) -> np.ndarray:
-        """Return the ranges [m] seen from pose (x, y, yaw), beam order as :attr:`angles`."""
-        ranges = cast_rays(pose[:2], pose[2] + self.angles, self.walls, self.sensor.range_m)
+    def scan(self, pose: np.ndarray, changing: WallGeometry | None = None) -> np.ndarray:
+        """
+        Return the ranges [m] seen from pose (x, y, yaw), beam order as :attr:`angles`.
+
+        ``changing`` adds what stands of a changing world now
+        (:meth:`PhysicsWorld.changing_geometry`) to the walls that never change.
+        """
+        angles = pose[2] + self.angles
+        ranges = cast_rays(pose[:2], angles, self.walls, self.sensor.range_m)
+        if changing is not None:
+            ranges = np.minimum(ranges, cast_rays(pose[:2], angles, changing,
+                                                  self.sensor.range_m))
         # Draw both every scan, so that the stream does not depend on the settings.
         noise = self._rng.standard_normal(ranges.shape)
         dropped = self._rng.random(ranges.shape) < self.dropout_probability

@@ -14,13 +14,15 @@ A world file (``config/worlds/*.yaml``) gives, in metres and degrees::
     rooms: [{name: kitchen, rect: [xmin, ymin, xmax, ymax]}]   # optional, for reports
     circles: [[x, y, r], ...]            # optional round posts: centre and radius
     map: maps/office.yaml                # optional map_server map, relative to this file
+    moving: [...]; doors: [...]; attempt_walls: [...]   # optional: see ehpf_ros.world.changes
 
 A ``map`` adds a wall for every strip of its occupied cells (:mod:`ehpf_ros.world.occupancy_map`),
 half a cell wide on either side of its centre line; with a map, ``bounds`` default to the map's
 area, ``wall_thickness`` (of the outer walls and of ``walls``) to its resolution and ``walls`` to
 none. Every wall is a capsule: a centre line and a half-width, with round ends; a circle is one
 whose two ends coincide. :meth:`World.segments` and :meth:`World.half_widths` list them all, in
-one order, for every consumer.
+one order, for every consumer. They are the walls that never change; what moves, opens or
+comes and goes between attempts is the world's :class:`~ehpf_ros.world.changes.Changes`.
 
 In the :class:`World` every angle is in radians (REP 103).
 """
@@ -35,12 +37,13 @@ from typing import Any
 import numpy as np
 import yaml
 
+from ehpf_ros.world.changes import CHANGE_KEYS, Changes, parse_changes
 from ehpf_ros.world.occupancy_map import load_occupancy_map, MapError, wall_strips
 
 PACKAGE = 'ehpf_ros'
 WORLD_SUFFIX = '.yaml'
 REQUIRED_KEYS = ('name', 'bounds', 'wall_thickness', 'walls', 'robot', 'start', 'goal', 'sensor')
-OPTIONAL_KEYS = ('rooms', 'circles', 'map')
+OPTIONAL_KEYS = ('rooms', 'circles', 'map') + CHANGE_KEYS
 MAP_DEFAULTED_KEYS = ('bounds', 'wall_thickness', 'walls')  # a map world may leave them out
 # Limits beyond which no node can hold the world: the planner's and the optimiser's maps cover
 # the bounds at 5 cm (2000 x 2000 cells at most), a local field covers the sensor's disk, and
@@ -97,6 +100,7 @@ class World:
     map_walls: tuple[tuple[float, float, float, float], ...] = ()  # map cell strips [m]
     map_half_width_m: float = 0.0  # [m] half-width of the map's walls (half a cell)
     map_file: str = ''  # the map YAML the map walls came from
+    changes: Changes = Changes()  # moving discs, doors, attempt walls (none: a static world)
 
     def bound_segments(self) -> np.ndarray:
         """Return the four outer walls as an (4, 4) array of x1, y1, x2, y2 [m]."""
@@ -291,7 +295,9 @@ def parse_world(data: Any, source: str = '<memory>', folder: str | Path = '.') -
                   rooms=tuple(rooms), source=source, circles=circles,
                   map_walls=tuple(map(tuple, map_walls.tolist())),
                   map_half_width_m=map_half_width,
-                  map_file=occupancy.source if occupancy is not None else '')
+                  map_file=occupancy.source if occupancy is not None else '',
+                  changes=parse_changes(check, data, bounds))
+    changing = world.changes.all_walls()
     for key, (x, y) in (('start', (sx, sy)), ('goal', (gx, gy))):
         if not (xmin < x < xmax and ymin < y < ymax):
             check.fail(key, f'({x}, {y}) lies outside the bounds {world.bounds}')
@@ -299,6 +305,16 @@ def parse_world(data: Any, source: str = '<memory>', folder: str | Path = '.') -
         if not clearance >= radius:
             check.fail(key, f'({x}, {y}) is {clearance:.3f} m from a wall surface, closer '
                        f'than the robot radius {radius} m')
+        if len(changing):
+            clearance = float(point_segment_distance(np.array([[x, y]]), changing).min()
+                              - thickness / 2)
+            if not clearance >= radius:
+                check.fail(key, f'({x}, {y}) is {clearance:.3f} m from a door or attempt wall, '
+                           f'closer than the robot radius {radius} m')
+    discs = world.changes.discs_at(0.0)
+    for i, (x, y, r) in enumerate(discs):
+        if math.hypot(x - sx, y - sy) < r + radius:
+            check.fail(f'moving[{i}]', f'starts at ({x:g}, {y:g}), on the robot at the start')
     return world
 
 
