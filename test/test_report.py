@@ -205,3 +205,25 @@ def test_house_report_labels_rooms(world, tmp_path):
     assert validate_results(record) == []
     out = draw_report(record, house, tmp_path / 'house.png')
     assert out.stat().st_size > 20_000
+
+
+def test_a_changing_world_draws_what_changes_and_counts_strikes_apart(results, world, tmp_path):
+    """Doors, attempt walls and discs get legend entries and patches; the table gives strikes."""
+    from matplotlib.figure import Figure
+    from ehpf_ros.evaluation.report import _draw_changes
+    from ehpf_ros.evaluation.worldgen import world_to_dict
+    from ehpf_ros.world.model import parse_world
+    data = world_to_dict(world)
+    data['doors'] = [{'wall': [4.0, 0.0, 4.0, 2.5], 'period': 30.0, 'open': 15.0}]
+    data['attempt_walls'] = [{'wall': [1.0, 5.0, 4.0, 5.0], 'from_attempt': 2}]
+    data['moving'] = [{'radius': 0.25, 'speed': 0.3, 'waypoints': [[3.0, 6.5], [6.5, 3.0]]}]
+    changing = parse_world(data)
+    axes = Figure().add_subplot()
+    labels = [handle.get_label() for handle in _draw_changes(axes, changing)]
+    assert labels == ['doors and attempt walls', 'moving discs at t = 0, their ways']
+    assert len(axes.patches) == 3  # two capsules and the disc
+    assert _draw_changes(Figure().add_subplot(), world) == []
+    struck = copy.deepcopy(results)
+    struck['attempts'][0]['struck'] = 1
+    assert '0 (struck 1)' in format_table(struck).splitlines()[4]
+    assert draw_report(struck, changing, tmp_path / 'changing.png').stat().st_size > 50_000

@@ -4,9 +4,10 @@ What a campaign shows: one row per run and attempt, its CSV, its figure and its 
 A row holds the run (world, family, mode, seed, attempts, state: done or failed), the attempt
 (number, goal reached, how it ended, driven length, ratio to the exact shortest path for the
 disk when it reached the goal, backslide and over budget as
-:mod:`ehpf_ros.evaluation.run_figures` judges them, collisions, clearance, local fields,
-simulated and wall time) and the run's wall time and failure message. Every column but the
-TIMING_FIELDS is a pure function of world, mode, seed and attempts.
+:mod:`ehpf_ros.evaluation.run_figures` judges them, collisions, strikes by moving discs,
+clearance, local fields, simulated and wall time) and the run's wall time and failure
+message. Every column but the TIMING_FIELDS is a pure function of world, mode, seed and
+attempts.
 """
 
 from __future__ import annotations
@@ -25,8 +26,8 @@ from ehpf_ros.evaluation.run_figures import BACKSLIDE_TOLERANCE, summarise
 
 ROW_FIELDS = ('world', 'family', 'mode', 'seed', 'attempts', 'attempt', 'state', 'reached',
               'end', 'length_m', 'shortest_m', 'ratio', 'ratio_hpf', 'backslide', 'over_budget',
-              'collisions', 'min_clearance_m', 'local_fields', 'sim_time_s', 'wall_time_s',
-              'run_wall_s', 'message')
+              'collisions', 'struck', 'min_clearance_m', 'local_fields', 'sim_time_s',
+              'wall_time_s', 'run_wall_s', 'message')
 TIMING_FIELDS = ('wall_time_s', 'run_wall_s')  # [s] of the machine, not of the run
 NOT_RUN = 'did not run'
 PROGRESS_WIDTH = 100  # characters the progress line is padded to
@@ -53,6 +54,7 @@ def attempt_rows(task, results: dict | None, state: str, message: str,
             'ratio': figures[f'ratio{k}'], 'ratio_hpf': figures['ratio_hpf'],
             'backslide': figures[f'backslide{k}'], 'over_budget': figures[f'over_budget{k}'],
             'collisions': attempt.get('collisions', 0),
+            'struck': attempt.get('struck', 0),  # a moving disc hit it standing still
             'min_clearance_m': attempt.get('min_clearance_m', math.nan),
             'local_fields': attempt.get('local_fields', 0),
             'sim_time_s': attempt.get('sim_time_s', math.nan),

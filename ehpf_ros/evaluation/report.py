@@ -36,6 +36,7 @@ WALL_COLOUR = '#3a3a3a'
 INFLATED_COLOUR = '#d9d9d9'
 SENSED_COLOUR = '#6baed6'
 SEGMENT_COLOUR = '#e6550d'
+CHANGING_COLOUR = '#ff8c00'  # doors, attempt walls and moving discs (RViz's 'changing' too)
 
 
 def table_rows(results: dict) -> list[dict]:
@@ -44,6 +45,7 @@ def table_rows(results: dict) -> list[dict]:
 
     Each row maps the TABLE_COLUMNS to a value (None when unknown); 'x shortest' is the ratio
     of the row's length to the shortest path; the global field's 'wall [s]' is its solve time.
+    In a changing world 'collisions' also gives the times a disc struck the standing robot.
     """
     shortest = results.get('shortest_path_m')
 
@@ -57,7 +59,7 @@ def table_rows(results: dict) -> list[dict]:
         length = attempt.get('path_length_m')
         rows.append({'run': f'attempt {attempt.get("attempt", len(rows) + 1)}',
                      'goal': attempt.get('reached_goal'),
-                     'collisions': attempt.get('collisions'),
+                     'collisions': _collisions_text(attempt),
                      'length [m]': length, 'x shortest': ratio(length),
                      'min clear. [m]': attempt.get('min_clearance_m'),
                      'local fields': attempt.get('local_fields'),
@@ -78,6 +80,14 @@ def table_rows(results: dict) -> list[dict]:
                  'min clear. [m]': None, 'local fields': None, 'route': None, 'sim [s]': None,
                  'wall [s]': None})
     return rows
+
+
+def _collisions_text(attempt: dict):
+    """Return an attempt's contact count, with the strikes of moving discs in a changing world."""
+    contacts = attempt.get('collisions')
+    if 'struck' not in attempt:
+        return contacts
+    return f'{_cell("collisions", contacts)} (struck {attempt["struck"]})'
 
 
 def _route_text(attempt: dict) -> str | None:
@@ -207,12 +217,53 @@ def _draw_walls(axes, world: World, with_inflation: bool):
     _fill_shape(axes, walls, facecolor=WALL_COLOUR, edgecolor='none', zorder=2)
 
 
+def _draw_changes(axes, world: World) -> list:
+    """
+    Draw what changes in a world and return its legend handles (none for a static world).
+
+    Doors and attempt walls are outlined capsules, labelled with when they stand; a moving disc
+    is drawn where it starts, with its loop dotted or its box dashed.
+    """
+    changes = world.changes
+    half = world.wall_thickness_m / 2
+    handles = []
+    labelled = [(door.wall, 'door') for door in changes.doors]
+    labelled += [(wall.wall, f'attempts {wall.from_attempt}..'
+                  + ('' if wall.until_attempt is None else str(wall.until_attempt)))
+                 for wall in changes.attempt_walls]
+    for (x1, y1, x2, y2), label in labelled:
+        capsule = shapely.buffer(shapely.LineString([(x1, y1), (x2, y2)]), half, quad_segs=6)
+        _fill_shape(axes, capsule, facecolor='none', edgecolor=CHANGING_COLOUR, hatch='////',
+                    linewidth=1.2, zorder=3)
+        axes.text((x1 + x2) / 2, (y1 + y2) / 2, label, fontsize=FONT_SIZE - 2, ha='center',
+                  va='bottom', color=CHANGING_COLOUR, zorder=8)
+    if labelled:
+        handles.append(Patch(facecolor='none', edgecolor=CHANGING_COLOUR, hatch='////',
+                             label='doors and attempt walls'))
+    for disc in changes.moving:
+        x, y = disc.position(0.0)
+        axes.add_patch(Circle((x, y), disc.radius_m, facecolor='none', edgecolor=CHANGING_COLOUR,
+                              linewidth=1.6, zorder=3))
+        if disc.loops:
+            loop = np.vstack([disc.waypoints, disc.waypoints[:1]])
+            axes.plot(*loop.T, color=CHANGING_COLOUR, ls=':', lw=1.2, zorder=3)
+        else:
+            x0, y0, x1, y1 = disc.box
+            axes.plot([x0, x1, x1, x0, x0], [y0, y0, y1, y1, y0], color=CHANGING_COLOUR,
+                      ls='--', lw=0.8, zorder=3)
+    if changes.moving:
+        handles.append(Line2D([], [], marker='o', ls=':', color=CHANGING_COLOUR,
+                              markerfacecolor='none', label='moving discs at t = 0, their ways'))
+    return handles
+
+
 def _draw_map(axes, results: dict, world: World) -> list:
     """Draw the map panel and return the legend handles."""
     handles = []
     _draw_walls(axes, world, with_inflation=True)
     handles.append(Patch(facecolor=WALL_COLOUR, label='walls'))
     handles.append(Patch(facecolor=INFLATED_COLOUR, label='walls + robot radius'))
+    handles += _draw_changes(axes, world)
     for room in world.rooms:
         x0, y0, x1, y1 = room.rect
         axes.text((x0 + x1) / 2, (y0 + y1) / 2, room.name.replace('_', ' '), ha='center',
