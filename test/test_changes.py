@@ -131,3 +131,15 @@ def test_a_changing_world_is_written_and_read_back_equal(tmp_path):
                      attempt_walls=[{'wall': [3.5, 0.0, 3.5, 1.0], 'until_attempt': 2}])
     again = load_world(write_world(world, tmp_path / 'again.yaml'))
     assert again.changes == world.changes and again.changes
+
+
+def test_the_layout_of_an_attempt_is_its_standing_walls_and_nothing_that_moves():
+    """Attempt walls join the walls in the attempts they stand in; doors and discs are gone."""
+    world = changing(moving=[LOOP], doors=[PERIODIC_DOOR],
+                     attempt_walls=[{'wall': [3.5, 0.0, 3.5, 1.0], 'from_attempt': 2}])
+    first, second = world.layout(1), world.layout(2)
+    assert not first.changes and not second.changes
+    assert first.walls == () and second.walls == ((3.5, 0.0, 3.5, 1.0),)
+    assert len(second.segments()) == len(world.segments()) + 1
+    static = load_world('two_walls')
+    assert static.layout(3) is static

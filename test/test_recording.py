@@ -223,3 +223,26 @@ def test_strikes_of_a_changing_world_are_kept_per_attempt_apart_from_contacts(tw
     assert validate_results(results) == []
     assert [a['struck'] for a in results['attempts']] == [2, 1]
     assert [a['collisions'] for a in results['attempts']] == [0, 0]
+
+
+def test_a_world_whose_walls_come_and_go_is_measured_against_its_last_layout(two_walls):
+    """A wall shuts the gap above the first wall from attempt 2 on: attempt 2's references."""
+    from ehpf_ros.evaluation.worldgen import world_to_dict
+    from ehpf_ros.world.model import parse_world
+    data = world_to_dict(two_walls)
+    data['attempt_walls'] = [{'wall': [5.5, 7.7, 5.5, 9.5], 'from_attempt': 2}]
+    changing = parse_world(data)
+    rec, end1, end2 = synthetic_recording(two_walls)
+    outcomes = [AttemptOutcome(1, True, EndReason.GOAL), AttemptOutcome(2, True, EndReason.GOAL)]
+    static = assemble_results(rec, two_walls, outcomes, [end1, end2], 0, 'explore', 1.0, 2.0)
+    results = assemble_results(rec, changing, outcomes, [end1, end2], 0, 'explore', 1.0, 2.0)
+    assert validate_results(results) == [] and 'reference_attempt' not in static
+    assert results['reference_attempt'] == 2
+    # two_walls has two ways of about the same length: round the first wall's upper end, and
+    # with that shut, round its lower one.
+    assert static['shortest_path'][1][1] > 7.5 and results['shortest_path'][1][1] < 5.0
+    assert results['shortest_path_m'] > static['shortest_path_m']
+    first, second = results['attempts']
+    assert first['min_clearance_m'] == static['attempts'][0]['min_clearance_m']
+    assert second['min_clearance_m'] == min_clearance(changing.layout(2),
+                                                      np.array(second['path']))

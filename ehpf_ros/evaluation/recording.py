@@ -366,7 +366,7 @@ def attempt_records(recording: Recording, world: World, outcomes: list[AttemptOu
             'collisions': attempt_collisions(recording.odom, recording.collisions, k,
                                              end_stamps),
             'path_length_m': path_length(path) if len(path) else 0.0,
-            'min_clearance_m': min_clearance(world, path) if len(path) else 0.0,
+            'min_clearance_m': min_clearance(world.layout(k), path) if len(path) else 0.0,
             'local_fields': int(local_fields),
             'projected_points': _json_points(projected if projected is not None
                                              else np.zeros((0, 2))),
@@ -447,7 +447,14 @@ def assemble_results(recording: Recording, world: World, outcomes: list[AttemptO
                      stop_wall_s: float) -> dict:
     """Return the whole results dict (the schema of report.py) of a recorded run."""
     results = {'world': world.name, 'seed': int(seed), 'mode': mode}
-    results.update(reference_results(world))
+    if world.changes.attempt_walls:
+        # Walls come and go between attempts: the references are those of the last attempt's
+        # layout, what the attempts learn towards (doors open, no discs).
+        last = max((outcome.attempt for outcome in outcomes), default=1)
+        results['reference_attempt'] = last
+        results.update(reference_results(world.layout(last)))
+    else:
+        results.update(reference_results(world.layout(1)))
     results['attempts'] = attempt_records(recording, world, outcomes, end_stamps,
                                           start_wall_s, stop_wall_s)
     example = local_field_example(recording, world, end_stamps[0] if end_stamps else None)

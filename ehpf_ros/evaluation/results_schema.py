@@ -7,6 +7,7 @@ figure and may be absent; lengths in metres, times in seconds unless the key say
     {"world"*: "two_walls", "seed"*: 0, "mode": "explore",
      "scans_published": 781,             # by the simulator, during the whole run
      "shortest_path_m"*: 12.1,           # null when the goal cannot be reached
+     "reference_attempt": 3,             # walls come and go: the references are this layout's
      "shortest_path": [[x, y], ...], "straight_line_m": 10.14,
      "attempts"*: [{"attempt"*: 1, "reached_goal"*: true, "collisions"*: 0,
                     "path_length_m"*: 13.9, "min_clearance_m"*: 0.11, "local_fields"*: 9,
@@ -41,7 +42,7 @@ GLOBAL_SCHEMA = {'path_length_m': 'number?', 'min_clearance_m': 'number?', 'solv
                  'path': 'points'}
 OPTIONAL_ATTEMPT_SCHEMA = {'struck': 'int'}
 OPTIONAL_TOP_SCHEMA = {'mode': 'str', 'shortest_path': 'points', 'straight_line_m': 'number',
-                       'scans_published': 'int'}
+                       'scans_published': 'int', 'reference_attempt': 'int'}
 
 
 def validate_results(results) -> list[str]:

@@ -29,6 +29,7 @@ In the :class:`World` every angle is in radians (REP 103).
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from dataclasses import dataclass
 from pathlib import Path
@@ -130,6 +131,19 @@ class World:
         if include_bounds:
             parts.append(np.full(4, half))
         return np.concatenate(parts)
+
+    def layout(self, attempt: int) -> World:
+        """
+        Return the world as it stands still in an attempt: its attempt walls, doors open, no discs.
+
+        The walls that never change keep their order; the attempt walls standing in ``attempt``
+        follow them in ``walls``. A static world is its own layout.
+        """
+        if not self.changes:
+            return self
+        standing = tuple(wall.wall for wall in self.changes.attempt_walls
+                         if wall.present(attempt))
+        return dataclasses.replace(self, walls=self.walls + standing, changes=Changes())
 
     def clearance(self, points: np.ndarray) -> np.ndarray:
         """Return the distance [m] from each point to the nearest wall surface."""
