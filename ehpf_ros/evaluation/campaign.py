@@ -6,8 +6,9 @@ The ``campaign`` command: every world x mode x seed of a study, in parallel and 
 [--scheduler tcp://HOST:8786] [--retry-failed]``
 
 Worlds come from :mod:`ehpf_ros.evaluation.worldgen` (``FAMILY:COUNT``: COUNT worlds of one
-family with the backslide suite's sensors and robot radii, or ``mix:COUNT`` for the suite itself,
-written to DIR/worlds), from folders of world files and from single world files (a world made
+family with the backslide suite's sensors and robot radii, ``mix:COUNT`` for the suite itself,
+or ``changing:COUNT`` for :mod:`ehpf_ros.evaluation.changing_worlds`' suite; written to
+DIR/worlds), from folders of world files and from single world files (a world made
 from a map is a world file too). Every combination of world, mode and seed is one run of the
 experiment (:func:`ehpf_ros.evaluation.experiment.run_experiment`, the nodes in one process in
 lockstep, so that a run is a pure function of world, mode, seed and attempts) in its own folder
@@ -44,6 +45,7 @@ import zlib
 
 from ehpf_ros.evaluation.campaign_report import (attempt_rows, draw_campaign, Progress,
                                                  write_table)
+from ehpf_ros.evaluation.changing_worlds import change_kind_of, changing_suite
 from ehpf_ros.evaluation.experiment import ExperimentConfig, MODES, RESULTS_FILE, run_experiment
 from ehpf_ros.evaluation.recording import EndReason
 from ehpf_ros.evaluation.results_schema import validate_results
@@ -59,6 +61,7 @@ DOMAIN_IDS = range(81, 102)
 MAX_ATTEMPT_SIM_S = 400.0  # [s] simulated time an attempt may take, as in the suite bench
 MAX_ATTEMPT_WALL_S = 300.0  # [s] wall time an attempt may take (a stalled machine)
 MIX = 'mix'  # --generate mix:N draws the backslide suite, its families in turn
+CHANGING = 'changing'  # --generate changing:N draws the changing suite, its kinds in turn
 RUNS_DIR, WORLDS_DIR = 'runs', 'worlds'
 ERROR_FILE = 'error.txt'  # in a run's folder: why it failed without results
 TABLE_FILE, FIGURE_FILE = 'campaign.csv', 'campaign.png'
@@ -316,16 +319,29 @@ def generated_worlds(spec: str, world_seed: int, out: Path) -> list[WorldInput]:
     Return the worlds of ``FAMILY:COUNT``, written to ``out``/worlds.
 
     A family draws COUNT worlds of it over the backslide suite's sensors and robot radii; ``mix``
-    draws the backslide suite itself. Raises ValueError for a spec that is none of these.
+    draws the backslide suite itself, ``changing`` the changing suite (its families are the
+    change kinds). Raises ValueError for a spec that is none of these.
     """
     family, _, count = spec.partition(':')
-    if family not in ALL_KINDS + (MIX,) or not count.isdigit() or int(count) < 1:
+    if family not in ALL_KINDS + (MIX, CHANGING) or not count.isdigit() or int(count) < 1:
         raise ValueError(f'--generate takes FAMILY:COUNT with COUNT >= 1 and FAMILY one of '
-                         f'{", ".join(ALL_KINDS + (MIX,))}; got {spec!r}')
-    families = BACKSLIDE_FAMILIES if family == MIX else (family,)
-    return [WorldInput(world.name, kind_of(world.name),
+                         f'{", ".join(ALL_KINDS + (MIX, CHANGING))}; got {spec!r}')
+    if family == CHANGING:
+        worlds = changing_suite(int(count), world_seed)
+    else:
+        families = BACKSLIDE_FAMILIES if family == MIX else (family,)
+        worlds = backslide_suite(int(count), world_seed, families)
+    return [WorldInput(world.name, family_of(world.name),
                        str(write_world(world, Path(out) / WORLDS_DIR / f'{world.name}.yaml')))
-            for world in backslide_suite(int(count), world_seed, families)]
+            for world in worlds]
+
+
+def family_of(world_name: str) -> str:
+    """Return the family of a generated world: its worldgen kind, or its change's kind."""
+    try:
+        return kind_of(world_name)
+    except ValueError:
+        return change_kind_of(world_name)
 
 
 def file_world(path: str | Path) -> WorldInput:
@@ -336,7 +352,7 @@ def file_world(path: str | Path) -> WorldInput:
     """
     world = load_world(str(path))
     try:
-        family = kind_of(world.name)
+        family = family_of(world.name)
     except ValueError:
         family = Path(path).resolve().parent.name
     return WorldInput(world.name, family, str(Path(path).resolve()))
@@ -377,8 +393,9 @@ def parse_arguments(argv: list[str]) -> tuple[argparse.Namespace, list[Task]]:
     parser = argparse.ArgumentParser(prog='campaign', description=__doc__.split('\n\n')[0])
     parser.add_argument('--out', required=True, type=Path, help='campaign folder')
     parser.add_argument('--generate', action='append', default=[], metavar='FAMILY:COUNT',
-                        help=f'worldgen worlds: a family of {", ".join(ALL_KINDS)}, or {MIX} '
-                        'for the backslide suite (repeatable)')
+                        help=f'worldgen worlds: a family of {", ".join(ALL_KINDS)}, {MIX} '
+                        f'for the backslide suite, or {CHANGING} for the changing suite '
+                        '(repeatable)')
     parser.add_argument('--world-seed', type=int, default=0, help='seed of the worldgen draws')
     parser.add_argument('--world-dir', action='append', default=[], metavar='DIR',
                         help='a folder of world files (repeatable)')
