@@ -122,6 +122,10 @@ def test_the_kinematics_are_those_of_the_dataclasses_alone():
     assert disc.position(2.5) == pytest.approx([1.5, 2.0])
     assert math.hypot(*disc.velocity_at(7.0)) == pytest.approx(1.0)
     assert Door((0.0, 0.0, 1.0, 0.0), period_s=2.0, open_s=1.0).is_open(2.5)
+    # A box just the disc's width leaves it no room across: it moves along the other axis only.
+    narrow = MovingDisc(0.5, start=(1.0, 1.0), velocity=(0.3, 0.2), box=(0.5, 0.0, 1.5, 4.0))
+    assert narrow.position(3.0) == pytest.approx([1.0, 1.6])
+    assert narrow.velocity_at(3.0) == pytest.approx([0.0, 0.2])
 
 
 def test_a_changing_world_is_written_and_read_back_equal(tmp_path):

@@ -79,7 +79,8 @@ class MovingDisc:
         unfolded = np.array(self.start) - lower + np.array(self.velocity) * t_s
         # Going up on the even laps of the unfolded line, down on the odd ones.
         laps = np.floor_divide(unfolded, np.where(span > 0.0, span, 1.0))
-        return np.where((span > 0.0) & (laps % 2 == 1), -1.0, 1.0) * np.array(self.velocity)
+        direction = np.where(laps % 2 == 1, -1.0, 1.0)
+        return np.where(span > 0.0, direction, 0.0) * np.array(self.velocity)  # 0: no room
 
     def _corners(self) -> np.ndarray:
         points = np.array(self.waypoints, float)
