@@ -122,7 +122,7 @@ class PhysicsWorld:
         self.space = pymunk.Space()
         self.space.collision_slop = COLLISION_SLOP_M
         for segment, half_width in zip(self.segments, self.half_widths_m):
-            self._wall_shape(self.space, segment, half_width)
+            self.space.add(self._wall_shape(segment, half_width))
         radius = world.robot_radius_m
         self.body = pymunk.Body(ROBOT_MASS_KG, pymunk.moment_for_circle(ROBOT_MASS_KG, 0, radius))
         self.robot = pymunk.Circle(self.body, radius)
@@ -134,8 +134,9 @@ class PhysicsWorld:
                                 begin=self._on_touch, separate=self._on_release)
         self.space.on_collision(CollisionType.ROBOT, CollisionType.MOVER,
                                 begin=self._on_touch, separate=self._on_release)
-        self._changing = [self._wall_shape(None, wall, world.wall_thickness_m / 2)
-                          for wall in world.changes.all_walls()]  # doors, then attempt walls
+        # Doors, then attempt walls; in the space while they stand (_move_changes).
+        self._changing = [self._wall_shape(wall, world.wall_thickness_m / 2)
+                          for wall in world.changes.all_walls()]
         self._movers = []
         for disc in world.changes.moving:
             body = pymunk.Body(body_type=pymunk.Body.KINEMATIC)
@@ -147,8 +148,8 @@ class PhysicsWorld:
         self._place_at(world.start if start_pose is None else start_pose)
         self._move_changes()
 
-    def _wall_shape(self, space, segment, half_width: float) -> pymunk.Shape:
-        """Return a static capsule (a circle if its ends coincide), added to ``space`` if any."""
+    def _wall_shape(self, segment, half_width: float) -> pymunk.Shape:
+        """Return a static wall capsule (a circle if its ends coincide), not yet in the space."""
         x1, y1, x2, y2 = (float(v) for v in segment)
         if x1 == x2 and y1 == y2:
             wall = pymunk.Circle(self.space.static_body, half_width, (x1, y1))
@@ -156,8 +157,6 @@ class PhysicsWorld:
             wall = pymunk.Segment(self.space.static_body, (x1, y1), (x2, y2), half_width)
         wall.friction, wall.elasticity = 0.0, 0.0
         wall.collision_type = CollisionType.WALL
-        if space is not None:
-            space.add(wall)
         return wall
 
     def wall_geometry(self) -> WallGeometry:
@@ -197,10 +196,7 @@ class PhysicsWorld:
         if not self.world.changes:
             return
         t = self.attempt_time_s
-        changes = self.world.changes
-        standing = ([not door.is_open(t) for door in changes.doors]
-                    + [wall.present(self.attempt) for wall in changes.attempt_walls])
-        for shape, stands in zip(self._changing, standing):
+        for shape, stands in zip(self._changing, self.world.changes.standing(self.attempt, t)):
             if stands and shape.space is None:
                 if not self._on_robot(shape):
                     self.space.add(shape)

@@ -68,12 +68,8 @@ class MovingDisc:
     def velocity_at(self, t_s: float) -> np.ndarray:
         """Return the disc's velocity (vx, vy) [m/s] at ``t_s`` (the one after a corner)."""
         if self.loops:
-            corners = self._corners()
-            edges = np.diff(corners, axis=0)
-            lengths = np.linalg.norm(edges, axis=1)
-            along = (self.speed_mps * t_s) % lengths.sum()
-            i = min(int(np.searchsorted(np.cumsum(lengths), along, side='right')), len(edges) - 1)
-            return self.speed_mps * edges[i] / lengths[i]
+            _, edge, length, _ = self._leg(self.speed_mps * t_s)
+            return self.speed_mps * edge / length
         lower = np.array(self.box[:2]) + self.radius_m
         span = np.array(self.box[2:]) - self.radius_m - lower
         unfolded = np.array(self.start) - lower + np.array(self.velocity) * t_s
@@ -82,19 +78,20 @@ class MovingDisc:
         direction = np.where(laps % 2 == 1, -1.0, 1.0)
         return np.where(span > 0.0, direction, 0.0) * np.array(self.velocity)  # 0: no room
 
-    def _corners(self) -> np.ndarray:
+    def _leg(self, distance_m: float) -> tuple[np.ndarray, np.ndarray, float, float]:
+        """Return the loop's leg ``distance_m`` along: its corner, edge, length, and how far in."""
         points = np.array(self.waypoints, float)
-        return np.vstack([points, points[:1]])
-
-    def _on_loop(self, distance_m: float) -> np.ndarray:
-        corners = self._corners()
+        corners = np.vstack([points, points[:1]])
         edges = np.diff(corners, axis=0)
         lengths = np.linalg.norm(edges, axis=1)
-        along = distance_m % lengths.sum()
         ends = np.cumsum(lengths)
+        along = distance_m % ends[-1]
         i = min(int(np.searchsorted(ends, along, side='right')), len(edges) - 1)
-        into = along - (ends[i] - lengths[i])
-        return corners[i] + edges[i] * (into / lengths[i])
+        return corners[i], edges[i], float(lengths[i]), float(along - (ends[i] - lengths[i]))
+
+    def _on_loop(self, distance_m: float) -> np.ndarray:
+        corner, edge, length, into = self._leg(distance_m)
+        return corner + edge * (into / length)
 
 
 def _triangle(x: np.ndarray, span: np.ndarray) -> np.ndarray:
@@ -148,11 +145,14 @@ class Changes:
         """Tell whether anything changes at all."""
         return bool(self.moving or self.doors or self.attempt_walls)
 
+    def standing(self, attempt: int, t_s: float) -> np.ndarray:
+        """Return, in the order of :meth:`all_walls`, whether each door is shut, wall stands."""
+        return np.array([not door.is_open(t_s) for door in self.doors]
+                        + [wall.present(attempt) for wall in self.attempt_walls], bool)
+
     def walls_at(self, attempt: int, t_s: float) -> np.ndarray:
         """Return the (N, 4) centre lines of the doors shut and attempt walls standing then."""
-        walls = [door.wall for door in self.doors if not door.is_open(t_s)]
-        walls += [wall.wall for wall in self.attempt_walls if wall.present(attempt)]
-        return np.array(walls, float).reshape(-1, 4)
+        return self.all_walls()[self.standing(attempt, t_s)]
 
     def discs_at(self, t_s: float) -> np.ndarray:
         """Return the (N, 3) centres and radii (x, y, r) [m] of the moving discs then."""
