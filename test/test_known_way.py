@@ -89,6 +89,30 @@ def test_with_the_scans_the_known_way_cuts_across_sensed_free_space(two_walls):
                          clearance.check_margin_m)
 
 
+def test_a_wall_put_up_across_a_proven_path_ends_the_known_way_through_it(two_walls):
+    """A wall seen across the proven path: no known way along it; round the wall end instead."""
+    world, proven = two_walls
+    middle = proven[len(proven) // 2]
+    sensed = SensedMap.for_world(world)
+    clearance = Clearance(world.robot_radius_m)
+    before = known_way(sensed, clearance, world.start[:2], world.goal, [proven])
+    # A short wall across the path at its middle, scanned from the path just before it.
+    heading = proven[len(proven) // 2 + 1] - proven[len(proven) // 2 - 1]
+    across = np.array([-heading[1], heading[0]]) / np.linalg.norm(heading)
+    wall = np.hstack([middle - 0.6 * across, middle + 0.6 * across])
+    walls = WallGeometry.of(np.vstack([world.segments(), wall]), world.wall_thickness_m / 2)
+    lidar = Lidar(world.sensor, walls)
+    for x, y in proven[len(proven) // 2 - 12:len(proven) // 2 - 4:2]:
+        sensed.add_scan((x, y), lidar.angles, lidar.scan((x, y, 0.0)), world.sensor.range_m)
+    after = known_way(sensed, clearance, world.start[:2], world.goal, [proven])
+    assert distance_to_polyline([middle], before)[0] < 0.01
+    # The way now keeps the robot off the new wall, or there is none.
+    if after is not None:
+        samples = np.vstack([np.linspace(a, b, 50) for a, b in zip(after[:-1], after[1:])])
+        assert point_segment_distance(samples, wall.reshape(1, 4)).min() \
+            > world.robot_radius_m + world.wall_thickness_m / 2 - 0.05
+
+
 def test_map_routes_cross_unknown_space_only_in_explore_mode():
     """On an empty map a route exists through unknown space in EXPLORE, none in CONSERVATIVE."""
     world = load_world('two_walls')

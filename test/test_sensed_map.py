@@ -79,15 +79,61 @@ def test_a_second_identical_scan_changes_nothing_and_scan_order_does_not_matter(
     assert a == b
 
 
-def test_occupied_wins_over_free_when_merging():
-    sensed = SensedMap.covering((0.0, 0.0, 0.15, 0.05), RESOLUTION)
-    other = SensedMap.covering((0.0, 0.0, 0.15, 0.05), RESOLUTION)
-    sensed.state[0] = [CellState.OCCUPIED, CellState.FREE, CellState.UNKNOWN]
-    other.state[0] = [CellState.FREE, CellState.UNKNOWN, CellState.FREE]
-    assert sensed.merge(other) == 1
-    assert sensed.state[0].tolist() == [CellState.OCCUPIED, CellState.FREE, CellState.FREE]
+def test_merging_takes_the_newer_cell_and_without_times_occupied_wins():
+    sensed = SensedMap.covering((0.0, 0.0, 0.25, 0.05), RESOLUTION)
+    other = SensedMap.covering((0.0, 0.0, 0.25, 0.05), RESOLUTION)
+    sensed.state[0] = [CellState.OCCUPIED, CellState.FREE, CellState.UNKNOWN,
+                       CellState.OCCUPIED, CellState.FREE]
+    other.state[0] = [CellState.FREE, CellState.UNKNOWN, CellState.FREE,
+                      CellState.FREE, CellState.OCCUPIED]
+    # Untimed in the first three cells; in the last two the other map saw them later, earlier.
+    sensed.seen_s[0] = [np.nan, np.nan, np.nan, 5.0, 5.0]
+    other.seen_s[0] = [np.nan, np.nan, np.nan, 7.0, 3.0]
+    assert sensed.merge(other) == 2
+    assert sensed.state[0].tolist() == [CellState.OCCUPIED, CellState.FREE, CellState.FREE,
+                                        CellState.FREE, CellState.FREE]
+    assert sensed.seen_s[0, 3:].tolist() == [7.0, 5.0]
     with pytest.raises(ValueError, match='cannot merge'):
         sensed.merge(SensedMap.covering((0.0, 0.0, 0.2, 0.05), RESOLUTION))
+
+
+def test_a_wall_and_a_post_that_have_gone_are_forgotten_where_beams_pass_through_them():
+    """Scanned with a wall and a post, then without: their cells become free, returns go."""
+    there = make_world([(4.0, 1.0, 4.0, 5.0), (2.0, 4.2, 2.002, 4.2)])
+    gone = make_world([])
+    sensed = SensedMap.for_world(there, RESOLUTION)
+    scan(there, sensed, (3.0, 3.0))
+    scan(there, sensed, (2.6, 3.4))
+    seen = sensed.occupied.copy()
+    kept = len(sensed.returns)
+    assert sensed.forgotten == 0
+    scan(gone, sensed, (3.0, 3.0))
+    scan(gone, sensed, (2.6, 3.4))
+    centres = sensed.grid.centres()
+    # Where the beams of the later scans reached beyond the returns by BEYOND_M (1.5 m range).
+    within = np.linalg.norm(centres - (3.0, 3.0), axis=-1) < 1.5 - 0.2
+    assert np.count_nonzero(seen & within) > 30
+    assert not np.any(sensed.occupied & within)
+    assert np.all(sensed.state[seen & within] == CellState.FREE)
+    assert 0 < sensed.forgotten <= kept and len(sensed.returns) == kept - sensed.forgotten
+    assert np.all(sensed.state_at(sensed.returns.points) == CellState.OCCUPIED)
+    assert np.nanmax(sensed.seen_s) == 3.0  # the fourth scan, by scan order without stamps
+
+
+def test_beams_grazing_a_wall_or_passing_posts_forget_nothing():
+    """Driving along a wall and between posts, every return seen stays: nothing has gone."""
+    posts = [(x, y, x + 0.002, y) for x in (1.5, 2.5, 3.5, 4.5) for y in (2.2, 3.8)]
+    world = make_world([(0.8, 3.0, 5.2, 3.0)] + posts)
+    sensed = SensedMap.for_world(world, RESOLUTION)
+    union = np.zeros(sensed.grid.shape, dtype=bool)
+    for x in np.arange(0.7, 5.3, 0.07):
+        for y in (2.75, 3.25, 2.5):  # 0.2, 0.2 and 0.45 m off the wall's faces
+            _, hits = scan(world, sensed, (x, y))
+            cells = sensed.grid.cell_of(hits)
+            cells = cells[sensed.grid.contains(cells)]
+            union[cells[:, 0], cells[:, 1]] = True
+    assert sensed.forgotten == 0
+    assert np.array_equal(sensed.occupied, union)
 
 
 def test_obstacle_distance_blocked_and_passable_around_one_occupied_cell():
@@ -159,6 +205,26 @@ def test_serialisation_round_trip_through_json_and_bad_data_is_refused():
             SensedMap.from_dict({**data, key: value})
     with pytest.raises(ValueError, match='malformed'):
         SensedMap.from_dict({k: v for k, v in data.items() if k != 'origin'})
+
+
+def test_the_times_and_returns_survive_the_round_trip_and_old_maps_load_without_them():
+    world = make_world([(4.0, 1.0, 4.0, 5.0)])
+    sensed = SensedMap.for_world(world, RESOLUTION)
+    sensed.add_scan((3.0, 3.0), beam_angles(world.sensor), np.full(360, 1.0), 1.5, 12.5)
+    data = json.loads(json.dumps(sensed.to_dict()))
+    back = SensedMap.from_dict(data)
+    assert np.array_equal(back.seen_s, sensed.seen_s, equal_nan=True)
+    assert np.array_equal(back.returns.points, sensed.returns.points)
+    assert np.nanmax(back.seen_s) == 12.5 and len(back.returns) > 0
+    old = SensedMap.from_dict({k: v for k, v in data.items()
+                               if k not in ('seen_s', 'seen_encoding', 'returns',
+                                            'returns_encoding')})
+    assert old == sensed and np.all(np.isnan(old.seen_s)) and len(old.returns) == 0
+    for key, value, message in (('seen_s', data['state'], 'holds'),
+                                ('seen_encoding', 'raw', 'encoding'),
+                                ('returns', 'not base64!', 'decode')):
+        with pytest.raises(ValueError, match=message):
+            SensedMap.from_dict({**data, key: value})
 
 
 def test_copy_is_independent_and_state_at_reads_outside_as_occupied():

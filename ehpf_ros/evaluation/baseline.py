@@ -178,7 +178,7 @@ class OptimisticReplanner:
         self.last_stamp_s = stamp_s
         angles_world = angles_body + pose[2]
         xy = np.array(pose[:2])
-        self.sensed.add_scan(xy, angles_world, cleaned, self.robot.sensor.range_m)
+        self.sensed.add_scan(xy, angles_world, cleaned, self.robot.sensor.range_m, stamp_s)
         step = Step(accepted=True)
         if self.ended:
             return step

@@ -6,9 +6,14 @@ So is every stretch the robot has driven in the current attempt. :func:`known_wa
 into a graph (each path's points in order, plus straight chords wherever the sensed map shows
 them clear at the hard margin of :class:`ehpf_ros.learning.clearance.Clearance`) and returns the
 shortest way from where the robot stands to the goal, string-pulled on the map. There is always
-one while a proven path exists: back along this attempt's own path to the start, then along the
-proven one. The planner falls back to it wherever a route is blocked or a bet on unseen space
-grows too long, and measures bets against its length.
+one while a proven path exists and the world stands still: back along this attempt's own path to
+the start, then along the proven one. The planner falls back to it wherever a route is blocked
+or a bet on unseen space grows too long, and measures bets against its length.
+
+A driven stretch stays known only while the map shows nothing on it: where a return now lies
+within the robot's radius of it (a door shut since, a wall put up between attempts, something
+that moved there), it is dropped. Returns lie within half a cell diagonal of their cell's
+centre, so a stretch the robot drove without touching a wall is never dropped for that wall.
 
 Points are (x, y) [m] in the world frame; routes are (M, 2) arrays from start to goal.
 """
@@ -37,6 +42,9 @@ REACH_M = 3.0  # [m] the robot's position and the goal may be joined to points t
 GOAL_JOIN_M = 0.3  # [m] a proven path that ended this close to the goal reached it
 SMOOTHING_CUT_M = 0.3  # [m] as the optimiser's corner cutting
 SMOOTHING_PASSES = 3
+# Samples along each stretch of a known path checked against the map's obstacles: its ends
+# and points between no further apart than a quarter of the node spacing.
+STRETCH_SAMPLES = 5
 
 
 class ProvenPaths:
@@ -128,6 +136,24 @@ def _chains(paths) -> tuple[np.ndarray, np.ndarray]:
     return np.vstack(points), np.concatenate(owner)
 
 
+def clear_stretches(sensed: SensedMap, radius_m: float, a: np.ndarray,
+                    b: np.ndarray) -> np.ndarray:
+    """
+    Return which stretches ``a[i] -> b[i]`` (K, 2) of driven paths the map shows nothing on.
+
+    A stretch is blocked where an occupied cell's centre lies nearer to it than the robot's
+    radius less one cell: the return in that cell lies within half a cell diagonal of the centre,
+    so it would have been touched. Only occupied cells count, not the grid's edge: the robot
+    drove there.
+    """
+    if not len(a) or not sensed.occupied.any():
+        return np.ones(len(a), dtype=bool)
+    t = np.linspace(0.0, 1.0, STRETCH_SAMPLES)[None, :, None]
+    samples = (a[:, None, :] * (1.0 - t) + b[:, None, :] * t).reshape(-1, 2)
+    distance = sensed.occupied_distance_at(samples).reshape(len(a), STRETCH_SAMPLES)
+    return np.all(distance >= radius_m - sensed.grid.resolution, axis=1)
+
+
 def known_way(sensed: SensedMap, clearance: Clearance, start_xy, goal_xy, proven,
               driven=()) -> np.ndarray | None:
     """
@@ -154,7 +180,8 @@ def known_way(sensed: SensedMap, clearance: Clearance, start_xy, goal_xy, proven
         weights.extend(np.linalg.norm(nodes[a] - nodes[b], axis=1).tolist())
 
     along = np.flatnonzero(owner[:-1] == owner[1:]) if len(owner) else np.zeros(0, int)
-    join(along, along + 1)  # every stretch of a known path
+    along = along[clear_stretches(sensed, clearance.radius_m, points[along], points[along + 1])]
+    join(along, along + 1)  # every stretch of a known path the map shows nothing on
     ends = [np.flatnonzero(owner == k)[-1] for k in range(len(proven))
             if np.any(owner == k)]
     near_goal = [e for e in ends if np.linalg.norm(points[e] - goal) <= GOAL_JOIN_M]

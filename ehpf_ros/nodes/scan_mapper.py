@@ -91,6 +91,7 @@ class ScanMapper:
         ranges, range_max = usable_ranges(angles, conversions.ranges_from_scan(msg),
                                           conversions.scan_range_limits(msg),
                                           self.sensor_range_m, self.gap_m)
-        self.sensed_map.add_scan(sensor[:2], sensor[2] + angles, ranges, range_max)
+        self.sensed_map.add_scan(sensor[:2], sensor[2] + angles, ranges, range_max,
+                                 conversions.seconds_from_stamp(msg.header.stamp))
         self.scans_integrated += 1
         self.on_integrated()
