@@ -26,6 +26,9 @@ EXPECTED_RETURN_SLACK_M = 0.1  # [m] a known wall this far inside the range must
 # reading's (a lidar with 5 cm of noise marks cells 15 to 20 cm before a wall just beyond its
 # range, and standing still, refused, the robot would never see why); a wall is many cells.
 MIN_EXPECTED_CELLS = 5
+# [s] a wall last seen longer ago than this, and before the attempt began, may have gone (a door
+# opened, a wall taken away between attempts): it no longer calls for a return
+EXPECTED_RECENT_S = 10.0
 # [m] odometry this far outside the workspace bounds is a fault (the outer walls lie on them)
 POSE_BOUNDS_SLACK_M = 1.0
 ENCLOSURE_NOISE_M = 0.01  # [m] range noise allowed for before sensed walls count as closed
@@ -63,14 +66,16 @@ def goal_problem(robot: RobotModel, sensed: SensedMap, goal: np.ndarray) -> str:
 
 def read_scan(robot: RobotModel, config: PlannerConfig, sensed: SensedMap, stamp_s: float,
               last_stamp_s: float | None, pose, angles_body, ranges,
-              range_min_m: float) -> ScanView | Refusal:
+              range_min_m: float, attempt_began_s: float | None = None) -> ScanView | Refusal:
     """
     Return the scan as a :class:`ScanView`, or the :class:`Refusal` that says why it is unusable.
 
     Refused: a scan with a non-finite stamp or not newer than the last one used, a non-finite
     pose or one more than :data:`POSE_BOUNDS_SLACK_M` outside the bounds, a malformed scan (no
     beams, lengths that disagree, beams in fewer than two directions, no valid beam), and a scan
-    without a single return where a known wall lies in view within the range.
+    without a single return where a known wall lies in view within the range: one seen in this
+    attempt (which began at ``attempt_began_s``; None: every known wall counts) or within
+    :data:`EXPECTED_RECENT_S`.
     """
     stamp_s = float(stamp_s)
     if not math.isfinite(stamp_s):
@@ -106,7 +111,9 @@ def read_scan(robot: RobotModel, config: PlannerConfig, sensed: SensedMap, stamp
     view = ScanView(pose, angles_body, ranges, cleaned, range_min_m, robot, config,
                     recall=sensed.recall, known_hits=sensed.returns.points)
     if len(view.hits) == 0:
-        nearest = expected_return(robot, pose, view.angles_world, sensed)
+        since = -math.inf if attempt_began_s is None else min(attempt_began_s,
+                                                              stamp_s - EXPECTED_RECENT_S)
+        nearest = expected_return(robot, pose, view.angles_world, sensed, since)
         if nearest < robot.sensor.range_m - EXPECTED_RETURN_SLACK_M:
             return Refusal(stamp_s, f'scan at {stamp_s:.3f} s refused: no beam returned, yet a '
                            f'known wall lies {nearest:.2f} m away in view (range '
@@ -160,12 +167,13 @@ def goal_enclosed(sensed: SensedMap, start_xy, goal_xy, robot_radius_m: float,
 
 
 def expected_return(robot: RobotModel, pose, angles_world: np.ndarray,
-                    sensed: SensedMap) -> float:
+                    sensed: SensedMap, since_s: float = -math.inf) -> float:
     """
     Return the distance [m] of the nearest known wall in view within the range, inf if none.
 
     Known walls are the outer walls on the bounds and the cells that earlier scans found
-    occupied. Used to refuse a scan without a single return where one must have come back, so
+    occupied, those last seen before ``since_s`` [s] left out (cells without a time count).
+    Used to refuse a scan without a single return where one must have come back, so
     occupied cells count only when at least :data:`MIN_EXPECTED_CELLS` of them lie within the
     range less :data:`EXPECTED_RETURN_SLACK_M`, and only well inside the field of view: the
     return that marked a cell lies anywhere in it, and a beam must pass through it, so the
@@ -176,7 +184,9 @@ def expected_return(robot: RobotModel, pose, angles_world: np.ndarray,
     bounds = WallGeometry.of(bound_segments(robot.bounds), robot.wall_thickness_m / 2)
     nearest = float(np.min(cast_rays(np.asarray(pose[:2], float), angles_world, bounds,
                                      robot.sensor.range_m), initial=np.inf))
-    occupied = sensed.grid.centre_of(np.argwhere(sensed.occupied))
+    with np.errstate(invalid='ignore'):
+        stale = sensed.seen_s < since_s
+    occupied = sensed.grid.centre_of(np.argwhere(sensed.occupied & ~stale))
     if len(occupied):
         offset = occupied - np.asarray(pose[:2], float)
         distance = np.hypot(offset[:, 0], offset[:, 1])

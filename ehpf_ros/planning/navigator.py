@@ -153,6 +153,8 @@ class Navigator:
 
     def _start_attempt(self, route: np.ndarray | None):
         self._start_following(route)
+        # The stamp [s] of the attempt's first scan used, from attempt 2 on (read_scan).
+        self.attempt_began_s: float | None = None
         self.path = DrivenPath()  # this attempt at its scans: points (N, 2), length_m
         self.explorer = Explorer(self.robot, self.config.planner, self.clearance.hard_margin_m,
                                  self.config.max_local_fields,
@@ -319,13 +321,17 @@ class Navigator:
         """
         started = time.perf_counter()
         view = read_scan(self.robot, self.config.planner, self.sensed, stamp_s,
-                         self.last_stamp_s, pose, angles_body, ranges, range_min_m)
+                         self.last_stamp_s, pose, angles_body, ranges, range_min_m,
+                         self.attempt_began_s)
         if isinstance(view, Refusal):
             return self.refuse(view.stamp_s, view.reason)
         scan_ms = (time.perf_counter() - started) * 1e3
         stamp_s, pose = float(stamp_s), view.pose
         self.last_stamp_s = stamp_s
-        self.sensed.add_scan(pose[:2], view.angles_world, view.cleaned, self.robot.sensor.range_m)
+        if self.attempt > 1 and self.attempt_began_s is None:
+            self.attempt_began_s = stamp_s
+        self.sensed.add_scan(pose[:2], view.angles_world, view.cleaned, self.robot.sensor.range_m,
+                             stamp_s)
         step = Step(accepted=True)
         if self.state in (PlannerState.GOAL_REACHED, PlannerState.UNREACHABLE,
                           PlannerState.FINISHED, PlannerState.WAITING_FOR_ROUTE) \
