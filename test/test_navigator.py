@@ -197,6 +197,24 @@ def bad(navigator, *args):
     return step.statuses[-1].message
 
 
+def test_a_silent_scan_is_refused_near_walls_seen_lately_and_taken_where_they_may_have_gone():
+    """All beams without a return: a fault beside a wall seen now, a change beside an old one."""
+    world = load_world('two_walls')
+    navigator = Navigator(RobotModel.of(world), NavigatorConfig(attempts=2))
+    _, lidar = world_physics(world)
+    pose, angles = (6.5, 5.5, 0.0), lidar.angles  # 0.62 m from a wall, the outer ones far
+    silent = np.full(len(angles), np.inf)
+    assert navigator.step(1.0, pose, angles, lidar.scan(pose)).accepted
+    assert 'no beam returned' in bad(navigator, 1.1, pose, angles, silent)
+    assert 'no beam returned' in bad(navigator, 30.0, pose, angles, silent)  # same attempt
+    navigator.wait_for_route(30.0)
+    navigator.begin_attempt(None, 30.0)
+    # The next attempt, long after the walls in view were last seen: they may have gone.
+    assert navigator.step(30.1, pose, angles, silent).accepted
+    assert navigator.step(30.2, pose, angles, lidar.scan(pose)).accepted
+    assert 'no beam returned' in bad(navigator, 30.3, pose, angles, silent)  # seen again now
+
+
 def test_bad_input_is_refused_with_the_reason():
     """Each bad input stops the robot with INVALID_INPUT and its reason; good input resumes."""
     world = load_world('two_walls')

@@ -53,6 +53,7 @@ from ehpf_ros.planning.local_planner import LocalPlan, PlannerConfig, StageTimes
 from ehpf_ros.planning.progress import DrivenPath
 from ehpf_ros.planning.robot_model import RobotModel
 from ehpf_ros.planning.route_following import polyline_or_none, RouteFollower
+from ehpf_ros.planning.safety import guard
 from ehpf_ros.planning.status import PlannerState, PlannerStatus, StatusThrottle
 from ehpf_ros.world.model import path_length
 
@@ -66,6 +67,7 @@ ROUTE_ALIGN_RAD = math.radians(20.0)  # [rad] the same for a segment along a rou
 # (1 + this) times the best proven length: the most a bet may cost, as a fraction.
 EXPLORE_BUDGET = 0.25
 MAX_BETS = 3  # routes through unseen space one attempt takes up at most
+WAIT_SPACING_M = 0.1  # [m] stops this close to the last one count as the same wait
 
 
 @dataclass(frozen=True)
@@ -153,9 +155,13 @@ class Navigator:
 
     def _start_attempt(self, route: np.ndarray | None):
         self._start_following(route)
-        # The stamp [s] of the attempt's first scan used, from attempt 2 on (read_scan).
+        # When [s] the attempt began, from attempt 2 on (read_scan); None in attempt 1.
         self.attempt_began_s: float | None = None
         self.path = DrivenPath()  # this attempt at its scans: points (N, 2), length_m
+        # Where the attempt stopped for a return in its way (x, y) [m], and the scans whose
+        # command that check slowed or stopped (ehpf_ros.planning.safety).
+        self.waits: list[tuple[float, float]] = []
+        self.held_scans = 0
         self.explorer = Explorer(self.robot, self.config.planner, self.clearance.hard_margin_m,
                                  self.config.max_local_fields,
                                  self.config.replan_switch_margin_m)
@@ -218,7 +224,9 @@ class Navigator:
                              bets=record.bets, bets_abandoned=record.bets_abandoned,
                              routes_refused=record.refused,
                              best_length_m=self.proven.best_length_m,
-                             abandoned_at=tuple(record.abandoned_at))
+                             abandoned_at=tuple(record.abandoned_at),
+                             waited_at=tuple(self.waits),
+                             replanned_at=tuple(record.replanned_at))
 
     def set_state(self, state: PlannerState, message: str):
         """Say what the navigator does now (reported on the next step)."""
@@ -287,6 +295,7 @@ class Navigator:
         self.attempt += 1
         self.goal = np.asarray(self.robot.goal if self.goal is None else self.goal, float)
         self._start_attempt(route)
+        self.attempt_began_s = float(stamp_s) if math.isfinite(stamp_s) else None
         if route is not None:
             text = (f'attempt {self.attempt}: following an evolved route of {len(route)} via '
                     f'points ({path_length(route):.2f} m)')
@@ -301,6 +310,20 @@ class Navigator:
         return step
 
     # --- one scan -----------------------------------------------------------------------
+
+    def _guard(self, step: Step, pose, view):
+        """Slow or stop the step's command where a return of the scan stands in its way."""
+        guarded = guard(pose, *step.command, view.hit_distance, self.robot.radius_m)
+        if not guarded.held:
+            return
+        step.command = (guarded.linear_mps, guarded.angular_radps)
+        self.held_scans += 1
+        if guarded.fraction == 0.0:
+            xy = (float(pose[0]), float(pose[1]))
+            if not self.waits or math.dist(self.waits[-1], xy) > WAIT_SPACING_M:
+                self.waits.append(xy)
+            self.set_state(PlannerState.DRIVING, 'waiting: a return stands in the way, '
+                           f'{view.clearance():.2f} m from the robot')
 
     def refuse(self, stamp_s: float, reason: str) -> Step:
         """Stop for one scan that cannot be used: INVALID_INPUT, zero command, a log line."""
@@ -328,8 +351,6 @@ class Navigator:
         scan_ms = (time.perf_counter() - started) * 1e3
         stamp_s, pose = float(stamp_s), view.pose
         self.last_stamp_s = stamp_s
-        if self.attempt > 1 and self.attempt_began_s is None:
-            self.attempt_began_s = stamp_s
         self.sensed.add_scan(pose[:2], view.angles_world, view.cleaned, self.robot.sensor.range_m,
                              stamp_s)
         step = Step(accepted=True)
@@ -340,6 +361,7 @@ class Navigator:
             return step
         self.path.add(pose[:2])
         self.driver.drive(step, stamp_s, pose, view)
+        self._guard(step, pose, view)
         self.scans_used += 1
         self.problems_built += view.built
         # The scan's own reading, and the local problem if this step needed one.
