@@ -144,7 +144,9 @@ def test_status_round_trip():
     """The planner status survives its DiagnosticArray, with a level that matches the state."""
     status = PlannerStatus(PlannerState.UNREACHABLE, attempt=2, stamp_s=41.2,
                            message='no frontier left', distance_to_goal_m=3.5,
-                           local_fields=9, path_length_m=13.9, attempts=3)
+                           local_fields=9, path_length_m=13.9, attempts=3,
+                           abandoned_at=((1.5, 2.25),), waited_at=((0.1, 0.2), (3.0, 4.0)),
+                           replanned_at=((5.5, -0.5),))
     msg = conv.status_message(status)
     assert msg.status[0].level == bytes([2])
     assert conv.status_from_message(msg) == status

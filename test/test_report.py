@@ -227,3 +227,20 @@ def test_a_changing_world_draws_what_changes_and_counts_strikes_apart(results, w
     struck['attempts'][0]['struck'] = 1
     assert '0 (struck 1)' in format_table(struck).splitlines()[4]
     assert draw_report(struck, changing, tmp_path / 'changing.png').stat().st_size > 50_000
+
+
+def test_waits_and_replans_are_marked_and_counted_in_the_legend(results):
+    """Each attempt's waits and replans: a marker each, one legend entry per kind with counts."""
+    from matplotlib.figure import Figure
+    from ehpf_ros.evaluation.report import _draw_events
+    marked = copy.deepcopy(results)
+    marked['attempts'][0]['waited_at'] = [[1.0, 1.0], [2.0, 2.0]]
+    marked['attempts'][-1]['replanned_at'] = [[3.0, 3.0]]
+    assert validate_results(marked) == []
+    axes = Figure().add_subplot()
+    labels = [handle.get_label() for handle in _draw_events(axes, marked['attempts'])]
+    assert labels == ['waited for a return in the way (2)', 'route replanned (1)']
+    assert sum(len(c.get_offsets()) for c in axes.collections) == 3
+    assert _draw_events(Figure().add_subplot(), results['attempts']) == []
+    marked['attempts'][0]['waited_at'] = 'here'
+    assert validate_results(marked)

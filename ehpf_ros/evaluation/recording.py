@@ -401,7 +401,9 @@ def route_figures(status: PlannerStatus) -> dict:
             'bets_abandoned': status.bets_abandoned, 'routes_refused': status.routes_refused,
             'best_length_m': (status.best_length_m if math.isfinite(status.best_length_m)
                               else None),
-            'bets_abandoned_at': _json_points(np.array(status.abandoned_at).reshape(-1, 2))}
+            'bets_abandoned_at': _json_points(np.array(status.abandoned_at).reshape(-1, 2)),
+            'waited_at': _json_points(np.array(status.waited_at).reshape(-1, 2)),
+            'replanned_at': _json_points(np.array(status.replanned_at).reshape(-1, 2))}
 
 
 def failure_message(outcomes: list[AttemptOutcome], attempts: int) -> str:

@@ -334,6 +334,7 @@ def _draw_map(axes, results: dict, world: World) -> list:
         handles.append(Line2D([], [], marker='X', ls='none', color='#777777', markersize=10,
                               markeredgecolor='black',
                               label=f'bet on unseen space given up ({count})'))
+    handles += _draw_events(axes, attempts)
     projected = _points(first.get('projected_points'))
     if len(projected):
         axes.scatter(*projected.T, marker='D', s=34, facecolor='white', edgecolor=SEGMENT_COLOUR,
@@ -349,6 +350,30 @@ def _draw_map(axes, results: dict, world: World) -> list:
                        markeredgecolor='black', label='goal')]
     _frame(axes, world.bounds, margin=0.25)
     axes.set_title('map: walls, sensing, local segments and paths')
+    return handles
+
+
+# Where an attempt stopped for something in its way, and where it replanned its route.
+EVENT_MARKERS = (('waited_at', 'o', 'waited for a return in the way'),
+                 ('replanned_at', '^', 'route replanned'))
+
+
+def _draw_events(axes, attempts: list[dict]) -> list:
+    """Mark each attempt's waits and replans in its colour; return their legend handles."""
+    handles = []
+    for key, marker, text in EVENT_MARKERS:
+        count = 0
+        for k, attempt in enumerate(attempts):
+            points = _points(attempt.get(key))
+            if len(points):
+                axes.scatter(*points.T, marker=marker, s=60,
+                             color=ATTEMPT_COLOURS[k % len(ATTEMPT_COLOURS)],
+                             edgecolor='black', linewidths=0.8, zorder=8)
+                count += len(points)
+        if count:
+            handles.append(Line2D([], [], marker=marker, ls='none', color='#777777',
+                                  markersize=8, markeredgecolor='black',
+                                  label=f'{text} ({count})'))
     return handles
 
 

@@ -40,7 +40,7 @@ ATTEMPT_SCHEMA = {'attempt': 'int', 'reached_goal': 'bool', 'collisions': 'int',
                   'wall_time_s': 'number'}
 GLOBAL_SCHEMA = {'path_length_m': 'number?', 'min_clearance_m': 'number?', 'solve_ms': 'number',
                  'path': 'points'}
-OPTIONAL_ATTEMPT_SCHEMA = {'struck': 'int'}
+OPTIONAL_ATTEMPT_SCHEMA = {'struck': 'int', 'waited_at': 'points', 'replanned_at': 'points'}
 OPTIONAL_TOP_SCHEMA = {'mode': 'str', 'shortest_path': 'points', 'straight_line_m': 'number',
                        'scans_published': 'int', 'reference_attempt': 'int'}
 

@@ -149,7 +149,7 @@ class Returns:
 
     @property
     def ends(self) -> np.ndarray:
-        """Return the ends (H, 2, 2) [m] of each kept return's bits of surface (NaN: none)."""
+        """Return the (H, 2, 2) ends [m] of the kept returns' bits of surface (NaN: none)."""
         return self.rows[:, 2:].reshape(-1, 2, 2)
 
     def __len__(self) -> int:

@@ -373,9 +373,16 @@ def status_message(status: PlannerStatus) -> DiagnosticArray:
         ('bets_abandoned', str(status.bets_abandoned)),
         ('routes_refused', str(status.routes_refused)),
         ('best_length_m', repr(float(status.best_length_m))),
-        ('abandoned_at', ';'.join(f'{x!r},{y!r}' for x, y in status.abandoned_at)))]
+        ('abandoned_at', _text_of_points(status.abandoned_at)),
+        ('waited_at', _text_of_points(status.waited_at)),
+        ('replanned_at', _text_of_points(status.replanned_at)))]
     msg.status = [entry]
     return msg
+
+
+def _text_of_points(points) -> str:
+    """Return (x, y) points as a status value ``x,y;x,y`` (no points: empty text)."""
+    return ';'.join(f'{x!r},{y!r}' for x, y in points)
 
 
 def _points_text(text: str) -> tuple[tuple[float, float], ...]:
@@ -402,7 +409,9 @@ def status_from_message(msg: DiagnosticArray) -> PlannerStatus | None:
                 bets_abandoned=int(values.get('bets_abandoned', 0)),
                 routes_refused=int(values.get('routes_refused', 0)),
                 best_length_m=float(values.get('best_length_m', 'inf')),
-                abandoned_at=_points_text(values.get('abandoned_at', '')))
+                abandoned_at=_points_text(values.get('abandoned_at', '')),
+                waited_at=_points_text(values.get('waited_at', '')),
+                replanned_at=_points_text(values.get('replanned_at', '')))
         except (KeyError, ValueError):
             return None
     return None

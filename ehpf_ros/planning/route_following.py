@@ -56,6 +56,7 @@ class RouteRecord:
     refused: int = 0  # routes refused by the clearance check
     replans: int = 0  # routes replanned on the way (blocked, stuck or over budget)
     abandoned_at: list[tuple[float, float]] = field(default_factory=list)  # (x, y) [m]
+    replanned_at: list[tuple[float, float]] = field(default_factory=list)  # (x, y) [m]
 
     def abandon_bet(self, xy):
         """Count the bet followed now as given up at ``xy``."""
@@ -329,6 +330,7 @@ class RouteFollower:
         """
         logs: list[tuple[str, str]] = []
         self.record.replans += 1
+        self.record.replanned_at.append((float(xy[0]), float(xy[1])))
         known = self.known_route(xy, driven)
         if self.mode is Mode.EXPLORE and not self.record.bets_abandoned \
                 and self.record.bets < self.max_bets and not self._no_more_bets():

@@ -61,6 +61,10 @@ class PlannerStatus:
     # The shortest attempt that reached the goal so far, this one included [m] (inf: none).
     best_length_m: float = float('inf')
     abandoned_at: tuple[tuple[float, float], ...] = ()  # where bets were given up (x, y) [m]
+    # Where the attempt stopped for a return in its way, and where it replanned its route
+    # (blocked, stuck or over budget), (x, y) [m].
+    waited_at: tuple[tuple[float, float], ...] = ()
+    replanned_at: tuple[tuple[float, float], ...] = ()
 
 
 STATUS_PERIOD_S = 1.0  # [s] simulated time between two status reports at the latest
