@@ -13,6 +13,7 @@ import math
 import pytest
 
 from ehpf_ros.evaluation.offline import drive_attempt, world_physics
+from ehpf_ros.evaluation.shortest_path import shortest_path
 from ehpf_ros.evaluation.worldgen import backslide_suite
 from ehpf_ros.learning.evolution import Attempt, evolve_route, NoSafeRouteError
 from ehpf_ros.learning.routes import Mode
@@ -20,6 +21,7 @@ from ehpf_ros.learning.sensed_map import SensedMap
 from ehpf_ros.planning.navigator import Navigator, NavigatorConfig
 from ehpf_ros.planning.robot_model import RobotModel
 from ehpf_ros.planning.status import PlannerState
+from ehpf_ros.world.model import load_world
 
 MAX_ATTEMPT_S = 400.0  # [s] simulated, as the evaluation bench
 TRACKING_NOISE = 0.01  # conservative: at most 1 % over the best earlier attempt
@@ -75,3 +77,21 @@ def test_no_attempt_is_worse_than_the_best_before_it(hardest, name, mode):
         if reached:
             best = min(best, length)
     assert math.isfinite(best)  # every one of these worlds is solved in attempt 1
+
+
+@pytest.mark.slow
+def test_a_door_shut_after_attempt_1_on_house_is_gone_round_in_attempt_2():
+    """The learned way through room_2's door is shut: attempt 2 goes round through room_3."""
+    world = load_world('house_door_closes')
+    (reached1, _, contacts1), (reached2, length2, contacts2) = attempts(world, Mode.EXPLORE, 2)
+    assert reached1 and reached2 and contacts1 == contacts2 == 0
+    assert length2 >= shortest_path(world.layout(2)).length_m  # it went the long way round
+
+
+@pytest.mark.slow
+def test_a_shortcut_opened_after_attempt_1_on_two_walls_is_taken_by_attempt_3():
+    """Attempt 3 drives shorter than any way attempt 1's walls allowed: it took the opening."""
+    world = load_world('two_walls_shortcut')
+    outcomes = attempts(world, Mode.EXPLORE, 3)
+    assert all(reached and contacts == 0 for reached, _, contacts in outcomes)
+    assert outcomes[2][1] < shortest_path(world.layout(1)).length_m
