@@ -27,6 +27,8 @@ import secrets
 import sys
 import time
 
+import numpy as np
+
 from ehpf_ros.evaluation.recording import (assemble_results, AttemptEnd, AttemptOutcome, EndReason,
                                            failure_message)
 from ehpf_ros.evaluation.report import draw_report, format_table
@@ -39,6 +41,7 @@ MODES = ('explore', 'conservative')
 MEMORY_FILE = 'optimiser_memory.json'  # in the output folder
 RESULTS_FILE = 'results.json'
 REPORT_FILE = 'report.png'
+ANIMATION_FILE = 'attempt_{}.gif'  # with --animate, one per attempt (1-based)
 BAG_DIR = 'bag'  # the rosbag2 folder (metadata.yaml and an .mcap file), with --bag
 BAG_FILES = ('metadata.yaml', '*.mcap')  # what a previous run's bag folder may hold
 DEFAULT_MAX_ATTEMPT_SIM_S = 400.0  # [s] simulated time an attempt may take
@@ -79,6 +82,7 @@ class ExperimentConfig:
     # truth, or the simulator's estimated/odom, which carries its odometry noise and drift.
     pose_topic: str = GROUND_TRUTH_TOPIC
     bag: bool = False  # record the run's topics into out_dir / BAG_DIR
+    animate: bool = False  # write out_dir / attempt_<k>.gif for every attempt
 
 
 @dataclass
@@ -331,9 +335,26 @@ def run_experiment(config: ExperimentConfig) -> ExperimentRun:
     # Atomic: a campaign takes a valid results file for a finished run.
     write_atomically(files['results'], json.dumps(results, allow_nan=False) + '\n')
     draw_report(results, world, files['report'])
+    if config.animate:
+        files.update(animate_attempts(recorder.recording, world, results, end_stamps, out_dir))
     wall_time_s = time.monotonic() - start_wall_s
     return ExperimentRun(results, outcomes, message, wall_time_s, files,
                          dict(bag.counts) if bag is not None else {})
+
+
+def animate_attempts(recording, world, results: dict, end_stamps: list[float],
+                     out_dir: Path) -> dict[str, Path]:
+    """Write ``attempt_<k>.gif`` for every attempt that ran; return them by file key."""
+    from ehpf_ros.evaluation.animation import animate_attempt
+    odom = np.array(recording.odom, dtype=float).reshape(-1, 4)
+    files = {}
+    began = float(odom[0, 0]) if len(odom) else 0.0
+    for k, (ended, record) in enumerate(zip(end_stamps, results['attempts']), start=1):
+        files[f'animation_{k}'] = animate_attempt(
+            world, odom, began, ended, k, out_dir / ANIMATION_FILE.format(k),
+            record.get('waited_at') or ())
+        began = ended
+    return files
 
 
 def parse_arguments(argv: list[str]) -> ExperimentConfig:
@@ -359,6 +380,8 @@ def parse_arguments(argv: list[str]) -> ExperimentConfig:
     parser.add_argument('--bag', action='store_true',
                         help='record the topics into the MCAP rosbag2 folder OUT/bag '
                         '(needs the rosbags package)')
+    parser.add_argument('--animate', action='store_true',
+                        help='write OUT/attempt_K.gif, a short animation of each attempt')
     parser.add_argument('--quiet', action='store_true',
                         help='no progress lines, and only warnings from the nodes')
     args = parser.parse_args(remove_ros_args(['experiment', *argv])[1:])
@@ -372,7 +395,7 @@ def parse_arguments(argv: list[str]) -> ExperimentConfig:
                             seed=args.seed, mode=args.mode,
                             max_attempt_sim_s=args.max_attempt_sim_s,
                             max_attempt_wall_s=args.max_attempt_wall_s, quiet=args.quiet,
-                            ros_args=tuple(argv), bag=args.bag)
+                            ros_args=tuple(argv), bag=args.bag, animate=args.animate)
 
 
 def isolate_dds():
@@ -395,6 +418,9 @@ def main(argv=None) -> int:
     print(format_table(run.results))
     print(f'experiment: {run.wall_time_s:.1f} s wall time; results in {run.files["results"]}, '
           f'figure in {run.files["report"]}')
+    animations = [str(path) for key, path in run.files.items() if key.startswith('animation_')]
+    if animations:
+        print(f'experiment: animations in {", ".join(animations)}')
     if run.bag_counts:
         print(f'experiment: bag in {run.files["bag"]}: {sum(run.bag_counts.values())} '
               f'messages, {run.bag_counts["/scan"]} of {run.results["scans_published"]} '

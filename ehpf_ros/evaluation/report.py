@@ -204,7 +204,7 @@ def _fill_shape(axes, shape, **style):
         axes.add_patch(PathPatch(MplPath(vertices, codes), **style))
 
 
-def _draw_walls(axes, world: World, with_inflation: bool):
+def draw_walls(axes, world: World, with_inflation: bool):
     """Draw the walls with their widths, optionally the region the robot centre avoids."""
     shapes = wall_shapes(world.segments(include_bounds=True))
     half_widths = world.half_widths(include_bounds=True)
@@ -260,7 +260,7 @@ def _draw_changes(axes, world: World) -> list:
 def _draw_map(axes, results: dict, world: World) -> list:
     """Draw the map panel and return the legend handles."""
     handles = []
-    _draw_walls(axes, world, with_inflation=True)
+    draw_walls(axes, world, with_inflation=True)
     handles.append(Patch(facecolor=WALL_COLOUR, label='walls'))
     handles.append(Patch(facecolor=INFLATED_COLOUR, label='walls + robot radius'))
     handles += _draw_changes(axes, world)
@@ -343,12 +343,12 @@ def _draw_map(axes, results: dict, world: World) -> list:
                               markeredgecolor=SEGMENT_COLOUR, markeredgewidth=1.6,
                               label=f'attempt 1 projected points ({len(projected)})'))
 
-    _draw_start_goal(axes, world)
+    draw_start_goal(axes, world)
     handles += [Line2D([], [], marker='o', ls='none', color='#2ca02c', markersize=9,
                        markeredgecolor='black', label='start'),
                 Line2D([], [], marker='*', ls='none', color='gold', markersize=15,
                        markeredgecolor='black', label='goal')]
-    _frame(axes, world.bounds, margin=0.25)
+    frame_axes(axes, world.bounds, margin=0.25)
     axes.set_title('map: walls, sensing, local segments and paths')
     return handles
 
@@ -377,7 +377,7 @@ def _draw_events(axes, attempts: list[dict]) -> list:
     return handles
 
 
-def _draw_start_goal(axes, world: World):
+def draw_start_goal(axes, world: World):
     """Draw the start pose (disk of the robot's size with a heading arrow) and the goal."""
     x, y, yaw = world.start
     axes.add_patch(Circle((x, y), world.robot_radius_m, facecolor='#2ca02c', edgecolor='black',
@@ -394,7 +394,7 @@ def _length_label(name: str, length) -> str:
     return f'{name} ({length:.2f} m)' if is_number(length) else name
 
 
-def _frame(axes, bounds, margin: float):
+def frame_axes(axes, bounds, margin: float):
     """Set equal aspect, limits a margin beyond ``bounds`` and labelled axes in metres."""
     x0, y0, x1, y1 = bounds
     axes.set_xlim(x0 - margin, x1 + margin)
@@ -428,7 +428,7 @@ def _draw_local_field(axes, example, world: World):
         axes.contour(centres_x, centres_y, np.ma.masked_invalid(potential), levels=12,
                      colors='white', linewidths=0.5, alpha=0.6, zorder=2)
     axes.figure.colorbar(image, ax=axes, fraction=0.046, pad=0.03, label='potential V')
-    _draw_walls(axes, world, with_inflation=False)
+    draw_walls(axes, world, with_inflation=False)
     obstacles = _points(example.get('obstacles'))
     if len(obstacles):
         axes.scatter(*obstacles.T, s=6, color='#d62728', zorder=4, label='sensed obstacle')
