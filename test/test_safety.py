@@ -6,8 +6,8 @@ import numpy as np
 import pytest
 from scipy.spatial import cKDTree
 
-from ehpf_ros.planning.safety import (arc_points, FLOOR_M, guard, speed_to_stop_within,
-                                      STOP_MARGIN_M, stopping_distance)
+from ehpf_ros.planning.safety import (arc_points, back_up_command, FLOOR_M, guard,
+                                      speed_to_stop_within, STOP_MARGIN_M, stopping_distance)
 
 RADIUS_M = 0.2  # [m]
 
@@ -77,3 +77,14 @@ def test_turning_on_the_spot_is_never_held_back():
     close = distances_to([[RADIUS_M + 0.001, 0.0]])
     kept = guard((0.0, 0.0, 0.0), 0.0, 1.2, close, RADIUS_M)
     assert (kept.linear_mps, kept.angular_radps, kept.held) == (0.0, 1.2, False)
+
+
+def test_backing_up_moves_away_from_the_nearest_return():
+    ahead, behind = [[0.3, 0.05], [2.0, 2.0]], [[-0.3, 0.0], [2.0, 2.0]]
+    assert back_up_command((0.0, 0.0, 0.0), ahead, 0.1) == (-0.1, 0.0)
+    assert back_up_command((0.0, 0.0, 0.0), behind, 0.1) == (0.1, 0.0)
+    assert back_up_command((0.0, 0.0, math.pi), ahead, 0.1) == (0.1, 0.0)
+    assert back_up_command((0.0, 0.0, 0.0), np.zeros((0, 2)), 0.1) == (0.0, 0.0)
+    # Away means the gap opens: the check lets it through where driving on is stopped.
+    close = distances_to(ahead[:1])
+    assert not guard((0.0, 0.0, 0.0), -0.1, 0.0, close, RADIUS_M).held

@@ -53,7 +53,7 @@ from ehpf_ros.planning.local_planner import LocalPlan, PlannerConfig, StageTimes
 from ehpf_ros.planning.progress import DrivenPath
 from ehpf_ros.planning.robot_model import RobotModel
 from ehpf_ros.planning.route_following import polyline_or_none, RouteFollower
-from ehpf_ros.planning.safety import guard
+from ehpf_ros.planning.safety import back_up_command, guard
 from ehpf_ros.planning.status import PlannerState, PlannerStatus, StatusThrottle
 from ehpf_ros.world.model import path_length
 
@@ -68,6 +68,8 @@ ROUTE_ALIGN_RAD = math.radians(20.0)  # [rad] the same for a segment along a rou
 EXPLORE_BUDGET = 0.25
 MAX_BETS = 3  # routes through unseen space one attempt takes up at most
 WAIT_SPACING_M = 0.1  # [m] stops this close to the last one count as the same wait
+BACK_UP_AFTER_S = 1.0  # [s] held at a stop this long, the robot backs away from the return
+BACK_UP_MPS = 0.1  # [m/s] the speed it backs away at
 
 
 @dataclass(frozen=True)
@@ -162,6 +164,7 @@ class Navigator:
         # command that check slowed or stopped (ehpf_ros.planning.safety).
         self.waits: list[tuple[float, float]] = []
         self.held_scans = 0
+        self._stopped_since_s: float | None = None  # [s] held at a stop since, by the check
         self.explorer = Explorer(self.robot, self.config.planner, self.clearance.hard_margin_m,
                                  self.config.max_local_fields,
                                  self.config.replan_switch_margin_m)
@@ -311,13 +314,31 @@ class Navigator:
 
     # --- one scan -----------------------------------------------------------------------
 
-    def _guard(self, step: Step, pose, view):
-        """Slow or stop the step's command where a return of the scan stands in its way."""
+    def _guard(self, step: Step, pose, view, stamp_s: float):
+        """
+        Slow or stop the step's command where a return of the scan stands in its way.
+
+        Held at a stop for :data:`BACK_UP_AFTER_S`, the robot backs away from the nearest
+        return (as Nav2's BackUp recovery does), as far as the check allows, so that the next
+        plan starts with room to turn.
+        """
         guarded = guard(pose, *step.command, view.hit_distance, self.robot.radius_m)
+        if guarded.fraction > 0.0:
+            self._stopped_since_s = None
+        elif self._stopped_since_s is None:
+            self._stopped_since_s = stamp_s
         if not guarded.held:
             return
-        step.command = (guarded.linear_mps, guarded.angular_radps)
         self.held_scans += 1
+        step.command = (guarded.linear_mps, guarded.angular_radps)
+        if stamp_s - (self._stopped_since_s or stamp_s) >= BACK_UP_AFTER_S:
+            away = back_up_command(pose, view.hits, BACK_UP_MPS)
+            backed = guard(pose, *away, view.hit_distance, self.robot.radius_m)
+            if backed.linear_mps:
+                step.command = (backed.linear_mps, backed.angular_radps)
+                self.set_state(PlannerState.DRIVING, 'backing away from a return in the way, '
+                               f'{view.clearance():.2f} m from the robot')
+                return
         if guarded.fraction == 0.0:
             xy = (float(pose[0]), float(pose[1]))
             if not self.waits or math.dist(self.waits[-1], xy) > WAIT_SPACING_M:
@@ -361,7 +382,7 @@ class Navigator:
             return step
         self.path.add(pose[:2])
         self.driver.drive(step, stamp_s, pose, view)
-        self._guard(step, pose, view)
+        self._guard(step, pose, view, stamp_s)
         self.scans_used += 1
         self.problems_built += view.built
         # The scan's own reading, and the local problem if this step needed one.

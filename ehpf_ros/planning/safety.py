@@ -82,7 +82,7 @@ def guard(pose, linear_mps: float, angular_radps: float,
     :data:`STOP_MARGIN_M` to a return bounds the distance the robot may still need, and both
     speeds are scaled to :func:`speed_to_stop_within` it. Stopped, the robot may still turn on
     the spot. A robot already that close is held to :data:`FLOOR_M` instead, or, nearer still,
-    may only drive where the gap opens.
+    may only drive an arc none of whose points comes nearer.
     """
     if linear_mps == 0.0:
         return Guarded(linear_mps, angular_radps, 1.0)
@@ -92,8 +92,8 @@ def guard(pose, linear_mps: float, angular_radps: float,
     limit = radius_m + STOP_MARGIN_M
     if distance[0] < limit:
         limit = radius_m + FLOOR_M
-    if distance[0] < limit:
-        if distance[1] >= distance[0]:
+    if distance[0] < limit:  # nearer than the floor: on only where no point of it is nearer
+        if np.min(distance[1:]) >= distance[0]:
             return Guarded(linear_mps, angular_radps, 1.0)
         return Guarded(0.0, angular_radps, 0.0)
     inside = np.flatnonzero(distance < limit)
@@ -104,3 +104,19 @@ def guard(pose, linear_mps: float, angular_radps: float,
     if fraction == 0.0:
         return Guarded(0.0, angular_radps, 0.0)
     return Guarded(linear_mps * fraction, angular_radps * fraction, fraction)
+
+
+def back_up_command(pose, hits: np.ndarray, speed_mps: float) -> tuple[float, float]:
+    """
+    Return the straight command ``(v, 0)`` that moves the robot away from its nearest return.
+
+    Backwards when the nearest return lies ahead of the robot, forwards when behind; a command
+    to check with :func:`guard` like any other. No return: stand still.
+    """
+    hits = np.asarray(hits, dtype=float).reshape(-1, 2)
+    if not len(hits):
+        return 0.0, 0.0
+    x, y, yaw = (float(v) for v in pose)
+    nearest = hits[np.argmin(np.hypot(hits[:, 0] - x, hits[:, 1] - y))]
+    ahead = (nearest[0] - x) * math.cos(yaw) + (nearest[1] - y) * math.sin(yaw)
+    return (-speed_mps if ahead >= 0.0 else speed_mps), 0.0
