@@ -12,6 +12,7 @@ import math
 
 import pytest
 
+from ehpf_ros.evaluation.changing_worlds import changing_suite
 from ehpf_ros.evaluation.offline import drive_attempt, world_physics
 from ehpf_ros.evaluation.shortest_path import shortest_path
 from ehpf_ros.evaluation.worldgen import backslide_suite
@@ -95,3 +96,12 @@ def test_a_shortcut_opened_after_attempt_1_on_two_walls_is_taken_by_attempt_3():
     outcomes = attempts(world, Mode.EXPLORE, 3)
     assert all(reached and contacts == 0 for reached, _, contacts in outcomes)
     assert outcomes[2][1] < shortest_path(world.layout(1)).length_m
+
+
+@pytest.mark.slow
+def test_a_route_round_a_new_wall_end_the_robot_does_not_fit_is_given_up_not_looped():
+    """The changing suite's far door shut across the way: attempts 2 and 3 reach the goal."""
+    world = next(w for w in changing_suite(18, 0)
+                 if w.name == 'door_closes-far_door_r24_fov360_17')
+    outcomes = attempts(world, Mode.EXPLORE, 3)
+    assert all(reached and contacts == 0 for reached, _, contacts in outcomes)

@@ -70,6 +70,8 @@ MAX_BETS = 3  # routes through unseen space one attempt takes up at most
 WAIT_SPACING_M = 0.1  # [m] stops this close to the last one count as the same wait
 BACK_UP_AFTER_S = 1.0  # [s] held at a stop this long, the robot backs away from the return
 BACK_UP_MPS = 0.1  # [m/s] the speed it backs away at
+MAX_BACK_UPS = 3  # back-ups begun at one place after which the route there is given up
+BACK_UP_PLACE_M = 0.3  # [m] back-ups begun this close to each other count as one place
 
 
 @dataclass(frozen=True)
@@ -165,6 +167,9 @@ class Navigator:
         self.waits: list[tuple[float, float]] = []
         self.held_scans = 0
         self._stopped_since_s: float | None = None  # [s] held at a stop since, by the check
+        self._backing = False  # backing away now
+        self._back_up_at: tuple[float, float] | None = None  # where the last back-ups began
+        self._back_ups = 0  # back-ups begun there
         self.explorer = Explorer(self.robot, self.config.planner, self.clearance.hard_margin_m,
                                  self.config.max_local_fields,
                                  self.config.replan_switch_margin_m)
@@ -314,6 +319,25 @@ class Navigator:
 
     # --- one scan -----------------------------------------------------------------------
 
+    def _count_back_up(self, step: Step, pose):
+        """
+        Count a back-up; the route that led to the same place :data:`MAX_BACK_UPS` times goes.
+
+        Backing away and coming back along the same route is a loop: the route passes where
+        the robot does not fit. Without it the attempt explores on from here with local fields,
+        which keep their own margin from what the scan shows.
+        """
+        xy = (float(pose[0]), float(pose[1]))
+        if self._back_up_at is not None and math.dist(self._back_up_at, xy) <= BACK_UP_PLACE_M:
+            self._back_ups += 1
+        else:
+            self._back_up_at, self._back_ups = xy, 1
+        if self._back_ups >= MAX_BACK_UPS and self.follower.active:
+            step.logs.extend(self.follower.drop(
+                xy, f'backed away {self._back_ups} times at ({xy[0]:.2f}, {xy[1]:.2f}) on the '
+                'route: exploring on from here'))
+            self._back_ups = 0
+
     def _guard(self, step: Step, pose, view, stamp_s: float):
         """
         Slow or stop the step's command where a return of the scan stands in its way.
@@ -325,6 +349,7 @@ class Navigator:
         guarded = guard(pose, *step.command, view.hit_distance, self.robot.radius_m)
         if guarded.fraction > 0.0:
             self._stopped_since_s = None
+            self._backing = False
         elif self._stopped_since_s is None:
             self._stopped_since_s = stamp_s
         if not guarded.held:
@@ -335,6 +360,9 @@ class Navigator:
             away = back_up_command(pose, view.hits, BACK_UP_MPS)
             backed = guard(pose, *away, view.hit_distance, self.robot.radius_m)
             if backed.linear_mps:
+                if not self._backing:
+                    self._count_back_up(step, pose)
+                self._backing = True
                 step.command = (backed.linear_mps, backed.angular_radps)
                 self.set_state(PlannerState.DRIVING, 'backing away from a return in the way, '
                                f'{view.clearance():.2f} m from the robot')

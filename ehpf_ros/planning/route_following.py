@@ -242,6 +242,16 @@ class RouteFollower:
         self._take(way, xy, f'the known way ({why})', logs, RouteKind.PROVEN)
         return True
 
+    def drop(self, xy, why: str) -> list[tuple[str, str]]:
+        """Follow the route no further from ``xy``: the navigator explores on (a replan)."""
+        logs: list[tuple[str, str]] = []
+        self.record.replans += 1
+        self.record.replanned_at.append((float(xy[0]), float(xy[1])))
+        if self.record.kind is RouteKind.BET:
+            self.record.abandon_bet(xy)
+        self._explore(why, logs)
+        return logs
+
     def _explore(self, why: str, logs: list):
         """Follow no route: the navigator explores."""
         self.route, self.record.kind = None, None
