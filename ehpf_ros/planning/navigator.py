@@ -303,7 +303,8 @@ class Navigator:
         self.attempt += 1
         self.goal = np.asarray(self.robot.goal if self.goal is None else self.goal, float)
         self._start_attempt(route)
-        self.attempt_began_s = float(stamp_s) if math.isfinite(stamp_s) else None
+        began = math.nan if stamp_s is None else float(stamp_s)
+        self.attempt_began_s = began if math.isfinite(began) else None
         if route is not None:
             text = (f'attempt {self.attempt}: following an evolved route of {len(route)} via '
                     f'points ({path_length(route):.2f} m)')
