@@ -67,7 +67,7 @@ def drive(world, planner) -> dict:
     physics, lidar = world_physics(world)
     poses = []
     drive_attempt(planner, physics, lidar, MAX_ATTEMPT_S,
-                  lambda pose, ranges: poses.append(pose[:2].copy()))
+                  lambda pose, ranges, stamp_s: poses.append(pose[:2].copy()))
     return {'reached': planner.state in (PlannerState.GOAL_REACHED, PlannerState.FINISHED),
             'length_m': path_length(poses), 'contacts': physics.contacts,
             'clearance_m': min_clearance(world, poses),

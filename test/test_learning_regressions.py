@@ -42,9 +42,10 @@ def attempts(world, mode: Mode, count: int = 3) -> list[tuple[bool, float, int]]
             navigator.wait_for_route(navigator.last_stamp_s)
             navigator.begin_attempt(None if route is None else route.via_points,
                                     navigator.last_stamp_s)
-        attempt = drive_attempt(navigator, physics, lidar, MAX_ATTEMPT_S, lambda pose, ranges:
-                                sensed.add_scan(pose[:2], lidar.angles + pose[2], ranges,
-                                                world.sensor.range_m))
+        attempt = drive_attempt(navigator, physics, lidar, MAX_ATTEMPT_S,
+                                lambda pose, ranges, stamp_s: sensed.add_scan(
+                                    pose[:2], lidar.angles + pose[2], ranges,
+                                    world.sensor.range_m, stamp_s))
         reached = navigator.state in (PlannerState.GOAL_REACHED, PlannerState.FINISHED)
         outcomes.append((reached, navigator.path.length_m, attempt.contacts))
         memory.append(Attempt(navigator.projected_points, navigator.path.points, reached))

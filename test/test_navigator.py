@@ -450,7 +450,7 @@ def stretches_between_plans(world, config: NavigatorConfig) -> tuple[list[float]
     physics, lidar = world_physics(world)
     poses = []
     steps = drive_attempt(navigator, physics, lidar, 300.0,
-                          lambda pose, ranges: poses.append(pose[:2].copy())).steps
+                          lambda pose, ranges, stamp_s: poses.append(pose[:2].copy())).steps
     assert navigator.state is PlannerState.FINISHED and physics.contacts == 0
     starts = [k for k, step in enumerate(steps) if step.plans]
     return ([path_length(np.array(poses[a:b + 1])) for a, b in zip(starts, starts[1:])],

@@ -6,8 +6,9 @@ import numpy as np
 import pytest
 from scipy.spatial import cKDTree
 
-from ehpf_ros.planning.safety import (arc_points, back_up_command, FLOOR_M, guard,
-                                      speed_to_stop_within, STOP_MARGIN_M, stopping_distance)
+from ehpf_ros.planning.safety import (arc_points, back_up_command, FLOOR_M, guard, keeping_off,
+                                      MOVING_MARGIN_M, speed_to_stop_within, STOP_MARGIN_M,
+                                      stopping_distance)
 
 RADIUS_M = 0.2  # [m]
 
@@ -88,3 +89,16 @@ def test_backing_up_moves_away_from_the_nearest_return():
     # Away means the gap opens: the check lets it through where driving on is stopped.
     close = distances_to(ahead[:1])
     assert not guard((0.0, 0.0, 0.0), -0.1, 0.0, close, RADIUS_M).held
+
+
+def test_a_moving_return_is_kept_further_off_than_a_standing_one():
+    """The same return 0.12 m beyond the stop margin ahead: standing, on; moving, a stop."""
+    ahead = [[RADIUS_M + STOP_MARGIN_M + 0.12 + stopping_distance(0.2), 0.0]]
+    standing = guard((0.0, 0.0, 0.0), 0.2, 0.0, distances_to(ahead), RADIUS_M)
+    assert not standing.held
+    moving = guard((0.0, 0.0, 0.0), 0.2, 0.0, keeping_off(distances_to(ahead), ahead),
+                   RADIUS_M)
+    assert moving.held and moving.linear_mps < 0.1
+    assert keeping_off(distances_to(ahead), np.zeros((0, 2)))(np.zeros((1, 2)))[0] == \
+        pytest.approx(ahead[0][0])
+    assert MOVING_MARGIN_M > 0.12

@@ -51,8 +51,9 @@ def drive_attempt(planner, physics: PhysicsWorld, lidar: Lidar, max_s: float,
     Drive one attempt of ``planner`` for at most ``max_s`` simulated seconds.
 
     ``planner.step(stamp_s, pose, angles_body, ranges, range_min_m)`` answers each scan with a
-    step whose ``command`` (v [m/s], w [rad/s]) the robot then drives; ``on_scan(pose, ranges)``
-    sees every scan first (a map built beside the planner, say).
+    step whose ``command`` (v [m/s], w [rad/s]) the robot then drives;
+    ``on_scan(pose, ranges, stamp_s)`` sees every scan first (a map built beside the planner,
+    say).
     """
     attempt = OfflineAttempt()
     began, contacts = physics.time_s, physics.contacts
@@ -60,7 +61,7 @@ def drive_attempt(planner, physics: PhysicsWorld, lidar: Lidar, max_s: float,
         pose = physics.pose
         ranges = lidar.scan(pose, physics.changing_geometry())
         if on_scan is not None:
-            on_scan(pose, ranges)
+            on_scan(pose, ranges, physics.time_s)
         started = time.perf_counter()
         step = planner.step(physics.time_s, pose, lidar.angles, ranges, lidar.range_min_m)
         attempt.step_ms.append((time.perf_counter() - started) * 1e3)

@@ -8,12 +8,14 @@ cell as it is (hit it if occupied, swept it if free; NaN: never). A swept cell b
 unless it is OCCUPIED, a cell holding a return becomes OCCUPIED.
 
 The newer observation wins, both ways. A cell seen free that now holds a return is occupied at
-once. An occupied cell is freed only on evidence that what was there has gone: a beam of a later
-scan passed through the returns it held (:func:`contradicted`), crossing the surface they
-trace steeply and reaching well beyond it. A beam that grazes a standing wall, or passes the
-silhouette of a post, runs along the surface there, and a beam that hit the surface stops at it,
-so neither frees a cell of a wall that stands (and a static world maps as it did when evidence
-only ever raised a cell). Merging two maps takes each cell from the one that saw it last.
+once, unless the return is of a body in motion: a recent scan saw through where it stands
+(:class:`ehpf_ros.learning.moving_returns.MovingReturns`); what moves is not mapped. An occupied
+cell is freed only on evidence that what was there has gone: a beam of a later scan passed through
+the returns it held (:func:`contradicted`), crossing the surface they trace steeply and reaching
+well beyond it. A beam that grazes a standing wall, or passes the silhouette of a post, runs along
+the surface there, and a beam that hit the surface stops at it, so neither frees a cell of a wall
+that stands (and a static world maps as it did when evidence only ever raised a cell). Merging two
+maps takes each cell from the one that saw it last.
 
 The configuration space of the disk robot comes from the distance [m] of every cell centre to
 the nearest occupied cell centre, or to the edge of the grid (the world's outer walls lie on
@@ -41,6 +43,7 @@ import numpy as np
 from scipy import ndimage
 from scipy.spatial import cKDTree
 
+from ehpf_ros.learning.moving_returns import MovingReturns
 from ehpf_ros.world.grid import DEFAULT_RESOLUTION, Grid
 from ehpf_ros.world.model import World
 from ehpf_ros.world.scan import clean_ranges, sweep
@@ -276,6 +279,7 @@ class SensedMap:
         self.seen_s = seen_s.copy()
         self.returns = Returns()  # the returns of the scans added, not only their cells
         self.forgotten = 0  # kept returns contradicted by later beams, over the map's life
+        self.motion = MovingReturns()  # the recent scans, to leave out returns that moved
         # Derived from the occupied cells; kept while ``state`` (public) shows the same ones.
         self._cached_occupied: np.ndarray | None = None
         self._distance_cache: np.ndarray | None = None
@@ -308,21 +312,24 @@ class SensedMap:
         ``angles_world`` [rad] already include the robot's yaw; ``ranges`` [m] follow REP 117
         (NaN invalid, ``+inf`` or ``>= range_max`` no return); ``stamp_s`` is when it was taken
         (None: one second after the latest scan added, 0 for the first). The swept cells come
-        from :func:`ehpf_ros.world.scan.sweep`; every return marks its cell OCCUPIED, and an
+        from :func:`ehpf_ros.world.scan.sweep`; every return of what stands (not of what moves,
+        :class:`ehpf_ros.learning.moving_returns.MovingReturns`) marks its cell OCCUPIED, and an
         occupied cell whose returns this scan contradicts (:func:`contradicted`) becomes FREE.
         """
         if stamp_s is None:
             stamp_s = max(self.latest_s + 1.0, 0.0)
         ranges = clean_ranges(ranges, 0.0, range_max)
         swept = sweep(self.grid, pose_xy, angles_world, ranges, range_max)
+        moving = self.motion.classify(pose_xy, angles_world, ranges, range_max, stamp_s)
+        standing = swept.hits[~moving[np.isfinite(ranges) & (ranges < range_max)]]
         update = np.where(swept.free, np.uint8(CellState.FREE), np.uint8(CellState.UNKNOWN))
-        cells = self.grid.cell_of(swept.hits)
+        cells = self.grid.cell_of(standing)
         cells = cells[self.grid.contains(cells)]
         update[cells[:, 0], cells[:, 1]] = CellState.OCCUPIED
         freed = self._forget(contradicted(self.returns.points, self.returns.ends, pose_xy,
                                           angles_world, ranges, range_max, swept.hits),
                              update, stamp_s)
-        self.returns.add(swept.hits, surface_ends(pose_xy, swept.hits))
+        self.returns.add(standing, surface_ends(pose_xy, standing))
         changed = freed + self._raise_to(update)
         # Seen as it stands now: hit, or swept and free (an occupied cell swept without being
         # contradicted keeps the time it was last hit). A scan placed late ages no cell.
@@ -536,6 +543,7 @@ class SensedMap:
         copy = SensedMap(self.grid, self.state, self.seen_s)
         copy.returns.add(self.returns.points, self.returns.ends)
         copy.forgotten = self.forgotten
+        copy.motion = self.motion.copy()
         return copy
 
     def to_dict(self) -> dict[str, Any]:

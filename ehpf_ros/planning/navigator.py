@@ -53,7 +53,7 @@ from ehpf_ros.planning.local_planner import LocalPlan, PlannerConfig, StageTimes
 from ehpf_ros.planning.progress import DrivenPath
 from ehpf_ros.planning.robot_model import RobotModel
 from ehpf_ros.planning.route_following import polyline_or_none, RouteFollower
-from ehpf_ros.planning.safety import back_up_command, guard
+from ehpf_ros.planning.safety import back_up_command, guard, keeping_off
 from ehpf_ros.planning.status import PlannerState, PlannerStatus, StatusThrottle
 from ehpf_ros.world.model import path_length
 
@@ -343,11 +343,18 @@ class Navigator:
         """
         Slow or stop the step's command where a return of the scan stands in its way.
 
+        Returns of what moves (the map's :class:`ehpf_ros.learning.moving_returns.MovingReturns`
+        found them in this scan) are kept further off (:func:`keeping_off`).
+
         Held at a stop for :data:`BACK_UP_AFTER_S`, the robot backs away from the nearest
         return (as Nav2's BackUp recovery does), as far as the check allows, so that the next
         plan starts with room to turn.
         """
-        guarded = guard(pose, *step.command, view.hit_distance, self.robot.radius_m)
+        moving = self.sensed.motion.latest
+        r, a = view.cleaned[moving], view.angles_world[moving]
+        distance = keeping_off(view.hit_distance, np.asarray(pose[:2], float) + r[:, None]
+                               * np.column_stack([np.cos(a), np.sin(a)]))
+        guarded = guard(pose, *step.command, distance, self.robot.radius_m)
         if guarded.fraction > 0.0:
             self._stopped_since_s = None
             self._backing = False
@@ -359,7 +366,7 @@ class Navigator:
         step.command = (guarded.linear_mps, guarded.angular_radps)
         if stamp_s - (self._stopped_since_s or stamp_s) >= BACK_UP_AFTER_S:
             away = back_up_command(pose, view.hits, BACK_UP_MPS)
-            backed = guard(pose, *away, view.hit_distance, self.robot.radius_m)
+            backed = guard(pose, *away, distance, self.robot.radius_m)
             if backed.linear_mps:
                 if not self._backing:
                     self._count_back_up(step, pose)

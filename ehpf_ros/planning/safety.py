@@ -12,7 +12,10 @@ spot, as a disk turns within its own footprint. It is the approach model of Nav2
 monitor, on the scan's returns themselves.
 
 The planner keeps the robot further from the walls it plans round than this margin, so the
-check acts only where something stands that the plan did not expect.
+check acts only where something stands that the plan did not expect. A body in motion
+(:mod:`ehpf_ros.learning.moving_returns`) may come on while the robot stops, so its returns
+are kept :data:`MOVING_MARGIN_M` further off (:func:`keeping_off`): the robot waits for it
+to pass, or backs away, rather than drive up to it.
 """
 
 from __future__ import annotations
@@ -22,6 +25,7 @@ from dataclasses import dataclass
 from typing import Callable
 
 import numpy as np
+from scipy.spatial import cKDTree
 
 STOP_MARGIN_M = 0.02  # [m] the swept disk keeps this from every return
 # [m] once nearer than STOP_MARGIN_M (driven there by the plan, or something came close), the
@@ -30,6 +34,10 @@ FLOOR_M = 0.005
 BRAKE_MPS2 = 1.0  # [m/s^2] deceleration counted on (the simulator's drive brakes at 2)
 REACTION_S = 0.1  # [s] a command is held until the next one: the scan period
 ARC_STEP_M = 0.01  # [m] spacing of the robot's positions checked along the arc
+# [m] kept from a return of a body in motion beyond STOP_MARGIN_M: what a disc at 0.5 m/s
+# covers while the robot reacts and brakes from its top speed (0.5 m/s: 0.1 s + 0.125 s), and
+# as much again for its bearing to change.
+MOVING_MARGIN_M = 0.15
 
 
 @dataclass(frozen=True)
@@ -104,6 +112,25 @@ def guard(pose, linear_mps: float, angular_radps: float,
     if fraction == 0.0:
         return Guarded(0.0, angular_radps, 0.0)
     return Guarded(linear_mps * fraction, angular_radps * fraction, fraction)
+
+
+def keeping_off(distance_to_returns: Callable[[np.ndarray], np.ndarray],
+                moving_points: np.ndarray,
+                margin_m: float = MOVING_MARGIN_M) -> Callable[[np.ndarray], np.ndarray]:
+    """
+    Return ``distance_to_returns`` with the returns of moving bodies (K, 2) [m] nearer by margin.
+
+    What :func:`guard` is given then keeps the robot ``margin_m`` further from them than from
+    what stands.
+    """
+    moving_points = np.asarray(moving_points, dtype=float).reshape(-1, 2)
+    if not len(moving_points):
+        return distance_to_returns
+    tree = cKDTree(moving_points)
+
+    def distance(points: np.ndarray) -> np.ndarray:
+        return np.minimum(distance_to_returns(points), tree.query(points)[0] - margin_m)
+    return distance
 
 
 def back_up_command(pose, hits: np.ndarray, speed_mps: float) -> tuple[float, float]:
