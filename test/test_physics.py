@@ -548,6 +548,23 @@ def test_driving_into_a_disc_is_the_robots_contact():
     assert physics.pose[0] == pytest.approx(2.5 - 0.3 - 0.2, abs=0.01)  # stopped at the disc
 
 
+def test_a_disc_that_catches_up_with_the_robot_driving_away_is_struck_not_a_contact():
+    """A disc at 0.5 m/s comes up from behind a robot driving on at 0.2 m/s: the disc's doing."""
+    world = corridor_with(moving=[{'radius': 0.2, 'speed': 0.5,
+                                   'waypoints': [[0.3, 1.5], [5.7, 1.5]]}])
+    physics = PhysicsWorld(world, DT, FAST)
+    for _ in range(200):
+        physics.set_command(0.2, 0.0)
+        physics.step()
+    assert physics.struck == 1 and physics.contacts == 0
+    physics.reset()  # the same robot driving back towards the disc is the robot's contact
+    physics.body.angle = math.pi
+    for _ in range(200):
+        physics.set_command(0.2, 0.0)
+        physics.step()
+    assert physics.contacts == 1 and physics.struck == 0
+
+
 def test_a_door_does_not_shut_on_the_robot():
     """The robot is in the doorway when its door should shut: it stays open until it left."""
     world = corridor_with(doors=[{'wall': [1.5, 0.0, 1.5, 3.0], 'open_at': [[0.0, 1.0]]}])

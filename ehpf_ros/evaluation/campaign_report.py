@@ -54,7 +54,7 @@ def attempt_rows(task, results: dict | None, state: str, message: str,
             'ratio': figures[f'ratio{k}'], 'ratio_hpf': figures['ratio_hpf'],
             'backslide': figures[f'backslide{k}'], 'over_budget': figures[f'over_budget{k}'],
             'collisions': attempt.get('collisions', 0),
-            'struck': attempt.get('struck', 0),  # a moving disc hit it standing still
+            'struck': attempt.get('struck', 0),  # a disc ran into it, not it into the disc
             'min_clearance_m': attempt.get('min_clearance_m', math.nan),
             'local_fields': attempt.get('local_fields', 0),
             'sim_time_s': attempt.get('sim_time_s', math.nan),

@@ -45,7 +45,8 @@ def table_rows(results: dict) -> list[dict]:
 
     Each row maps the TABLE_COLUMNS to a value (None when unknown); 'x shortest' is the ratio
     of the row's length to the shortest path; the global field's 'wall [s]' is its solve time.
-    In a changing world 'collisions' also gives the times a disc struck the standing robot.
+    In a changing world 'collisions' also gives the times a disc struck a robot that did not
+    drive towards it.
     """
     shortest = results.get('shortest_path_m')
 

@@ -7,7 +7,8 @@ in the world file's frame), ``/clock``, ``walls`` (MarkerArray in ``map_frame``,
 walls that never change) and ``collisions`` (UInt32, contacts the robot made in this attempt),
 in a changing world (:mod:`ehpf_ros.world.changes`) ``changing`` (MarkerArray in ``map_frame``
 at every scan: the shut doors, standing attempt walls and moving discs) and ``struck`` (UInt32,
-latched: the times a moving disc ran into the robot standing still in this attempt),
+latched: the times a moving disc ran into the robot in this attempt while the robot stood,
+turned on the spot or drove away from it),
 ``estimated/odom`` (Odometry ``map_frame`` ->
 ``base_frame``: the odometry seen through ``map_frame`` -> ``odom_frame``, the robot's own
 estimate of its pose in the world file's frame) and ``~/lockstep`` (Bool, latched: the

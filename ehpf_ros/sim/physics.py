@@ -94,9 +94,11 @@ class PhysicsWorld:
     A pymunk space built from a :class:`World`: static wall capsules, the disk robot, contacts.
 
     ``contacts`` counts, in the current attempt, the times the robot began to touch a wall or
-    a moving disc after touching none while it drove (touching two walls at a corner is one
-    contact); ``struck`` counts the times a moving disc began to touch it while it stood still
-    (:data:`STANDING_SPEED_MPS`): contacts it did not cause. :meth:`reset` starts a new attempt.
+    a moving disc after touching none (touching two walls at a corner is one contact), except
+    that ``struck`` counts the times a moving disc began to touch it while neither its drive
+    nor its command moved it towards the disc (by :data:`STANDING_SPEED_MPS` or more): it
+    stood, turned on the spot or drove away, and the disc ran into it, a contact it did not
+    cause. :meth:`reset` starts a new attempt.
     """
 
     def __init__(self, world: World, dt: float, limits: DriveLimits = DriveLimits(),
@@ -323,13 +325,23 @@ class PhysicsWorld:
 
     def _on_touch(self, arbiter: pymunk.Arbiter, space: pymunk.Space, data):
         if not self._touching:
-            standing = (math.hypot(*self._drive[:2]) < STANDING_SPEED_MPS
-                        and math.hypot(*self._command[:2]) < STANDING_SPEED_MPS)
-            if standing and arbiter.shapes[1].collision_type == CollisionType.MOVER:
+            other = arbiter.shapes[1]
+            if other.collision_type == CollisionType.MOVER and not self._closing_on(other):
                 self.struck += 1
             else:
                 self.contacts += 1
         self._touching.add(arbiter.shapes[1])
+
+    def _closing_on(self, shape: pymunk.Shape) -> bool:
+        """Whether the robot drives towards ``shape``'s body (or is commanded to)."""
+        towards = np.asarray(shape.body.position) - np.asarray(self.body.position)
+        towards /= max(float(np.hypot(*towards)), 1e-12)
+        c, s = math.cos(self.body.angle), math.sin(self.body.angle)
+        for vx, vy, _ in (self._drive, self._command):
+            if (c * vx - s * vy) * towards[0] + (s * vx + c * vy) * towards[1] \
+                    >= STANDING_SPEED_MPS:
+                return True
+        return False
 
     def _on_release(self, arbiter: pymunk.Arbiter, space: pymunk.Space, data):
         self._touching.discard(arbiter.shapes[1])
