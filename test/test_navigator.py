@@ -1,6 +1,7 @@
 """The navigator driven directly by the physics world and its lidar, as the lockstep system."""
 
 import math
+from dataclasses import replace
 from types import SimpleNamespace
 
 from conftest import load_bench
@@ -11,7 +12,7 @@ from ehpf_ros.evaluation.offline import drive_attempt, PHYSICS_DT_S, world_physi
 from ehpf_ros.evaluation.shortest_path import min_clearance, shortest_path
 from ehpf_ros.evaluation.worldgen import backslide_suite, random_world
 from ehpf_ros.learning.clearance import Clearance, WALL_MARGIN_M
-from ehpf_ros.learning.known_way import ProvenPaths
+from ehpf_ros.learning.known_way import ProvenPaths, route_model
 from ehpf_ros.learning.routes import Mode
 from ehpf_ros.learning.sensed_map import SensedMap
 from ehpf_ros.planning.exploring import DEARER_M, Explorer, Outcome
@@ -22,7 +23,7 @@ from ehpf_ros.planning.local_problem import line_samples
 from ehpf_ros.planning.navigator import ALIGN_RAD, Navigator, NavigatorConfig
 from ehpf_ros.planning.projection import ProjectionMethod
 from ehpf_ros.planning.robot_model import RobotModel
-from ehpf_ros.planning.route_following import RouteFollower, RouteKind
+from ehpf_ros.planning.route_following import refusal, RouteFollower, RouteKind
 from ehpf_ros.planning.scan_view import ScanView
 from ehpf_ros.planning.status import PlannerState
 from ehpf_ros.sim.physics import cast_rays, Lidar, PhysicsWorld, WallGeometry
@@ -768,6 +769,39 @@ def test_a_bet_is_given_up_once_the_way_back_and_on_exceeds_the_budget():
     assert follower.record.bets_abandoned == 1 and follower.record.abandoned_at == [
         (here[0], here[1])]
     assert follower.record.kind is RouteKind.PROVEN and logs
+
+
+def test_a_bet_that_passes_the_check_is_judged_at_the_check_margin():
+    """A wall cell the bet passes between the check and the hard margin: it is still worth it."""
+    world = bet_world()
+    clearance = Clearance(world.robot_radius_m)
+    at_check = replace(clearance, hard_margin_m=clearance.check_margin_m)
+    centres = SensedMap.for_world(world).grid.centres().reshape(-1, 2)
+    a, b = BET[0], BET[1]  # the first leg, a slant
+    t = (centres - a) @ (b - a) / np.dot(b - a, b - a)
+    near = np.flatnonzero((t > 0.3) & (t < 0.7) & (np.hypot(
+        *(centres - (a + t[:, None] * (b - a))).T) < 0.4))
+
+    def with_wall_at(k):
+        sensed = SensedMap.for_world(world)
+        cell = sensed.grid.cell_of(centres[k])
+        sensed.state[cell[0], cell[1]] = 2  # occupied
+        return sensed
+
+    def forbidden_m(sensed, margins):
+        return route_model(sensed, margins, Mode.EXPLORE, BET[0], BET[-1]).figures(
+            BET)['forbidden_m']
+
+    sensed = next(m for m in map(with_wall_at, near)
+                  if forbidden_m(m, clearance) > 0.0 and forbidden_m(m, at_check) == 0.0
+                  and not refusal(BET, BET[0], m, clearance, Mode.EXPLORE))
+    paths = ProvenPaths()
+    paths.add(np.array([world.start[:2], [5.0, 15.0], world.goal]))  # 25 m, by the door
+    follower = RouteFollower(sensed, clearance, paths, world.goal, Mode.EXPLORE, 0.25, 3,
+                             ALIGN_RAD)
+    follower.offer(BET)
+    logs = follower.begin(world.start[:2], [world.start[:2]])
+    assert follower.record.refused == 0 and follower.record.kind is RouteKind.BET, logs
 
 
 def test_after_a_bet_given_up_the_next_attempts_keep_to_the_known_way():

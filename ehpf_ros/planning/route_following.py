@@ -17,7 +17,7 @@ driven plus the known way on would exceed ``1 + explore_budget`` times the best 
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from enum import Enum
 
 import numpy as np
@@ -383,7 +383,10 @@ class RouteFollower:
     def _worth_it(self, bet: np.ndarray, known: np.ndarray | None, driven_m: float) -> bool:
         if known is None:
             return True
-        model = route_model(self.sensed, self.clearance, Mode.EXPLORE, bet[0], bet[-1])
+        # Judged at the margin it was accepted at (refusal): this map may hold a wall a scan
+        # nearer than the optimiser's did, and a route that passes the check is no wall's way.
+        accepted = replace(self.clearance, hard_margin_m=self.clearance.check_margin_m)
+        model = route_model(self.sensed, accepted, Mode.EXPLORE, bet[0], bet[-1])
         if over_budget(driven_m, path_length(bet), self.proven.best_length_m,
                        self.explore_budget):
             return False
