@@ -51,3 +51,12 @@ def test_world_grid_is_the_configuration_space():
     assert np.array_equal(bare.free, clearance > 0.0)
     assert grid.free.sum() < bare.free.sum()
     assert grid.is_free(np.array([world.start[:2], world.goal])).all()
+
+
+def test_the_mask_of_points_marks_their_cells_and_leaves_points_outside_out():
+    grid = Grid.covering((0.0, 0.0, 1.0, 1.0), 0.1)
+    mask = grid.mask_of(np.array([[0.05, 0.05], [0.06, 0.04], [0.95, 0.45], [1.5, 0.5],
+                                  [-0.1, 0.2]]))
+    assert mask.shape == grid.shape and np.count_nonzero(mask) == 2
+    assert mask[0, 0] and mask[4, 9]
+    assert not grid.mask_of(np.zeros((0, 2))).any()

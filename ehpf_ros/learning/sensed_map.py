@@ -323,9 +323,7 @@ class SensedMap:
         moving = self.motion.classify(pose_xy, angles_world, ranges, range_max, stamp_s)
         standing = swept.hits[~moving[np.isfinite(ranges) & (ranges < range_max)]]
         update = np.where(swept.free, np.uint8(CellState.FREE), np.uint8(CellState.UNKNOWN))
-        cells = self.grid.cell_of(standing)
-        cells = cells[self.grid.contains(cells)]
-        update[cells[:, 0], cells[:, 1]] = CellState.OCCUPIED
+        update[self.grid.mask_of(standing)] = CellState.OCCUPIED
         freed = self._forget(contradicted(self.returns.points, self.returns.ends, pose_xy,
                                           angles_world, ranges, range_max, swept.hits),
                              update, stamp_s)
@@ -341,11 +339,8 @@ class SensedMap:
         """Drop contradicted returns; free the occupied cells left with none, unless hit now."""
         if not drop.any():
             return 0
-        cells = self.grid.cell_of(self.returns.points[drop])
+        emptied = self.grid.mask_of(self.returns.points[drop])
         self.forgotten += self.returns.remove(drop)
-        cells = cells[self.grid.contains(cells)]
-        emptied = np.zeros(self.grid.shape, dtype=bool)
-        emptied[cells[:, 0], cells[:, 1]] = True
         emptied &= ~self._holding_returns() & (update != CellState.OCCUPIED) & self.occupied
         self.state[emptied] = CellState.FREE
         self.seen_s[emptied] = stamp_s
@@ -353,11 +348,7 @@ class SensedMap:
 
     def _holding_returns(self) -> np.ndarray:
         """Return the bool (rows, cols) mask of cells holding a kept return."""
-        cells = self.grid.cell_of(self.returns.points)
-        cells = cells[self.grid.contains(cells)]
-        holding = np.zeros(self.grid.shape, dtype=bool)
-        holding[cells[:, 0], cells[:, 1]] = True
-        return holding
+        return self.grid.mask_of(self.returns.points)
 
     def merge(self, other: SensedMap) -> int:
         """
@@ -449,11 +440,8 @@ class SensedMap:
         within = self.grid.resolution * np.sqrt((rows ** 2 + cols ** 2).astype(float)) \
             < distance_m
         offsets = np.stack([rows[within], cols[within]], axis=-1)
-        cells = (np.argwhere(self.occupied)[:, None, :] + offsets[None, :, :]).reshape(-1, 2)
-        cells = cells[self.grid.contains(cells)]
-        near = np.zeros(self.grid.shape, dtype=bool)
-        near[cells[:, 0], cells[:, 1]] = True
-        return near
+        return self.grid.mask_of_cells(np.argwhere(self.occupied)[:, None, :]
+                                       + offsets[None, :, :])
 
     def distance_at(self, points: np.ndarray) -> np.ndarray:
         """Return the exact distance [m] of each (x, y) point to the nearest obstacle."""

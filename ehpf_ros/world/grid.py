@@ -79,6 +79,18 @@ class Grid:
         return ((c[..., 0] >= 0) & (c[..., 0] < self.shape[0])
                 & (c[..., 1] >= 0) & (c[..., 1] < self.shape[1]))
 
+    def mask_of_cells(self, cells: np.ndarray) -> np.ndarray:
+        """Return the bool (rows, cols) mask of the (row, col) cells given (outside: left out)."""
+        cells = np.asarray(cells, dtype=int).reshape(-1, 2)
+        cells = cells[self.contains(cells)]
+        mask = np.zeros(self.shape, dtype=bool)
+        mask[cells[:, 0], cells[:, 1]] = True
+        return mask
+
+    def mask_of(self, points: np.ndarray) -> np.ndarray:
+        """Return the bool (rows, cols) mask of the cells holding the (x, y) points [m]."""
+        return self.mask_of_cells(self.cell_of(np.asarray(points, dtype=float).reshape(-1, 2)))
+
     def is_free(self, points: np.ndarray) -> np.ndarray:
         """Return whether each (x, y) point falls in a free cell (outside the grid is not free)."""
         cells = self.cell_of(points)
