@@ -74,6 +74,15 @@ def test_inside_the_margin_the_robot_creeps_on_to_the_floor_or_backs_away():
     assert not guard((0.0, 0.0, math.pi), 0.2, 0.0, close, RADIUS_M).held
 
 
+def test_nearer_than_the_floor_only_an_arc_that_gains_distance_is_driven():
+    """3 mm from a wall: along it is a stop (a few mm of drive error is a contact), away is on."""
+    wall = np.column_stack([np.linspace(-1.0, 1.0, 401), np.full(401, RADIUS_M + 0.003)])
+    assert FLOOR_M > 0.003
+    assert guard((0.0, 0.0, 0.0), 0.2, 0.0, distances_to(wall), RADIUS_M).linear_mps == 0.0
+    assert not guard((0.0, 0.0, -0.5), 0.2, 0.0, distances_to(wall), RADIUS_M).held
+    assert not guard((0.0, 0.0, 0.0), 0.2, -1.0, distances_to(wall), RADIUS_M).held
+
+
 def test_turning_on_the_spot_is_never_held_back():
     close = distances_to([[RADIUS_M + 0.001, 0.0]])
     kept = guard((0.0, 0.0, 0.0), 0.0, 1.2, close, RADIUS_M)

@@ -30,7 +30,11 @@ from scipy.spatial import cKDTree
 STOP_MARGIN_M = 0.02  # [m] the swept disk keeps this from every return
 # [m] once nearer than STOP_MARGIN_M (driven there by the plan, or something came close), the
 # disk may still creep on as long as it keeps this much: a robot beside a wall is not frozen.
-FLOOR_M = 0.005
+FLOOR_M = 0.01
+# [m] nearer than the floor, an arc must end at least this much further off than it starts: a
+# tangent arc keeps the distance only as the model drives it, and the robot drives it a few
+# millimetres off (drive lag, the turn rate it reaches).
+FLOOR_GAIN_M = 0.003
 BRAKE_MPS2 = 1.0  # [m/s^2] deceleration counted on (the simulator's drive brakes at 2)
 REACTION_S = 0.1  # [s] a command is held until the next one: the scan period
 ARC_STEP_M = 0.01  # [m] spacing of the robot's positions checked along the arc
@@ -90,7 +94,8 @@ def guard(pose, linear_mps: float, angular_radps: float,
     :data:`STOP_MARGIN_M` to a return bounds the distance the robot may still need, and both
     speeds are scaled to :func:`speed_to_stop_within` it. Stopped, the robot may still turn on
     the spot. A robot already that close is held to :data:`FLOOR_M` instead, or, nearer still,
-    may only drive an arc none of whose points comes nearer.
+    may only drive an arc none of whose points comes nearer and that ends
+    :data:`FLOOR_GAIN_M` further off.
     """
     if linear_mps == 0.0:
         return Guarded(linear_mps, angular_radps, 1.0)
@@ -100,8 +105,8 @@ def guard(pose, linear_mps: float, angular_radps: float,
     limit = radius_m + STOP_MARGIN_M
     if distance[0] < limit:
         limit = radius_m + FLOOR_M
-    if distance[0] < limit:  # nearer than the floor: on only where no point of it is nearer
-        if np.min(distance[1:]) >= distance[0]:
+    if distance[0] < limit:  # nearer than the floor: on only away, no point of it nearer
+        if np.min(distance[1:]) >= distance[0] and distance[-1] >= distance[0] + FLOOR_GAIN_M:
             return Guarded(linear_mps, angular_radps, 1.0)
         return Guarded(0.0, angular_radps, 0.0)
     inside = np.flatnonzero(distance < limit)
