@@ -121,6 +121,13 @@ def test_a_newly_seen_wall_blocks_the_segment_and_a_side_wall_does_not():
     assert brushing.problem.robot_freed
     assert not brushing.blocks(segment)
     assert brushing.blocks(np.array([[0.0, 0.0], [-0.1, 0.0]]))
+    # What moves blocks the segment, but not where only what stands is asked about.
+    across = view_of([[0.8, -1.0, 0.8, 1.0]])
+    moving = np.isfinite(across.cleaned) & (across.cleaned < 1.0)
+    across.set_moving(moving)
+    assert across.moving.sum() == moving.sum() > 0
+    assert across.blocks(segment) and not across.blocks(segment, standing=True)
+    assert across.hit_distance([[0.8, 0.0]], standing=True)[0] > 0.5
 
 
 def test_bad_scans_raise_scan_error_and_an_all_inf_scan_plans():

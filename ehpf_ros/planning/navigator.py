@@ -343,17 +343,14 @@ class Navigator:
         """
         Slow or stop the step's command where a return of the scan stands in its way.
 
-        Returns of what moves (the map's :class:`ehpf_ros.learning.moving_returns.MovingReturns`
-        found them in this scan) are kept further off (:func:`keeping_off`).
+        Returns of what moves (``view.moving``) are kept further off
+        (:func:`keeping_off`).
 
         Held at a stop for :data:`BACK_UP_AFTER_S`, the robot backs away from the nearest
         return (as Nav2's BackUp recovery does), as far as the check allows, so that the next
         plan starts with room to turn.
         """
-        moving = self.sensed.motion.latest
-        r, a = view.cleaned[moving], view.angles_world[moving]
-        distance = keeping_off(view.hit_distance, np.asarray(pose[:2], float) + r[:, None]
-                               * np.column_stack([np.cos(a), np.sin(a)]))
+        distance = keeping_off(view.hit_distance, view.hits[view.moving])
         guarded = guard(pose, *step.command, distance, self.robot.radius_m)
         if guarded.fraction > 0.0:
             self._stopped_since_s = None
@@ -410,6 +407,7 @@ class Navigator:
         self.last_stamp_s = stamp_s
         self.sensed.add_scan(pose[:2], view.angles_world, view.cleaned, self.robot.sensor.range_m,
                              stamp_s)
+        view.set_moving(self.sensed.motion.latest)
         step = Step(accepted=True)
         if self.state in (PlannerState.GOAL_REACHED, PlannerState.UNREACHABLE,
                           PlannerState.FINISHED, PlannerState.WAITING_FOR_ROUTE) \

@@ -292,16 +292,18 @@ class RouteFollower:
 
         Blocked by contact anywhere (:meth:`ehpf_ros.planning.navigator.ScanView.blocks`), and
         within the hard margin where the route crossed space that was unseen when it was taken up:
-        the rest of it was checked on the map already.
+        the rest of it was checked on the map already. Only what stands blocks it: the map a
+        route is replanned on keeps nothing of what moves, so a disc crossing the route is waited
+        for (:mod:`ehpf_ros.planning.safety`), not planned round.
         """
         ahead = self.ahead(xy)
-        if view.blocks(ahead):
+        if view.blocks(ahead, standing=True):
             return True
         samples, unseen = samples_in(ahead, self.sensed.grid, self._unknown_then)
         if not unseen.any():
             return False
         limit = self.clearance.radius_m + self.clearance.hard_margin_m
-        return bool(np.any(view.hit_distance(samples[unseen]) < limit))
+        return bool(np.any(view.hit_distance(samples[unseen], standing=True) < limit))
 
     def budget_exceeded(self, xy, driven_m: float, driven, stamp_s: float):
         """Return the known way if a bet has grown beyond its budget now, else None."""

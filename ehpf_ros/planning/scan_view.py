@@ -50,6 +50,8 @@ class ScanView:
         self.config = config
         self.hits = hit_points(self.robot_xy, self.angles_world, cleaned)
         self._tree = cKDTree(self.hits) if len(self.hits) else None
+        self.moving = np.zeros(len(self.hits), dtype=bool)  # which hits are of what moves
+        self._standing_tree = self._tree
         self._build = (pose, angles_body, ranges, range_min_m)
         self._problem: LocalProblem | None = None
         self.build_ms = 0.0
@@ -76,33 +78,44 @@ class ScanView:
             self.robot.radius_m, self.config.resolution_m, wall_margin_m, range_min_m,
             self.config.shadow_frontiers, self.config.shadow_clearance_m, self.recall)
 
-    def hit_distance(self, points) -> np.ndarray:
-        """Return the distance [m] of each (x, y) point to the nearest return (inf if none)."""
+    def set_moving(self, moving_beams: np.ndarray):
+        """Say which beams hit what moves (:mod:`ehpf_ros.learning.moving_returns`)."""
+        self.moving = np.asarray(moving_beams, dtype=bool)[np.isfinite(self.cleaned)]
+        standing = self.hits[~self.moving]
+        self._standing_tree = cKDTree(standing) if len(standing) else None
+
+    def hit_distance(self, points, standing: bool = False) -> np.ndarray:
+        """
+        Return the distance [m] of each (x, y) point to the nearest return (inf if none).
+
+        ``standing``: to the nearest return of what stands, leaving out what moves.
+        """
         points = np.asarray(points, dtype=float).reshape(-1, 2)
-        if self._tree is None:
+        tree = self._standing_tree if standing else self._tree
+        if tree is None:
             return np.full(len(points), math.inf)
-        return self._tree.query(points)[0]
+        return tree.query(points)[0]
 
     def clearance(self) -> float:
         """Return the distance [m] between the robot's edge and the nearest return."""
         return float(self.hit_distance(self.robot_xy)[0]) - self.robot.radius_m
 
-    def blocks(self, segment: np.ndarray) -> bool:
+    def blocks(self, segment: np.ndarray, standing: bool = False) -> bool:
         """
         Return whether a return of this scan blocks the (remaining) segment.
 
         Blocked when some point of the segment comes closer to a return than the robot radius,
         or than the segment's start already is (a robot brushing a wall may still drive away
-        from it).
+        from it). ``standing``: only a return of what stands blocks it.
         """
         points = np.asarray(segment, dtype=float).reshape(-1, 2)
-        if len(points) == 0 or self._tree is None:
+        if len(points) == 0 or (self._standing_tree if standing else self._tree) is None:
             return False
         resolution = self.config.resolution_m
         samples = np.vstack([line_samples(a, b, resolution)
                              for a, b in zip(points[:-1], points[1:])]) if len(points) > 1 \
             else points
-        d = self.hit_distance(samples)
+        d = self.hit_distance(samples, standing)
         limit = min(self.robot.radius_m, d[0] - resolution / 2)
         return bool(np.any(d < limit))
 
