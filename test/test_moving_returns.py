@@ -59,11 +59,10 @@ def test_a_disc_crossing_in_front_of_a_standing_robot_moves_and_leaves_no_wall()
             assert not np.any(sensed.motion.latest & (ranges > 2.0)
                               & ~on_disc(robot, angles, ranges, disc))  # the wall stands
     assert len(share_moving) > 100 and min(share_moving) == 1.0
-    # Nothing of the disc is left where it passed but what it showed at the edge of the range,
-    # where no beam could see past it; the wall behind it is mapped.
+    # Nothing of the disc is left where it passed, not even what it showed at the edge of the
+    # range, where no beam could see past it; the wall behind it is mapped.
     kept = sensed.returns.points
-    on_its_way = np.abs(kept[:, 0] - 3.5) < 0.3
-    assert np.all(np.hypot(*(kept[on_its_way] - robot).T) > range_m - THROUGH_M)
+    assert not np.any(np.abs(kept[:, 0] - 3.5) < 0.3)
     assert np.count_nonzero(np.abs(kept[:, 0] - 4.45) < 0.03) > 30
 
 

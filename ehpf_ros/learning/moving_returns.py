@@ -10,14 +10,20 @@ degree at 3 m spans 5 cm).
 
 A body is seen as a run of neighbouring returns (a *segment*: beams in order whose returns lie
 within :data:`SEGMENT_M` of each other). A moving body seen face on is new only in the part it
-moved into; the rest of it (its trailing part) stood there a moment ago too. So a segment
-with at least :data:`MIN_NEW` new returns, that many being at least :data:`NEW_SHARE` of it, is
-moving as a whole; a lone new return (below that) moves on its own. A body's silhouette, seen at
-a graze, spreads its last returns apart: a segment of at most :data:`SILHOUETTE_RETURNS` beside a
-moving return, within :data:`SILHOUETTE_M`, moves with it.
+moved into; the rest of it (its trailing part) stood there a moment ago too. So in a segment with
+at least :data:`MIN_NEW` new returns, every return within :data:`BODY_M` of one of them moves with
+it (a disc passing a post is one segment with it: the post's returns near the disc are not mapped
+while it passes, and the map keeps those it had); a lone new return (below that) moves on its own.
+A body's silhouette, seen at a graze, spreads its last returns apart: a segment of at most
+:data:`SILHOUETTE_RETURNS` beside a moving return, within :data:`SILHOUETTE_M`, moves with it. A
+body that draws back along the beams is never new: the scan sees through where a reference's return
+of it was, so a return within :data:`AWAY_M` of such a vacated one is new too.
 
 A return at the edge of the range (within :data:`THROUGH_M` of it) can never be new: no beam
-saw past it. What a body shows there stays in the map until a beam passes through it.
+saw past it; nor can one of a body that comes out from behind a wall. So the map keeps such
+returns at first; once returns of the same scan move, those the map took in the last
+:data:`MAX_AGE_S` within :data:`BODY_M` of them are taken back (:meth:`MovingReturns.left_behind`),
+unless a standing return of the scan confirms them.
 
 What moves is left out of the map of what stands (:class:`ehpf_ros.learning.sensed_map.SensedMap`
 keeps no return of it), so that neither the planner's next choices nor the optimiser's routes
@@ -41,6 +47,7 @@ from collections import deque
 from dataclasses import dataclass
 
 import numpy as np
+from scipy.spatial import cKDTree
 
 from ehpf_ros.world.scan import typical_increment
 
@@ -48,13 +55,15 @@ MIN_AGE_S = 0.5  # [s] a reference scan is at least this old ...
 MAX_AGE_S = 1.5  # [s] ... and at most this
 SPACING_S = 0.25  # [s] scans kept as references are at least this far apart
 THROUGH_M = 0.10  # [m] a reference beam saw through a return reaching this far beyond it
+AWAY_M = 0.3  # [m] a return this near a reference return the scan sees through drew back
 SEGMENT_M = 0.10  # [m] neighbouring returns this close belong to one body
-MIN_NEW = 3  # new returns that make a segment move as a whole ...
-NEW_SHARE = 0.25  # ... if they are at least this share of it
+MIN_NEW = 3  # new returns that make a segment a moving body ...
+BODY_M = 0.5  # [m] ... as far as this from them: the widest body counted on
 # A segment of at most SILHOUETTE_RETURNS returns next to a moving one, within SILHOUETTE_M, is
 # the silhouette of the same body.
 SILHOUETTE_M = 0.25  # [m]
 SILHOUETTE_RETURNS = 2
+CONFIRM_M = 0.03  # [m] a standing return this near one mapped lately confirms it
 MAX_JUMP_M = 0.5  # [m] the sensor moved farther between two scans: the references go
 
 
@@ -67,6 +76,7 @@ class _Reference:
     bearings: np.ndarray  # (N,) [rad] in [0, 2 pi), sorted
     reach: np.ndarray  # (N,) [m] free along each beam up to here (-inf: invalid beam)
     gap_rad: float  # [rad] beams farther apart than this do not bracket a bearing
+    hits: np.ndarray  # (H, 2) [m] its returns
 
 
 class MovingReturns:
@@ -75,6 +85,7 @@ class MovingReturns:
     def __init__(self):
         self._scans: deque[_Reference] = deque()
         self._last: tuple[float, np.ndarray] | None = None  # the latest scan's stamp, origin
+        self._kept: deque[tuple[float, np.ndarray]] = deque()  # returns newly mapped, by scan
         self.moved = 0  # returns found moving, over the filter's life
         self.latest = np.zeros(0, dtype=bool)  # which beams of the latest scan hit what moved
 
@@ -83,6 +94,7 @@ class MovingReturns:
         copy = MovingReturns()
         copy._scans = deque(self._scans)
         copy._last = self._last
+        copy._kept = deque(self._kept)
         copy.moved = self.moved
         copy.latest = self.latest.copy()
         return copy
@@ -103,25 +115,54 @@ class MovingReturns:
         self._drop_stale(origin, float(stamp_s))
         references = [s for s in self._scans if stamp_s - s.stamp_s >= MIN_AGE_S]
         moving = np.zeros(len(r), dtype=bool)
+        now = _reference(float(stamp_s), origin, angles, r, range_max)
         if references and hit.any():
             beams = np.flatnonzero(hit)
-            points = origin + r[beams, None] * np.stack(
-                [np.cos(angles[beams]), np.sin(angles[beams])], axis=-1)
-            new = np.zeros(len(points), dtype=bool)
+            new = np.zeros(len(beams), dtype=bool)
             for scan in references:
-                new |= seen_through(scan, points)
-            moving[beams] = _moving_segments(points, beams, new)
+                new |= seen_through(scan, now.hits)
+                vacated = scan.hits[seen_through(now, scan.hits)]
+                if len(vacated):  # a body that drew back along the beams
+                    new |= cKDTree(vacated).query(now.hits, distance_upper_bound=AWAY_M)[0] \
+                        <= AWAY_M
+            moving[beams] = _moving_segments(now.hits, beams, new)
             self.moved += int(np.count_nonzero(moving))
         if not self._scans or stamp_s - self._scans[-1].stamp_s >= SPACING_S:
-            self._scans.append(_reference(float(stamp_s), origin, angles, r, range_max))
+            self._scans.append(now)
         self.latest = moving
         return moving
+
+    def kept(self, stamp_s: float, points: np.ndarray):
+        """Note the returns (K, 2) [m] the map kept anew from the scan stamped ``stamp_s``."""
+        if len(points):
+            self._kept.append((float(stamp_s), np.asarray(points, dtype=float).reshape(-1, 2)))
+
+    def left_behind(self, stamp_s: float, moving: np.ndarray, standing: np.ndarray) -> np.ndarray:
+        """
+        Return the returns mapped in the last :data:`MAX_AGE_S` that a moving body left behind.
+
+        A body seen before it could be told moving (at the edge of the range, coming out from
+        behind a wall) was mapped; once its returns of this scan (``moving``, (M, 2) [m]) move,
+        what was mapped lately within :data:`BODY_M` of them was the same body, unless a return
+        of this scan that stands (``standing``) confirms it.
+        """
+        while self._kept and stamp_s - self._kept[0][0] > MAX_AGE_S:
+            self._kept.popleft()
+        moving = np.asarray(moving, dtype=float).reshape(-1, 2)
+        if not len(moving) or not self._kept:
+            return np.zeros((0, 2))
+        recent = np.vstack([points for _, points in self._kept])
+        near = cKDTree(moving).query(recent, distance_upper_bound=BODY_M)[0] <= BODY_M
+        if len(standing):
+            near &= cKDTree(standing).query(recent, distance_upper_bound=CONFIRM_M)[0] > CONFIRM_M
+        return recent[near]
 
     def _drop_stale(self, origin: np.ndarray, stamp_s: float):
         if self._last is not None:
             last_s, last_origin = self._last
             if stamp_s < last_s or math.dist(origin, last_origin) > MAX_JUMP_M:
                 self._scans.clear()
+                self._kept.clear()
         self._last = (stamp_s, origin)
         while self._scans and stamp_s - self._scans[0].stamp_s > MAX_AGE_S:
             self._scans.popleft()
@@ -135,7 +176,10 @@ def _reference(stamp_s: float, origin: np.ndarray, angles: np.ndarray, ranges: n
     r = ranges[order]
     reach = np.where(np.isnan(r), -np.inf, np.minimum(r, range_max))
     _, increment = typical_increment(bearings)
-    return _Reference(stamp_s, origin, bearings, reach, 1.5 * increment)
+    hit = np.isfinite(ranges) & (ranges < range_max)
+    hits = origin + ranges[hit, None] * np.stack([np.cos(angles[hit]), np.sin(angles[hit])],
+                                                 axis=-1)
+    return _Reference(stamp_s, origin, bearings, reach, 1.5 * increment, hits)
 
 
 def seen_through(reference: _Reference, points: np.ndarray) -> np.ndarray:
@@ -160,8 +204,13 @@ def _moving_segments(points: np.ndarray, beams: np.ndarray, new: np.ndarray) -> 
     segment = np.concatenate([[0], np.cumsum(~joined)])
     size = np.bincount(segment)
     fresh = np.bincount(segment, weights=new)
-    moved = (fresh >= MIN_NEW) & (fresh >= NEW_SHARE * size)
-    moving = moved[segment] | new
+    moving = new.copy()
+    for k in np.flatnonzero(fresh >= MIN_NEW):  # with the body's part that did not move yet
+        members = np.flatnonzero(segment == k)
+        ahead = points[members][new[members]]
+        near = np.min(np.hypot(*(points[members, None, :] - ahead[None, :, :]).transpose(
+            2, 0, 1)), axis=1) <= BODY_M
+        moving[members[near]] = True
     # A body's silhouette, seen at a graze, lies beyond SEGMENT_M of the next return on it.
     beside = (np.diff(beams) == 1) & (np.hypot(*np.diff(points, axis=0).T) <= SILHOUETTE_M)
     edge = np.zeros(len(points), dtype=bool)

@@ -90,16 +90,16 @@ class Returns:
         self._rows = np.zeros((0, 6))  # x, y, then both ends' x, y [m]; grows by doubling
         self._count = 0
 
-    def add(self, hits, ends=None):
+    def add(self, hits, ends=None) -> np.ndarray:
         """
         Keep the returns (K, 2) [m] that fall in a cell with none kept yet, and their ends.
 
         A return that falls in a cell with one kept gives it the ends it lacks: a surface seen
-        edge-on first and face-on later is known by its face.
+        edge-on first and face-on later is known by its face. Returns the returns kept anew.
         """
         hits = np.asarray(hits, dtype=float).reshape(-1, 2)
         if not len(hits):
-            return
+            return hits
         ends = (np.full((len(hits), 4), np.nan) if ends is None
                 else np.asarray(ends, dtype=float).reshape(len(hits), 4))
         new, known, rows = [], [], []
@@ -125,6 +125,17 @@ class Returns:
                 self._rows = grown
             self._rows[self._count:self._count + len(new)] = np.hstack([hits[new], ends[new]])
             self._count += len(new)
+        return hits[new]
+
+    def kept(self, points) -> np.ndarray:
+        """Return the bool mask over :attr:`points` of the rows that are the points (K, 2)."""
+        points = np.asarray(points, dtype=float).reshape(-1, 2)
+        mask = np.zeros(self._count, dtype=bool)
+        for key, point in zip(self._keys(points).tolist(), points):
+            row = self._index.get(key)
+            if row is not None and np.array_equal(self._rows[row, :2], point):
+                mask[row] = True
+        return mask
 
     def _keys(self, points: np.ndarray) -> np.ndarray:
         cells = np.floor(points / self.resolution_m).astype(np.int64)
@@ -321,13 +332,17 @@ class SensedMap:
         ranges = clean_ranges(ranges, 0.0, range_max)
         swept = sweep(self.grid, pose_xy, angles_world, ranges, range_max)
         moving = self.motion.classify(pose_xy, angles_world, ranges, range_max, stamp_s)
-        standing = swept.hits[~moving[np.isfinite(ranges) & (ranges < range_max)]]
+        moving_hits = moving[np.isfinite(ranges) & (ranges < range_max)]
+        standing = swept.hits[~moving_hits]
         update = np.where(swept.free, np.uint8(CellState.FREE), np.uint8(CellState.UNKNOWN))
         update[self.grid.mask_of(standing)] = CellState.OCCUPIED
-        freed = self._forget(contradicted(self.returns.points, self.returns.ends, pose_xy,
-                                          angles_world, ranges, range_max, swept.hits),
-                             update, stamp_s)
-        self.returns.add(standing, surface_ends(pose_xy, standing))
+        drop = contradicted(self.returns.points, self.returns.ends, pose_xy, angles_world, ranges,
+                            range_max, swept.hits)
+        left = self.motion.left_behind(stamp_s, swept.hits[moving_hits], standing)
+        if len(left):
+            drop |= self.returns.kept(left)
+        freed = self._forget(drop, update, stamp_s)
+        self.motion.kept(stamp_s, self.returns.add(standing, surface_ends(pose_xy, standing)))
         changed = freed + self._raise_to(update)
         # Seen as it stands now: hit, or swept and free (an occupied cell swept without being
         # contradicted keeps the time it was last hit). A scan placed late ages no cell.
