@@ -2,7 +2,7 @@
 
 import numpy as np
 
-from ehpf_ros.learning.moving_returns import MAX_AGE_S, MovingReturns, THROUGH_M
+from ehpf_ros.learning.moving_returns import MAX_AGE_S, MIN_AGE_S, MovingReturns, THROUGH_M
 from ehpf_ros.learning.sensed_map import SensedMap
 from ehpf_ros.sim.physics import beam_angles, cast_rays, WallGeometry
 from ehpf_ros.world.model import parse_world
@@ -64,6 +64,19 @@ def test_a_disc_crossing_in_front_of_a_standing_robot_moves_and_leaves_no_wall()
     kept = sensed.returns.points
     assert not np.any(np.abs(kept[:, 0] - 3.5) < 0.3)
     assert np.count_nonzero(np.abs(kept[:, 0] - 4.45) < 0.03) > 30
+
+
+def test_a_disc_drawing_back_along_the_beams_moves():
+    """Nothing sees through a body that recedes; where it was is seen through instead."""
+    world = make_world([])
+    motion, robot = MovingReturns(), np.array([1.0, 3.0])
+    for k in range(20):  # 2 s, from 0.8 m to 1.4 m ahead at 0.3 m/s
+        t = k * SCAN_PERIOD_S
+        disc = np.array([1.8 + 0.3 * t, 3.0])
+        angles, ranges = ranges_from(world, robot, disc)
+        moving = motion.classify(robot, angles, ranges, world.sensor.range_m, t)
+        if t >= MIN_AGE_S + SCAN_PERIOD_S:
+            assert moving[on_disc(robot, angles, ranges, disc)].all()
 
 
 def test_driving_past_standing_walls_and_posts_finds_nothing_moving():
