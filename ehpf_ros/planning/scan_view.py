@@ -81,6 +81,9 @@ class ScanView:
     def set_moving(self, moving_beams: np.ndarray):
         """Say which beams hit what moves (:mod:`ehpf_ros.learning.moving_returns`)."""
         self.moving = np.asarray(moving_beams, dtype=bool)[np.isfinite(self.cleaned)]
+        if not self.moving.any():  # the usual scan: what stands is every return
+            self._standing_tree = self._tree
+            return
         standing = self.hits[~self.moving]
         self._standing_tree = cKDTree(standing) if len(standing) else None
 
