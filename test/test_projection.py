@@ -8,7 +8,8 @@ import numpy as np
 import pytest
 
 from ehpf_ros.planning import projection
-from ehpf_ros.planning.known_geometry import KnownGeometry, wall_continuations
+from ehpf_ros.planning.known_geometry import (KnownGeometry, KnownGeometryCache, known_grid,
+                                              wall_continuations)
 from ehpf_ros.planning.local_problem import build_local_problem
 from ehpf_ros.planning.projection import (choose_projected_point, fitness_eq5, FrontierLine,
                                           ga_minimise, GAConfig, ProjectionMethod, visited_penalty)
@@ -224,6 +225,32 @@ def test_the_cost_to_go_is_straight_where_clear_and_round_a_known_wall_else():
     boxed = KnownGeometry(wall, (1.0, 0.0), np.array([[-1.0, 0.0]]), RADIUS,
                           bounds=(-2.0, -1.0, 2.0, 1.0))
     assert boxed.cost_to_goal([[-1.0, 0.0], [1.0, 0.5]]) == pytest.approx([np.inf, 0.5])
+
+
+def test_the_known_geometry_is_shared_where_the_places_leave_its_grid_the_same():
+    """KnownGeometryCache: places inside the outer walls share one; any other input does not."""
+    wall = np.stack([np.zeros(81), np.linspace(-1.0, 1.0, 81)], axis=1)
+    bounds = (-2.0, -2.0, 2.0, 2.0)
+    cache = KnownGeometryCache()
+    first = cache.get(wall, (1.0, 0.0), [[-1.0, 0.0]], RADIUS, bounds=bounds)
+    # Other places, the same grid (the bounds cut both): the same geometry and search.
+    assert known_grid(wall, (1.0, 0.0), [[-1.5, 1.5]], bounds=bounds).shape == first.grid.shape
+    assert cache.get(wall, (1.0, 0.0), [[-1.5, 1.5], [0.5, -1.0]], RADIUS,
+                     bounds=bounds) is first
+    # Which equals a geometry built afresh for those places.
+    fresh = KnownGeometry(wall, (1.0, 0.0), [[-1.5, 1.5], [0.5, -1.0]], RADIUS, bounds=bounds)
+    assert first.cost_to_goal([[-1.0, 0.5]]) == pytest.approx(fresh.cost_to_goal([[-1.0, 0.5]]))
+    # Another grid, other bounds, return, goal, radius or likely hits: built anew.
+    others = [cache.get(wall, (1.0, 0.0), [[-1.0, 0.0], [2.5, 0.0]], RADIUS),
+              cache.get(wall, (1.0, 0.0), [[-1.0, 0.0]], RADIUS, bounds=(-2.0, -2.0, 2.0, 2.2)),
+              cache.get(wall[:-1], (1.0, 0.0), [[-1.0, 0.0]], RADIUS, bounds=bounds),
+              cache.get(wall, (1.0, 0.2), [[-1.0, 0.0]], RADIUS, bounds=bounds),
+              cache.get(wall, (1.0, 0.0), [[-1.0, 0.0]], RADIUS + 0.01, bounds=bounds),
+              cache.get(wall, (1.0, 0.0), [[-1.0, 0.0]], RADIUS, likely_hits=[[0.0, 1.2]],
+                        bounds=bounds)]
+    assert all(other is not first for other in others)
+    # It keeps the last SIZE geometries: the first was pushed out by the six since.
+    assert cache.get(wall, (1.0, 0.0), [[-1.0, 0.0]], RADIUS, bounds=bounds) is not first
 
 
 def test_a_wall_running_out_of_the_range_is_continued_and_a_seen_end_is_not():

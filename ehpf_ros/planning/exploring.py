@@ -38,7 +38,7 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
-from ehpf_ros.planning.known_geometry import KnownGeometry, KnownGeometryCache
+from ehpf_ros.planning.known_geometry import KnownGeometryCache
 from ehpf_ros.planning.local_planner import (LocalPlan, plan_on_problem, plan_to,
                                              PlannerConfig, PlanStatus, project_on_problem,
                                              way_on_yaw)
@@ -119,7 +119,7 @@ class Explorer:
         self.fields_before_goal_in_view: int | None = None
         self.turns = 0  # turns by the field of view since the last plan with a way on
         self.way_on = None  # (q_p, the known way on from it to the goal [m] when chosen)
-        self.known_cache = KnownGeometryCache()  # shared by the plans of one scan
+        self.known_cache = KnownGeometryCache()  # shared by the looks of one scan
         self.horizon_fields = 0  # of local_fields, those solved on the receding horizon
 
     def replan_reason(self, tracker: SegmentTracker, stamp_s: float, xy, view: ScanView,
@@ -178,9 +178,9 @@ class Explorer:
         arcs of one scan.
         """
         points = np.asarray(points, dtype=float).reshape(-1, 2)
-        known = KnownGeometry(np.vstack([view.known_hits, view.hits]), goal,
-                              np.vstack([view.robot_xy, points]), self.robot.radius_m,
-                              bounds=self.robot.bounds)
+        known = self.known_cache.get(np.vstack([view.known_hits, view.hits]), goal,
+                                     np.vstack([view.robot_xy, points]), self.robot.radius_m,
+                                     bounds=self.robot.bounds)
         return known.cost_to_goal(points).astype(float)
 
     def goal_in_view(self, view: ScanView, goal: np.ndarray) -> bool:

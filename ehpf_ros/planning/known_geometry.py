@@ -66,14 +66,7 @@ class KnownGeometry:
         self.bounded = bounds is not None
         resolution = KNOWN_RESOLUTION_M if resolution is None else resolution
         likely_hits = np.asarray(likely_hits, dtype=float).reshape(-1, 2)
-        around = np.vstack([np.asarray(around_xy, dtype=float).reshape(-1, 2),
-                            self.goal[None, :], self.hits, likely_hits])
-        lo = around.min(axis=0) - KNOWN_MARGIN_M
-        hi = around.max(axis=0) + KNOWN_MARGIN_M
-        if bounds is not None:  # the outer walls: no way on runs outside them
-            lo = np.maximum(lo, np.asarray(bounds[:2], dtype=float))
-            hi = np.minimum(hi, np.asarray(bounds[2:], dtype=float))
-        grid = Grid.covering((lo[0], lo[1], hi[0], hi[1]), resolution)
+        grid = known_grid(self.hits, self.goal, around_xy, likely_hits, bounds, resolution)
         radius_m = max(radius_m - resolution / 2.0, BLOCK_MIN_CELLS * resolution)
         blocked = near_points(grid, self.hits, radius_m, among=np.ones(grid.shape, dtype=bool))
         if bounds is not None:
@@ -214,36 +207,64 @@ class KnownGeometry:
         return result
 
 
+def known_grid(hits, goal_xy, around_xy, likely_hits=(), bounds=None,
+               resolution: float = KNOWN_RESOLUTION_M) -> Grid:
+    """
+    Return the grid a :class:`KnownGeometry` of these inputs covers (all free).
+
+    The points (``around_xy``, the goal, the hits and the likely hits) and
+    :data:`KNOWN_MARGIN_M` round them, within ``bounds`` (xmin, ymin, xmax, ymax) where given:
+    the places a geometry is built for enter it only through this grid.
+    """
+    around = np.vstack([np.asarray(around_xy, dtype=float).reshape(-1, 2),
+                        np.asarray(goal_xy, dtype=float).reshape(1, 2),
+                        np.asarray(hits, dtype=float).reshape(-1, 2),
+                        np.asarray(likely_hits, dtype=float).reshape(-1, 2)])
+    lo = around.min(axis=0) - KNOWN_MARGIN_M
+    hi = around.max(axis=0) + KNOWN_MARGIN_M
+    if bounds is not None:  # the outer walls: no way on runs outside them
+        lo = np.maximum(lo, np.asarray(bounds[:2], dtype=float))
+        hi = np.minimum(hi, np.asarray(bounds[2:], dtype=float))
+    return Grid.covering((lo[0], lo[1], hi[0], hi[1]), resolution)
+
+
 class KnownGeometryCache:
     """
-    The last :class:`KnownGeometry` built, handed out again for the very same inputs.
+    The last few :class:`KnownGeometry` built, handed out again for the very same geometry.
 
-    The plans of one scan at two wall margins look at the same returns from the same places:
-    where their inputs are equal (compared exactly, never assumed), they share one grid and one
-    search.
+    The looks of one scan at the known way on (the plans at two wall margins, whether q_p left
+    the known way, the way on from the new q_p) see the same returns from a few places. The
+    places enter a geometry only through the grid it covers (:func:`known_grid`), mostly the
+    whole of the outer walls: where the returns, the goal, the radius, the likely hits, the
+    bounds and that grid are equal (compared exactly, never assumed), they share one grid and
+    one search.
     """
 
+    SIZE = 3  # geometries kept: the scan's with and without the likely hits, and one more
+
     def __init__(self):
-        self._inputs: tuple | None = None
-        self._known: KnownGeometry | None = None
+        self._kept: list[tuple[tuple, KnownGeometry]] = []  # (inputs, geometry), newest first
 
     def get(self, hits, goal_xy, around_xy, radius_m: float, likely_hits=(),
             bounds=None) -> KnownGeometry:
         """Return ``KnownGeometry(hits, goal_xy, around_xy, radius_m, ...)``, built if new."""
-        inputs = (np.array(hits, dtype=float).reshape(-1, 2),
-                  np.array(goal_xy, dtype=float),
-                  np.array(around_xy, dtype=float).reshape(-1, 2),
-                  np.array(radius_m, dtype=float),
-                  np.array(likely_hits, dtype=float).reshape(-1, 2),
-                  None if bounds is None else np.array(bounds, dtype=float))
-        if self._inputs is None or not all(
-                (a is None and b is None) or (a is not None and b is not None
-                                              and np.array_equal(a, b))
-                for a, b in zip(inputs, self._inputs)):
-            self._known = KnownGeometry(*inputs[:3], float(radius_m), likely_hits=inputs[4],
-                                        bounds=bounds)
-            self._inputs = inputs
-        return self._known
+        hits = np.array(hits, dtype=float).reshape(-1, 2)
+        goal = np.array(goal_xy, dtype=float)
+        likely = np.array(likely_hits, dtype=float).reshape(-1, 2)
+        grid = known_grid(hits, goal, around_xy, likely, bounds)
+        inputs = (hits, goal, np.array(radius_m, dtype=float), likely,
+                  None if bounds is None else np.array(bounds, dtype=float),
+                  np.array([*grid.origin, *grid.shape], dtype=float))
+        for position, (kept, known) in enumerate(self._kept):
+            if all((a is None and b is None) or (a is not None and b is not None
+                                                 and np.array_equal(a, b))
+                   for a, b in zip(inputs, kept)):
+                self._kept.insert(0, self._kept.pop(position))
+                return known
+        known = KnownGeometry(hits, goal, around_xy, float(radius_m), likely_hits=likely,
+                              bounds=bounds)
+        self._kept = [(inputs, known), *self._kept[:self.SIZE - 1]]
+        return known
 
 
 def wall_continuations(problem: LocalProblem, length_m: float = WALL_RUN_M) -> np.ndarray:
