@@ -120,34 +120,59 @@ def local_grid(centre_xy, radius_m: float, resolution: float) -> Grid:
     return grid.with_free(np.zeros(grid.shape, dtype=bool))
 
 
-def near_points(grid: Grid, points: np.ndarray, radius_m: float, among: np.ndarray) -> np.ndarray:
+class NearPoints:
     """
-    Return which cells of the mask ``among`` lie (centre) within ``radius_m`` of a point.
+    Which cells of a grid lie (centre) within some radius of a set of points.
 
     Exact, and cheap: a distance transform of the cells holding points settles every cell
     whose answer half a cell diagonal cannot change; only the band in between asks a k-d tree.
+    Both are built once, on the first :meth:`within` that needs them, for all radii asked.
     """
-    near = np.zeros(grid.shape, dtype=bool)
-    if len(points) == 0 or not among.any():
+
+    def __init__(self, grid: Grid, points: np.ndarray):
+        self.grid = grid
+        self.points = np.asarray(points, dtype=float).reshape(-1, 2)
+        self._centre_distance: np.ndarray | None = None  # [m] per cell; None: points off grid
+        self._tree: cKDTree | None = None
+        self._transformed = False
+
+    def _transform(self) -> np.ndarray | None:
+        if not self._transformed:
+            cells = self.grid.cell_of(self.points)
+            if self.grid.contains(cells).all():  # points off the grid: no transform to lean on
+                holding = np.ones(self.grid.shape, dtype=bool)
+                holding[cells[:, 0], cells[:, 1]] = False
+                self._centre_distance = (ndimage.distance_transform_edt(holding)
+                                         * self.grid.resolution)
+            self._transformed = True
+        return self._centre_distance
+
+    def within(self, radius_m: float, among: np.ndarray) -> np.ndarray:
+        """Return which cells of the mask ``among`` lie within ``radius_m`` [m] of a point."""
+        near = np.zeros(self.grid.shape, dtype=bool)
+        if len(self.points) == 0 or not among.any():
+            return near
+        centre_distance = self._transform()
+        if centre_distance is None:
+            band = among
+        else:
+            slack = self.grid.resolution * np.sqrt(0.5)  # a point's distance to its cell centre
+            near = among & (centre_distance + slack <= radius_m)
+            band = among & ~near & (centre_distance - slack <= radius_m)
+        candidates = np.argwhere(band)
+        if len(candidates):
+            if self._tree is None:
+                self._tree = cKDTree(self.points)
+            distance, _ = self._tree.query(self.grid.centre_of(candidates),
+                                           distance_upper_bound=radius_m)
+            close = candidates[distance <= radius_m]
+            near[close[:, 0], close[:, 1]] = True
         return near
-    cells = grid.cell_of(points)
-    inside = grid.contains(cells)
-    if not inside.all():  # points off the grid: no transform to lean on
-        band = among
-    else:
-        holding = np.ones(grid.shape, dtype=bool)
-        holding[cells[:, 0], cells[:, 1]] = False
-        centre_distance = ndimage.distance_transform_edt(holding) * grid.resolution
-        slack = grid.resolution * np.sqrt(0.5)  # a point lies this close to its cell's centre
-        near = among & (centre_distance + slack <= radius_m)
-        band = among & ~near & (centre_distance - slack <= radius_m)
-    candidates = np.argwhere(band)
-    if len(candidates):
-        distance, _ = cKDTree(points).query(grid.centre_of(candidates),
-                                            distance_upper_bound=radius_m)
-        close = candidates[distance <= radius_m]
-        near[close[:, 0], close[:, 1]] = True
-    return near
+
+
+def near_points(grid: Grid, points: np.ndarray, radius_m: float, among: np.ndarray) -> np.ndarray:
+    """Return which cells of the mask ``among`` lie (centre) within ``radius_m`` of a point."""
+    return NearPoints(grid, points).within(radius_m, among)
 
 
 def distance_to_unswept(grid: Grid, sensed: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -243,11 +268,12 @@ def build_local_problem(pose, angles_body: np.ndarray, ranges: np.ndarray,
         recalled[unseen] = seen_free
         sensed = sensed | recalled
         walls = np.vstack([walls, centres[unseen][seen_occupied]])
-    obstacles = near_points(grid, walls, clearance, among=sensed)
+    near_walls = NearPoints(grid, walls)
+    obstacles = near_walls.within(clearance, among=sensed)
     # Unswept cells right at a hit are the wall itself, which the exact hit distance above
     # already keeps the robot clear of; only the rest of the unknown shrinks the free space
     # (else the half cell the grid loses there closes gaps that the disk fits through).
-    wall = near_points(grid, walls, WALL_CELLS * resolution, among=~sensed)
+    wall = near_walls.within(WALL_CELLS * resolution, among=~sensed)
     unknown = ~sensed & ~wall & (from_robot > robot_radius_m + clearance)
     shadow = unknown & (from_robot < sensor_range_m - resolution) & in_view
     beyond_distance, _ = distance_to_unswept(grid, ~(unknown & ~shadow))
