@@ -23,10 +23,18 @@ the wall times), and how many runs the resumed campaign skipped::
 
     .venv/bin/python bench/campaign_bench.py [--n 100] [--blocks 5] [--max-blocks K]
         [--modes explore,conservative] [--attempts 3] [--workers N] [--seed 0] [--out DIR]
+        [--identity-only]
 
 With ``--max-blocks K`` it times at most K blocks not timed yet and stops; the same command
 into the same ``--out`` times the next ones (the blocks timed are kept in TIMINGS_FILE), and the
 one that times the last block goes on to the interrupted campaign and the figures.
+
+``--identity-only`` times nothing: it completes the campaign on the local cluster in
+``--out``/campaign (runs done there before are kept, as a campaign resumes), interrupts and
+resumes the campaign command in ``--out``/resumed, and compares the resumed campaign's rows with
+the campaign's, and those of the runs done one by one in ``--out``/sequential (by an earlier,
+unfinished timing) with the campaign's rows of the same runs. For a machine that cannot be left
+idle for the side-by-side timing, or a check of resuming alone.
 """
 
 import argparse
@@ -236,6 +244,50 @@ def interrupt_halfway(args, out: Path) -> tuple[int, int]:
     return code, done
 
 
+def run_key(row: dict) -> tuple:
+    """Return what names a row: its run (world, mode, seed) and attempt."""
+    return row['world'], row['mode'], row['seed'], row['attempt']
+
+
+def resume_check(args, out: Path, reference: list[dict]) -> tuple[bool, str]:
+    """Interrupt the campaign command halfway and resume it; return (rows equal, said, it)."""
+    runs = args.n * len(args.modes)
+    fresh(tasks_for(args, out / 'resumed'))  # the interruption cuts a campaign from nothing
+    code, done = interrupt_halfway(args, out / 'resumed')
+    resumed, resumed_s, _ = timed(tasks_for(args, out / 'resumed'), out / 'resumed',
+                                  campaign.run_on_dask(workers=args.workers))
+    same = without_timing(resumed.rows) == reference
+    return same, (f'interrupted with {done} of {runs} runs finished (exit {code}); resumed in '
+                  f'{resumed_s:.1f} s: {resumed.skipped} skipped, {resumed.ran} run; rows '
+                  f'identical: {"yes" if same else "NO"}'), resumed
+
+
+def identity_main(args, out: Path) -> int:
+    """Check identical rows without timing (``--identity-only``); return 0 if all are equal."""
+    parallel = campaign.run_campaign(tasks_for(args, out / 'campaign'), out / 'campaign',
+                                     campaign.run_on_dask(workers=args.workers))
+    reference = without_timing(parallel.rows)
+    by_run = {run_key(row): row for row in reference}
+    done = [task for task in tasks_for(args, out / 'sequential')
+            if campaign.run_state(task)[0] is campaign.RunState.DONE]
+    same_sequential = True
+    if done:  # read back only: every one of them is done
+        sequential = without_timing(
+            campaign.run_campaign(done, out / 'sequential', campaign.run_here()).rows)
+        same_sequential = all(by_run.get(run_key(row)) == row for row in sequential)
+        print(f'campaign_bench: the {len(done)} runs done one by one in {out / "sequential"}: '
+              f'rows identical to the campaign\'s: {"yes" if same_sequential else "NO"} '
+              f'({len(sequential)} rows)')
+    print(f'campaign_bench: campaign on the local cluster: {len(parallel.rows)} rows, '
+          f'{parallel.skipped} runs kept from before, {parallel.ran} run, {parallel.failed} failed')
+    same_resumed, said, resumed = resume_check(args, out, reference)
+    print(f'campaign_bench: {said}')
+    print(f'campaign_bench: runs={args.n * len(args.modes)} identical_sequential='
+          f'{same_sequential} sequential_runs={len(done)} resumed_skipped={resumed.skipped} '
+          f'identical_resumed={same_resumed}')
+    return 0 if same_sequential and same_resumed else 1
+
+
 def parse_arguments(argv):
     """Return the command line's options, checked."""
     parser = argparse.ArgumentParser(description=__doc__.split('\n\n')[0].strip())
@@ -250,6 +302,9 @@ def parse_arguments(argv):
     parser.add_argument('--max-blocks', type=int, default=None,
                         help='time at most this many blocks not timed yet, then stop (a rerun '
                         'into the same --out goes on)')
+    parser.add_argument('--identity-only', action='store_true',
+                        help='time nothing: complete the campaign, interrupt and resume one, '
+                        'compare the rows')
     parser.add_argument('--out', type=Path, default=None, help='folder (default: a temp dir)')
     args = parser.parse_args(argv)
     args.modes = tuple(m for m in args.modes.split(',') if m)
@@ -268,6 +323,8 @@ def main(argv=None) -> int:
     runs = args.n * len(args.modes)
     print(f'campaign_bench: {args.n} worlds x {len(args.modes)} modes x {args.attempts} '
           f'attempts = {runs} runs, {args.workers} workers, out {out}', flush=True)
+    if args.identity_only:
+        return identity_main(args, out)
     sequential, parallel, timings = side_by_side(args, out)
     if sequential is None:
         print(f'campaign_bench: {len(timings)} of {args.blocks} blocks timed; the same command '
@@ -283,14 +340,8 @@ def main(argv=None) -> int:
     print(f'campaign_bench: ratio {parallel_s / sequential_s:.3f} (target <= {TARGET_RATIO})')
     print(f'campaign_bench: rows identical: {"yes" if same else "NO"} '
           f'({len(parallel.rows)} rows; failed {sequential.failed} / {parallel.failed})')
-    fresh(tasks_for(args, out / 'resumed'))  # the interruption cuts a campaign from nothing
-    code, done = interrupt_halfway(args, out / 'resumed')
-    resumed, resumed_s, _ = timed(tasks_for(args, out / 'resumed'), out / 'resumed',
-                                  campaign.run_on_dask(workers=args.workers))
-    same_resumed = without_timing(resumed.rows) == reference
-    print(f'campaign_bench: interrupted with {done} of {runs} runs finished (exit {code}); '
-          f'resumed in {resumed_s:.1f} s: {resumed.skipped} skipped, {resumed.ran} run; rows '
-          f'identical: {"yes" if same_resumed else "NO"}')
+    same_resumed, said, resumed = resume_check(args, out, reference)
+    print(f'campaign_bench: {said}')
     print(f'campaign_bench: runs={runs} sequential_s={sequential_s:.1f} '
           f'campaign_s={parallel_s:.1f} ratio={parallel_s / sequential_s:.3f} '
           f'identical={same} resumed_skipped={resumed.skipped} identical_resumed={same_resumed}')
