@@ -47,12 +47,6 @@ def test_the_visited_penalty_is_a_cone_per_visited_point():
     assert visited_penalty((0.0, 0.0), visited, 2.0, 1.0) == pytest.approx(2.0)  # 2.0 + 0.0
     assert visited_penalty((3.0, 0.0), visited, 2.0, 1.0) == 0.0
     assert visited_penalty((0.5, 0.0), NO_VISITS, 2.0, 1.0) == 0.0
-    # nearest: the highest cone alone, never more than w however many points lie near.
-    assert visited_penalty((0.5, 0.0), visited, 2.0, 1.0, nearest=True) == pytest.approx(1.0)
-    assert visited_penalty((0.2, 0.0), visited, 2.0, 1.0, nearest=True) == pytest.approx(1.6)
-    crowd = np.stack([np.linspace(0.0, 1.0, 11), np.zeros(11)], axis=1)
-    assert visited_penalty((0.5, 0.1), crowd, 2.0, 1.0, nearest=True) <= 2.0
-    assert visited_penalty((0.5, 0.1), crowd, 2.0, 1.0) > 8.0
 
 
 def test_the_ga_finds_the_minimum_of_a_smooth_function_reproducibly():
@@ -297,21 +291,3 @@ def test_the_known_geometry_keeps_the_line_of_sight_only_if_its_way_on_is_clear(
                                     known_hits=earlier)
     assert chosen.method is ProjectionMethod.GA
     assert abs(chosen.xy[1]) > 0.8  # heading for an end of the known wall
-
-
-def test_the_way_out_of_a_dead_end_is_not_outweighed_by_the_plans_on_the_way_in():
-    """
-    A pocket open to the east only, the goal beyond its west wall: the way on leads back out.
-
-    The robot came in planning every 0.25 m (a short range), and each of those places is a
-    visited cone on the way out. Only the nearest counts where the known geometry is looked at:
-    summed, the way back cost 3 m more and q_p went deeper into the pocket.
-    """
-    pocket = [[-1.3, 1.0, 4.0, 1.0], [-1.3, -1.0, 4.0, -1.0], [-1.3, -1.0, -1.3, 1.0]]
-    problem = problem_among(pocket)
-    seen = np.vstack([np.stack([np.linspace(x0, x1, 200), np.linspace(y0, y1, 200)], axis=1)
-                      for x0, y0, x1, y1 in pocket])
-    way_in = np.stack([np.arange(0.25, 4.0, 0.25), np.zeros(15)], axis=1)
-    chosen = choose_projected_point(problem, (-4.0, 0.0), way_in, GAConfig(exhaustive=True),
-                                    known_hits=seen)
-    assert chosen.xy[0] > 0.5  # east, back the way it came

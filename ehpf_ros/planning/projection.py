@@ -92,8 +92,7 @@ class GAConfig:
     With the look at the known geometry (:class:`KnownGeometry`) the remembered walls already
     keep the robot from turning back for nothing, and the way on may well lead back past where
     it has been (out of a dead end): ``visited_weight_known`` replaces ``visited_weight`` then,
-    and only the nearest visited point's cone counts, small enough not to block that way and
-    enough to break cycles among near-equal choices.
+    small enough not to block that way and enough to break cycles among near-equal choices.
     ``exhaustive`` takes the least fitness among the beams' own frontier positions instead of
     running the GAs (the baseline of ``bench/planner_bench.py``).
     """
@@ -139,24 +138,20 @@ def obstacle_repulsion(r, r_obst, obstacle_weight: float = 1.0) -> np.ndarray:
     return repulsion
 
 
-def visited_penalty(r, visited_xy, weight_m: float, radius_m: float,
-                    nearest: bool = False) -> np.ndarray:
+def visited_penalty(r, visited_xy, weight_m: float, radius_m: float) -> np.ndarray:
     """
     Return the penalty [m] of candidates r near points already visited.
 
     Each visited point adds ``weight_m * max(0, 1 - d / radius_m)`` at distance d: a cone that
     is ``weight_m`` on the point and zero from ``radius_m`` on, so a frontier position on the
     way back costs as much as ``weight_m`` of extra path and the robot does not oscillate.
-    ``nearest``: only the highest cone counts (the nearest visited point's), so that the
-    penalty stays at most ``weight_m`` however densely the robot planned along the way back.
     """
     r = np.asarray(r, dtype=float)
     visited = np.asarray(visited_xy, dtype=float).reshape(-1, 2)
     if len(visited) == 0 or weight_m == 0.0:
         return np.zeros(r.shape[:-1])
     d = np.linalg.norm(r[..., None, :] - visited, axis=-1)
-    cones = np.clip(1.0 - d / radius_m, 0.0, None)
-    return weight_m * (cones.max(axis=-1) if nearest else cones.sum(axis=-1))
+    return weight_m * np.clip(1.0 - d / radius_m, 0.0, None).sum(axis=-1)
 
 
 class FrontierLine:
@@ -473,11 +468,8 @@ class ChoiceTerms:
 
     def penalty(self, points) -> np.ndarray:
         """Return the visited penalty [m] of ``points`` (K, 2) (:func:`visited_penalty`)."""
-        # With the known geometry only the nearest visited point counts: the way out of a dead
-        # end leads back past every place planned from on the way in, and a sum of their
-        # cones (one per plan, more where the range is short) outweighed it.
         return visited_penalty(points, self.visited_xy, self.visited_weight_m,
-                               self.visited_radius_m, nearest=self.known is not None)
+                               self.visited_radius_m)
 
     def way_on(self, points) -> np.ndarray:
         """Return the way on [m] from ``points`` (K, 2) to the goal: round the known, or direct."""
