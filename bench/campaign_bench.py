@@ -279,7 +279,8 @@ def identity_main(args, out: Path) -> int:
               f'rows identical to the campaign\'s: {"yes" if same_sequential else "NO"} '
               f'({len(sequential)} rows)')
     print(f'campaign_bench: campaign on the local cluster: {len(parallel.rows)} rows, '
-          f'{parallel.skipped} runs kept from before, {parallel.ran} run, {parallel.failed} failed')
+          f'{parallel.skipped} runs kept from before, {parallel.ran} run, '
+          f'{parallel.failed} failed')
     same_resumed, said, resumed = resume_check(args, out, reference)
     print(f'campaign_bench: {said}')
     print(f'campaign_bench: runs={args.n * len(args.modes)} identical_sequential='
