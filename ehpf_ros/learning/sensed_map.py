@@ -446,17 +446,21 @@ class SensedMap:
         Return the cells whose centre lies nearer than ``distance_m`` [m] to an occupied one's.
 
         What thresholding :meth:`obstacle_distance` below ``distance_m`` gives without the
-        grid's edge, at the cost of the occupied cells (a disk of offsets stamped round each)
-        rather than of a distance transform of the whole grid.
+        grid's edge, at the cost of one shifted copy of the occupied cells per offset within the
+        disk (a binary dilation by the disk, which scipy's takes several times as long for) rather
+        than of a distance transform of the whole grid.
         """
         reach = max(0, int(math.ceil(distance_m / self.grid.resolution)))
         rows, cols = np.mgrid[-reach:reach + 1, -reach:reach + 1]
         # As the distance transform measures: the resolution times the root of a whole number.
         within = self.grid.resolution * np.sqrt((rows ** 2 + cols ** 2).astype(float)) \
             < distance_m
-        offsets = np.stack([rows[within], cols[within]], axis=-1)
-        return self.grid.mask_of_cells(np.argwhere(self.occupied)[:, None, :]
-                                       + offsets[None, :, :])
+        occupied = self.occupied
+        n_rows, n_cols = occupied.shape
+        near = np.zeros((n_rows + 2 * reach, n_cols + 2 * reach), dtype=bool)
+        for row, col in zip(rows[within] + reach, cols[within] + reach):
+            near[row:row + n_rows, col:col + n_cols] |= occupied
+        return near[reach:reach + n_rows, reach:reach + n_cols]
 
     def distance_at(self, points: np.ndarray) -> np.ndarray:
         """Return the exact distance [m] of each (x, y) point to the nearest obstacle."""

@@ -139,14 +139,17 @@ def goal_enclosed(sensed: SensedMap, start_xy, goal_xy, robot_radius_m: float,
     """
     resolution = sensed.grid.resolution
     closed_within = robot_radius_m - resolution * math.sqrt(2.0) - ENCLOSURE_NOISE_M
+
+    def clear_of_the_edges(n: int) -> np.ndarray:  # of the rows (cols): far enough from both
+        index = np.arange(n)
+        to_edge = resolution * np.minimum(index + 0.5, n - index - 0.5)
+        return to_edge - outer_wall_thickness_m / 2.0 >= closed_within
+
     rows, cols = sensed.grid.shape
-    row, col = np.arange(rows)[:, None], np.arange(cols)[None, :]
-    to_edge = resolution * np.minimum(np.minimum(row + 0.5, rows - row - 0.5),
-                                      np.minimum(col + 0.5, cols - col - 0.5))
     # Only the cells near an occupied one close: stamping those costs far less than the
     # distance transform of the whole map, on every scan that plans.
     passable = (~sensed.near_occupied(closed_within)
-                & (to_edge - outer_wall_thickness_m / 2.0 >= closed_within))
+                & clear_of_the_edges(rows)[:, None] & clear_of_the_edges(cols)[None, :])
     labels, _ = ndimage.label(passable, structure=np.ones((3, 3), dtype=bool))
     sides = []
     reach = int(math.ceil(ENCLOSURE_SEED_CELLS))

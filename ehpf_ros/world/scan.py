@@ -211,16 +211,30 @@ def wedge_bounds(angles_world: np.ndarray, ranges: np.ndarray, range_max: float)
     """
     a, r = check_scan(angles_world, ranges)
     r, _ = bridge_invalid(a, r)
-    reach = np.where(np.isnan(r), 0.0, np.minimum(r, range_max))
-    order = np.argsort(np.mod(a, 2.0 * np.pi), kind='stable')
-    start = np.mod(a[order], 2.0 * np.pi)
-    reach = reach[order]
+    start, width, adjacent, r = _sorted_wedges(a, r)
+    return start, width, _bound(r, adjacent, range_max)
+
+
+def _sorted_wedges(angles_world: np.ndarray, ranges: np.ndarray):
+    """
+    Return the beams in angular order as wedges: ``(start, width, adjacent, ranges)``.
+
+    ``start`` in [0, 2 pi) and ``width`` [rad] as :func:`wedge_bounds` gives them, whether each
+    wedge is one of the field of view (at most :data:`MAX_WEDGE_INCREMENTS` typical increments
+    wide), and ``ranges`` in the same order.
+    """
+    order = np.argsort(np.mod(angles_world, 2.0 * np.pi), kind='stable')
+    start = np.mod(angles_world[order], 2.0 * np.pi)
     if len(start) == 1:
-        return start, np.zeros(1), np.zeros(1)
+        return start, np.zeros(1), np.zeros(1, dtype=bool), ranges[order]
     width, increment = typical_increment(start)
-    bound = np.minimum(reach, np.roll(reach, -1))
-    bound[width > MAX_WEDGE_INCREMENTS * increment] = 0.0
-    return start, width, bound
+    return start, width, width <= MAX_WEDGE_INCREMENTS * increment, ranges[order]
+
+
+def _bound(sorted_ranges: np.ndarray, adjacent: np.ndarray, range_max: float) -> np.ndarray:
+    """Return how far [m] each wedge of :func:`_sorted_wedges` is swept (:func:`wedge_bounds`)."""
+    reach = np.where(np.isnan(sorted_ranges), 0.0, np.minimum(sorted_ranges, range_max))
+    return np.where(adjacent, np.minimum(reach, np.roll(reach, -1)), 0.0)
 
 
 def sweep(grid: Grid, origin_xy, angles_world: np.ndarray, ranges: np.ndarray,
@@ -240,10 +254,10 @@ def sweep(grid: Grid, origin_xy, angles_world: np.ndarray, ranges: np.ndarray,
     hits = hit_points(origin_xy, a, r)
     free = np.zeros(grid.shape, dtype=bool)
     bridged, _ = bridge_invalid(a, r)
-    start, _, bound = wedge_bounds(a, bridged, range_max)
+    start, _, adjacent, sorted_r = _sorted_wedges(a, bridged)
+    bound = _bound(sorted_r, adjacent, range_max)
     # Pull hit-bounded wedges in by half a cell diagonal: the cell that holds a hit stays unseen.
     hit_margin = grid.resolution * np.sqrt(0.5)
-    sorted_r = bridged[np.argsort(np.mod(a, 2.0 * np.pi), kind='stable')]
     wedge_hit = np.isfinite(sorted_r) | np.isfinite(np.roll(sorted_r, -1))
     bound = np.where(wedge_hit, bound - hit_margin, bound)
 
@@ -267,9 +281,7 @@ def sweep(grid: Grid, origin_xy, angles_world: np.ndarray, ranges: np.ndarray,
     if grid.contains(origin_cell) and np.any(~np.isnan(r)):
         window[origin_cell[0] - lo[0], origin_cell[1] - lo[1]] = True
     free[lo[0]:hi[0], lo[1]:hi[1]] = window
-    width, increment = typical_increment(start)
-    blind_wedge = ((np.isnan(sorted_r) | np.isnan(np.roll(sorted_r, -1)))
-                   & (width <= MAX_WEDGE_INCREMENTS * increment))
+    blind_wedge = (np.isnan(sorted_r) | np.isnan(np.roll(sorted_r, -1))) & adjacent
     blind[lo[0]:hi[0], lo[1]:hi[1]] = blind_wedge[wedge] & ~window & (radius < range_max)
     return Swept(free, hits, blind)
 
