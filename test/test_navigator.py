@@ -27,7 +27,7 @@ from ehpf_ros.planning.route_following import refusal, RouteFollower, RouteKind
 from ehpf_ros.planning.scan_view import ScanView
 from ehpf_ros.planning.status import PlannerState
 from ehpf_ros.sim.physics import cast_rays, Lidar, PhysicsWorld, WallGeometry
-from ehpf_ros.world.model import load_world, path_length, World, wrap_angle
+from ehpf_ros.world.model import load_world, path_length, Sensor, World, wrap_angle
 from ehpf_ros.world.scan import clean_ranges
 
 SHORTEST_M = {'two_walls': 12.12, 'house': 11.88}  # shortest_path(world).length_m
@@ -378,6 +378,37 @@ def test_a_way_narrower_than_the_wall_margin_is_taken_at_the_hard_margin():
     physics, _ = drive(world, shut, max_s=120.0)
     assert shut.state is not PlannerState.FINISHED
     assert physics.contacts == 0
+
+
+def room_seen_whole(fov_deg):
+    """
+    Return a 10 m x 10 m world split by a wall whose only door, 0.7 m, lies 4 m off the goal.
+
+    Its 8 m sensor reaches every wall of the robot's half from the start: the beams through the
+    door, seen at an angle 4.6 m away, make a wedge too thin for the disk's free space, and no
+    scan of the start shows a frontier.
+    """
+    return World(name='room_seen_whole', bounds=(0.0, 0.0, 10.0, 10.0), wall_thickness_m=0.1,
+                 walls=((0.0, 5.445, 1.947, 5.445), (2.653, 5.445, 10.0, 5.445)),
+                 robot_radius_m=0.2, start=(6.445, 7.483, -2.06), goal=(7.068, 1.796),
+                 sensor=Sensor(8.0, math.radians(fov_deg), 3 * fov_deg + 1), rooms=())
+
+
+@pytest.mark.parametrize('fov_deg', [270, 360])
+def test_a_room_seen_whole_is_left_by_its_far_door(fov_deg):
+    """
+    No frontier in view, even after turning: the robot gets closer to the known way on.
+
+    Before, it declared the goal unreachable on the first scans (270 degrees, after turning).
+    """
+    world = room_seen_whole(fov_deg)
+    navigator = Navigator(RobotModel.of(world), NavigatorConfig(attempts=1))
+    physics, steps = drive(world, navigator, max_s=150.0)
+    assert steps[-1].statuses[-1].state is PlannerState.FINISHED, navigator.message
+    assert physics.contacts == 0
+    assert any('closer to the way on' in text for step in steps for _, text in step.logs)
+    # The shortest path for the disk is 10.5 m; going for the door first costs little more.
+    assert path_length(navigator.path.points) <= 1.2 * shortest_path(world).length_m
 
 
 def test_goal_enclosed_closes_gaps_narrower_than_the_robot_only():

@@ -34,6 +34,7 @@ from __future__ import annotations
 
 import enum
 import math
+import time
 from dataclasses import dataclass, replace
 
 import numpy as np
@@ -43,7 +44,8 @@ from ehpf_ros.planning.local_planner import (LocalPlan, plan_on_problem, plan_to
                                              PlannerConfig, PlanStatus, project_on_problem,
                                              way_on_yaw)
 from ehpf_ros.planning.progress import SegmentTracker
-from ehpf_ros.planning.projection import fitness_at, ProjectedPoint, ProjectionMethod
+from ehpf_ros.planning.projection import (approach_without_frontier, fitness_at, ProjectedPoint,
+                                          ProjectionMethod)
 from ehpf_ros.planning.robot_model import RobotModel
 from ehpf_ros.planning.scan_view import arcs_near, ScanView
 from ehpf_ros.world.model import wrap_angle
@@ -248,6 +250,13 @@ class Explorer:
                 logs.append(('info', f'a narrow way, at the hard margin {self.hard_margin_m:g} '
                              f'm (the wall margin {self.planner.wall_margin_m:g} m leaves no '
                              'way on, or a longer one)'))
+        if plan.status is not PlanStatus.SEGMENT and not turn_first and not horizon:
+            closer = self._plan_closer(view, goal, visited)
+            if closer is not None:
+                plans.append(closer)
+                plan = closer
+                logs.append(('info', 'no frontier in view: closer to the way on round what is '
+                             'known'))
         if reached and plan.status is PlanStatus.SEGMENT:
             ahead = self._plan_on_ahead(view, goal, visited, plan, excluded)
             if ahead is not None:
@@ -342,6 +351,24 @@ class Explorer:
             return None
         ahead = plan_to(problem, projected, self.planner, projection_ms=projection_ms)
         return (ahead, saves_m) if ahead.status is PlanStatus.SEGMENT else None
+
+    def _plan_closer(self, view: ScanView, goal: np.ndarray,
+                     visited: np.ndarray) -> LocalPlan | None:
+        """
+        Return a plan closer to the known way on where the scan has no way on; None: none.
+
+        The last resort before the goal is given up as unreachable
+        (:func:`ehpf_ros.planning.projection.approach_without_frontier`).
+        """
+        started = time.perf_counter()
+        projected = approach_without_frontier(view.problem, goal, visited, self.planner.ga,
+                                              view.known_hits, self.robot.bounds,
+                                              self.known_cache)
+        if projected is None:
+            return None
+        plan = plan_to(view.problem, projected, self.planner,
+                       projection_ms=(time.perf_counter() - started) * 1e3)
+        return plan if plan.status is PlanStatus.SEGMENT else None
 
     def _plan_narrow(self, view: ScanView, goal: np.ndarray, visited: np.ndarray,
                      plan: LocalPlan) -> LocalPlan | None:

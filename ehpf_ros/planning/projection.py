@@ -481,6 +481,27 @@ class ChoiceTerms:
         return to_goal
 
 
+def approach_without_frontier(problem: LocalProblem, goal_xy, visited_xy, config: GAConfig,
+                              known_hits, bounds=None,
+                              known_cache: KnownGeometryCache | None = None
+                              ) -> ProjectedPoint | None:
+    """
+    Return a q_p closer to the known way on, for a scan that leaves no frontier arc to take.
+
+    A sensor that reaches every wall round the robot (a long range in a small room) sees the
+    door out only as a thin wedge of beams through it, too thin for the disk's free space: the
+    scan has no frontier arc, and turning shows no more. The known geometry still counts the
+    door open, so the robot gets closer to it (:func:`approach_point`, any reachable cell on a
+    way on at all), where the next scan sees through it wide. None without ``known_hits`` or
+    where the known obstacles seal the goal off.
+    """
+    if known_hits is None:
+        return None
+    terms = ChoiceTerms.of(problem, np.asarray(goal_xy, dtype=float), visited_xy, config,
+                           known_hits, bounds, known_cache)
+    return approach_point(problem, terms.known, terms.penalty, SEALED_COST_M)
+
+
 def approach_point(problem: LocalProblem, known: KnownGeometry, penalty,
                    below: float) -> ProjectedPoint | None:
     """
