@@ -411,6 +411,25 @@ def test_a_room_seen_whole_is_left_by_its_far_door(fov_deg):
     assert path_length(navigator.path.points) <= 1.2 * shortest_path(world).length_m
 
 
+def test_sparse_beams_plan_on_what_they_sweep_and_cross_a_post_field():
+    """
+    24 beams, 15 degrees apart: posts stand unseen between them beyond a few metres.
+
+    The planner plans out to where the gap between two beams is the robot's diameter
+    (1.53 m here, of the 3.5 m range). Planning on the whole range, every segment ran through a
+    post the next scan saw: it was blocked on each scan, and the robot never left the start
+    (151 local fields, then unreachable).
+    """
+    world = random_world(7018, 'posts', dict(range=3.5, fov_deg=360, beams=24), 0.2)
+    navigator = Navigator(RobotModel.of(world), NavigatorConfig(attempts=1))
+    assert navigator.robot.sensor.range_m == pytest.approx(1.528, abs=1e-3)
+    physics, steps = drive(world, navigator, max_s=200.0)
+    assert steps[-1].statuses[-1].state is PlannerState.FINISHED, navigator.message
+    assert physics.contacts == 0
+    # Here 1.07 x the shortest path.
+    assert path_length(navigator.path.points) <= 1.3 * shortest_path(world).length_m
+
+
 def test_goal_enclosed_closes_gaps_narrower_than_the_robot_only():
     """On the fully sensed box: closed; a gap of 2 r stays open, one of r does not."""
     def sensed_box(gap_m):

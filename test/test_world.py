@@ -297,3 +297,15 @@ def test_the_shipped_office_is_a_400_by_400_map_at_5_cm():
     assert world.bounds == pytest.approx((-2.0, -1.0, 18.0, 19.0))
     assert world.map_half_width_m == pytest.approx(0.025) and len(world.circles) == 2
     assert 50 <= len(world.map_walls) <= 500
+
+
+def test_a_sensor_sweeps_its_whole_range_unless_its_beams_are_sparse():
+    """Out to where the gap between two beams is the robot's diameter: 2 r / increment."""
+    full = parse_world(TWO_WALLS).sensor
+    assert full.increment_rad == pytest.approx(math.radians(1.0))
+    assert full.swept_range_m(0.2) == 1.5  # 22.9 m out, beyond the 1.5 m range
+    half = parse_world({**TWO_WALLS, 'sensor': {'range': 3.0, 'fov_deg': 180, 'beams': 181}})
+    assert half.sensor.increment_rad == pytest.approx(math.radians(1.0))
+    sparse = parse_world({**TWO_WALLS, 'sensor': {'range': 3.5, 'fov_deg': 360, 'beams': 24}})
+    assert sparse.sensor.swept_range_m(0.2) == pytest.approx(0.4 / (2 * math.pi / 24))
+    assert sparse.sensor.swept_range_m(0.2) == pytest.approx(1.528, abs=1e-3)

@@ -69,7 +69,7 @@ from ehpf_ros.planning.navigator import Navigator
 from ehpf_ros.planning.robot_model import RobotModel
 from ehpf_ros.planning.status import PlannerState
 from ehpf_ros.world.frames import scan_at_base
-from ehpf_ros.world.model import load_world
+from ehpf_ros.world.model import load_world, Sensor
 
 ODOM_WAIT_S = 2.0  # [s] wall time a scan waits for odometry at or after its stamp
 # Odometry is a sensor stream (best effort matches reliable and best-effort publishers alike),
@@ -79,6 +79,15 @@ TIMER_PERIOD_S = 0.05  # [s] wall period of the timer that bounds the waits
 # [s] wall period at which the waiting status goes out again, with the attempt's path and
 # points: an optimiser that was down at the attempt end still records it
 WAITING_REPEAT_S = 1.0
+
+
+def sparse_note(sensor: Sensor, swept: Sensor) -> str:
+    """Return what a log line adds where the beams sweep less than the sensor's range."""
+    if swept.range_m >= sensor.range_m:
+        return ''
+    return (f'; its beams, {math.degrees(sensor.increment_rad):.1f} deg apart, are planned on '
+            f'out to {swept.range_m:.2f} m only, where the gap between two is the robot\'s '
+            'diameter')
 
 
 class Planner(Node):
@@ -137,7 +146,8 @@ class Planner(Node):
         self.get_logger().info(
             f"world '{self.world.name}': goal ({goal[0]:.2f}, {goal[1]:.2f}), robot radius "
             f'{self.world.robot_radius_m:g} m, sensor {self.world.sensor.range_m:g} m, '
-            f'{value["attempts"]} attempts{", lockstep" if self.lockstep else ""}')
+            f'{value["attempts"]} attempts{", lockstep" if self.lockstep else ""}'
+            + sparse_note(self.world.sensor, self.navigator.robot.sensor))
         if self.navigator.goal is None:
             self.get_logger().error(self.navigator.message)
         # The field solver is the planner's, but only a node's logger reaches /rosout.
@@ -241,13 +251,16 @@ class Planner(Node):
                          f'{len(msg.ranges)} ranges; stopping')
             return
         angles, ranges, sensor = self._scan_at_base(msg)
-        if sensor is not None and sensor != self.navigator.robot.sensor:
+        swept = None if sensor is None else dataclasses.replace(
+            sensor, range_m=sensor.swept_range_m(self.world.robot_radius_m))
+        if swept is not None and swept != self.navigator.robot.sensor:
             self.get_logger().info(f'the scans show a sensor of {sensor.range_m:.3f} m, field of '
                                    f'view {math.degrees(sensor.fov_rad):.1f} deg, '
                                    f'{sensor.beams} beams (world file: '
                                    f'{self.world.sensor.range_m:g} m, '
-                                   f'{math.degrees(self.world.sensor.fov_rad):g} deg)')
-            self.navigator.robot = dataclasses.replace(self.navigator.robot, sensor=sensor)
+                                   f'{math.degrees(self.world.sensor.fov_rad):g} deg)'
+                                   + sparse_note(sensor, swept))
+            self.navigator.robot = dataclasses.replace(self.navigator.robot, sensor=swept)
         step = self.navigator.step(stamp, pose, angles, ranges)
         if (step.attempt_ended and self.navigator.state is PlannerState.GOAL_REACHED
                 and self.navigator.more_attempts):

@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 from ehpf_ros.world.model import Sensor, World
 
@@ -19,6 +19,13 @@ class RobotModel:
 
     @classmethod
     def of(cls, world: World) -> RobotModel:
-        """Return the model of a world's robot: radius, sensor, bounds, goal (not the walls)."""
-        return cls(world.robot_radius_m, world.sensor, tuple(world.bounds),
+        """
+        Return the model of a world's robot: radius, sensor, bounds, goal (not the walls).
+
+        The sensor's range is the one its beams sweep densely enough to plan on
+        (:meth:`ehpf_ros.world.model.Sensor.swept_range_m`): the world file's for any lidar of
+        a degree or finer.
+        """
+        sensor = replace(world.sensor, range_m=world.sensor.swept_range_m(world.robot_radius_m))
+        return cls(world.robot_radius_m, sensor, tuple(world.bounds),
                    world.wall_thickness_m, tuple(world.goal))

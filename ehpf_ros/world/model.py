@@ -74,6 +74,25 @@ class Sensor:
         """Whether the field of view is the whole circle."""
         return math.isclose(self.fov_rad, 2.0 * math.pi)
 
+    @property
+    def increment_rad(self) -> float:
+        """Return the angle [rad] between adjacent beams, as the simulated lidar lays them."""
+        return self.fov_rad / (self.beams if self.full_circle else self.beams - 1)
+
+    def swept_range_m(self, robot_radius_m: float) -> float:
+        """
+        Return the range [m] out to which a scan shows the space between its beams.
+
+        A scan's sweep takes the wedge between two adjacent beams as free out to the shorter
+        of them (:func:`ehpf_ros.world.scan.sweep`): sound while the gap between the beams is
+        narrower than what could stand in it unseen. Out to where that gap is the robot's
+        diameter a post missed between two beams is seen by a scan closer to it before the
+        robot gets there; farther out, sparse beams (24 of them, 15 degrees apart, give
+        1.5 m round a 0.2 m robot) miss whole posts, and the robot planned through them
+        on every scan. A lidar of a degree or finer sweeps its whole range.
+        """
+        return min(self.range_m, 2.0 * robot_radius_m / self.increment_rad)
+
 
 @dataclass(frozen=True)
 class Room:
