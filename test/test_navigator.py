@@ -911,3 +911,21 @@ def test_a_few_noisy_cells_before_a_wall_out_of_range_do_not_call_for_a_return()
     assert expected_return(robot, pose, angles, sensed) == math.inf
     mark_wall(sensed, pose, 90.0, 1.30, MIN_EXPECTED_CELLS)  # a wall of them: expected
     assert expected_return(robot, pose, angles, sensed) == pytest.approx(1.30, abs=0.04)
+
+
+def test_a_known_wall_between_sparse_beams_does_not_call_for_a_return():
+    """
+    24 beams, 15 degrees apart: a wall 1.2 m off between two of them need not be hit.
+
+    A silent scan there was refused as a sensor fault, and the robot stopped (INVALID_INPUT).
+    A wall that crosses five beams calls for a return.
+    """
+    sensor = Sensor(3.5, 2.0 * math.pi, 24)
+    robot = RobotModel(0.2, sensor, (0.0, 0.0, 20.0, 20.0), 0.1, (15.0, 15.0))
+    pose = (10.0, 10.0, 0.0)
+    angles = np.linspace(-math.pi, math.pi, sensor.beams, endpoint=False)
+    for bearing_deg, cells, expected in ((7.5, MIN_EXPECTED_CELLS + 1, math.inf),
+                                         (15.0, 41, 1.2)):
+        sensed = SensedMap.covering(robot.bounds)
+        mark_wall(sensed, pose, bearing_deg, 1.2, cells)
+        assert expected_return(robot, pose, angles, sensed) == pytest.approx(expected, abs=0.04)

@@ -18,7 +18,7 @@ from ehpf_ros.planning.local_planner import PlannerConfig
 from ehpf_ros.planning.robot_model import RobotModel
 from ehpf_ros.planning.scan_view import ScanView
 from ehpf_ros.sim.physics import cast_rays, WallGeometry
-from ehpf_ros.world.model import bound_segments
+from ehpf_ros.world.model import bound_segments, wrap_angle
 from ehpf_ros.world.scan import check_scan, clean_ranges, ScanError
 
 EXPECTED_RETURN_SLACK_M = 0.1  # [m] a known wall this far inside the range must give a return
@@ -169,6 +169,17 @@ def goal_enclosed(sensed: SensedMap, start_xy, goal_xy, robot_radius_m: float,
     return not (sides[0] & sides[1])
 
 
+def beam_through(angles_world: np.ndarray, offsets: np.ndarray,
+                 half_width_rad: np.ndarray) -> np.ndarray:
+    """Return whether a beam passes within ``half_width_rad`` of the bearing of each offset."""
+    beams = np.sort(np.mod(angles_world, 2.0 * math.pi))
+    bearing = np.mod(np.arctan2(offsets[:, 1], offsets[:, 0]), 2.0 * math.pi)
+    after = np.searchsorted(beams, bearing) % len(beams)
+    off = np.minimum(np.abs(wrap_angle(bearing - beams[after - 1])),
+                     np.abs(wrap_angle(beams[after] - bearing)))
+    return off <= half_width_rad
+
+
 def expected_return(robot: RobotModel, pose, angles_world: np.ndarray,
                     sensed: SensedMap, since_s: float = -math.inf) -> float:
     """
@@ -182,7 +193,8 @@ def expected_return(robot: RobotModel, pose, angles_world: np.ndarray,
     return that marked a cell lies anywhere in it, and a beam must pass through it, so the
     cell's angular half-width and a beam increment are kept from either edge (a narrow sensor
     beside a wall it has just turned away from would otherwise be refused for ever, standing
-    still).
+    still). And a beam must pass through the cell: sparse beams (15 degrees apart) leave
+    whole cells of a known wall between two of them.
     """
     bounds = WallGeometry.of(bound_segments(robot.bounds), robot.wall_thickness_m / 2)
     nearest = float(np.min(cast_rays(np.asarray(pose[:2], float), angles_world, bounds,
@@ -201,6 +213,8 @@ def expected_return(robot: RobotModel, pose, angles_world: np.ndarray,
         in_view = robot.sensor.full_circle | (
             np.abs(bearing) <= robot.sensor.fov_rad / 2.0 - slack)
         in_view &= distance < robot.sensor.range_m - EXPECTED_RETURN_SLACK_M
+        in_view &= beam_through(angles_world, offset, np.arcsin(
+            np.minimum(1.0, half_cell / np.maximum(distance, 1e-9))))
         if np.count_nonzero(in_view) >= MIN_EXPECTED_CELLS:
             nearest = min(nearest, float(distance[in_view].min()))
     return nearest
