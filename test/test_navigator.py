@@ -430,6 +430,23 @@ def test_sparse_beams_plan_on_what_they_sweep_and_cross_a_post_field():
     assert path_length(navigator.path.points) <= 1.3 * shortest_path(world).length_m
 
 
+def test_a_long_range_leaves_a_corridor_by_the_gap_beside_it():
+    """
+    A 12 m sensor that sees the whole 10 m world, in a zig-zag of 1.2-1.4 m corridors.
+
+    Its approach points had to be 0.25 of the usable radius away, 2.9 m: standing at the gap
+    out of a corridor, it stepped 2.9 m back along it and returned, until the time ran out
+    (400 s, still driving). A step of 1.2 m always counts now.
+    """
+    world = random_world(7043, 'zigzag', dict(range=12.0, fov_deg=360, beams=720), 0.3)
+    navigator = Navigator(RobotModel.of(world), NavigatorConfig(attempts=1))
+    physics, steps = drive(world, navigator, max_s=400.0)
+    assert steps[-1].statuses[-1].state is PlannerState.FINISHED, navigator.message
+    assert physics.contacts == 0
+    # Here 1.17 x the shortest path.
+    assert path_length(navigator.path.points) <= 1.4 * shortest_path(world).length_m
+
+
 def test_goal_enclosed_closes_gaps_narrower_than_the_robot_only():
     """On the fully sensed box: closed; a gap of 2 r stays open, one of r does not."""
     def sensed_box(gap_m):

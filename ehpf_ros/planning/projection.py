@@ -54,6 +54,10 @@ TOURNAMENT_SIZE = 2  # binary tournaments
 # usable radius (one step): a failed approach costs about a step there and back.
 APPROACH_GAIN = 0.5
 APPROACH_MIN_STEP = 0.25  # of the usable radius: the shortest step that gets closer
+# [m] but a step this long always counts: with a long range the usable radius is metres, and a
+# 12 m sensor standing 1 m above the gap out of a corridor had to step 2.9 m away from it
+# (and back) on every approach. Above 0.25 of the usable radius of any sensor up to 5 m.
+APPROACH_STEP_M = 1.2
 APPROACH_TIE_M = 0.05  # [m] approach points this close to the best count as equal: go farthest
 
 GENE_BITS = 16  # bits of a position gene: 65 536 positions along a frontier of a few metres
@@ -522,7 +526,7 @@ def approach_point(problem: LocalProblem, known: KnownGeometry, penalty,
     cells = np.argwhere(problem.reachable & lattice)
     xy = problem.grid.centre_of(cells)
     step = np.linalg.norm(xy - problem.robot_xy, axis=1)
-    keep = step >= APPROACH_MIN_STEP * problem.usable_radius_m
+    keep = step >= min(APPROACH_MIN_STEP * problem.usable_radius_m, APPROACH_STEP_M)
     xy, step = xy[keep], step[keep]
     fitness = step + known.distance_at(xy) + penalty(xy)
     if not len(fitness) or not fitness.min() < below:
