@@ -23,8 +23,8 @@ class RobotModel:
         Return the model of a world's robot: radius, sensor, bounds, goal (not the walls).
 
         The sensor's range is the one its beams sweep densely enough to plan on
-        (:meth:`ehpf_ros.world.model.Sensor.swept_range_m`): the world file's for any lidar of
-        a degree or finer.
+        (:meth:`ehpf_ros.world.model.Sensor.swept_range_m`): the world file's for a lidar of a
+        degree or finer out to 11 m, round a robot of 0.1 m or larger.
         """
         sensor = replace(world.sensor, range_m=world.sensor.swept_range_m(world.robot_radius_m))
         return cls(world.robot_radius_m, sensor, tuple(world.bounds),

@@ -89,7 +89,8 @@ class Sensor:
         diameter a post missed between two beams is seen by a scan closer to it before the
         robot gets there; farther out, sparse beams (24 of them, 15 degrees apart, give
         1.5 m round a 0.2 m robot) miss whole posts, and the robot planned through them
-        on every scan. A lidar of a degree or finer sweeps its whole range.
+        on every scan. A lidar of a degree or finer sweeps 11 m or more round a robot of
+        0.1 m or larger.
         """
         return min(self.range_m, 2.0 * robot_radius_m / self.increment_rad)
 
