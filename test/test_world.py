@@ -8,7 +8,7 @@ from PIL import Image
 import pytest
 import yaml
 
-from ehpf_ros.world.model import available_worlds, load_world, parse_world, WorldError
+from ehpf_ros.world.model import available_worlds, load_world, parse_world, Sensor, WorldError
 
 TWO_WALLS = {
     'name': 'two_walls', 'bounds': [0.0, 0.0, 10.0, 9.5], 'wall_thickness': 0.1,
@@ -309,3 +309,7 @@ def test_a_sensor_sweeps_its_whole_range_unless_its_beams_are_sparse():
     sparse = parse_world({**TWO_WALLS, 'sensor': {'range': 3.5, 'fov_deg': 360, 'beams': 24}})
     assert sparse.sensor.swept_range_m(0.2) == pytest.approx(0.4 / (2 * math.pi / 24))
     assert sparse.sensor.swept_range_m(0.2) == pytest.approx(1.528, abs=1e-3)
+    # A scan of one beam, or of beams all in one direction (as a faulty driver may declare),
+    # has no wedge to trust or distrust: its range stands.
+    for degenerate in (Sensor(3.0, 0.0, 1), Sensor(3.0, 0.0, 50)):
+        assert degenerate.increment_rad == 0.0 and degenerate.swept_range_m(0.2) == 3.0

@@ -77,7 +77,8 @@ class Sensor:
     @property
     def increment_rad(self) -> float:
         """Return the angle [rad] between adjacent beams, as the simulated lidar lays them."""
-        return self.fov_rad / (self.beams if self.full_circle else self.beams - 1)
+        gaps = self.beams if self.full_circle else self.beams - 1
+        return self.fov_rad / gaps if gaps > 0 else 0.0
 
     def swept_range_m(self, robot_radius_m: float) -> float:
         """
@@ -92,6 +93,8 @@ class Sensor:
         on every scan. A lidar of a degree or finer sweeps 11 m or more round a robot of
         0.1 m or larger.
         """
+        if self.increment_rad <= 0.0:  # one beam, or all in one direction: no wedge at all
+            return self.range_m
         return min(self.range_m, 2.0 * robot_radius_m / self.increment_rad)
 
 
