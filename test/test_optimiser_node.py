@@ -2,6 +2,7 @@
 
 import dataclasses
 import json
+import math
 import shutil
 import subprocess
 import sys
@@ -25,7 +26,7 @@ from sensor_msgs.msg import LaserScan
 
 from ehpf_ros.learning.memory import load_memory, Memory, save_memory
 from ehpf_ros.learning.routes import Mode, resample, route_is_safe
-from ehpf_ros.learning.sensed_map import SensedMap
+from ehpf_ros.learning.sensed_map import CellState, SensedMap
 from ehpf_ros.nodes import conversions as conv, optimiser as optimiser_module
 from ehpf_ros.nodes.memory_keeper import EVOLVING
 from ehpf_ros.nodes.optimiser import Optimiser
@@ -563,3 +564,26 @@ def test_scans_are_taken_best_effort_and_heard_from_either_kind_of_publisher(
         planner.odom_pub.publish(odom)
         publisher.publish(scan)
         assert rig.spin(lambda: optimiser.mapper.scans_integrated == index + 1)
+
+
+def test_a_sparse_scan_is_mapped_only_as_far_as_its_beams_sweep(rig):
+    """
+    12 beams, 30 degrees apart: the map takes their wedges free out to 0.76 m, not 1.5 m.
+
+    Out to where the gap between two beams is the robot's diameter, as the planner plans
+    (:meth:`ehpf_ros.world.model.Sensor.swept_range_m`); farther, a post could stand unseen
+    between two beams.
+    """
+    optimiser, planner, drive = optimiser_with_odometry(rig)
+    _, scan = drive.messages(0)
+    increment = 2.0 * math.pi / 12
+    sparse = conv.laser_scan_message(np.full(12, np.inf), conv.seconds_from_stamp(
+        scan.header.stamp), 'base_scan', -math.pi, increment, 0.02, WORLD.sensor.range_m)
+    planner.scan_pub.publish(sparse)
+    assert rig.spin(lambda: optimiser.mapper.scans_integrated == 1)
+    sensed = optimiser.memory.sensed_map
+    free = sensed.grid.centre_of(np.argwhere(sensed.state == CellState.FREE))
+    reach = np.linalg.norm(free - drive.poses[0][:2], axis=1).max()
+    swept = 2.0 * WORLD.robot_radius_m / increment
+    assert swept < WORLD.sensor.range_m - 0.5
+    assert swept - 0.1 < reach <= swept + sensed.grid.resolution

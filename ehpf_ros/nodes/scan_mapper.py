@@ -9,6 +9,7 @@ without a pose is left out of the map, counted and logged.
 
 from __future__ import annotations
 
+import math
 from typing import Callable
 
 from nav_msgs.msg import Odometry
@@ -20,7 +21,8 @@ from ehpf_ros.nodes import conversions
 from ehpf_ros.nodes.pose_buffer import PoseBuffer, PoseLookup
 from ehpf_ros.nodes.scan_queue import ScanQueue
 from ehpf_ros.nodes.transforms import SensorMount
-from ehpf_ros.world.frames import compose
+from ehpf_ros.world.frames import compose, sensor_of_scan
+from ehpf_ros.world.model import Sensor
 from ehpf_ros.world.scan import usable_ranges
 
 SCANS_WAITING = 50  # scans kept while no odometry at or after their stamp has arrived
@@ -32,11 +34,13 @@ class ScanMapper:
 
     def __init__(self, node, sensed_map: SensedMap, odom_frame: str,
                  mount: tuple[float, float, float], max_extrapolation_s: float,
-                 sensor_range_m: float, gap_m: float, on_integrated: Callable[[], None]):
+                 world_sensor: Sensor, robot_radius_m: float,
+                 on_integrated: Callable[[], None]):
         self.sensed_map = sensed_map
         self.odom_frame = odom_frame
-        self.sensor_range_m = sensor_range_m  # [m] the world file's, caps a scan's range_max
-        self.gap_m = gap_m  # [m] invalid returns between returns this close are filled
+        self.world_sensor = world_sensor  # the world file's: its range caps a scan's range_max
+        self.robot_radius_m = robot_radius_m
+        self.gap_m = 2.0 * robot_radius_m  # [m] invalid returns between returns this close fill
         self.on_integrated = on_integrated
         self.poses = PoseBuffer(max_extrapolation_s)
         self.queue = ScanQueue(self.poses, SCANS_WAITING)
@@ -88,9 +92,11 @@ class ScanMapper:
                                  'left out so far)', throttle_duration_sec=WARN_EVERY_S)
             return
         sensor = compose(pose, self.mount.of(self.base_frame, conversions.frame_of(msg)))
+        # Mapped only as far as its beams sweep densely, as the planner plans it.
+        shown = sensor_of_scan(self.world_sensor, msg.angle_increment, len(angles), math.inf)
         ranges, range_max = usable_ranges(angles, conversions.ranges_from_scan(msg),
                                           conversions.scan_range_limits(msg),
-                                          self.sensor_range_m, self.gap_m)
+                                          shown.swept_range_m(self.robot_radius_m), self.gap_m)
         self.sensed_map.add_scan(sensor[:2], sensor[2] + angles, ranges, range_max,
                                  conversions.seconds_from_stamp(msg.header.stamp))
         self.scans_integrated += 1
