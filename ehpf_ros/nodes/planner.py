@@ -251,8 +251,7 @@ class Planner(Node):
                          f'{len(msg.ranges)} ranges; stopping')
             return
         angles, ranges, sensor = self._scan_at_base(msg)
-        swept = None if sensor is None else dataclasses.replace(
-            sensor, range_m=sensor.swept_range_m(self.world.robot_radius_m))
+        swept = None if sensor is None else sensor.swept(self.world.robot_radius_m)
         if swept is not None and swept != self.navigator.robot.sensor:
             self.get_logger().info(f'the scans show a sensor of {sensor.range_m:.3f} m, field of '
                                    f'view {math.degrees(sensor.fov_rad):.1f} deg, '

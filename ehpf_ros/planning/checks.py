@@ -169,11 +169,11 @@ def goal_enclosed(sensed: SensedMap, start_xy, goal_xy, robot_radius_m: float,
     return not (sides[0] & sides[1])
 
 
-def beam_through(angles_world: np.ndarray, offsets: np.ndarray,
+def beam_through(angles_world: np.ndarray, bearings: np.ndarray,
                  half_width_rad: np.ndarray) -> np.ndarray:
-    """Return whether a beam passes within ``half_width_rad`` of the bearing of each offset."""
+    """Return whether a beam passes within ``half_width_rad`` [rad] of each of ``bearings``."""
     beams = np.sort(np.mod(angles_world, 2.0 * math.pi))
-    bearing = np.mod(np.arctan2(offsets[:, 1], offsets[:, 0]), 2.0 * math.pi)
+    bearing = np.mod(bearings, 2.0 * math.pi)
     after = np.searchsorted(beams, bearing) % len(beams)
     off = np.minimum(np.abs(wrap_angle(bearing - beams[after - 1])),
                      np.abs(wrap_angle(beams[after] - bearing)))
@@ -205,16 +205,15 @@ def expected_return(robot: RobotModel, pose, angles_world: np.ndarray,
     if len(occupied):
         offset = occupied - np.asarray(pose[:2], float)
         distance = np.hypot(offset[:, 0], offset[:, 1])
-        bearing = np.arctan2(offset[:, 1], offset[:, 0]) - pose[2]
-        bearing = np.mod(bearing + math.pi, 2.0 * math.pi) - math.pi
+        bearing_world = np.arctan2(offset[:, 1], offset[:, 0])
+        bearing = np.mod(bearing_world - pose[2] + math.pi, 2.0 * math.pi) - math.pi
         half_cell = sensed.grid.resolution * math.sqrt(0.5)
-        slack = (np.arcsin(np.minimum(1.0, half_cell / np.maximum(distance, 1e-9)))
-                 + robot.sensor.fov_rad / max(robot.sensor.beams - 1, 1))
+        cell_half_width = np.arcsin(np.minimum(1.0, half_cell / np.maximum(distance, 1e-9)))
+        slack = cell_half_width + robot.sensor.fov_rad / max(robot.sensor.beams - 1, 1)
         in_view = robot.sensor.full_circle | (
             np.abs(bearing) <= robot.sensor.fov_rad / 2.0 - slack)
         in_view &= distance < robot.sensor.range_m - EXPECTED_RETURN_SLACK_M
-        in_view &= beam_through(angles_world, offset, np.arcsin(
-            np.minimum(1.0, half_cell / np.maximum(distance, 1e-9))))
+        in_view &= beam_through(angles_world, bearing_world, cell_half_width)
         if np.count_nonzero(in_view) >= MIN_EXPECTED_CELLS:
             nearest = min(nearest, float(distance[in_view].min()))
     return nearest

@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from dataclasses import dataclass, replace
+from dataclasses import dataclass
 
 from ehpf_ros.world.model import Sensor, World
 
@@ -26,6 +26,5 @@ class RobotModel:
         (:meth:`ehpf_ros.world.model.Sensor.swept_range_m`): the world file's for a lidar of a
         degree or finer out to 11 m, round a robot of 0.1 m or larger.
         """
-        sensor = replace(world.sensor, range_m=world.sensor.swept_range_m(world.robot_radius_m))
-        return cls(world.robot_radius_m, sensor, tuple(world.bounds),
-                   world.wall_thickness_m, tuple(world.goal))
+        return cls(world.robot_radius_m, world.sensor.swept(world.robot_radius_m),
+                   tuple(world.bounds), world.wall_thickness_m, tuple(world.goal))

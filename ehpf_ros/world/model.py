@@ -97,6 +97,10 @@ class Sensor:
             return self.range_m
         return min(self.range_m, 2.0 * robot_radius_m / self.increment_rad)
 
+    def swept(self, robot_radius_m: float) -> Sensor:
+        """Return this sensor with the range its beams sweep (:meth:`swept_range_m`)."""
+        return dataclasses.replace(self, range_m=self.swept_range_m(robot_radius_m))
+
 
 @dataclass(frozen=True)
 class Room:
