@@ -67,7 +67,7 @@ def test_shortest_reference_lengths():
 
 
 def test_two_walls_first_attempt_reaches_the_goal_short_and_clear(two_walls):
-    """The goal, no contact, at most 1.35 x the shortest path (1.26 here), clear of the walls."""
+    """The goal, no contact, at most 1.35 x the shortest path (1.30 here), clear of the walls."""
     world, navigator, physics, steps = two_walls
     assert navigator.state is PlannerState.GOAL_REACHED
     assert physics.contacts == 0
@@ -75,11 +75,12 @@ def test_two_walls_first_attempt_reaches_the_goal_short_and_clear(two_walls):
     assert np.linalg.norm(path[-1] - world.goal) <= navigator.config.goal_tolerance_m
     assert path_length(path) <= 1.35 * SHORTEST_M['two_walls']  # perturbed: the test below
     assert min_clearance(world, path) > 0.05
-    # Every local field became a q_p but those of plans on the horizon that kept the segment,
-    # and the goal came into view before the end.
+    # Every local field became a q_p but those of plans on the horizon that kept the segment
+    # (none here since 2026-12-21; the tests of plans on the horizon below have them), and the
+    # goal came into view before the end.
     kept = sum(plan.has_field for step in steps if step.plans and step.segment is None
                for plan in step.plans)
-    assert 0 < kept < 0.2 * navigator.local_fields
+    assert kept < 0.2 * navigator.local_fields
     assert len(navigator.projected_points) == navigator.local_fields - kept
     assert 0 < navigator.explorer.fields_before_goal_in_view < navigator.local_fields
     # One command per scan, and the statuses: driving, then the goal with the attempt's figures.
@@ -114,7 +115,9 @@ def test_two_walls_first_attempts_from_perturbed_starts_all_stay_within_1_5():
     ratios = np.array(ratios)
     print(f'two_walls perturbed starts: {len(ratios)} attempts, ratio min {ratios.min():.3f} '
           f'median {np.median(ratios):.3f} max {ratios.max():.3f}')
-    # Here min 1.223, median 1.262, max 1.362; 1.198, 1.245 and 1.333 without the receding
+    # Here min 1.224, median 1.265, max 1.471 (1.223, 1.262, 1.362 while the visited penalty
+    # summed a cone per scan position, which held the robot to the north-west end of the
+    # second wall from more of these starts); 1.198, 1.245 and 1.333 without the receding
     # horizon, whose plans every half metre (a third of this short range) meet the tie more
     # often (max 1.458 where they switched ways for any saving, replan_switch_margin_m 0; 1.384
     # where the margin held on the horizon only, not on reaching q_p). Over

@@ -40,13 +40,23 @@ def test_eq5_is_the_length_of_the_route_through_the_via_point():
     assert values == pytest.approx([10.0, 6.0])
 
 
-def test_the_visited_penalty_is_a_cone_per_visited_point():
-    """Each visited point within R adds w (1 - d / R); nothing beyond R."""
+def test_the_visited_penalty_is_the_highest_cone_of_a_place_times_its_visits():
+    """
+    The cone w (1 - d / R) of a place, times its visits, the highest counting; none beyond R.
+
+    A way driven once costs at most w however densely it was planned on (summed, these cones
+    gave 3.4 w in its middle); a place planned from three times costs three times as much.
+    """
     visited = np.array([[0.0, 0.0], [1.0, 0.0]])
-    assert visited_penalty((0.5, 0.0), visited, 2.0, 1.0) == pytest.approx(2.0)  # 1.0 + 1.0
-    assert visited_penalty((0.0, 0.0), visited, 2.0, 1.0) == pytest.approx(2.0)  # 2.0 + 0.0
+    assert visited_penalty((0.5, 0.0), visited, 2.0, 1.0) == pytest.approx(1.0)  # max(1, 1)
+    assert visited_penalty((0.0, 0.0), visited, 2.0, 1.0) == pytest.approx(2.0)  # max(2, 0)
     assert visited_penalty((3.0, 0.0), visited, 2.0, 1.0) == 0.0
     assert visited_penalty((0.5, 0.0), NO_VISITS, 2.0, 1.0) == 0.0
+    way = np.column_stack([np.arange(0.0, 3.01, 0.3), np.zeros(11)])  # 0.3 m apart: once each
+    along = np.column_stack([np.linspace(0.0, 3.0, 31), np.zeros(31)])
+    assert visited_penalty(along, way, 2.0, 1.0).max() == pytest.approx(2.0)
+    again = np.array([[0.0, 0.0], [0.1, 0.0], [0.0, 0.1]])  # one place, three visits
+    assert visited_penalty((0.5, 0.0), again, 2.0, 1.0) == pytest.approx(3 * 2.0 * 0.6)
 
 
 def test_the_ga_finds_the_minimum_of_a_smooth_function_reproducibly():

@@ -63,6 +63,13 @@ APPROACH_TIE_M = 0.05  # [m] approach points this close to the best count as equ
 GENE_BITS = 16  # bits of a position gene: 65 536 positions along a frontier of a few metres
 PIECE_GAP_CELLS = 2.5  # arc positions farther apart than this many cells have a gap between
 UNREACHABLE_COST_M = 1e6  # [m] the fitness added where a position between beams is not free
+# Visited points closer than this fraction of the visited penalty's radius are one place visited
+# again (visited_penalty). Summed cones instead priced a way driven once by how densely it was
+# planned on: 2-3 weights on the way back out of a dead end, so the robot looped round the
+# other side of the room. Over backslide_suite(60, s) for s = 0, 2, 3, attempt 1 offline:
+# mean 1.235 / 1.190 / 1.236 -> 1.225 / 1.184 / 1.232, worst 2.65 / 2.05 / 2.07 -> 2.46 / 1.94 /
+# 1.88. A plain max (no count) left posts_r26_fov180_37 cycling in place to the time limit.
+SAME_PLACE = 0.25
 
 if not hasattr(creator, 'EhpfFitnessMin'):
     creator.create('EhpfFitnessMin', base.Fitness, weights=(-1.0,))
@@ -146,16 +153,22 @@ def visited_penalty(r, visited_xy, weight_m: float, radius_m: float) -> np.ndarr
     """
     Return the penalty [m] of candidates r near points already visited.
 
-    Each visited point adds ``weight_m * max(0, 1 - d / radius_m)`` at distance d: a cone that
-    is ``weight_m`` on the point and zero from ``radius_m`` on, so a frontier position on the
-    way back costs as much as ``weight_m`` of extra path and the robot does not oscillate.
+    A place visited n times (n visited points within :data:`SAME_PLACE` of ``radius_m`` of
+    each other) stands for a cone ``n * weight_m * max(0, 1 - d / radius_m)`` at distance d;
+    a candidate pays for the highest cone over it. So a way driven once costs up to
+    ``weight_m`` wherever along it, however densely it was planned on (its cones overlap but do
+    not add up, so the way back out of a dead end is not priced as a wall), while a place the
+    robot planned from again and again costs ``weight_m`` more each time, which breaks a cycle
+    among near-equal choices.
     """
     r = np.asarray(r, dtype=float)
     visited = np.asarray(visited_xy, dtype=float).reshape(-1, 2)
     if len(visited) == 0 or weight_m == 0.0:
         return np.zeros(r.shape[:-1])
+    apart = np.linalg.norm(visited[:, None, :] - visited[None, :, :], axis=-1)
+    times = (apart <= SAME_PLACE * radius_m).sum(axis=1)
     d = np.linalg.norm(r[..., None, :] - visited, axis=-1)
-    return weight_m * np.clip(1.0 - d / radius_m, 0.0, None).sum(axis=-1)
+    return weight_m * (times * np.clip(1.0 - d / radius_m, 0.0, None)).max(axis=-1)
 
 
 class FrontierLine:
