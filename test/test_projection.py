@@ -12,7 +12,8 @@ from ehpf_ros.planning.known_geometry import (KnownGeometry, KnownGeometryCache,
                                               wall_continuations)
 from ehpf_ros.planning.local_problem import build_local_problem
 from ehpf_ros.planning.projection import (choose_projected_point, fitness_eq5, FrontierLine,
-                                          ga_minimise, GAConfig, ProjectionMethod, visited_penalty)
+                                          ga_minimise, GAConfig, place_visits, ProjectionMethod,
+                                          visited_penalty)
 from ehpf_ros.sim.physics import cast_rays, WallGeometry
 
 FULL_CIRCLE = np.arange(360) * np.pi / 180.0
@@ -57,6 +58,12 @@ def test_the_visited_penalty_is_the_highest_cone_of_a_place_times_its_visits():
     assert visited_penalty(along, way, 2.0, 1.0).max() == pytest.approx(2.0)
     again = np.array([[0.0, 0.0], [0.1, 0.0], [0.0, 0.1]])  # one place, three visits
     assert visited_penalty((0.5, 0.0), again, 2.0, 1.0) == pytest.approx(3 * 2.0 * 0.6)
+    # Each point counts the visited points within R / 4 of it, itself included: the way's first
+    # two lie by that place, (0.1, 0) has all three and (0.3, 0).
+    both = np.vstack([way, again])
+    assert place_visits(both, 1.0).tolist() == [4, 2, 1, 1, 1, 1, 1, 1, 1, 1, 1, 4, 5, 4]
+    assert visited_penalty(along, both, 2.0, 1.0, place_visits(both, 1.0)) == \
+        pytest.approx(visited_penalty(along, both, 2.0, 1.0))
 
 
 def test_the_ga_finds_the_minimum_of_a_smooth_function_reproducibly():

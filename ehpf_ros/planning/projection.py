@@ -149,7 +149,15 @@ def obstacle_repulsion(r, r_obst, obstacle_weight: float = 1.0) -> np.ndarray:
     return repulsion
 
 
-def visited_penalty(r, visited_xy, weight_m: float, radius_m: float) -> np.ndarray:
+def place_visits(visited_xy, radius_m: float) -> np.ndarray:
+    """Return how often (V,) the place of each visited point was visited (:data:`SAME_PLACE`)."""
+    visited = np.asarray(visited_xy, dtype=float).reshape(-1, 2)
+    apart = np.linalg.norm(visited[:, None, :] - visited[None, :, :], axis=-1)
+    return (apart <= SAME_PLACE * radius_m).sum(axis=1)
+
+
+def visited_penalty(r, visited_xy, weight_m: float, radius_m: float,
+                    visits=None) -> np.ndarray:
     """
     Return the penalty [m] of candidates r near points already visited.
 
@@ -159,16 +167,16 @@ def visited_penalty(r, visited_xy, weight_m: float, radius_m: float) -> np.ndarr
     ``weight_m`` wherever along it, however densely it was planned on (its cones overlap but do
     not add up, so the way back out of a dead end is not priced as a wall), while a place the
     robot planned from again and again costs ``weight_m`` more each time, which breaks a cycle
-    among near-equal choices.
+    among near-equal choices. ``visits`` is :func:`place_visits` of the visited points, computed
+    here when None (a GA scoring generation after generation passes it once computed).
     """
     r = np.asarray(r, dtype=float)
     visited = np.asarray(visited_xy, dtype=float).reshape(-1, 2)
     if len(visited) == 0 or weight_m == 0.0:
         return np.zeros(r.shape[:-1])
-    apart = np.linalg.norm(visited[:, None, :] - visited[None, :, :], axis=-1)
-    times = (apart <= SAME_PLACE * radius_m).sum(axis=1)
+    visits = place_visits(visited, radius_m) if visits is None else visits
     d = np.linalg.norm(r[..., None, :] - visited, axis=-1)
-    return weight_m * (times * np.clip(1.0 - d / radius_m, 0.0, None)).max(axis=-1)
+    return weight_m * (visits * np.clip(1.0 - d / radius_m, 0.0, None)).max(axis=-1)
 
 
 class FrontierLine:
@@ -458,6 +466,7 @@ class ChoiceTerms:
     visited_xy: np.ndarray  # (V, 2) [m]
     visited_weight_m: float
     visited_radius_m: float
+    visits: np.ndarray  # (V,) place_visits of visited_xy
 
     @classmethod
     def of(cls, problem: LocalProblem, goal: np.ndarray, visited_xy, config: GAConfig,
@@ -475,9 +484,10 @@ class ChoiceTerms:
                 np.vstack([np.asarray(known_hits, float).reshape(-1, 2), problem.hits]), goal,
                 np.vstack([robot[None, :], visited_xy]), problem.robot_radius_m,
                 likely_hits=wall_continuations(problem), bounds=bounds)
+        radius_m = config.visited_radius_m or problem.usable_radius_m
         return cls(robot, goal, known, visited_xy,
                    config.visited_weight if known is None else config.visited_weight_known,
-                   config.visited_radius_m or problem.usable_radius_m)
+                   radius_m, place_visits(visited_xy, radius_m))
 
     def leg(self, points) -> np.ndarray:
         """Return eq. 5's first term, the distance from the robot, and the visited penalty [m]."""
@@ -486,7 +496,7 @@ class ChoiceTerms:
     def penalty(self, points) -> np.ndarray:
         """Return the visited penalty [m] of ``points`` (K, 2) (:func:`visited_penalty`)."""
         return visited_penalty(points, self.visited_xy, self.visited_weight_m,
-                               self.visited_radius_m)
+                               self.visited_radius_m, self.visits)
 
     def way_on(self, points) -> np.ndarray:
         """Return the way on [m] from ``points`` (K, 2) to the goal: round the known, or direct."""
