@@ -206,7 +206,7 @@ def expected_return(robot: RobotModel, pose, angles_world: np.ndarray,
         offset = occupied - np.asarray(pose[:2], float)
         distance = np.hypot(offset[:, 0], offset[:, 1])
         bearing_world = np.arctan2(offset[:, 1], offset[:, 0])
-        bearing = np.mod(bearing_world - pose[2] + math.pi, 2.0 * math.pi) - math.pi
+        bearing = wrap_angle(bearing_world - pose[2])
         half_cell = sensed.grid.resolution * math.sqrt(0.5)
         cell_half_width = np.arcsin(np.minimum(1.0, half_cell / np.maximum(distance, 1e-9)))
         slack = cell_half_width + robot.sensor.fov_rad / max(robot.sensor.beams - 1, 1)

@@ -161,8 +161,9 @@ def visited_penalty(r, visited_xy, weight_m: float, radius_m: float,
     """
     Return the penalty [m] of candidates r near points already visited.
 
-    A place visited n times (n visited points within :data:`SAME_PLACE` of ``radius_m`` of
-    each other) stands for a cone ``n * weight_m * max(0, 1 - d / radius_m)`` at distance d;
+    A visited point with n visited points (itself included) within :data:`SAME_PLACE` of
+    ``radius_m`` of it is a place visited n times (:func:`place_visits`), and stands for a cone
+    ``n * weight_m * max(0, 1 - d / radius_m)`` at distance d;
     a candidate pays for the highest cone over it. So a way driven once costs up to
     ``weight_m`` wherever along it, however densely it was planned on (its cones overlap but do
     not add up, so the way back out of a dead end is not priced as a wall), while a place the
