@@ -28,8 +28,11 @@ KNOWN_RESOLUTION_M = 0.2  # [m/cell] of the grid behind the cost to go round kno
 BLOCK_MIN_CELLS = 0.75
 KNOWN_MARGIN_M = 1.0  # [m] that grid reaches this far beyond the robot, the goal and the hits
 WAY_ON_M = 1.0  # [m] along the way on to the goal that a robot looks towards (KnownGeometry)
-WALL_RUN_M = 1.0  # [m] how far on a wall seen running out of the range is taken to go
-LIKELY_WALL_FACTOR = 5.0  # crossing where a wall probably runs on costs this many times its length
+# [m] how far on a wall seen running out of the range is taken to go, and how many times its
+# length crossing it there costs. Measured on the backslide suite's families (120 worlds, see
+# the README's planner section): none of 0.5 and 1.5 m, 3 and 10 times, did better.
+WALL_RUN_M = 1.0
+LIKELY_WALL_FACTOR = 5.0
 WALL_RUN_SPACING_M = 0.025  # [m] between the points that stand for that continuation
 OPEN_END_PROBE_M = 0.1  # [m] a wall gone on this far past its last return would have been seen
 WALL_DIRECTION_M = 0.3  # [m] the returns this close to a wall's last one give its direction
