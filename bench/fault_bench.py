@@ -16,7 +16,9 @@ an attempt ended are the ground truth's. The faults and their levels (``--levels
 * ``odom_drift``: scale error of the distance counted [fraction] with a heading drift of half
   that in rad per metre driven (0.02: 2 % too far, 0.01 rad/m);
 * ``cmd_lost``: share of the cmd_vel messages lost on the way (the robot goes on with the one
-  before, until the simulator's cmd_timeout_s).
+  before, until the simulator's cmd_timeout_s);
+* ``scan_latency``: every scan delivered this late [s], stamped when it was taken (the robot
+  drives on with the command before meanwhile).
 
 The worlds are two_walls, house and the first ten of ``backslide_suite(60, 0)`` (the eval
 bench's suite and seed: every family, two fields of view). It prints one line per run and one
@@ -76,6 +78,7 @@ FAULTS = {
     'odom_noise': (_odom_noise, (0.01, 0.03), 'm, rad'),
     'odom_drift': (_odom_drift, (0.01, 0.03), ''),
     'cmd_lost': (lambda v: {'cmd_vel_loss_probability': v}, (0.1, 0.3), ''),
+    'scan_latency': (lambda v: {'scan_latency_s': v}, (0.05, 0.1, 0.2), 's'),
 }
 TARGET_LEVELS = (('range_noise', 0.02), ('dropout', 0.3), ('scans_lost', 0.2))
 TARGET_SUCCESS = 0.95

@@ -385,6 +385,32 @@ def test_lost_scans_are_never_published_and_lockstep_goes_on_without_them(rig, s
     assert np.all(gaps >= scan_period - 1e-9) and np.any(gaps > 1.5 * scan_period)
 
 
+def test_a_late_scan_keeps_its_stamp_and_follows_the_odometry_of_its_arrival(rig, spin_until):
+    """scan_latency_s 0.04: stamped when taken, out 40 ms later; in lockstep time holds there."""
+    simulator, probe, executor = rig(answer=forward(0.4), lockstep=True, real_time_factor=1000.0,
+                                     lockstep_timeout_s=60.0, scan_latency_s=0.04)
+    published = []
+    outputs = simulator.outputs
+    for publisher, topic in ((outputs.odom_pub, 'odom'), (outputs.scan_pub, 'scan')):
+        publisher.publish = record_then(publisher.publish, topic, published)
+    assert spin_until(executor, lambda: probe.has_scans(20), WAIT_S)
+    probe.answer = None
+    spin_until(executor, lambda: False, 0.5)
+    times = probe.scan_times()
+    np.testing.assert_allclose(times, 0.1 * np.arange(len(times)), atol=1e-9)
+    assert simulator.physics.time_s == pytest.approx(times[-1] + 0.04, abs=1e-9)
+    scans = [index for index, (topic, _) in enumerate(published) if topic == 'scan']
+    assert len(scans) >= 19
+    for index in scans:  # the odometry just before a scan is that of its arrival
+        assert published[index - 1][0] == 'odom'
+        assert published[index - 1][1] == pytest.approx(published[index][1] + 0.04, abs=1e-9)
+    # What a scan shows is the world from where it was taken: the same ranges as a scan
+    # taken on time at that pose.
+    pose = conv.pose_from_odometry(probe.odom_at(times[-1], truth=True))
+    np.testing.assert_allclose(conv.ranges_from_scan(probe.scans[-1]),
+                               simulator.lidar.scan(pose), atol=1e-6)
+
+
 def test_lost_cmd_vel_are_not_obeyed(rig, spin_until):
     """Every cmd_vel lost: the robot never moves, though lockstep takes them as answers."""
     simulator, probe, executor = rig(answer=forward(0.5), lockstep=True, real_time_factor=50.0,

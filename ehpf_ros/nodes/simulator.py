@@ -22,7 +22,9 @@ until the first reset), never in ``odom``. Where tf2_ros can be imported the nod
 ``base_frame`` -> ``scan_frame`` (the lidar sits at the base's centre) on ``/tf_static``.
 
 Simulated time advances in physics steps of ``1 / physics_rate_hz``; at every scan instant the
-node publishes /clock, odom, collisions and then the scan, all with the same stamp. Without
+node publishes /clock, odom, collisions and then the scan, all with the same stamp (a scan late
+by ``scan_latency_s`` goes out that much later, still stamped when it was taken, after the
+odometry of the instant it arrives, as a lidar's driver delivers it). Without
 ``lockstep`` simulated time follows the wall clock times ``real_time_factor``. With ``lockstep``
 it stops after each scan until a ``cmd_vel`` arrives (at most ``lockstep_timeout_s`` wall
 seconds), so that a run is a pure function of the commands and not of the machine's load;
@@ -38,13 +40,15 @@ per metre), which ``odom``, ``estimated/odom`` and TF carry and the ground truth
 scan lost on the way to every consumer (not published; in lockstep nothing waits for its
 answer); a ``cmd_vel`` lost on the way (not obeyed: the robot goes on with the command before,
 until ``cmd_timeout_s``; in lockstep it still releases the scan it answers, as the lockstep's
-own handshake would). ``~/reset`` relocalises the odometry at the start: the jump of
+own handshake would); a scan late by ``scan_latency_s`` (in lockstep time stops when it
+arrives, not when it was taken). ``~/reset`` relocalises the odometry at the start: the jump of
 ``map_frame`` -> ``odom_frame`` then also takes away the drift, as a localisation at a known
 start would.
 """
 
 from __future__ import annotations
 
+import collections
 import math
 import sys
 import time
@@ -107,6 +111,7 @@ class Simulator(Node):
                 f'({1.0 / self.scan_period_s:.4g} Hz)')
         self.rejected_commands = 0  # Twists with NaN or inf fields, ignored
         self.scans_published = 0
+        self._on_the_way = collections.deque()  # (physics step it is due at, LaserScan)
         self._last_command_s: float | None = None  # sim time of the last cmd_vel
         self.pacing = Pacing(self.physics.dt, self.scan_period_s, self.lockstep, time.monotonic())
         self.map_from_odom = np.array(IDENTITY)  # jumps at each reset; odom does not
@@ -189,6 +194,7 @@ class Simulator(Node):
         self.odometer.yaw_drift_rad_per_m = faults['odom_yaw_drift_rad_per_m']
         self.scan_loss.probability = faults['scan_loss_probability']
         self.cmd_loss.probability = faults['cmd_vel_loss_probability']
+        self.latency_steps = round(faults['scan_latency_s'] / self.physics.dt)
 
     def _make_timer(self):
         # On the steady clock: this node makes simulated time, so it must not wait for it
@@ -207,6 +213,7 @@ class Simulator(Node):
                 return
             self.pacing.started = True
             self._publish_instant(scan=True)
+            self._deliver_scans()
             return
         hold = self.pacing.hold(now, self.lockstep_timeout_s)
         if hold is Hold.TIMED_OUT:
@@ -224,11 +231,15 @@ class Simulator(Node):
         # the scan run before the simulation goes on.
         while self.pacing.take_step():
             self._step()
-            if self.physics.steps % self.steps_per_scan == 0:
-                self._publish_instant(scan=True)
-                return
-            if self.physics.steps % self.steps_per_odom == 0:
+            instant = self.physics.steps % self.steps_per_scan == 0
+            if instant or self.physics.steps % self.steps_per_odom == 0:
+                self._publish_instant(scan=instant)
+            elif self._scan_due():
+                # A late scan goes out with the odometry of its delivery: where the robot is
+                # by the time the scan comes.
                 self._publish_instant(scan=False)
+            if self._deliver_scans():
+                return
 
     def _consumer_present(self) -> bool:
         present = (self.outputs.scan_pub.get_subscription_count() > 0
@@ -268,12 +279,25 @@ class Simulator(Node):
         ranges = self.lidar.scan(pose, changing)
         if self.scan_loss.drop():
             return
-        self.outputs.scan_pub.publish(conversions.laser_scan_message(
-            ranges, stamp_s, self.scan_frame, float(self.lidar.angles[0]),
-            beam_increment(self.world.sensor), self.lidar.range_min_m, self.lidar.range_max_m,
-            scan_time=self.scan_period_s))
-        self.scans_published += 1
-        self.pacing.scan_out(time.monotonic())
+        self._on_the_way.append((self.physics.steps + self.latency_steps,
+                                 conversions.laser_scan_message(
+                                     ranges, stamp_s, self.scan_frame,
+                                     float(self.lidar.angles[0]),
+                                     beam_increment(self.world.sensor), self.lidar.range_min_m,
+                                     self.lidar.range_max_m, scan_time=self.scan_period_s)))
+
+    def _scan_due(self) -> bool:
+        return bool(self._on_the_way) and self._on_the_way[0][0] <= self.physics.steps
+
+    def _deliver_scans(self) -> bool:
+        """Publish the scans due by now, stamped when taken; return True if one went out."""
+        delivered = False
+        while self._scan_due():
+            self.outputs.scan_pub.publish(self._on_the_way.popleft()[1])
+            self.scans_published += 1
+            self.pacing.scan_out(time.monotonic())
+            delivered = True
+        return delivered
 
     # --- inputs -------------------------------------------------------------------------
 
@@ -307,8 +331,10 @@ class Simulator(Node):
         self.map_from_odom = compose(self.physics.pose, inverse(odom_pose))
         self._last_command_s = None
         # In lockstep the scan that is out still gets its answer before time goes on (and
-        # nothing is published in between), so every later scan shows the reset robot.
+        # nothing is published in between), so every later scan shows the reset robot. A scan
+        # still on its way shows the robot before the reset: it never arrives.
         self.pacing.reset()
+        self._on_the_way.clear()
         response.success = True
         response.message = f'attempt {attempt} started at sim time {self.physics.time_s:.3f} s'
         self.get_logger().info(response.message)

@@ -47,6 +47,9 @@ SETTINGS = {
                                      'consumer (not published)', 0.0, 1.0, live=True),
     'cmd_vel_loss_probability': Setting(0.0, 'probability that a cmd_vel is lost on the way (not '
                                         'obeyed)', 0.0, 1.0, live=True),
+    'scan_latency_s': Setting(0.0, 'simulated time from a scan\'s instant (its stamp) to its '
+                              'publication, a lidar\'s own delay, in whole physics steps [s]',
+                              0.0, 1.0, live=True),
     'seed': Setting(0, 'seed of the range noise, dropout, odometry errors and message losses',
                     0, 2 ** 31 - 1),
     'start_time_s': Setting(0.0, 'simulated time the node starts at [s] (a restarted simulator '
@@ -60,7 +63,8 @@ SETTINGS = {
 
 
 FAULT_SETTINGS = ('odom_noise_std_m', 'odom_noise_std_rad', 'odom_scale_error',
-                  'odom_yaw_drift_rad_per_m', 'scan_loss_probability', 'cmd_vel_loss_probability')
+                  'odom_yaw_drift_rad_per_m', 'scan_loss_probability', 'cmd_vel_loss_probability',
+                  'scan_latency_s')
 
 
 def parse_start_pose(text: str, bounds) -> tuple[float, float, float] | None:
