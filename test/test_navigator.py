@@ -156,6 +156,27 @@ def test_a_new_segment_far_off_the_heading_is_turned_to_first():
             assert step.command[0] > 0.0
 
 
+def test_a_late_scan_is_planned_where_it_was_taken_and_answered_where_the_robot_is():
+    """The odometry says the robot turned 30 degrees since the scan: the same segment, a turn."""
+    world = load_world('two_walls')
+    lidar = Lidar(world.sensor, WallGeometry.of(world.segments(), world.wall_thickness_m / 2))
+    robot = RobotModel.of(world)
+    first = Navigator(robot).step(0.0, world.start, lidar.angles, lidar.scan(world.start))
+    ahead = lookahead_point(first.segment, 0, first.segment[0], 0.3) - world.start[:2]
+    pose = (world.start[0], world.start[1], math.atan2(ahead[1], ahead[0]))
+    on_time = Navigator(robot).step(0.0, pose, lidar.angles, lidar.scan(pose))
+    assert on_time.command[0] > 0.0  # facing the segment: it drives
+    for turned in (math.radians(30), math.radians(-30)):
+        now = (pose[0] + 0.02, pose[1] + 0.02, pose[2] + turned)
+        late = Navigator(robot).step(0.0, pose, lidar.angles, lidar.scan(pose), now_pose=now)
+        np.testing.assert_array_equal(late.segment, on_time.segment)
+        assert late.command == (0.0, math.copysign(1.5, -turned))
+    for unusable in (None, (math.nan, 0.0, 0.0), (1.0, 2.0)):
+        step = Navigator(robot).step(0.0, pose, lidar.angles, lidar.scan(pose),
+                                     now_pose=unusable)
+        assert step.command == on_time.command
+
+
 def test_next_attempt_follows_a_given_route():
     """
     Attempt 2 along the shortest route (0.1 m off the walls): near its length, no contact.

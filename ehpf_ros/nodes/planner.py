@@ -22,7 +22,9 @@ A scan whose odometry has not come yet waits for odometry at or after its stamp 
 extrapolated by at most ``max_pose_extrapolation_s``, or refused; a scan stamped more than
 ``odom_timeout_s`` after the newest odometry is refused at once (stale odometry). Refused means
 a zero twist and ``invalid_input`` with the reason. Only message stamps are compared, so the
-robot's clock may be simulated or the wall clock, with or without ``/clock``.
+robot's clock may be simulated or the wall clock, with or without ``/clock``. A scan that came
+late (the lidar's own delay, a busy machine) is mapped and planned on at the pose of its stamp,
+and its command computed for the robot where the newest odometry puts it by then.
 
 Between attempts (attempt k reached the goal, k < ``attempts``) it calls the reset service
 asynchronously and leaves the goal scan unanswered until the response (so a lockstep simulator
@@ -260,7 +262,7 @@ class Planner(Node):
                                    f'{math.degrees(self.world.sensor.fov_rad):g} deg)'
                                    + sparse_note(sensor, swept))
             self.navigator.robot = dataclasses.replace(self.navigator.robot, sensor=swept)
-        step = self.navigator.step(stamp, pose, angles, ranges)
+        step = self.navigator.step(stamp, pose, angles, ranges, now_pose=self._newest_pose(stamp))
         if (step.attempt_ended and self.navigator.state is PlannerState.GOAL_REACHED
                 and self.navigator.more_attempts):
             self.outputs.publish(step, stamp)
@@ -271,6 +273,19 @@ class Planner(Node):
         self._publish_command(step.command, arrival)
         self.scan_timings.append((self.latencies_ms[-1], step.times, bool(step.plans)))
         self.outputs.publish(step, stamp)
+
+    def _newest_pose(self, stamp: float) -> np.ndarray | None:
+        """
+        Return the pose of the newest odometry where it is newer than a scan's ``stamp`` [s].
+
+        A scan delivered late (a lidar's own latency, a loaded machine) is answered for the
+        robot where the odometry says it is by now; None where no newer odometry came (in
+        lockstep the odometry and the scan share their instant).
+        """
+        poses = self.matcher.poses
+        if not poses.newest_s > stamp:
+            return None
+        return poses.lookup(poses.newest_s).pose
 
     def _scan_at_base(self, msg: LaserScan):
         """Return a scan's angles and ranges seen from the base and its sensor (None: refused)."""

@@ -31,6 +31,20 @@ if TYPE_CHECKING:
 ROUTE_LOOKAHEAD_M = 0.15  # [m] pure pursuit look-ahead along a route (at most the controller's)
 
 
+def motion_pose(pose, now_pose=None) -> np.ndarray:
+    """
+    Return the pose (x [m], y [m], yaw [rad]) a command is for: ``now_pose``, else ``pose``.
+
+    ``now_pose`` is the robot's newest pose, from odometry newer than the scan ``pose`` was
+    taken at; one that is None, not three numbers or not finite gives way to ``pose``.
+    """
+    pose = np.asarray(pose, dtype=float)
+    if now_pose is None:
+        return pose
+    now = np.asarray(now_pose, dtype=float).reshape(-1)
+    return now if now.shape == (3,) and np.all(np.isfinite(now)) else pose
+
+
 class Driver:
     """The motion of one attempt of a navigator (see the module docstring)."""
 
@@ -54,9 +68,15 @@ class Driver:
         return (f'driving to {kind} ({target[0]:.2f}, {target[1]:.2f}), local field '
                 f'{self.nav.local_fields}')
 
-    def drive(self, step: Step, stamp_s: float, pose, view: ScanView):
-        """Answer one accepted scan of a running attempt with a command, planning as needed."""
+    def drive(self, step: Step, stamp_s: float, pose, view: ScanView, moving=None):
+        """
+        Answer one accepted scan of a running attempt with a command, planning as needed.
+
+        Where to go is decided at the scan's ``pose``; the command (tracking, turning) is for
+        the robot at ``moving``, its newest pose (:func:`motion_pose`; None: ``pose``).
+        """
         nav, goal = self.nav, self.nav.goal
+        moving = pose if moving is None else moving
         xy = np.array(pose[:2])
         distance = float(np.linalg.norm(goal - xy))
         if distance <= nav.config.goal_tolerance_m:
@@ -71,12 +91,12 @@ class Driver:
                           f'goal ({goal[0]:.2f}, {goal[1]:.2f}) lies {to_wall:.2f} m '
                           'from a sensed wall, inside the robot radius: unreachable, stopped')
                 return
-        if self.turn_to is not None and self._turning(step, stamp_s, pose):
+        if self.turn_to is not None and self._turning(step, stamp_s, moving):
             return
         if nav.follower.pending:
             step.logs.extend(nav.follower.begin(xy, nav.path.points))
         if nav.follower.active:
-            self._drive_route(step, stamp_s, pose, view)
+            self._drive_route(step, stamp_s, pose, view, moving)
             if nav.follower.active:
                 return
         why = nav.explorer.replan_reason(
@@ -86,7 +106,7 @@ class Driver:
         if why == 'stuck':
             self._say_stuck()
             nav.report(step, stamp_s)
-        if why == Q_P_REACHED and self._look_along_the_way_on(step, pose, view):
+        if why == Q_P_REACHED and self._look_along_the_way_on(step, moving, view):
             return
         if why is not None:
             if goal_enclosed(nav.sensed, xy, goal, nav.robot.radius_m,
@@ -98,9 +118,9 @@ class Driver:
                 return
             if not self._plan(step, stamp_s, pose, view, why):
                 return
-            if self._align_with_segment(step, pose):
+            if self._align_with_segment(step, moving):
                 return
-        self._track(step, pose, view, nav.config.controller)
+        self._track(step, moving, view, nav.config.controller)
 
     def _track(self, step: Step, pose, view: ScanView, controller: ControllerConfig):
         """Command pure pursuit along the segment; say DRIVING."""
@@ -125,7 +145,7 @@ class Driver:
             self.tracker.progress_stamp_s = stamp_s
         return False
 
-    def _drive_route(self, step: Step, stamp_s: float, pose, view: ScanView):
+    def _drive_route(self, step: Step, stamp_s: float, pose, view: ScanView, moving):
         """Drive the route stretch by stretch; replan it where blocked, stuck or too long."""
         nav, follower, tracker = self.nav, self.nav.follower, self.tracker
         xy = np.array(pose[:2])
@@ -152,11 +172,11 @@ class Driver:
             tracker.start(follower.stretch(xy), stamp_s, to_goal=False)
             step.segment = tracker.segment
             nav.set_state(PlannerState.DRIVING, self.driving_text())
-            if self._align_with_segment(step, pose):
+            if self._align_with_segment(step, moving):
                 return
         # Pure pursuit cuts inside a curve by up to about the look-ahead: along a driven path,
         # which passed walls closely, a shorter one keeps to it.
-        self._track(step, pose, view, self._route_controller)
+        self._track(step, moving, view, self._route_controller)
 
     def _say_stuck(self):
         end = self.tracker.segment[-1]

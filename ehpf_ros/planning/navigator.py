@@ -47,7 +47,7 @@ from ehpf_ros.learning.routes import Mode
 from ehpf_ros.learning.sensed_map import SensedMap
 from ehpf_ros.planning.checks import goal_problem, read_scan, Refusal
 from ehpf_ros.planning.control import ControllerConfig
-from ehpf_ros.planning.driving import Driver
+from ehpf_ros.planning.driving import Driver, motion_pose
 from ehpf_ros.planning.exploring import DEARER_M, Explorer, HORIZON, SWITCH_MARGIN_M
 from ehpf_ros.planning.local_planner import LocalPlan, PlannerConfig, StageTimes
 from ehpf_ros.planning.progress import DrivenPath
@@ -389,9 +389,17 @@ class Navigator:
         self.report(step, stamp_s, force=True)
         return step
 
-    def step(self, stamp_s: float, pose, angles_body, ranges, range_min_m: float = 0.0) -> Step:
+    def step(self, stamp_s: float, pose, angles_body, ranges, range_min_m: float = 0.0,
+             now_pose=None) -> Step:
         """
         Answer one scan taken at ``pose`` at simulated time ``stamp_s`` with one command.
+
+        ``now_pose`` is the robot's newest pose (x [m], y [m], yaw [rad]) where odometry newer
+        than the scan came while the scan was on its way; None (or not finite): ``pose``. What
+        the scan shows is placed, and where to go decided, at ``pose``; the command is
+        computed for the robot at ``now_pose`` (:meth:`Driver.drive`), and checked against the
+        scan's returns from there, so that a scan that came late does not steer the robot as
+        if it still stood where the scan was taken.
 
         A scan :func:`ehpf_ros.planning.checks.read_scan` refuses is answered with
         INVALID_INPUT, a log line and a zero command, never by raising.
@@ -415,8 +423,9 @@ class Navigator:
             self.report(step, stamp_s)
             return step
         self.path.add(pose[:2])
-        self.driver.drive(step, stamp_s, pose, view)
-        self._guard(step, pose, view, stamp_s)
+        moving = motion_pose(pose, now_pose)
+        self.driver.drive(step, stamp_s, pose, view, moving)
+        self._guard(step, moving, view, stamp_s)
         self.scans_used += 1
         self.problems_built += view.built
         # The scan's own reading, and the local problem if this step needed one.
