@@ -177,14 +177,15 @@ def level_figures(rows: list[dict], attempts: int) -> dict:
 def table(rows: list[dict], levels: list[tuple[str, float]], attempts: int) -> str:
     """Return the table: one line per fault and level, over every world run."""
     last = attempts
-    lines = [f"{'fault':<11} {'level':>6} {'runs':>4} {'succ1':>6} {f'succ{last}':>6} "
+    width = max(len(name) for name in FAULTS)
+    lines = [f"{'fault':<{width}} {'level':>6} {'runs':>4} {'succ1':>6} {f'succ{last}':>6} "
              f"{'coll.':>5} {'ratio1':>6} {f'ratio{last}':>6} {'worst end [m]':>13}"]
     for fault, level in levels:
         members = [r for r in rows if (r['fault'], r['level']) == (fault, level)]
         if not members:
             continue
         g = level_figures(members, attempts)
-        lines.append(f"{fault:<11} {level:6g} {g['runs']:4d} {g['success1']:6.2f} "
+        lines.append(f"{fault:<{width}} {level:6g} {g['runs']:4d} {g['success1']:6.2f} "
                      f"{g['success_last']:6.2f} {g['collisions']:5d} {g['ratio1']:6.3f} "
                      f"{g['ratio_last']:6.3f} {g['worst_end_m']:13.3f}")
     return '\n'.join(lines)
