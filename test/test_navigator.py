@@ -136,14 +136,20 @@ def test_house_first_attempt_with_a_half_circle_sensor():
     assert min_clearance(world, navigator.path.points) > 0.05
 
 
-def test_a_new_segment_far_off_the_heading_is_turned_to_first():
-    """30 degrees off the first segment: a turn on the spot, where pure pursuit drives off."""
+def facing_the_first_segment():
+    """Return two_walls' robot, its lidar and the start pose facing the first segment ahead."""
     world = load_world('two_walls')
     lidar = Lidar(world.sensor, WallGeometry.of(world.segments(), world.wall_thickness_m / 2))
     robot = RobotModel.of(world)
     first = Navigator(robot).step(0.0, world.start, lidar.angles, lidar.scan(world.start))
     ahead = lookahead_point(first.segment, 0, first.segment[0], 0.3) - world.start[:2]
-    pose = (world.start[0], world.start[1], math.atan2(ahead[1], ahead[0]) + math.radians(30))
+    return robot, lidar, (world.start[0], world.start[1], math.atan2(ahead[1], ahead[0]))
+
+
+def test_a_new_segment_far_off_the_heading_is_turned_to_first():
+    """30 degrees off the first segment: a turn on the spot, where pure pursuit drives off."""
+    robot, lidar, facing = facing_the_first_segment()
+    pose = (facing[0], facing[1], facing[2] + math.radians(30))
     for align, turns in ((ALIGN_RAD, True), (None, False)):
         step = Navigator(robot, NavigatorConfig(align_rad=align)).step(
             0.0, pose, lidar.angles, lidar.scan(pose))
@@ -158,12 +164,7 @@ def test_a_new_segment_far_off_the_heading_is_turned_to_first():
 
 def test_a_late_scan_is_planned_where_it_was_taken_and_answered_where_the_robot_is():
     """The odometry says the robot turned 30 degrees since the scan: the same segment, a turn."""
-    world = load_world('two_walls')
-    lidar = Lidar(world.sensor, WallGeometry.of(world.segments(), world.wall_thickness_m / 2))
-    robot = RobotModel.of(world)
-    first = Navigator(robot).step(0.0, world.start, lidar.angles, lidar.scan(world.start))
-    ahead = lookahead_point(first.segment, 0, first.segment[0], 0.3) - world.start[:2]
-    pose = (world.start[0], world.start[1], math.atan2(ahead[1], ahead[0]))
+    robot, lidar, pose = facing_the_first_segment()
     on_time = Navigator(robot).step(0.0, pose, lidar.angles, lidar.scan(pose))
     assert on_time.command[0] > 0.0  # facing the segment: it drives
     for turned in (math.radians(30), math.radians(-30)):
@@ -605,7 +606,8 @@ def test_a_plan_on_the_horizon_switches_ways_only_where_it_saves_the_margin():
     its mirror image round the other end (a switch that eq. 5 scores about the same: kept), a
     point a metre back from it (a switch the new q_p saves about a metre on: taken, unless the
     margin is larger still), or a point a metre back from the new q_p (the same way, bent:
-    taken for any saving).
+    taken for any saving). Back to a way it switched from before, a switch needs the larger
+    back margin.
     """
     sensor = load_world('two_walls').sensor
     robot = RobotModel(0.2, sensor, (0.0, 0.0, 10.0, 10.0), 0.1, (5.0, 8.0))
@@ -615,9 +617,12 @@ def test_a_plan_on_the_horizon_switches_ways_only_where_it_saves_the_margin():
     ranges = cast_rays(np.array(pose[:2]), pose[2] + angles, wall, sensor.range_m)
     visited = np.array([[5.0, 2.0]])
 
-    def plan_on_horizon(kept_xy, keep_m=NavigatorConfig().replan_switch_margin_m):
-        explorer = Explorer(robot, PlannerConfig(), 0.05, 100, switch_margin_m=keep_m)
+    def plan_on_horizon(kept_xy, keep_m=NavigatorConfig().replan_switch_margin_m, left=(),
+                        back_m=NavigatorConfig().replan_back_margin_m):
+        explorer = Explorer(robot, PlannerConfig(), 0.05, 100, switch_margin_m=keep_m,
+                            back_margin_m=back_m)
         explorer.projected, explorer.visited = [np.array(kept_xy)], list(visited)
+        explorer.ways_left = [np.array(xy) for xy in left]
         view = ScanView(pose, angles, ranges, clean_ranges(ranges, 0.0, sensor.range_m), 0.0,
                         robot, PlannerConfig(), known_hits=np.zeros((0, 2)))
         decision = explorer.plan(view, pose, goal, 'test', horizon=True)
@@ -638,6 +643,10 @@ def test_a_plan_on_the_horizon_switches_ways_only_where_it_saves_the_margin():
     assert saving > 0.5 and outcome is Outcome.SEGMENT
     assert plan_on_horizon(back, keep_m=saving + 0.1)[0] is Outcome.KEEP
     assert plan_on_horizon((q_p[0], visited[0, 1]), keep_m=10.0)[0] is Outcome.SEGMENT
+    # Back to a way the horizon switched from before: only for a saving over the back margin.
+    assert plan_on_horizon(back, left=[q_p], back_m=saving + 0.1)[0] is Outcome.KEEP
+    assert plan_on_horizon(back, left=[q_p], back_m=saving - 0.1)[0] is Outcome.SEGMENT
+    assert plan_on_horizon(back, left=[mirror], back_m=saving + 0.1)[0] is Outcome.SEGMENT
 
 
 def test_on_reaching_q_p_a_detour_turns_back_only_where_it_saves_the_margin():

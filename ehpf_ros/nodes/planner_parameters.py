@@ -7,7 +7,7 @@ from ehpf_ros.learning.routes import Mode
 from ehpf_ros.nodes.parameters import MOUNT_SETTINGS, Setting
 from ehpf_ros.nodes.pose_buffer import MAX_EXTRAPOLATION_S
 from ehpf_ros.planning.control import ControllerConfig
-from ehpf_ros.planning.exploring import DEARER_M, HORIZON, SWITCH_MARGIN_M
+from ehpf_ros.planning.exploring import BACK_MARGIN_M, DEARER_M, HORIZON, SWITCH_MARGIN_M
 from ehpf_ros.planning.local_planner import PlannerConfig
 from ehpf_ros.planning.navigator import (EXPLORE_BUDGET, GOAL_TOLERANCE_M, MAX_BETS,
                                          NavigatorConfig, PROGRESS_TIMEOUT_S)
@@ -63,6 +63,9 @@ SETTINGS = {
                                       'on reaching q_p (a detour more than 90 degrees off the '
                                       'segment just driven) than the best q_p ahead [m]',
                                       0.0, 10.0),
+    'replan_back_margin_m': Setting(BACK_MARGIN_M, 'on the receding horizon, a switch back to '
+                                    'a way it switched from before is taken only where it is '
+                                    'shorter by this (eq. 5) [m]', 0.0, 10.0),
     'wall_margin_m': Setting(WALL_MARGIN_M, 'clearance kept from sensed walls beyond the robot '
                              'radius by every local field segment [m]', 0.0, 0.5),
     'hard_margin_m': Setting(HARD_MARGIN_M, 'clearance beyond the robot radius below which '
@@ -122,6 +125,7 @@ def navigator_config(value: dict) -> NavigatorConfig:
         progress_timeout_s=value['progress_timeout_s'], route_mode=mode,
         replan_dearer_m=value['replan_dearer_m'], replan_horizon=value['replan_horizon'],
         replan_switch_margin_m=value['replan_switch_margin_m'],
+        replan_back_margin_m=value['replan_back_margin_m'],
         hard_margin_m=value['hard_margin_m'], check_margin_m=value['check_margin_m'],
         explore_budget=value['explore_budget'], max_bets=value['max_bets'])
 

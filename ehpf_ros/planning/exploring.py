@@ -78,6 +78,16 @@ SWITCH_MARGIN_M = 0.25
 # is a switch to another way (round the other end of a wall), which the margin above applies
 # to; closer, it bends the way it is on, and is taken for any saving.
 HORIZON_SWITCH_RAD = math.pi / 2.0
+# [m] of eq. 5 a plan on the horizon must save to switch back to a way it switched from before
+# (a q_p within STUCK_RADIUS_M of one left; default of NavigatorConfig.replan_back_margin_m).
+# Each plan prices the way ahead with its own scan's guesses of where the walls it sees run on,
+# the way back without those an earlier scan made there, so between two near-equal ways round
+# a wall each switch can look worth the switch margin: two_walls with its scans 100 ms late
+# turned five times at the second wall (18.89 m; 15.89 m with this margin). About a robot's few
+# widths, as DEARER_M. On attempt 1 offline it changed one of the 120 worlds of
+# backslide_suite(60, 0) and (60, 2) on time (far_door_r18_fov360_53 +0.185), and with the
+# scans 100 ms late the same one of the 60 of (60, 0) (-0.204).
+BACK_MARGIN_M = 1.0
 HORIZON_DRIVEN = 'a receding horizon driven'  # the reason replan_reason gives for it
 Q_P_REACHED = 'q_p reached'  # the reason replan_reason gives on reaching q_p
 
@@ -108,12 +118,14 @@ class Explorer:
     """One attempt's exploration: its q_p, the places it planned from, dead ends, the returns."""
 
     def __init__(self, robot: RobotModel, planner: PlannerConfig, hard_margin_m: float,
-                 max_local_fields: int, switch_margin_m: float = SWITCH_MARGIN_M):
+                 max_local_fields: int, switch_margin_m: float = SWITCH_MARGIN_M,
+                 back_margin_m: float = BACK_MARGIN_M):
         self.robot = robot
         self.planner = planner
         self.hard_margin_m = hard_margin_m
         self.max_local_fields = max_local_fields
         self.switch_margin_m = switch_margin_m
+        self.back_margin_m = back_margin_m
         self.projected: list[np.ndarray] = []  # q_p in the order they were set
         self.visited: list[np.ndarray] = []  # where each segment was planned from
         self.dead_ends: list[np.ndarray] = []  # q_p that led nowhere
@@ -123,6 +135,7 @@ class Explorer:
         self.way_on = None  # (q_p, the known way on from it to the goal [m] when chosen)
         self.known_cache = KnownGeometryCache()  # shared by the looks of one scan
         self.horizon_fields = 0  # of local_fields, those solved on the receding horizon
+        self.ways_left: list[np.ndarray] = []  # the q_p a plan on the horizon switched from
 
     def replan_reason(self, tracker: SegmentTracker, stamp_s: float, xy, view: ScanView,
                       goal: np.ndarray, waypoint_tolerance_m: float, replan_in_view: bool,
@@ -276,10 +289,14 @@ class Explorer:
             kept = self.projected[-1]
             if turn_between(xy, kept, plan.projected.xy) > HORIZON_SWITCH_RAD:  # another way
                 saves_m = self.horizon_saving(view, goal, visited, plan, kept)
-                if saves_m <= self.switch_margin_m:
-                    logs.append(('debug', f'{why}: q_p kept; the new one, another way, saves '
-                                 f'{saves_m:.2f} m of eq. 5 (at most {self.switch_margin_m:g} m)'))
+                back = self._a_way_left(plan.projected.xy)
+                margin_m = self.back_margin_m if back else self.switch_margin_m
+                if saves_m <= margin_m:
+                    logs.append(('debug', f'{why}: q_p kept; the new one, another way'
+                                 + (', one left before,' if back else '') + f' saves '
+                                 f'{saves_m:.2f} m of eq. 5 (at most {margin_m:g} m)'))
                     return Decision(Outcome.KEEP, plan, plans=tuple(plans), logs=tuple(logs))
+                self.ways_left.append(np.array(kept))
         if plan.status is not PlanStatus.SEGMENT:
             if turn_first:
                 self.turns += 1
@@ -305,6 +322,11 @@ class Explorer:
                      f'{plan.projected.xy[1]:.2f}), {plan.times.total_ms:.1f} ms'))
         return Decision(Outcome.SEGMENT, plan, to_goal=to_goal, plans=tuple(plans),
                         logs=tuple(logs))
+
+    def _a_way_left(self, q_p) -> bool:
+        """Return whether ``q_p`` lies within STUCK_RADIUS_M of a q_p the horizon switched from."""
+        return any(np.linalg.norm(np.asarray(q_p) - left) <= STUCK_RADIUS_M
+                   for left in self.ways_left)
 
     def horizon_saving(self, view: ScanView, goal: np.ndarray, visited: np.ndarray,
                        plan: LocalPlan, kept_xy) -> float:

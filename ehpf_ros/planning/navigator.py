@@ -48,7 +48,8 @@ from ehpf_ros.learning.sensed_map import SensedMap
 from ehpf_ros.planning.checks import goal_problem, read_scan, Refusal
 from ehpf_ros.planning.control import ControllerConfig
 from ehpf_ros.planning.driving import Driver, motion_pose
-from ehpf_ros.planning.exploring import DEARER_M, Explorer, HORIZON, SWITCH_MARGIN_M
+from ehpf_ros.planning.exploring import (BACK_MARGIN_M, DEARER_M, Explorer, HORIZON,
+                                         SWITCH_MARGIN_M)
 from ehpf_ros.planning.local_planner import LocalPlan, PlannerConfig, StageTimes
 from ehpf_ros.planning.progress import DrivenPath
 from ehpf_ros.planning.robot_model import RobotModel
@@ -104,6 +105,8 @@ class NavigatorConfig:
     # driving on to the segment's q_p (Explorer.horizon_saving), on reaching q_p over the best
     # q_p ahead
     replan_switch_margin_m: float = SWITCH_MARGIN_M
+    # [m] of eq. 5 a plan on the horizon must save to switch back to a way it switched from
+    replan_back_margin_m: float = BACK_MARGIN_M
     # A new segment starting more than this off the heading [rad] is turned to on the spot
     # first (None: pure pursuit alone); see Navigator._align_with_segment.
     align_rad: float | None = ALIGN_RAD
@@ -172,7 +175,8 @@ class Navigator:
         self._back_ups = 0  # back-ups begun there
         self.explorer = Explorer(self.robot, self.config.planner, self.clearance.hard_margin_m,
                                  self.config.max_local_fields,
-                                 self.config.replan_switch_margin_m)
+                                 self.config.replan_switch_margin_m,
+                                 self.config.replan_back_margin_m)
         self.driver = Driver(self)
 
     def _start_following(self, route: np.ndarray | None):
