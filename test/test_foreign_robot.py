@@ -24,12 +24,12 @@ scans happen to be taken, a few centimetres apart: the lockstep attempts with a 
 10 and 11 physics steps (a scan period 10 % either way) drove 16.57, 15.74 and 16.62 m
 (2026-12-22), and the foreign robot's timing is no closer to any one of them. The reference is
 the longest of those three, and of the same three with the scans as late as the foreign
-robot's (the simulator's ``scan_latency_s``): a scan 100 ms late is answered for where the
-robot is by then, but what it shows is 100 ms old, and in lockstep alone that turned the robot
-at the second wall from one end to the other (18.89 m at 10 steps, 16.65 m when it was
-answered for where the scan was taken). What the foreign robot is measured against is then our
-own robot under its conditions; what a delay costs over a family of worlds is
-``bench/fault_bench.py``'s.
+robot's (the simulator's ``scan_latency_s``): our own robot under the foreign robot's
+conditions. 100 ms late, the lockstep robot at 10 steps a scan once turned at the second wall
+from one end to the other five times (18.89 m), as the two failing CI runs of this test did
+(18.60, 18.72 m); the switch back to a way left before now needs ``replan_back_margin_m``, and
+the three drive 16.01, 15.90 and 16.09 m (30 ms late: 15.27, 15.95, 16.44 m; 2026-12-22). What a
+delay costs over a family of worlds is ``bench/fault_bench.py``'s.
 """
 
 import math
