@@ -68,15 +68,14 @@ class Driver:
         return (f'driving to {kind} ({target[0]:.2f}, {target[1]:.2f}), local field '
                 f'{self.nav.local_fields}')
 
-    def drive(self, step: Step, stamp_s: float, pose, view: ScanView, moving=None):
+    def drive(self, step: Step, stamp_s: float, pose, view: ScanView, command_pose):
         """
         Answer one accepted scan of a running attempt with a command, planning as needed.
 
         Where to go is decided at the scan's ``pose``; the command (tracking, turning) is for
-        the robot at ``moving``, its newest pose (:func:`motion_pose`; None: ``pose``).
+        the robot at ``command_pose``, its newest pose (:func:`motion_pose`).
         """
         nav, goal = self.nav, self.nav.goal
-        moving = pose if moving is None else moving
         xy = np.array(pose[:2])
         distance = float(np.linalg.norm(goal - xy))
         if distance <= nav.config.goal_tolerance_m:
@@ -91,12 +90,12 @@ class Driver:
                           f'goal ({goal[0]:.2f}, {goal[1]:.2f}) lies {to_wall:.2f} m '
                           'from a sensed wall, inside the robot radius: unreachable, stopped')
                 return
-        if self.turn_to is not None and self._turning(step, stamp_s, moving):
+        if self.turn_to is not None and self._turning(step, stamp_s, command_pose):
             return
         if nav.follower.pending:
             step.logs.extend(nav.follower.begin(xy, nav.path.points))
         if nav.follower.active:
-            self._drive_route(step, stamp_s, pose, view, moving)
+            self._drive_route(step, stamp_s, pose, view, command_pose)
             if nav.follower.active:
                 return
         why = nav.explorer.replan_reason(
@@ -106,7 +105,7 @@ class Driver:
         if why == 'stuck':
             self._say_stuck()
             nav.report(step, stamp_s)
-        if why == Q_P_REACHED and self._look_along_the_way_on(step, moving, view):
+        if why == Q_P_REACHED and self._look_along_the_way_on(step, command_pose, view):
             return
         if why is not None:
             if goal_enclosed(nav.sensed, xy, goal, nav.robot.radius_m,
@@ -118,9 +117,9 @@ class Driver:
                 return
             if not self._plan(step, stamp_s, pose, view, why):
                 return
-            if self._align_with_segment(step, moving):
+            if self._align_with_segment(step, command_pose):
                 return
-        self._track(step, moving, view, nav.config.controller)
+        self._track(step, command_pose, view, nav.config.controller)
 
     def _track(self, step: Step, pose, view: ScanView, controller: ControllerConfig):
         """Command pure pursuit along the segment; say DRIVING."""
@@ -145,7 +144,7 @@ class Driver:
             self.tracker.progress_stamp_s = stamp_s
         return False
 
-    def _drive_route(self, step: Step, stamp_s: float, pose, view: ScanView, moving):
+    def _drive_route(self, step: Step, stamp_s: float, pose, view: ScanView, command_pose):
         """Drive the route stretch by stretch; replan it where blocked, stuck or too long."""
         nav, follower, tracker = self.nav, self.nav.follower, self.tracker
         xy = np.array(pose[:2])
@@ -172,11 +171,11 @@ class Driver:
             tracker.start(follower.stretch(xy), stamp_s, to_goal=False)
             step.segment = tracker.segment
             nav.set_state(PlannerState.DRIVING, self.driving_text())
-            if self._align_with_segment(step, moving):
+            if self._align_with_segment(step, command_pose):
                 return
         # Pure pursuit cuts inside a curve by up to about the look-ahead: along a driven path,
         # which passed walls closely, a shorter one keeps to it.
-        self._track(step, moving, view, self._route_controller)
+        self._track(step, command_pose, view, self._route_controller)
 
     def _say_stuck(self):
         end = self.tracker.segment[-1]

@@ -325,8 +325,10 @@ class Explorer:
 
     def _a_way_left(self, q_p) -> bool:
         """Return whether ``q_p`` lies within STUCK_RADIUS_M of a q_p the horizon switched from."""
-        return any(np.linalg.norm(np.asarray(q_p) - left) <= STUCK_RADIUS_M
-                   for left in self.ways_left)
+        if not self.ways_left:
+            return False
+        return bool(np.min(np.linalg.norm(np.asarray(self.ways_left) - np.asarray(q_p), axis=1))
+                    <= STUCK_RADIUS_M)
 
     def horizon_saving(self, view: ScanView, goal: np.ndarray, visited: np.ndarray,
                        plan: LocalPlan, kept_xy) -> float:

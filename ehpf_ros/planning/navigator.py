@@ -427,9 +427,9 @@ class Navigator:
             self.report(step, stamp_s)
             return step
         self.path.add(pose[:2])
-        moving = motion_pose(pose, now_pose)
-        self.driver.drive(step, stamp_s, pose, view, moving)
-        self._guard(step, moving, view, stamp_s)
+        command_pose = motion_pose(pose, now_pose)
+        self.driver.drive(step, stamp_s, pose, view, command_pose)
+        self._guard(step, command_pose, view, stamp_s)
         self.scans_used += 1
         self.problems_built += view.built
         # The scan's own reading, and the local problem if this step needed one.
