@@ -4,13 +4,15 @@
 import numpy as np
 import pytest
 
-from ehpf_ros.planning.local_planner import plan_on_problem, PlannerConfig, PlanStatus
+from ehpf_ros.learning.routes import smooth_corners
+from ehpf_ros.planning.local_planner import (plan_on_problem, PlannerConfig, PlanStatus,
+                                             straighten, TAUT_CUT_M, TAUT_PASSES)
 from ehpf_ros.planning.local_problem import build_local_problem, line_samples
 from ehpf_ros.planning.projection import ProjectionMethod
 from ehpf_ros.planning.robot_model import RobotModel
 from ehpf_ros.planning.scan_view import ScanView
 from ehpf_ros.sim.physics import cast_rays, WallGeometry
-from ehpf_ros.world.model import Sensor
+from ehpf_ros.world.model import path_length, Sensor
 from ehpf_ros.world.scan import clean_ranges, ScanError
 
 FULL_CIRCLE = np.arange(360) * np.pi / 180.0
@@ -79,6 +81,56 @@ def test_the_field_segment_bends_round_a_wall():
     samples = np.vstack([line_samples(a, b, 0.05) for a, b in zip(plan.segment[:-1],
                                                                   plan.segment[1:])])
     assert plan.problem.is_reachable(samples).all()
+
+
+def plans_round_a_post(post, goal):
+    """Return the plans of a scan with a post hiding the goal: pulled taut, and unstraightened."""
+    walls = [[post[0], post[1] - 0.02, post[0], post[1] + 0.02]]
+    ranges = ranges_among(walls, (0.0, 0.0, 0.0))
+    taut = plan_scan((0.0, 0.0, 0.0), FULL_CIRCLE, ranges, goal)
+    streamline = plan_scan((0.0, 0.0, 0.0), FULL_CIRCLE, ranges, goal,
+                           PlannerConfig(straighten=False))
+    assert taut.status is PlanStatus.SEGMENT and taut.projected.method is ProjectionMethod.GA
+    assert taut.projected.xy == pytest.approx(streamline.projected.xy)
+    assert taut.segment[-1] == pytest.approx(taut.projected.xy)
+    assert not taut.problem.line_is_reachable((0.0, 0.0), taut.projected.xy)
+    return taut, streamline
+
+
+def segment_samples(segment):
+    """Return points along a polyline, as line_is_reachable samples each of its segments."""
+    return np.vstack([line_samples(a, b, 0.05) for a, b in zip(segment[:-1], segment[1:])])
+
+
+@pytest.mark.parametrize('post, goal', [((0.6, 0.05), (1.2, 0.0)), ((0.6, 0.0), (1.2, 0.0))])
+def test_a_segment_round_a_post_is_pulled_taut(post, goal):
+    """
+    A post hides the goal: the segment to q_p beside it keeps close to the straight chord.
+
+    The streamline, straightened alone, keeps its own points, which bend wide of the post (over
+    1.25 times the chord here); cut at its corners as far as the free C-space allows, the segment
+    is within 15 % of the chord, a lower bound on any way there, and still reachable throughout.
+    """
+    taut, streamline = plans_round_a_post(post, goal)
+    chord_m = float(np.linalg.norm(taut.projected.xy))
+    assert path_length(straighten(streamline.segment, streamline.problem)) > 1.25 * chord_m
+    assert path_length(taut.segment) < 1.15 * chord_m
+    assert taut.problem.is_reachable(segment_samples(taut.segment)).all()
+
+
+def test_a_taut_segment_that_clips_an_unreachable_cell_gives_way_to_the_straightened_one():
+    """
+    Here a cut's remaining piece of an edge samples a cell the whole edge's samples missed.
+
+    The segment is then the straightened streamline (reachable on its own samples), not the cut.
+    """
+    taut, streamline = plans_round_a_post((0.5, 0.1), (1.1, 0.2))
+    straight = straighten(streamline.segment, streamline.problem)
+    cut = smooth_corners(straight, taut.problem, TAUT_CUT_M, TAUT_PASSES)
+    assert not taut.problem.is_reachable(segment_samples(straighten(cut, taut.problem))).all()
+    assert path_length(cut) < path_length(straight)
+    assert taut.segment == pytest.approx(straight)
+    assert taut.problem.is_reachable(segment_samples(taut.segment)).all()
 
 
 @pytest.mark.parametrize('seed', range(PROPERTY_SCANS))

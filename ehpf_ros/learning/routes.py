@@ -15,7 +15,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 from enum import Enum
-from typing import Sequence
+from typing import Protocol, Sequence
 
 import numpy as np
 from scipy.sparse import csr_matrix
@@ -292,6 +292,13 @@ class RouteCostModel:
 
 # --- deterministic route improvement ------------------------------------------------------------
 
+class SegmentPricing(Protocol):
+    """What :func:`smooth_corners` asks of a map: the cost and feasibility of segments."""
+
+    def segment_cost(self, starts: np.ndarray, ends: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Return (cost, feasible) of each straight segment from ``starts`` (K, 2) to ``ends``."""
+
+
 def shortcut(points: np.ndarray, model: RouteCostModel) -> np.ndarray:
     """
     Return the polyline with straight moves wherever the map allows (string pulling).
@@ -318,14 +325,16 @@ def shortcut(points: np.ndarray, model: RouteCostModel) -> np.ndarray:
     return p[kept]
 
 
-def smooth_corners(points: np.ndarray, model: RouteCostModel, cut_m: float,
+def smooth_corners(points: np.ndarray, model: SegmentPricing, cut_m: float,
                    passes: int) -> np.ndarray:
     """
     Return the polyline with its corners cut where the map allows (Chaikin-style smoothing).
 
     A corner b between a and c is replaced by the two points at ``min(cut_m, 0.45 |edge|)`` from
     b along each edge when the cut segment is feasible and the route gets cheaper; by the
-    triangle inequality such a cut only shortens the route.
+    triangle inequality such a cut only shortens the route. ``model`` prices segments: a
+    :class:`RouteCostModel`, or a scan's local problem
+    (:meth:`ehpf_ros.planning.local_problem.LocalProblem.segment_cost`).
     """
     p = np.asarray(points, dtype=float).reshape(-1, 2)
     for _ in range(passes):

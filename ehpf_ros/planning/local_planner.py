@@ -19,12 +19,20 @@ import numpy as np
 from ehpf_ros.field import harmonic as field
 from ehpf_ros.field.descent import descend
 from ehpf_ros.learning.clearance import WALL_MARGIN_M
+from ehpf_ros.learning.routes import smooth_corners
 from ehpf_ros.planning.known_geometry import KnownGeometry, KnownGeometryCache
 from ehpf_ros.planning.local_problem import LocalProblem
 from ehpf_ros.planning.projection import (choose_projected_point, GAConfig, ProjectedPoint,
                                           ProjectionMethod)
 
 RESOLUTION_M = 0.05  # [m/cell] of the local grids
+# A straightened streamline still runs through the streamline's own points, which bulge out
+# round an obstacle (a field's streamlines are not shortest paths); its corners are then cut,
+# up to this far from each corner and this many times over, wherever the cut stays reachable
+# (smooth_corners), and straightened again: the segment pulls taut round what it passes.
+# Measured on the backslide suite (attempt 1, mean ratio to the shortest path): see the README.
+TAUT_CUT_M = 0.5  # [m]
+TAUT_PASSES = 6
 
 
 class PlanStatus(Enum):
@@ -42,8 +50,9 @@ class PlannerConfig:
 
     ``straighten`` replaces stretches of the descended streamline by straight lines wherever
     those stay in the reachable free C-space (streamlines from a point source curve; the straight
-    chord is shorter and just as safe). ``shadow_frontiers`` adds frontier arcs facing shadows
-    inside the range (:func:`ehpf_ros.planning.local_problem.shadow_arcs`) to the paper's rim arcs.
+    chord is shorter and just as safe), then pulls the result taut (:func:`pull_taut`).
+    ``shadow_frontiers`` adds frontier arcs facing shadows inside the range
+    (:func:`ehpf_ros.planning.local_problem.shadow_arcs`) to the paper's rim arcs.
     """
 
     resolution_m: float = RESOLUTION_M
@@ -132,6 +141,26 @@ def straighten(polyline: np.ndarray, problem: LocalProblem) -> np.ndarray:
     return points[kept]
 
 
+def pull_taut(polyline: np.ndarray, problem: LocalProblem) -> np.ndarray:
+    """
+    Return the polyline straightened, its corners cut where the cut stays reachable, straightened.
+
+    :func:`straighten` keeps vertices of the streamline, which bends wide of an obstacle; the
+    cuts (:func:`ehpf_ros.learning.routes.smooth_corners`, :data:`TAUT_CUT_M`,
+    :data:`TAUT_PASSES`) move the way in towards the obstacle, as far as the free C-space allows.
+    The polyline only gets shorter. A cut inherits the rest of the edges it cuts, whose sampled
+    cells differ from the whole edge's: where a segment of the result is not reachable on its
+    own samples, the straightened polyline is returned instead.
+    """
+    straight = straighten(polyline, problem)
+    cut = smooth_corners(straight, problem, TAUT_CUT_M, TAUT_PASSES)
+    for taut in (straighten(cut, problem), cut):
+        _, reachable = problem.segment_cost(taut[:-1], taut[1:])
+        if reachable.all():
+            return taut
+    return straight
+
+
 def in_robot_cell(problem: LocalProblem, target_xy) -> bool:
     """Return whether a point lies in the robot's own cell of the problem's grid."""
     cell = problem.grid.cell_of(np.asarray(target_xy, dtype=float))
@@ -179,7 +208,7 @@ def solve_segment(problem: LocalProblem, target_xy, config: PlannerConfig):
         inner = descent[1:-1] if np.allclose(descent[0], robot) else descent[:-1]
         segment = np.vstack([robot, inner.reshape(-1, 2), target])
         if config.straighten:
-            segment = straighten(segment, problem)
+            segment = pull_taut(segment, problem)
     return harmonic, segment, field_ms, (time.perf_counter() - started) * 1e3
 
 

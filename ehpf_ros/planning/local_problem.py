@@ -102,6 +102,19 @@ class LocalProblem:
         """Return whether the straight line from ``a`` to ``b`` stays in reachable cells."""
         return bool(self.is_reachable(line_samples(a, b, self.grid.resolution)).all())
 
+    def segment_cost(self, starts, ends) -> tuple[np.ndarray, np.ndarray]:
+        """
+        Return (length [m], reachable) of each straight segment from ``starts`` to ``ends``.
+
+        The pricing :func:`ehpf_ros.learning.routes.smooth_corners` asks of a map: a segment
+        costs its length and is feasible where it stays in reachable cells.
+        """
+        starts = np.asarray(starts, dtype=float).reshape(-1, 2)
+        ends = np.asarray(ends, dtype=float).reshape(-1, 2)
+        reachable = np.array([self.line_is_reachable(a, b) for a, b in zip(starts, ends)],
+                             dtype=bool)
+        return np.linalg.norm(ends - starts, axis=1), reachable
+
 
 def line_samples(a, b, resolution: float) -> np.ndarray:
     """Return points along the segment a-b, ``LINE_SAMPLES_PER_CELL`` per cell, both ends."""
