@@ -111,8 +111,12 @@ class LocalProblem:
         """
         starts = np.asarray(starts, dtype=float).reshape(-1, 2)
         ends = np.asarray(ends, dtype=float).reshape(-1, 2)
-        reachable = np.array([self.line_is_reachable(a, b) for a, b in zip(starts, ends)],
-                             dtype=bool)
+        if not len(starts):
+            return np.zeros(0), np.zeros(0, dtype=bool)
+        # The samples of line_is_reachable for every segment, looked up in one call.
+        samples = [line_samples(a, b, self.grid.resolution) for a, b in zip(starts, ends)]
+        first = np.cumsum([0] + [len(points) for points in samples[:-1]])
+        reachable = np.logical_and.reduceat(self.is_reachable(np.vstack(samples)), first)
         return np.linalg.norm(ends - starts, axis=1), reachable
 
 
