@@ -49,6 +49,11 @@ def random_walls(rng, count):
     return np.array(walls)
 
 
+def segment_samples(segment):
+    """Return points along a polyline, as line_is_reachable samples each of its segments."""
+    return np.vstack([line_samples(a, b, 0.05) for a, b in zip(segment[:-1], segment[1:])])
+
+
 def test_a_step_in_the_open_is_one_straight_segment_to_q_p():
     """No walls: the segment runs from the robot straight to q_p on the line of sight."""
     plan = plan_scan((0.0, 0.0, 0.0), FULL_CIRCLE, np.full(360, np.inf), (5.0, 0.0))
@@ -78,8 +83,7 @@ def test_the_field_segment_bends_round_a_wall():
     assert plan.status is PlanStatus.SEGMENT and plan.projected.method is ProjectionMethod.GA
     assert len(plan.segment) > 5  # the descended streamline, not a chord
     assert plan.segment[-1] == pytest.approx(plan.projected.xy)
-    samples = np.vstack([line_samples(a, b, 0.05) for a, b in zip(plan.segment[:-1],
-                                                                  plan.segment[1:])])
+    samples = segment_samples(plan.segment)
     assert plan.problem.is_reachable(samples).all()
 
 
@@ -95,11 +99,6 @@ def plans_round_a_post(post, goal):
     assert taut.segment[-1] == pytest.approx(taut.projected.xy)
     assert not taut.problem.line_is_reachable((0.0, 0.0), taut.projected.xy)
     return taut, streamline
-
-
-def segment_samples(segment):
-    """Return points along a polyline, as line_is_reachable samples each of its segments."""
-    return np.vstack([line_samples(a, b, 0.05) for a, b in zip(segment[:-1], segment[1:])])
 
 
 @pytest.mark.parametrize('post, goal', [((0.6, 0.05), (1.2, 0.0)), ((0.6, 0.0), (1.2, 0.0))])
@@ -145,8 +144,7 @@ def test_segments_never_enter_inflated_obstacle_cells(seed):
         assert plan.projected is None and plan.problem.arcs == ()
         return
     problem = plan.problem
-    samples = np.vstack([line_samples(a, b, 0.05) for a, b in zip(plan.segment[:-1],
-                                                                  plan.segment[1:])])
+    samples = segment_samples(plan.segment)
     cells = problem.grid.cell_of(samples)
     assert not problem.obstacles[cells[:, 0], cells[:, 1]].any()
     assert problem.is_reachable(samples).all()

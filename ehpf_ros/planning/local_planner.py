@@ -150,15 +150,13 @@ def pull_taut(polyline: np.ndarray, problem: LocalProblem) -> np.ndarray:
     :data:`TAUT_PASSES`) move the way in towards the obstacle, as far as the free C-space allows.
     The polyline only gets shorter. A cut inherits the rest of the edges it cuts, whose sampled
     cells differ from the whole edge's: where a segment of the result is not reachable on its
-    own samples, the straightened polyline is returned instead.
+    own samples, the straightened polyline is returned instead. (The second straightening
+    checks every chord it takes, so such a segment is one of the cut polyline's own edges.)
     """
     straight = straighten(polyline, problem)
-    cut = smooth_corners(straight, problem, TAUT_CUT_M, TAUT_PASSES)
-    for taut in (straighten(cut, problem), cut):
-        _, reachable = problem.segment_cost(taut[:-1], taut[1:])
-        if reachable.all():
-            return taut
-    return straight
+    taut = straighten(smooth_corners(straight, problem, TAUT_CUT_M, TAUT_PASSES), problem)
+    _, reachable = problem.segment_cost(taut[:-1], taut[1:])
+    return taut if reachable.all() else straight
 
 
 def in_robot_cell(problem: LocalProblem, target_xy) -> bool:
