@@ -5,9 +5,10 @@ Run as ``python bench/planner_bench.py``. It drives attempt 1 on two_walls sever
 navigator the planner node runs (:mod:`ehpf_ros.evaluation.offline`: physics, lidar, 10 Hz
 scans), and prints the median and 95th percentile of each stage over the scans that planned:
 local problem, projection (the goal test, the line of sight and the GAs), field solve and
-descent. It does so for the paper's
+descent, and the navigator's whole step (the stages leave out the map update and the looks
+whose plans were not taken). It does so for the paper's
 GA and for the exhaustive choice among the beams' frontier positions, beside the target (median
-<= 10 ms from scan to segment). Then it drives attempt 1 with the GAs and with the exhaustive
+step <= 10 ms from scan to segment). Then it drives attempt 1 with the GAs and with the exhaustive
 choice on two_walls, house and 18 suite worlds (:func:`ga_versus_exhaustive`): what the GAs,
 which search between the beams, gain in length and clearance and cost in milliseconds. The
 node's own overhead (messages, controller) is not in the stage figures. The last line is
@@ -43,6 +44,9 @@ MAX_ATTEMPT_S = 400.0  # [s] simulated, as the evaluation bench
 GA_SUITE_WORLDS = 18  # three of each family of the backslide suite
 GA_SUITE_SEED = 1  # not the evaluation bench's seed
 STAGES = ('local_problem_ms', 'projection_ms', 'field_ms', 'descent_ms', 'total_ms')
+# The navigator's whole step [ms], wall clock: the stages and what they leave out (the map
+# update, the looks whose plans were not taken, such as the narrow one). The target's measure.
+STEP = 'step_ms'
 
 
 def stage_times(world, config: PlannerConfig) -> tuple[Navigator, dict[str, np.ndarray]]:
@@ -50,16 +54,19 @@ def stage_times(world, config: PlannerConfig) -> tuple[Navigator, dict[str, np.n
     Drive attempt 1 ``REPEATS`` times; return the last navigator and the planning scans' times.
 
     Each stage's times [ms] are those of the scans that solved a local field, as the navigator
-    the planner node runs measured them (its local problem includes reading the scan).
+    the planner node runs measured them (its local problem includes reading the scan), and
+    :data:`STEP` the whole step's.
     """
-    times = {stage: [] for stage in STAGES}
+    times = {stage: [] for stage in STAGES + (STEP,)}
     for _ in range(REPEATS):
         physics, lidar = world_physics(world)
         navigator = Navigator(RobotModel.of(world), NavigatorConfig(attempts=1, planner=config))
-        for step in drive_attempt(navigator, physics, lidar, MAX_ATTEMPT_S).steps:
+        attempt = drive_attempt(navigator, physics, lidar, MAX_ATTEMPT_S)
+        for step, step_ms in zip(attempt.steps, attempt.step_ms):
             if step.plans:
                 for stage in STAGES:
                     times[stage].append(getattr(step.times, stage))
+                times[STEP].append(step_ms)
     return navigator, {stage: np.array(values) for stage, values in times.items()}
 
 
@@ -70,21 +77,22 @@ def main() -> int:
     ga = PlannerConfig(wall_margin_m=WALL_MARGIN_M)
     exhaustive = replace(ga, ga=replace(ga.ga, exhaustive=True))
     stage_times(world, ga)  # warm-up: imports, factorisation caches
-    print(f'{"projection":>11} {"stat":>6} ' + ' '.join(f'{s[:-3]:>14}' for s in STAGES))
+    columns = STAGES + (STEP,)
+    print(f'{"projection":>11} {"stat":>6} ' + ' '.join(f'{s[:-3]:>14}' for s in columns))
     summary = {}
     for name, config in (('ga', ga), ('exhaustive', exhaustive)):
         navigator, times = stage_times(world, config)
         for stat, fn in (('median', np.median), ('p95', lambda t: np.percentile(t, 95))):
-            print(f'{name:>11} {stat:>6} ' + ' '.join(f'{fn(times[s]):>14.2f}' for s in STAGES))
-        summary[name] = float(np.median(times['total_ms']))
+            print(f'{name:>11} {stat:>6} ' + ' '.join(f'{fn(times[s]):>14.2f}' for s in columns))
+        summary[name] = float(np.median(times[STEP]))
         if name == 'ga':
             length, fields = navigator.path.length_m, navigator.local_fields
             print(f'planner_bench: {WORLD}, attempt 1 {length:.2f} m (x{length / shortest:.3f} '
                   f'the shortest {shortest:.2f} m), {fields} local fields, '
                   f'{navigator.explorer.fields_before_goal_in_view} before the goal came into '
                   f'view; {len(times["total_ms"])} planning scans over {REPEATS} drives')
-    print(f'{"target":>11} {"median":>6} {"":>14} {"":>14} {"":>14} {"":>14} '
-          f'{TARGET_MEDIAN_MS:>14.2f}')
+    print(f'{"target":>11} {"median":>6} ' + ' '.join(f'{"":>14}' for _ in STAGES)
+          + f' {TARGET_MEDIAN_MS:>14.2f}')
     print(f'planner_bench: ga_median_ms={summary["ga"]:.2f} '
           f'exhaustive_median_ms={summary["exhaustive"]:.2f} '
           f'target_median_ms={TARGET_MEDIAN_MS:.1f} '
@@ -203,15 +211,18 @@ def node_main() -> int:
     print(f'planner_bench --node: {WORLD} attempt 1 through the nodes, '
           f'{planner.navigator.path.length_m:.2f} m, {planner.navigator.local_fields} local '
           f'fields, {len(timings)} scans ({int(planned.sum())} planned on)')
+    # The rest: what the stages leave out (the map update, the node's conversions, the looks
+    # whose plans were not taken, such as the narrow one and the known way on from q_p).
+    rest = latency - np.array([t[1].total_ms for t in timings])
     print(f'{"scans":>8} {"stat":>6} {"scan->cmd_vel":>14} '
-          + ' '.join(f'{s[:-3]:>14}' for s in stages))
+          + ' '.join(f'{s[:-3]:>14}' for s in stages) + f' {"rest":>14}')
     for name, rows in (('all', np.ones(len(timings), bool)), ('planned', planned),
                        ('tracking', ~planned)):
         for stat, fn in (('median', np.median), ('p95', lambda t: np.percentile(t, 95))):
             split = [fn([getattr(t[1], s) for t, keep in zip(timings, rows) if keep])
                      for s in stages]
             print(f'{name:>8} {stat:>6} {fn(latency[rows]):>14.2f} '
-                  + ' '.join(f'{v:>14.2f}' for v in split))
+                  + ' '.join(f'{v:>14.2f}' for v in split) + f' {fn(rest[rows]):>14.2f}')
     print(f'planner_bench --node: median_ms={np.median(latency):.2f} '
           f'p95_ms={np.percentile(latency, 95):.2f} '
           f'planned_median_ms={np.median(latency[planned]):.2f} '

@@ -399,18 +399,30 @@ class Explorer:
         """
         Plan the scan again at the hard margin; None where its q_p would not replace ``plan``'s.
 
-        Its field is solved only for a q_p that would: most detours keep the wall margin.
+        Most detours keep the wall margin, so the choice is screened first by the exhaustive
+        one (the least eq. 5 / eq. 6 among the beams' positions, no GA: a few milliseconds
+        where the GAs take ten or more); the GAs run, and the field is solved, only where that
+        q_p would replace the plan's.
         """
         wide_open = view.problem_with_margin(self.hard_margin_m)
         config = replace(self.planner, wall_margin_m=self.hard_margin_m)
-        projected, projection_ms = project_on_problem(
-            wide_open, goal, visited, config,
-            arcs_near(wide_open, np.array(self.dead_ends), STUCK_RADIUS_M), view.known_hits,
-            self.robot.bounds, self.known_cache)
-        if projected is None or not np.all(np.isfinite(projected.xy)) \
-                or not narrow_beats(plan, projected):
+        excluded = arcs_near(wide_open, np.array(self.dead_ends), STUCK_RADIUS_M)
+
+        def beats(choice_config):
+            projected, projection_ms = project_on_problem(
+                wide_open, goal, visited, choice_config, excluded, view.known_hits,
+                self.robot.bounds, self.known_cache)
+            if projected is None or not np.all(np.isfinite(projected.xy)) \
+                    or not narrow_beats(plan, projected):
+                return None
+            return projected, projection_ms
+
+        if beats(replace(config, ga=replace(config.ga, exhaustive=True))) is None:
             return None
-        return plan_to(wide_open, projected, config, projection_ms=projection_ms)
+        chosen = beats(config)
+        if chosen is None:
+            return None
+        return plan_to(wide_open, chosen[0], config, projection_ms=chosen[1])
 
 
 def turn_between(xy, a, b) -> float:
