@@ -3,6 +3,7 @@
 
 import numpy as np
 import pytest
+from scipy import ndimage
 
 from ehpf_ros.learning.routes import smooth_corners
 from ehpf_ros.planning.local_planner import (plan_on_problem, PlannerConfig, PlanStatus,
@@ -151,6 +152,27 @@ def test_segments_never_enter_inflated_obstacle_cells(seed):
     if len(problem.hits) and not problem.robot_freed:
         d = np.linalg.norm(samples[:, None] - problem.hits[None], axis=-1).min(axis=1)
         assert d.min() > RADIUS
+
+
+@pytest.mark.parametrize('seed', range(5))
+def test_segment_cost_checks_each_segment_as_line_is_reachable_does(seed):
+    """The batch of segments (taut pulls, corner cuts) is judged as each one alone."""
+    rng = np.random.default_rng(seed)
+    walls = random_walls(rng, 4)
+    pose = (0.0, 0.0, 0.0)
+    view = ScanView(pose, FULL_CIRCLE, ranges_among(walls, pose),
+                    clean_ranges(ranges_among(walls, pose), 0.0, SENSOR.range_m), 0.0, ROBOT,
+                    PlannerConfig())
+    # Short segments across the edge of the reachable cells, where a sample more or less counts.
+    problem = view.problem
+    edge = problem.reachable & ~ndimage.binary_erosion(problem.reachable)
+    starts = problem.grid.centre_of(np.argwhere(edge)[rng.integers(0, edge.sum(), 400)])
+    ends = starts + rng.uniform(-0.15, 0.15, (400, 2)) * (rng.random((400, 1)) > 0.05)
+    lengths, reachable = problem.segment_cost(starts, ends)
+    alone = [problem.line_is_reachable(a, b) for a, b in zip(starts, ends)]
+    assert reachable.tolist() == alone
+    assert 0 < sum(alone) < len(alone)  # both kinds among them
+    assert lengths == pytest.approx(np.linalg.norm(ends - starts, axis=1))
 
 
 def test_a_newly_seen_wall_blocks_the_segment_and_a_side_wall_does_not():

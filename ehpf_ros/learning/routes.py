@@ -350,9 +350,9 @@ def smooth_corners(points: np.ndarray, model: SegmentPricing, cut_m: float,
                 continue
             q = b + (a - b) * min(cut_m, 0.45 * d_ab) / d_ab
             r = b + (c - b) * min(cut_m, 0.45 * d_bc) / d_bc
-            old, _ = model.segment_cost(np.array([q, b]), np.array([b, r]))
-            new, feasible = model.segment_cost(q[None], r[None])
-            if feasible[0] and new[0] < old.sum() - 1e-12:
+            # The two pieces the cut replaces and the cut, priced in one call.
+            cost, feasible = model.segment_cost(np.array([q, b, q]), np.array([b, r, r]))
+            if feasible[2] and cost[2] < cost[0] + cost[1] - 1e-12:
                 out.extend([q, r])
                 changed = True
             else:

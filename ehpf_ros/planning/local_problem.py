@@ -114,18 +114,31 @@ class LocalProblem:
         if not len(starts):
             return np.zeros(0), np.zeros(0, dtype=bool)
         # The samples of line_is_reachable for every segment, looked up in one call.
-        samples = [line_samples(a, b, self.grid.resolution) for a, b in zip(starts, ends)]
-        first = np.cumsum([0] + [len(points) for points in samples[:-1]])
-        reachable = np.logical_and.reduceat(self.is_reachable(np.vstack(samples)), first)
-        return np.linalg.norm(ends - starts, axis=1), reachable
+        lengths = np.linalg.norm(ends - starts, axis=1)
+        counts = sample_counts(lengths, self.grid.resolution)
+        first = np.concatenate([[0], np.cumsum(counts[:-1])])
+        index = np.arange(counts.sum()) - np.repeat(first, counts)
+        last = np.repeat(counts - 1, counts)
+        # As np.linspace(0, 1, count): i * (1 / (count - 1)), the last exactly 1.
+        t = np.where(index == last, 1.0, index * (1.0 / last))
+        starts, ends = np.repeat(starts, counts, axis=0), np.repeat(ends, counts, axis=0)
+        reachable = np.logical_and.reduceat(
+            self.is_reachable(starts + t[:, None] * (ends - starts)), first)
+        return lengths, reachable
 
 
 def line_samples(a, b, resolution: float) -> np.ndarray:
     """Return points along the segment a-b, ``LINE_SAMPLES_PER_CELL`` per cell, both ends."""
     a = np.asarray(a, dtype=float)
     b = np.asarray(b, dtype=float)
-    count = max(2, int(np.ceil(np.linalg.norm(b - a) / resolution * LINE_SAMPLES_PER_CELL)) + 1)
+    count = int(sample_counts(np.linalg.norm(b - a), resolution))
     return a + np.linspace(0.0, 1.0, count)[:, None] * (b - a)
+
+
+def sample_counts(lengths, resolution: float) -> np.ndarray:
+    """Return how many points :func:`line_samples` takes along segments of ``lengths`` [m]."""
+    return np.maximum(2, np.ceil(np.asarray(lengths, dtype=float) / resolution
+                                 * LINE_SAMPLES_PER_CELL).astype(int) + 1)
 
 
 def local_grid(centre_xy, radius_m: float, resolution: float) -> Grid:
