@@ -136,6 +136,27 @@ def test_house_first_attempt_with_a_half_circle_sensor():
     assert min_clearance(world, navigator.path.points) > 0.05
 
 
+def test_a_narrow_sensor_set_down_facing_away_turns_to_the_way_on_before_its_first_plan():
+    """
+    two_walls with a 180 degree sensor: the robot starts facing away from the goal.
+
+    It turns on the spot first, and makes its first plan facing the way on (here straight
+    towards the goal: its first scan shows only the corner behind it); then it reaches the goal.
+    """
+    world = replace(load_world('two_walls'), sensor=Sensor(1.5, math.pi, 180))
+    navigator = Navigator(RobotModel.of(world), NavigatorConfig(attempts=1))
+    physics, lidar = world_physics(world)
+    poses = []
+    steps = drive_attempt(navigator, physics, lidar, 150.0,
+                          on_scan=lambda pose, *_: poses.append(pose)).steps
+    first = next(k for k, step in enumerate(steps) if step.plans)
+    assert first > 0 and all(step.command[0] == 0.0 for step in steps[:first])
+    to_goal = math.atan2(*(np.subtract(world.goal, world.start[:2])[::-1]))
+    assert abs(wrap_angle(world.start[2] - to_goal)) > math.radians(170)  # facing away
+    assert abs(wrap_angle(poses[first][2] - to_goal)) < math.radians(20)
+    assert navigator.state is PlannerState.FINISHED and physics.contacts == 0
+
+
 def facing_the_first_segment():
     """Return two_walls' robot, its lidar and the start pose facing the first segment ahead."""
     world = load_world('two_walls')

@@ -19,16 +19,20 @@ import numpy as np
 
 from ehpf_ros.planning.checks import goal_enclosed
 from ehpf_ros.planning.control import ControllerConfig
-from ehpf_ros.planning.exploring import HORIZON_DRIVEN, Outcome, Q_P_REACHED
+from ehpf_ros.planning.exploring import HORIZON_DRIVEN, NO_SEGMENT, Outcome, Q_P_REACHED
 from ehpf_ros.planning.looking import alignment_bearing, facing, turn_command
 from ehpf_ros.planning.progress import SegmentTracker
 from ehpf_ros.planning.scan_view import ScanView
 from ehpf_ros.planning.status import PlannerState
+from ehpf_ros.world.model import wrap_angle
 
 if TYPE_CHECKING:
     from ehpf_ros.planning.navigator import Navigator, Step
 
 ROUTE_LOOKAHEAD_M = 0.15  # [m] pure pursuit look-ahead along a route (at most the controller's)
+# [rad] a way on within this of the edge of a narrow field of view counts as unseen: the beams
+# there show its first metres only, not the walls beside it (20 degrees)
+LOOK_INSET_RAD = math.radians(20.0)
 
 
 def motion_pose(pose, now_pose=None) -> np.ndarray:
@@ -52,6 +56,7 @@ class Driver:
         self.nav = nav
         self.tracker = SegmentTracker()
         self.turn_to: float | None = None  # [rad] the heading a turn on the spot is for
+        self.looked_first = False  # the look before the attempt's first plan was made
         controller = nav.config.controller
         self._route_controller = replace(controller, lookahead_m=min(
             controller.lookahead_m, ROUTE_LOOKAHEAD_M))
@@ -106,6 +111,8 @@ class Driver:
             self._say_stuck()
             nav.report(step, stamp_s)
         if why == Q_P_REACHED and self._look_along_the_way_on(step, command_pose, view):
+            return
+        if why == NO_SEGMENT and self._look_before_the_first_plan(step, pose, command_pose, view):
             return
         if why is not None:
             if goal_enclosed(nav.sensed, xy, goal, nav.robot.radius_m,
@@ -213,6 +220,31 @@ class Driver:
         self.tracker.drop()
         self.nav.set_state(PlannerState.PLANNING, 'q_p reached: turning to look along the way on')
         step.command = turn_command(yaw, pose[2], self.nav.config.controller.max_angular_radps)
+        return True
+
+    def _look_before_the_first_plan(self, step: Step, pose, command_pose, view: ScanView) -> bool:
+        """
+        Before the attempt's first plan, turn a narrow sensor towards the way on; True if turning.
+
+        A robot set down facing away from the goal sees nothing behind it, and its first plan,
+        on that scan alone, would head off the way it happens to face. Where the way on round
+        what the first scan shows (:meth:`Explorer.way_on_yaw`) lies outside the field of
+        view, or within :data:`LOOK_INSET_RAD` of its edge, it turns to that way first and
+        plans on the scan that sees it. Once per attempt; not while following a route, whose
+        via points say where to go.
+        """
+        nav = self.nav
+        if self.looked_first or nav.route is not None or nav.explorer.local_fields:
+            return False
+        self.looked_first = True
+        yaw = nav.explorer.way_on_yaw(view, nav.goal, np.array([pose[:2]]))
+        if yaw is None or abs(wrap_angle(yaw - pose[2])) \
+                <= nav.robot.sensor.fov_rad / 2.0 - LOOK_INSET_RAD:
+            return False
+        self.turn_to = yaw
+        nav.set_state(PlannerState.PLANNING, 'turning to look along the way on before the '
+                      'first plan')
+        step.command = turn_command(yaw, command_pose[2], nav.config.controller.max_angular_radps)
         return True
 
     def _plan(self, step: Step, stamp_s: float, pose, view: ScanView, why: str) -> bool:

@@ -90,6 +90,7 @@ HORIZON_SWITCH_RAD = math.pi / 2.0
 BACK_MARGIN_M = 1.0
 HORIZON_DRIVEN = 'a receding horizon driven'  # the reason replan_reason gives for it
 Q_P_REACHED = 'q_p reached'  # the reason replan_reason gives on reaching q_p
+NO_SEGMENT = 'no segment yet'  # the reason replan_reason gives without a segment
 
 
 class Outcome(enum.Enum):
@@ -150,7 +151,7 @@ class Explorer:
         (:meth:`SegmentTracker.horizon_driven`; 0: never).
         """
         if tracker.segment is None:
-            return 'no segment yet'
+            return NO_SEGMENT
         # The segment to the goal ends with the attempt (goal_tolerance_m), not with a new field.
         if not tracker.to_goal and \
                 np.linalg.norm(tracker.segment[-1] - xy) <= waypoint_tolerance_m:
