@@ -1,7 +1,8 @@
 """
 Figures of attempt 1: lengths against the shortest disk path.
 
-Run as ``python bench/first_attempt_bench.py [--no-suite]``. It drives attempt 1 with the
+Run as ``python bench/first_attempt_bench.py [--no-suite]``, or ``... --headings [SEED]``
+(:func:`headings_main`). It drives attempt 1 with the
 navigator the planner node runs (:mod:`ehpf_ros.evaluation.offline`: physics, lidar, 10 Hz
 scans) on two_walls and house, on two_walls from 27 perturbed starts (5 cm in x and y, 10 degrees
 in yaw), and on the seeded random worlds of ``worldgen.evaluation_suite(16, 0)``, and prints per
@@ -13,9 +14,12 @@ goal, or touches a wall, counts as ratio inf. The last line is machine-readable.
 
 from __future__ import annotations
 
+from collections import defaultdict
+from concurrent.futures import ProcessPoolExecutor
 from dataclasses import replace
 import math
 from pathlib import Path
+import random
 import sys
 
 import numpy as np
@@ -24,7 +28,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
 from ehpf_ros.evaluation.offline import drive_attempt, world_physics  # noqa: E402
 from ehpf_ros.evaluation.shortest_path import min_clearance, shortest_path  # noqa: E402
-from ehpf_ros.evaluation.worldgen import evaluation_suite  # noqa: E402
+from ehpf_ros.evaluation.worldgen import backslide_suite, evaluation_suite, kind_of  # noqa: E402
 from ehpf_ros.planning.navigator import Navigator, NavigatorConfig  # noqa: E402
 from ehpf_ros.planning.robot_model import RobotModel  # noqa: E402
 from ehpf_ros.planning.status import PlannerState  # noqa: E402
@@ -35,10 +39,16 @@ TURNS_DEG = (-10.0, 0.0, 10.0)  # [deg] start turned
 SUITE = (16, 0)  # worlds, seed of worldgen.evaluation_suite
 TARGET_RATIO = 1.5  # the first attempt's target (aim 1.25)
 MAX_ATTEMPT_S = 400.0  # [s] simulated, as the evaluation bench
+HEADINGS_WORLDS = 60  # of backslide_suite, as the evaluation bench
+HEADINGS_JOBS = 2  # processes
 
 
-def ratio_of(world, label: str) -> float:
-    """Drive one attempt 1, print its line and return its ratio (inf: failed or a contact)."""
+def ratio_of(world, label: str | None) -> float:
+    """
+    Drive one attempt 1, print its line and return its ratio (inf: failed or a contact).
+
+    ``label`` None prints nothing.
+    """
     physics, lidar = world_physics(world)
     navigator = Navigator(RobotModel.of(world), NavigatorConfig(attempts=1))
     attempt = drive_attempt(navigator, physics, lidar, MAX_ATTEMPT_S)
@@ -48,6 +58,8 @@ def ratio_of(world, label: str) -> float:
     ok = reached and clearance > 0.0 and attempt.contacts == 0
     length = navigator.path.length_m
     ratio = length / shortest_path(world).length_m if ok else math.inf
+    if label is None:
+        return ratio
     print(f'  {label:>22}: ratio {ratio:6.3f}  {length:6.2f} m  fields '
           f'{navigator.local_fields:3d} ({navigator.explorer.fields_before_goal_in_view} before '
           f'the goal in view)  clearance {clearance:.3f} m  contacts {attempt.contacts}')
@@ -72,6 +84,47 @@ def summary(name: str, ratios) -> str:
             f'{int((r > TARGET_RATIO).sum())}')
 
 
+def turned_to_a_random_heading(world, seed: int, index: int):
+    """Return the world with its start turned to a heading drawn for (seed, index)."""
+    yaw = random.Random(1000 * seed + index).uniform(-math.pi, math.pi)
+    return replace(world, start=(world.start[0], world.start[1], yaw))
+
+
+def _heading_ratios(args) -> tuple[float, float]:
+    """Return a suite world's ratio from its own start heading and from a random one."""
+    seed, index = args
+    world = backslide_suite(HEADINGS_WORLDS, seed)[index]
+    return (ratio_of(world, None),
+            ratio_of(turned_to_a_random_heading(world, seed, index), None))
+
+
+def headings_main(seed: int) -> int:
+    """
+    Print attempt 1 from the suite's start headings and from random ones, by family; return 0.
+
+    The worlds of ``backslide_suite(60, seed)`` (the evaluation bench's with seed 0), whose
+    starts face the goal within 20 or 60 degrees, each driven again from its start turned to a
+    heading drawn uniformly (seeded per world): what a robot set down facing anywhere meets,
+    a narrow sensor above all. Mean ratio to the shortest disk path per family, both in the
+    same run.
+    """
+    worlds = backslide_suite(HEADINGS_WORLDS, seed)
+    with ProcessPoolExecutor(HEADINGS_JOBS) as pool:
+        pairs = list(pool.map(_heading_ratios, [(seed, k) for k in range(len(worlds))]))
+    families = defaultdict(list)
+    for world, pair in zip(worlds, pairs):
+        families[kind_of(world.name)].append(pair)
+    print(f'{"family":>10} {"worlds":>6} {"own heading":>12} {"random":>8}')
+    for family, rows in list(families.items()) + [('all', pairs)]:
+        own, turned = np.array(rows).T
+        print(f'{family:>10} {len(rows):>6} {np.mean(own):>12.4f} {np.mean(turned):>8.4f}')
+    own, turned = np.array(pairs).T
+    print(f'first_attempt_bench --headings: seed={seed} worlds={len(pairs)} '
+          f'own_mean={np.mean(own):.4f} random_mean={np.mean(turned):.4f} '
+          f'failed={int((~np.isfinite(own)).sum() + (~np.isfinite(turned)).sum())}')
+    return 0
+
+
 def main() -> int:
     """Print the figures; return 0 when every run is within the target ratio."""
     lines = []
@@ -89,4 +142,7 @@ def main() -> int:
 
 
 if __name__ == '__main__':
+    if '--headings' in sys.argv[1:]:
+        after = sys.argv[sys.argv.index('--headings') + 1:]
+        sys.exit(headings_main(int(after[0]) if after else 0))
     sys.exit(main())
