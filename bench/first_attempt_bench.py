@@ -92,8 +92,7 @@ def turned_to_a_random_heading(world, seed: int, index: int):
 
 def _heading_ratios(args) -> tuple[float, float]:
     """Return a suite world's ratio from its own start heading and from a random one."""
-    seed, index = args
-    world = backslide_suite(HEADINGS_WORLDS, seed)[index]
+    world, seed, index = args
     return (ratio_of(world, None),
             ratio_of(turned_to_a_random_heading(world, seed, index), None))
 
@@ -110,7 +109,8 @@ def headings_main(seed: int) -> int:
     """
     worlds = backslide_suite(HEADINGS_WORLDS, seed)
     with ProcessPoolExecutor(HEADINGS_JOBS) as pool:
-        pairs = list(pool.map(_heading_ratios, [(seed, k) for k in range(len(worlds))]))
+        pairs = list(pool.map(_heading_ratios,
+                              [(world, seed, k) for k, world in enumerate(worlds)]))
     families = defaultdict(list)
     for world, pair in zip(worlds, pairs):
         families[kind_of(world.name)].append(pair)
