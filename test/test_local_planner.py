@@ -160,9 +160,9 @@ def test_segment_cost_checks_each_segment_as_line_is_reachable_does(seed):
     rng = np.random.default_rng(seed)
     walls = random_walls(rng, 4)
     pose = (0.0, 0.0, 0.0)
-    view = ScanView(pose, FULL_CIRCLE, ranges_among(walls, pose),
-                    clean_ranges(ranges_among(walls, pose), 0.0, SENSOR.range_m), 0.0, ROBOT,
-                    PlannerConfig())
+    ranges = ranges_among(walls, pose)
+    view = ScanView(pose, FULL_CIRCLE, ranges, clean_ranges(ranges, 0.0, SENSOR.range_m), 0.0,
+                    ROBOT, PlannerConfig())
     # Short segments across the edge of the reachable cells, where a sample more or less counts.
     problem = view.problem
     edge = problem.reachable & ~ndimage.binary_erosion(problem.reachable)

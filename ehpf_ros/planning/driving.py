@@ -199,8 +199,7 @@ class Driver:
                                     config.controller.lookahead_m)
         if bearing is None:
             return False
-        self.turn_to = bearing
-        step.command = turn_command(bearing, pose[2], config.controller.max_angular_radps)
+        self._turn_towards(step, bearing, pose)
         return True
 
     def _look_along_the_way_on(self, step: Step, pose, view: ScanView) -> bool:
@@ -216,10 +215,9 @@ class Driver:
         yaw = self.nav.explorer.way_on_yaw(view, self.nav.goal, self.tracker.segment)
         if yaw is None or facing(yaw, pose[2]):
             return False
-        self.turn_to = yaw
         self.tracker.drop()
         self.nav.set_state(PlannerState.PLANNING, 'q_p reached: turning to look along the way on')
-        step.command = turn_command(yaw, pose[2], self.nav.config.controller.max_angular_radps)
+        self._turn_towards(step, yaw, pose)
         return True
 
     def _look_before_the_first_plan(self, step: Step, pose, command_pose, view: ScanView) -> bool:
@@ -241,11 +239,15 @@ class Driver:
         if yaw is None or abs(wrap_angle(yaw - pose[2])) \
                 <= nav.robot.sensor.fov_rad / 2.0 - LOOK_INSET_RAD:
             return False
-        self.turn_to = yaw
         nav.set_state(PlannerState.PLANNING, 'turning to look along the way on before the '
                       'first plan')
-        step.command = turn_command(yaw, command_pose[2], nav.config.controller.max_angular_radps)
+        self._turn_towards(step, yaw, command_pose)
         return True
+
+    def _turn_towards(self, step: Step, yaw: float, pose):
+        """Begin a turn on the spot to ``yaw`` [rad]: :meth:`_turning` goes on with it."""
+        self.turn_to = yaw
+        step.command = turn_command(yaw, pose[2], self.nav.config.controller.max_angular_radps)
 
     def _plan(self, step: Step, stamp_s: float, pose, view: ScanView, why: str) -> bool:
         """Solve a local field for a new segment (the explorer's); False if the robot stands."""
