@@ -277,8 +277,8 @@ def test_the_cost_model_forbids_exactly_the_samples_within_the_hard_margin(seed)
     inside = sensed.grid.contains(cells)
     distance = sensed.distance_at(points)
     assert np.array_equal(feasible, inside & (distance > limit))
-    # Samples the cells' centres leave undecided (within half a diagonal of the limit) were
-    # tried, on both sides of it.
+    # Samples about the limit, where the cells' centres leave the answer undecided, were tried
+    # on both sides of it.
     undecided = np.abs(distance - limit) < sensed.grid.resolution * math.sqrt(0.5)
     assert np.count_nonzero(undecided & feasible) > 100
     assert np.count_nonzero(undecided & ~feasible) > 100
@@ -323,6 +323,63 @@ def test_routes_on_random_sensed_maps_never_cross_a_sensed_obstacle(seed):
             assert route.crosses_unknown_m == 0.0
             assert route.length_m <= path_length(wander) + 1e-9
             assert min_clearance(world, route.via_points) > 0.0
+
+
+@pytest.mark.parametrize('offset', np.arange(8) * 0.00625)  # [m] the gap against the cells
+def test_a_narrow_way_driven_at_little_more_than_the_hard_margin_evolves_into_a_route(offset):
+    """
+    A gap 2 (r + 0.07) m wide, driven through its middle: the route keeps to it, in both modes.
+
+    The clearance is measured to the returns, not to the centres of their cells, which lie up
+    to half a cell diagonal (3.5 cm) nearer: where the gap lies on the cells so, measured to
+    the centres its middle was within the hard margin (0.06 m) and no route was found.
+    """
+    x, clearance = 5.0 + offset, 0.07
+    gap = 2.0 * (RADIUS + clearance)
+    world = make_world([[0.0, 5.0, x - gap / 2 - 0.05, 5.0], [x + gap / 2 + 0.05, 5.0, 10.0, 5.0]],
+                       start=(x, 3.0, math.pi / 2), goal=(x, 7.0))
+    path = np.column_stack([np.full(41, x), np.linspace(3.0, 7.0, 41)])
+    assert min_clearance(world, path) == pytest.approx(clearance)
+    sensed = SensedMap.for_world(world)
+    scan_along(world, sensed, path)
+    for mode in (Mode.EXPLORE, Mode.CONSERVATIVE):
+        route = evolve_route([Attempt(path[::10], path)], sensed, path[0], path[-1], RADIUS,
+                             mode, 0, FAST)
+        assert route.length_m == pytest.approx(4.0, abs=1e-3), mode
+        assert route.hard_margin_m == 0.06, mode  # the hard margin: no narrow way needed
+        assert min_clearance(world, route.via_points) > clearance - 0.005, mode
+        assert route_is_safe(route.via_points, sensed, RADIUS, mode)
+
+
+def narrow_gap(clearance):
+    """Return a wall with a gap 2 (r + clearance) wide across a 10 m world, and a straight path."""
+    x, gap = 5.0, 2.0 * (RADIUS + clearance)
+    world = make_world([[0.0, 5.0, x - gap / 2 - 0.05, 5.0], [x + gap / 2 + 0.05, 5.0, 10.0, 5.0]],
+                       start=(x, 3.0, math.pi / 2), goal=(x, 7.0))
+    path = np.column_stack([np.full(41, x), np.linspace(3.0, 7.0, 41)])
+    sensed = SensedMap.for_world(world)
+    scan_along(world, sensed, path)
+    return world, path, sensed
+
+
+def test_a_way_driven_narrower_than_the_hard_margin_is_kept_down_to_the_check_margin():
+    """0.055 m driven (hard 0.06, check 0.05): a route that keeps it; 0.045 m driven: none."""
+    world, path, sensed = narrow_gap(0.055)
+    route = evolve_route([Attempt(path[::10], path)], sensed, path[0], path[-1], RADIUS,
+                         Mode.CONSERVATIVE, 0, FAST)
+    assert route.length_m == pytest.approx(4.0, abs=1e-3)
+    assert min_clearance(world, route.via_points) > 0.055 - 0.006
+    assert 0.05 <= route.hard_margin_m < 0.055  # what it drove, less the slack
+    assert route_is_safe(route.via_points, sensed, RADIUS, Mode.CONSERVATIVE, 0.05)
+    world, path, sensed = narrow_gap(0.045)
+    with pytest.raises(NoSafeRouteError, match='0 of 2 seed routes feasible at 0.060 m'):
+        evolve_route([Attempt(path[::10], path)], sensed, path[0], path[-1], RADIUS,
+                     Mode.CONSERVATIVE, 0, FAST)
+    # A user's check margin is the floor: at 0.03 m the 0.045 m way is kept.
+    route = evolve_route([Attempt(path[::10], path)], sensed, path[0], path[-1], RADIUS,
+                         Mode.CONSERVATIVE, 0, EvolutionSettings(generations=10,
+                                                                 check_margin_m=0.03))
+    assert min_clearance(world, route.via_points) > 0.045 - 0.006
 
 
 # --- the paper's world ---------------------------------------------------------------------

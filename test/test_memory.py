@@ -1,6 +1,7 @@
 """The optimiser's memory file: exact round trip, atomic writes, bad files moved aside."""
 
 import json
+from dataclasses import replace
 import os
 
 import numpy as np
@@ -55,6 +56,13 @@ def test_round_trip_is_exact_and_gives_the_same_evolved_route(tmp_path):
     data = json.loads(path.read_text())
     assert data['format'] == FORMAT_TAG and data['version'] == FORMAT_VERSION
     assert data['world'] == 'two_walls'
+    # The margin a narrow way held the route to comes back; a file without one had the default.
+    memory.last_route = replace(memory.last_route, hard_margin_m=0.0534)
+    assert load_memory(save_memory(memory, path), 'two_walls', 'explore').memory.last_route \
+        == memory.last_route
+    del data['last_route']['hard_margin_m']
+    path.write_text(json.dumps(data))
+    assert load_memory(path, 'two_walls', 'explore').memory.last_route.hard_margin_m == 0.06
 
 
 def test_save_is_atomic_and_leaves_no_temporary_file(tmp_path, monkeypatch):

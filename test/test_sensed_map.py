@@ -160,18 +160,48 @@ def test_obstacle_distance_blocked_and_passable_around_one_occupied_cell():
     assert sensed.passable(0.2, 0.1, allow_unknown=True)[10, 10]
 
 
-def test_distance_at_matches_the_grid_distance_at_cell_centres():
-    world = make_world([(4.0, 1.0, 4.0, 5.0)])
+def test_distance_at_measures_to_the_returns_and_blocked_cells_agree_with_it():
+    """The returns, not their cells' centres; the cells' transform within half a diagonal."""
+    world = make_world([(4.0, 1.0, 4.0, 5.0), (1.0, 4.5, 3.0, 4.5)])
     sensed = SensedMap.for_world(world, RESOLUTION)
     scan(world, sensed, (3.0, 3.0))
-    cells = np.array([[60, 60], [20, 70], [100, 30], [3, 3]])
-    centres = sensed.grid.centre_of(cells)
-    assert np.allclose(sensed.distance_at(centres),
-                       sensed.obstacle_distance()[cells[:, 0], cells[:, 1]])
-    # The wall face seen is x = 3.95 near y = 3; occupied cell centres lie within a cell of it.
+    returns = sensed.returns.points
+    (xmin, ymin), (rows, cols) = sensed.grid.origin, sensed.grid.shape
+    xmax, ymax = xmin + cols * RESOLUTION, ymin + rows * RESOLUTION
+    points = np.random.default_rng(0).uniform(xmin, xmax, size=(2000, 2))
+    edge = np.min([points[:, 0] - xmin, xmax - points[:, 0], points[:, 1] - ymin,
+                   ymax - points[:, 1]], axis=0)
+    nearest = np.min(np.linalg.norm(points[:, None] - returns[None], axis=-1), axis=1)
+    assert np.allclose(sensed.distance_at(points), np.minimum(edge, nearest))
+    # The wall face seen is x = 3.95 near y = 3: the returns lie on it, their cells' centres not.
     beside = sensed.grid.centre_of(np.array([[60, c] for c in range(62, 78)] + [[50, 70]]))
     face = point_segment_distance(beside, np.array([[3.95, 1.0, 3.95, 5.0]])).min(axis=1)
-    assert np.all(np.abs(sensed.distance_at(beside) - face) < RESOLUTION)
+    assert np.all(np.abs(sensed.distance_at(beside) - face) < 0.005)
+    centres = sensed.grid.centres().reshape(-1, 2)
+    exact = sensed.distance_at(centres).reshape(sensed.grid.shape)
+    apart = exact - sensed.obstacle_distance()
+    assert np.abs(apart).max() <= RESOLUTION * math.sqrt(0.5) + 1e-9
+    assert apart.max() > RESOLUTION / 4  # the centres do lie off the returns
+    for margin in (0.0, 0.06, 0.1, 0.1234):
+        assert np.array_equal(sensed.blocked(0.2, margin), exact <= 0.2 + margin)
+
+
+def test_a_return_added_to_an_occupied_cell_is_measured_at_once():
+    """The distances follow the returns kept, not only the occupied cells; bare cells' centres."""
+    sensed = SensedMap.covering((0.0, 0.0, 3.0, 3.0), RESOLUTION)
+    sensed.state[:] = CellState.FREE
+    sensed.state[30, 30] = CellState.OCCUPIED  # [1.5, 1.55] x [1.5, 1.55], centre 1.525
+    probe = np.array([[1.0, 1.525]])
+    assert sensed.distance_at(probe)[0] == pytest.approx(0.525)  # no return in it: its centre
+    far, near = np.array([1.545, 1.525]), np.array([1.505, 1.525])
+    sensed.returns.add(far[None])
+    occupied = sensed.occupied.copy()
+    assert sensed.distance_at(probe)[0] == pytest.approx(0.545)
+    sensed.returns.add(near[None])
+    assert np.array_equal(sensed.occupied, occupied)  # no cell changed
+    assert sensed.distance_at(probe)[0] == pytest.approx(0.505)
+    sensed.returns.remove(np.all(sensed.returns.points == near, axis=1))
+    assert sensed.distance_at(probe)[0] == pytest.approx(0.545)
 
 
 def test_near_occupied_is_the_distance_transform_below_a_threshold():

@@ -18,11 +18,13 @@ Margins beyond the robot radius:
   below the hard margin, so that two maps that differ by a scan do not refuse each other's
   routes at the hard limit.
 
-A route is measured from each of its sample points to the nearest occupied cell's centre; the
-return that marked that cell may lie up to half a cell diagonal (3.5 cm on the default 5 cm
-cells) nearer. A larger hard margin would keep routes further off what the scans showed, but
-it shuts the 0.65 m gaps a 0.2 m robot drives through in attempt 1 (two_walls): 0.06 m keeps
-them open, and the preferred margin keeps routes away from walls wherever there is room.
+A route is measured from each of its sample points to the nearest return the scans left in an
+occupied cell (:meth:`ehpf_ros.learning.sensed_map.SensedMap.distance_at`), as the local fields
+are, so that a narrow way the first attempt drives at the hard margin is one the optimiser can
+evolve a route through. A larger hard margin would keep routes further off what the scans
+showed, but it shuts the 0.65 m gaps a 0.2 m robot drives through in attempt 1 (two_walls):
+0.06 m keeps them open, and the preferred margin keeps routes away from walls wherever there is
+room.
 """
 
 from __future__ import annotations

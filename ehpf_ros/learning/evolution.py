@@ -20,12 +20,13 @@ Modes (:class:`Mode`):
   It is seeded as well with the cheapest path on the cost grid (free 1 per metre, unknown
   1 + unknown_cost_per_m, blocked impassable; Dijkstra on the 8-connected grid), string-pulled.
 
-Every route is planned on the sensed map inflated by robot radius + ``hard_margin_m`` (hard)
-and priced extra within radius + ``margin_m`` (soft, so that only a gap too narrow for that is
-passed closer); it never crosses a sensed obstacle: :func:`route_is_safe` is checked on each
-route returned, and when no route passes, :class:`NoSafeRouteError` is raised. Points are
-(x, y) [m] in the world frame; routes are (M, 2) arrays of via points from start to goal, both
-included.
+Every route is planned on the sensed map inflated by robot radius + ``hard_margin_m`` (hard;
+where the only way the robot has driven to the goal is narrower, by the clearance it kept,
+down to ``check_margin_m``) and priced extra within radius + ``margin_m`` (soft, so that only a gap
+too narrow for that is passed closer); it never crosses a sensed obstacle: :func:`route_is_safe`
+at ``check_margin_m`` is checked on each route returned, and when no route passes,
+:class:`NoSafeRouteError` is raised. Points are (x, y) [m] in the world frame; routes are
+(M, 2) arrays of via points from start to goal, both included.
 """
 
 from __future__ import annotations
@@ -38,14 +39,17 @@ from typing import Sequence
 import numpy as np
 from deap import base, creator, tools
 
+from ehpf_ros.learning.clearance import HARD_MARGIN_M
 from ehpf_ros.learning.genetic import mutate_gaussian, select_tournament
 from ehpf_ros.learning.routes import (EvolutionSettings, grid_route, INFEASIBLE_COST,
-                                      INFEASIBLE_COST_PER_M, Mode, remove_loops, resample,
-                                      route_is_safe, RouteCostModel, shortcut, smooth_corners)
+                                      INFEASIBLE_COST_PER_M, least_clearance, Mode,
+                                      remove_loops, resample, route_is_safe, RouteCostModel,
+                                      shortcut, smooth_corners)
 from ehpf_ros.learning.sensed_map import SensedMap
 from ehpf_ros.world.model import path_length
 
 LENGTH_CAP_SLACK_M = 1e-9  # [m] float slack on CONSERVATIVE's "never longer" constraint
+NARROW_SLACK_M = 0.005  # [m] a route through a narrow way keeps the driven clearance less this
 
 
 class NoSafeRouteError(RuntimeError):
@@ -79,12 +83,16 @@ class EvolvedRoute:
     length_m: float  # [m]
     cost: float  # the GA's cost (module docstring), in metres of equivalent length
     crosses_unknown_m: float  # [m] of the route over cells no scan has seen
+    # [m] the clearance beyond the radius it was held to: the hard margin, or less through a
+    # narrow way the robot drove (:func:`evolve_route`)
+    hard_margin_m: float = HARD_MARGIN_M
 
     def __eq__(self, other: object) -> bool:
         """Return whether both routes have the same points and figures."""
         if not isinstance(other, EvolvedRoute):
             return NotImplemented
         return (np.array_equal(self.via_points, other.via_points)
+                and self.hard_margin_m == other.hard_margin_m
                 and self.length_m == other.length_m and self.cost == other.cost
                 and self.crosses_unknown_m == other.crosses_unknown_m)
 
@@ -231,7 +239,8 @@ def _seed_routes(attempts: Sequence[Attempt], model: RouteCostModel, start: np.n
 def _as_route(route: np.ndarray, model: RouteCostModel) -> EvolvedRoute:
     figures = model.figures(route)
     return EvolvedRoute(via_points=np.array(route, dtype=float), length_m=figures['length_m'],
-                        cost=figures['cost'], crosses_unknown_m=figures['unknown_m'])
+                        cost=figures['cost'], crosses_unknown_m=figures['unknown_m'],
+                        hard_margin_m=model.hard_margin_m)
 
 
 def evolve_route(attempts: Sequence[Attempt], sensed_map: SensedMap, start, goal,
@@ -269,7 +278,15 @@ def evolve_route(attempts: Sequence[Attempt], sensed_map: SensedMap, start, goal
 
 
 def _evolve_new_route(attempts, sensed_map, start, goal, robot_radius_m, mode, seed, settings):
-    """Evolve a route from the attempts alone (:func:`evolve_route` without ``previous``)."""
+    """
+    Evolve a route from the attempts alone (:func:`evolve_route` without ``previous``).
+
+    Where no seed route keeps the hard margin but the robot has reached the goal through a way
+    narrower than that, the route is evolved again with the hard margin lowered to the least
+    clearance of the best driven path (:func:`driven_clearance`, less ``NARROW_SLACK_M``), down
+    to the check margin: the robot has shown the way passable. The lower margin holds along
+    the whole route, where the preferred margin's price still keeps it off the walls.
+    """
     mode = Mode.parse(mode)
     start = np.asarray(start, dtype=float).reshape(2)
     goal = np.asarray(goal, dtype=float).reshape(2)
@@ -277,11 +294,21 @@ def _evolve_new_route(attempts, sensed_map, start, goal, robot_radius_m, mode, s
     finished = [a for a in attempts if a.reached_goal and len(a.driven_path)]
     if mode is Mode.CONSERVATIVE and finished:
         length_cap = path_length(np.vstack([start, finished[-1].driven_path, goal]))
-    model = RouteCostModel(sensed_map, robot_radius_m, settings.hard_margin_m, mode, settings,
-                           endpoints=(start, goal), margin_m=settings.margin_m)
-    seeds = _seed_routes(attempts, model, start, goal, settings)
-    feasible = [s for s in seeds if model.figures(s)['forbidden_m'] == 0.0]
-    if feasible:
+
+    def margins():
+        yield settings.hard_margin_m
+        narrow = driven_clearance(finished, sensed_map, robot_radius_m) - NARROW_SLACK_M
+        if min(settings.check_margin_m, settings.hard_margin_m) <= narrow \
+                < settings.hard_margin_m:
+            yield narrow
+
+    for hard in margins():
+        model = RouteCostModel(sensed_map, robot_radius_m, hard, mode, settings,
+                               endpoints=(start, goal), margin_m=settings.margin_m)
+        seeds = _seed_routes(attempts, model, start, goal, settings)
+        feasible = [s for s in seeds if model.figures(s)['forbidden_m'] == 0.0]
+        if not feasible:
+            continue
         shortest_seed = min(path_length(s) for s in feasible)
         # Keep CONSERVATIVE's cap when a seed meets it; otherwise the GA would only chase it.
         cap = length_cap if shortest_seed <= length_cap + LENGTH_CAP_SLACK_M else math.inf
@@ -292,10 +319,18 @@ def _evolve_new_route(attempts, sensed_map, start, goal, robot_radius_m, mode, s
         for route in [_route_of(genome, start, goal)] + sorted(
                 feasible, key=lambda s: model.figures(s)['cost']):
             if (model.figures(route)['forbidden_m'] == 0.0
-                    and route_is_safe(route, sensed_map, robot_radius_m, mode)):
+                    and route_is_safe(route, sensed_map, robot_radius_m, mode,
+                                      settings.check_margin_m)):
                 return _as_route(route, model)
     raise NoSafeRouteError(
         f'no route from ({start[0]:.2f}, {start[1]:.2f}) to ({goal[0]:.2f}, {goal[1]:.2f}) '
         f'keeps the robot (radius {robot_radius_m} m) clear of the sensed obstacles in '
         f'{mode.value} mode: {len(feasible)} of {len(seeds)} seed routes feasible at '
-        f'{settings.hard_margin_m} m clearance')
+        f'{hard:.3f} m clearance')
+
+
+def driven_clearance(attempts: Sequence[Attempt], sensed_map: SensedMap,
+                     robot_radius_m: float) -> float:
+    """Return the most :func:`least_clearance` [m] among the driven paths; -inf without one."""
+    return max((least_clearance(a.driven_path, sensed_map, robot_radius_m) for a in attempts
+                if len(a.driven_path) > 1), default=-math.inf)

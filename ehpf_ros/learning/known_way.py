@@ -74,17 +74,29 @@ class ProvenPaths:
         return bool(self.paths)
 
 
+def tracking_allowance_m(sensed: SensedMap) -> float:
+    """
+    Return what the planner's own routes keep beyond the hard margin [m]: half a cell diagonal.
+
+    Distances on the map are measured to the returns; this much more keeps the robot off the
+    walls while pure pursuit cuts a corner of a route planned at the hard margin (without it,
+    known ways string-pulled round the ends of a zig-zag corridor were driven at 2 cm, and the
+    robot backed away from them and explored on).
+    """
+    return sensed.grid.resolution * math.sqrt(0.5)
+
+
 def route_model(sensed: SensedMap, clearance: Clearance, mode: Mode, start_xy,
                 goal_xy) -> RouteCostModel:
     """
     Return the cost model every route the planner plans itself is planned on.
 
-    It keeps half a cell diagonal beyond the hard margin: an obstacle on the map is its cell's
-    centre, and the return that marked it may lie that much nearer, while the planner drives
-    what it plans at once, unchecked by anyone else. (The optimiser's routes are checked at the
-    check margin only, so that they are not refused.)
+    It keeps :func:`tracking_allowance_m` beyond the hard margin: the planner drives what it
+    plans at once, unchecked by anyone else, and pure pursuit cuts the corners of what it
+    follows. (The optimiser's routes are checked at the check margin only, so that they are
+    not refused.)
     """
-    hard = clearance.hard_margin_m + sensed.grid.resolution * math.sqrt(0.5)
+    hard = clearance.hard_margin_m + tracking_allowance_m(sensed)
     settings = EvolutionSettings(margin_m=max(clearance.route_margin_m, hard),
                                  hard_margin_m=hard)
     return RouteCostModel(sensed, clearance.radius_m, hard, Mode.parse(mode),

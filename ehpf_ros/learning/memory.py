@@ -31,6 +31,7 @@ from typing import Any, NamedTuple
 
 import numpy as np
 
+from ehpf_ros.learning.clearance import HARD_MARGIN_M
 from ehpf_ros.learning.evolution import Attempt, EvolvedRoute
 from ehpf_ros.learning.routes import Mode
 from ehpf_ros.learning.sensed_map import SensedMap
@@ -104,14 +105,19 @@ def _attempt_from_dict(data: dict[str, Any], name: str) -> Attempt:
 def _route_to_dict(route: EvolvedRoute) -> dict[str, Any]:
     return {'via_points': np.asarray(route.via_points, float).tolist(),
             'length_m': float(route.length_m), 'cost': float(route.cost),
-            'crosses_unknown_m': float(route.crosses_unknown_m)}
+            'crosses_unknown_m': float(route.crosses_unknown_m),
+            'hard_margin_m': float(route.hard_margin_m)}
 
 
 def _route_from_dict(data: dict[str, Any]) -> EvolvedRoute:
     figures = [float(data[k]) for k in ('length_m', 'cost', 'crosses_unknown_m')]
     if not all(math.isfinite(v) for v in figures):
         raise MemoryFileError("'last_route' holds non-finite figures")
-    return EvolvedRoute(_points(data['via_points'], 'last_route.via_points'), *figures)
+    # A route written before its margin was kept was held to the default hard margin.
+    margin = float(data.get('hard_margin_m', HARD_MARGIN_M))
+    if not math.isfinite(margin):
+        raise MemoryFileError("'last_route.hard_margin_m' is not finite")
+    return EvolvedRoute(_points(data['via_points'], 'last_route.via_points'), *figures, margin)
 
 
 def memory_to_dict(memory: Memory) -> dict[str, Any]:

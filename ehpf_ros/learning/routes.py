@@ -15,6 +15,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 from enum import Enum
+from functools import cached_property
 from typing import Protocol, Sequence
 
 import numpy as np
@@ -22,14 +23,13 @@ from scipy.sparse import csr_matrix
 from scipy.sparse.csgraph import dijkstra
 
 from ehpf_ros.learning.clearance import CHECK_MARGIN_M, HARD_MARGIN_M, ROUTE_MARGIN_M
-from ehpf_ros.learning.sensed_map import SensedMap
+from ehpf_ros.learning.sensed_map import ROUNDING_M, SensedMap
 from ehpf_ros.world.grid import EIGHT_CONNECTED, grid_moves
 
 INFEASIBLE_COST = 1.0e3  # added to the cost of a route that crosses a forbidden cell
 INFEASIBLE_COST_PER_M = 1.0e2  # [1/m] and this per metre of it, so the GA can climb out
 MIN_CLEARANCE_M = CHECK_MARGIN_M  # [m] robot edge to sensed obstacle every route keeps
 ENDPOINT_ESCAPE_M = 0.15  # [m] around start and goal only contact is forbidden (to leave a wall)
-ROUNDING_M = 1e-9  # [m] beyond the floating-point error of a distance on the map
 CUMULATIVE_SLACK = 1e-9  # relative slack when a shortcut is compared with the path it replaces
 
 
@@ -76,6 +76,9 @@ class EvolutionSettings:
     max_via_points: int = 40  # interior via points an individual may hold
     margin_m: float = ROUTE_MARGIN_M  # [m] preferred clearance beyond the robot radius (soft)
     hard_margin_m: float = HARD_MARGIN_M  # [m] clearance beyond the radius no route goes below
+    # [m] every route returned passes route_is_safe at it; where the only way the robot drove
+    # is narrower than the hard margin, a route keeps what it drove, and never less than this.
+    check_margin_m: float = CHECK_MARGIN_M
     near_cost_per_m: float = 1.0  # extra cost per metre closer than radius + margin_m
     safety_weight_m2: float = 0.01  # [m^2] weight of eq. 6's 1 / |r - r_obst| per via point
     unknown_cost_per_m: float = 0.5  # EXPLORE: extra cost per metre of unknown space crossed
@@ -196,21 +199,20 @@ class RouteCostModel:
         self.map = sensed_map
         self.mode = mode
         self.settings = settings
+        self.hard_margin_m = hard_margin_m
         self.grid = sensed_map.grid
         self.step = sensed_map.grid.resolution / 2.0
         unknown = sensed_map.unknown
-        forbidden = sensed_map.blocked(robot_radius_m, hard_margin_m)
+        self._radius_m = robot_radius_m
         # The distance a sample must keep from the nearest obstacle [m], by the sample's cell.
         self._limit = np.full(self.grid.shape, robot_radius_m + hard_margin_m)
+        self._escape = np.zeros(self.grid.shape, dtype=bool)  # cells near an endpoint
         if endpoints:
-            contact = sensed_map.blocked(robot_radius_m, 0.0)
             centres = self.grid.centres()
-            escape = ENDPOINT_ESCAPE_M
             for point in endpoints:
                 point = np.asarray(point, dtype=float).reshape(2)
-                close = np.linalg.norm(centres - point, axis=-1) <= escape
-                forbidden = np.where(close, contact, forbidden)
-                self._limit[close] = robot_radius_m
+                self._escape |= np.linalg.norm(centres - point, axis=-1) <= ENDPOINT_ESCAPE_M
+            self._limit[self._escape] = robot_radius_m
         self._unknown_forbidden = np.zeros_like(unknown)
         if mode is Mode.CONSERVATIVE:
             allowed_unknown = np.zeros_like(unknown)
@@ -219,36 +221,52 @@ class RouteCostModel:
                 if self.grid.contains(cell):
                     allowed_unknown[cell[0], cell[1]] = True
             self._unknown_forbidden = unknown & ~allowed_unknown
-            forbidden = forbidden | self._unknown_forbidden
         near = sensed_map.blocked(robot_radius_m, hard_margin_m if margin_m is None
                                   else max(margin_m, hard_margin_m))
         self.unknown_price = settings.unknown_cost_per_m if mode is Mode.EXPLORE else 0.0
-        self.forbidden = forbidden
         self.unknown = unknown
         self.price = 1.0 + self.unknown_price * unknown + settings.near_cost_per_m * near
         self._distance = sensed_map.distance_function()
         self._centre_distance = sensed_map.obstacle_distance()
-        # Half a cell's diagonal [m], widened by far more than the rounding of the distances.
-        self._half_diagonal = self.grid.resolution * math.sqrt(0.5) + ROUNDING_M
+        # A cell's diagonal [m], widened by far more than the rounding of the distances.
+        self._diagonal = self.grid.resolution * math.sqrt(2.0) + ROUNDING_M
+
+    @cached_property
+    def forbidden(self) -> np.ndarray:
+        """
+        Return the bool (rows, cols) cells a cell path may not cross (:func:`grid_route`).
+
+        Blocked within the hard margin, near an endpoint only on contact, unknown ones too in
+        CONSERVATIVE mode. Built on first use: the samples of segments are judged by
+        :meth:`_lookup` without it, and measuring the cells about the limit costs what the rest
+        of the model does.
+        """
+        forbidden = self.map.blocked(self._radius_m, self.hard_margin_m)
+        if self._escape.any():
+            forbidden = np.where(self._escape, self.map.blocked(self._radius_m, 0.0), forbidden)
+        return forbidden | self._unknown_forbidden
 
     def _lookup(self, points: np.ndarray):
         """
         Return (forbidden, unknown, price) per sample point; outside is forbidden.
 
-        Nearness to obstacles is measured from the sample itself, not from its cell's centre
-        (which may lie half a cell diagonal away): a route then keeps the hard margin less only
-        the rounding of the obstacles' cells, never twice that.
+        Nearness to obstacles is measured from the sample itself to the returns
+        (:meth:`~ehpf_ros.learning.sensed_map.SensedMap.distance_at`), not from its cell's
+        centre nor to the occupied cells' centres: a route keeps the hard margin from what the
+        scans showed, as the local fields of the first attempt do.
         """
         cells = self.grid.cell_of(points)
         inside = self.grid.contains(cells)
         rows = np.where(inside, cells[:, 0], 0)
         cols = np.where(inside, cells[:, 1], 0)
-        # The distance to the nearest obstacle changes by at most the way from the cell's centre
-        # (half its diagonal): only samples that bound leaves undecided are measured.
+        # The centre's distance to the occupied cells' centres differs from the sample's to the
+        # returns by at most the way to the cell's centre and the way from a return to its
+        # cell's centre (half a diagonal each): only samples that bound leaves undecided are
+        # measured.
         limit = self._limit[rows, cols]
         centre = self._centre_distance[rows, cols]
-        close = centre + self._half_diagonal < limit
-        unsure = ~close & (centre - self._half_diagonal <= limit)
+        close = centre + self._diagonal < limit
+        unsure = ~close & (centre - self._diagonal <= limit)
         close[unsure] = self._distance(points[unsure]) <= limit[unsure]
         return (close | self._unknown_forbidden[rows, cols] | ~inside,
                 self.unknown[rows, cols] & inside, self.price[rows, cols])
@@ -416,8 +434,9 @@ def route_is_safe(route: np.ndarray, sensed_map: SensedMap, robot_radius: float,
     """
     Return whether a route keeps the robot clear of every sensed obstacle.
 
-    Every sample along the route (at most half a cell apart) must lie in a cell farther than
-    ``robot_radius + clearance_m`` from every occupied cell and from the grid's edge, and in
+    Every sample along the route (at most half a cell apart) must lie farther than
+    ``robot_radius + clearance_m`` from every sensed return (:meth:`SensedMap.distance_at`) and
+    from the grid's edge, and in
     CONSERVATIVE mode in a sensed free cell (the cells of the first and last point excepted
     when unknown: the robot stands there). Also false for fewer than two points or non-finite
     ones.
@@ -431,6 +450,25 @@ def route_is_safe(route: np.ndarray, sensed_map: SensedMap, robot_radius: float,
                            EvolutionSettings(near_cost_per_m=0.0),
                            endpoints=(route[0], route[-1]))
     return bool(model.figures(route)['forbidden_m'] == 0.0)
+
+
+def least_clearance(path: np.ndarray, sensed_map: SensedMap, robot_radius_m: float) -> float:
+    """
+    Return the least clearance [m] beyond the radius along a path, to the sensed obstacles.
+
+    Measured as the cost model does (:meth:`SensedMap.distance_at`, every half cell), but not
+    within ``ENDPOINT_ESCAPE_M`` of either end, where only contact is forbidden; inf where
+    nothing is left.
+    """
+    path = np.asarray(path, dtype=float).reshape(-1, 2)
+    if len(path) < 2:
+        return math.inf
+    points = resample(path, sensed_map.grid.resolution / 2.0)
+    ends = path[[0, -1]]
+    away = np.linalg.norm(points[:, None] - ends[None], axis=-1).min(axis=1) > ENDPOINT_ESCAPE_M
+    if not away.any():
+        return math.inf
+    return float(sensed_map.distance_at(points[away]).min()) - robot_radius_m
 
 
 # --- the genetic algorithm --------------------------------------------------------------------

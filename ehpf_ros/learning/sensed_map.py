@@ -17,12 +17,13 @@ the surface there, and a beam that hit the surface stops at it, so neither frees
 that stands (and a static world maps as it did when evidence only ever raised a cell). Merging two
 maps takes each cell from the one that saw it last.
 
-The configuration space of the disk robot comes from the distance [m] of every cell centre to
-the nearest occupied cell centre, or to the edge of the grid (the world's outer walls lie on
-its border, so the edge counts as an obstacle surface even before it has been seen). A cell is
-*blocked* when that distance is at most robot radius + margin. An occupied cell stands for a
-return somewhere inside it, so distances carry up to half a cell diagonal of discretisation
-error; choose the margin with that in mind.
+The configuration space of the disk robot comes from the distance [m] to the nearest obstacle:
+a return kept in an occupied cell (the centre of an occupied cell that holds none, as in a map
+set cell by cell), or the edge of the grid (the world's outer walls lie on its border, so the
+edge counts as an obstacle surface even before it has been seen). A cell is *blocked* when that
+distance from its centre is at most robot radius + margin. :meth:`SensedMap.obstacle_distance`
+measures cell centre to occupied cell centre (a distance transform), within half a cell diagonal
+of the distance to the returns; it decides most cells, and the rest are measured.
 
 Beside the cells the map keeps the returns themselves (:class:`Returns`, one per
 :data:`RETURN_RESOLUTION_M` cell, to the millimetre): the planner's look at the known geometry
@@ -48,6 +49,7 @@ from ehpf_ros.world.grid import DEFAULT_RESOLUTION, Grid
 from ehpf_ros.world.model import World
 from ehpf_ros.world.scan import clean_ranges, sweep
 
+ROUNDING_M = 1e-9  # [m] beyond the floating-point error of a distance on the map
 STATE_ENCODING = 'zlib+base64/uint8'  # how :meth:`SensedMap.to_dict` stores the state array
 RETURN_RESOLUTION_M = 0.025  # [m] returns closer than this are kept once (:class:`Returns`)
 # A kept return is contradicted (:func:`contradicted`) by a later beam that crosses the surface
@@ -89,6 +91,7 @@ class Returns:
         self._index: dict[int, int] = {}  # cell key -> row of the return kept in it
         self._rows = np.zeros((0, 6))  # x, y, then both ends' x, y [m]; grows by doubling
         self._count = 0
+        self.revision = 0  # counts the changes to the points kept
 
     def add(self, hits, ends=None) -> np.ndarray:
         """
@@ -125,6 +128,7 @@ class Returns:
                 self._rows = grown
             self._rows[self._count:self._count + len(new)] = np.hstack([hits[new], ends[new]])
             self._count += len(new)
+            self.revision += 1
         return hits[new]
 
     def kept(self, points) -> np.ndarray:
@@ -149,6 +153,7 @@ class Returns:
         kept = self.rows[~drop].copy()
         self._rows, self._count = kept, len(kept)
         self._index = {key: row for row, key in enumerate(self._keys(kept[:, :2]).tolist())}
+        self.revision += 1
         return int(np.count_nonzero(drop))
 
     @property
@@ -295,6 +300,8 @@ class SensedMap:
         self._cached_occupied: np.ndarray | None = None
         self._distance_cache: np.ndarray | None = None
         self._tree_cache: cKDTree | None = None
+        self._obstacle_tree_cache: cKDTree | None = None
+        self._obstacle_tree_revision = -1  # the returns' revision the obstacle tree holds
 
     @classmethod
     def covering(cls, bounds: tuple[float, float, float, float],
@@ -408,6 +415,7 @@ class SensedMap:
             self._cached_occupied = occupied
             self._distance_cache = None
             self._tree_cache = None
+            self._obstacle_tree_cache = None
 
     # --- masks ------------------------------------------------------------------------------
 
@@ -427,7 +435,12 @@ class SensedMap:
         return self.state == CellState.OCCUPIED
 
     def obstacle_distance(self) -> np.ndarray:
-        """Return the (rows, cols) distance [m] of every cell centre to the nearest obstacle."""
+        """
+        Return the (rows, cols) distance [m] of every cell centre to the nearest obstacle cell.
+
+        Measured to the occupied cells' centres and the grid's edge: within half a cell
+        diagonal of :meth:`distance_at` at the centre, which measures to the returns.
+        """
         self._check_cache()
         if self._distance_cache is None:
             res = self.grid.resolution
@@ -473,6 +486,29 @@ class SensedMap:
             self._tree_cache = cKDTree(self.grid.centre_of(np.argwhere(self._cached_occupied)))
         return self._tree_cache
 
+    def _obstacle_tree(self) -> cKDTree | None:
+        """
+        Return a k-d tree of the obstacles, None while there is none.
+
+        The obstacles are the returns kept in occupied cells, and the centre of each occupied
+        cell that holds none (a map restored without its returns, or one set cell by cell).
+        """
+        self._check_cache()
+        if self._obstacle_tree_revision != self.returns.revision:
+            self._obstacle_tree_cache = None
+        if self._obstacle_tree_cache is None and self._cached_occupied.any():
+            self._obstacle_tree_revision = self.returns.revision
+            points = self.returns.points
+            cells = self.grid.cell_of(points)
+            inside = self.grid.contains(cells)
+            holding = np.zeros(self.grid.shape, dtype=bool)
+            holding[cells[inside, 0], cells[inside, 1]] = True
+            kept = np.zeros(len(points), dtype=bool)
+            kept[inside] = self._cached_occupied[cells[inside, 0], cells[inside, 1]]
+            bare = self.grid.centre_of(np.argwhere(self._cached_occupied & ~holding))
+            self._obstacle_tree_cache = cKDTree(np.vstack([points[kept], bare]))
+        return self._obstacle_tree_cache
+
     def occupied_distance_at(self, points: np.ndarray) -> np.ndarray:
         """Return the distance [m] of each (x, y) point to the nearest occupied cell's centre."""
         p = np.asarray(points, dtype=float).reshape(-1, 2)
@@ -483,10 +519,11 @@ class SensedMap:
         """
         Return :meth:`distance_at` frozen on the current obstacles, for many calls in a row.
 
-        The function measures from the occupied cell centres (a k-d tree) and from the grid's
-        edge, and does not notice later changes to the map.
+        The function measures from the returns in occupied cells (and the centres of occupied
+        cells that hold none; a k-d tree) and from the grid's edge, and does not notice later
+        changes to the map.
         """
-        tree = self._occupied_tree()
+        tree = self._obstacle_tree()
         xmin, ymin = self.grid.origin
         rows, cols = self.grid.shape
         xmax = xmin + cols * self.grid.resolution
@@ -501,8 +538,22 @@ class SensedMap:
         return distance
 
     def blocked(self, robot_radius: float, margin: float) -> np.ndarray:
-        """Return the cells within ``robot_radius + margin`` [m] of an obstacle (or the edge)."""
-        return self.obstacle_distance() <= robot_radius + margin
+        """
+        Return the cells whose centre lies within ``robot_radius + margin`` [m] of an obstacle.
+
+        Measured as :meth:`distance_at` does (the grid's edge included); :meth:`obstacle_distance`
+        decides all cells but those within half a cell diagonal of the limit, which are measured.
+        """
+        limit = robot_radius + margin
+        centre = self.obstacle_distance()
+        slack = self.grid.resolution * math.sqrt(0.5) + ROUNDING_M
+        blocked = centre + slack <= limit
+        unsure = ~blocked & (centre - slack <= limit)
+        cells = np.argwhere(unsure)
+        if len(cells):
+            blocked[cells[:, 0], cells[:, 1]] = (
+                self.distance_function()(self.grid.centre_of(cells)) <= limit)
+        return blocked
 
     def passable(self, robot_radius: float, margin: float, allow_unknown: bool) -> np.ndarray:
         """Return the cells a route may cross: not blocked, and FREE unless unknown is allowed."""

@@ -274,6 +274,12 @@ class Optimiser(Node):
             return
         self.memory.last_route = route
         self.routes.publish_route(route.via_points, stamp_ns)
+        if route.hard_margin_m < self.settings.hard_margin_m:
+            self.get_logger().warn(
+                f'attempt {status.attempt}: the route keeps only {route.hard_margin_m:.3f} m '
+                f'beyond the robot radius, less than hard_margin_m '
+                f'({self.settings.hard_margin_m} m): the way the robot drove to the goal is no '
+                'wider there')
         self.get_logger().info(
             f'attempt {status.attempt} ({status.state.value}): evolved a route of '
             f'{route.length_m:.2f} m, {len(route.via_points)} via points, '

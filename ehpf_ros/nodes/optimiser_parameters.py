@@ -50,7 +50,9 @@ SETTINGS = {
                              'route goes below [m] (the planner\'s hard_margin_m)', 0.0, 2.0),
     'check_margin_m': Setting(CHECK_MARGIN_M, 'clearance beyond the robot radius every '
                               'published route is checked against on the sensed map, as the '
-                              'planner checks it (at most hard_margin_m) [m]', 0.0, 2.0),
+                              'planner checks it, and the least a route keeps through a way '
+                              'the robot drove narrower than hard_margin_m (at most '
+                              'hard_margin_m) [m]', 0.0, 2.0),
     'unknown_cost_per_m': Setting(_DEFAULTS.unknown_cost_per_m, 'explore: extra cost per metre '
                                   'of unknown space crossed [m of length per m]', 0.0, 1000.0),
     'safety_weight_m2': Setting(_DEFAULTS.safety_weight_m2, "weight of eq. 6's 1 / |r - "
@@ -85,6 +87,6 @@ def evolution_settings(value: dict) -> EvolutionSettings:
         mutation_rate_per_bit=value['ga_mutation'],
         mutation_sigma_m=value['ga_mutation_sigma_m'],
         max_via_points=value['ga_max_via_points'], margin_m=value['margin_m'],
-        hard_margin_m=value['hard_margin_m'],
+        hard_margin_m=value['hard_margin_m'], check_margin_m=value['check_margin_m'],
         unknown_cost_per_m=value['unknown_cost_per_m'],
         safety_weight_m2=value['safety_weight_m2'], attempts_used=value['attempts_used'])
