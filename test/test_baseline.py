@@ -119,7 +119,8 @@ def boxed_goal(gap_m=None) -> World:
                  goal=(3.0, 3.0), sensor=load_world('two_walls').sensor, rooms=())
 
 
-@pytest.mark.parametrize('gap_m', [None, 0.3])  # closed; a gap narrower than the 0.4 m disk
+# Closed; a gap narrower than the 0.4 m disk; one the disk fits, narrower than 2 (r + hard margin).
+@pytest.mark.parametrize('gap_m', [None, 0.3, 0.5])
 def test_an_enclosed_goal_ends_unreachable_and_the_robot_stops(gap_m):
     """Round the box until every side is seen, then UNREACHABLE with a zero twist."""
     world = boxed_goal(gap_m)
@@ -135,11 +136,12 @@ def test_an_enclosed_goal_ends_unreachable_and_the_robot_stops(gap_m):
     assert later.command == (0.0, 0.0) and planner.state is PlannerState.UNREACHABLE
 
 
-def test_a_gap_the_disk_fits_but_the_margin_does_not_is_driven_through():
-    """A 0.5 m gap: wider than the disk, narrower than 2 (r + hard margin): no margin, goal."""
-    gap_m = 0.5
+def test_a_gap_the_hard_margin_fits_but_the_tracking_allowance_does_not_is_driven_through():
+    """A 0.58 m gap: 2 (r + hard margin) fits, not with the allowance: at the hard margin, goal."""
+    gap_m = 0.58
     radius = boxed_goal().robot_radius_m
-    assert 2 * radius < gap_m < 2 * (radius + HARD_MARGIN_M + RESOLUTION_M * math.sqrt(0.5))
+    assert 2 * (radius + HARD_MARGIN_M) < gap_m \
+        < 2 * (radius + HARD_MARGIN_M + RESOLUTION_M * math.sqrt(0.5))
     world = boxed_goal(gap_m)
     planner, physics, _ = drive(world, max_s=100.0)
     assert planner.state is PlannerState.GOAL_REACHED and physics.contacts == 0

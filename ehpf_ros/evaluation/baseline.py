@@ -13,14 +13,16 @@ navigator uses, so that a comparison measures the planning and nothing else:
   attempt;
 - the path is the cheapest 8-connected cell path (:func:`ehpf_ros.learning.routes.grid_route`,
   Dijkstra) priced by the clearance model every route the navigator plans itself is planned
-  on (:func:`ehpf_ros.learning.known_way.route_model`: cells nearer than the robot radius plus the
-  hard margin of :mod:`ehpf_ros.learning.clearance` and half a cell diagonal forbidden, cells
-  within the preferred route margin priced extra), except that an unknown cell costs what a free
-  one does; the cell path is then pulled straight along lines of sight
+  on (:func:`ehpf_ros.learning.known_way.route_model`: cells nearer to a return than the robot
+  radius plus the hard margin of :mod:`ehpf_ros.learning.clearance` and half a cell diagonal for
+  the tracking forbidden, cells within the preferred route margin priced extra), except that an
+  unknown cell costs what a free one does; the cell path is then pulled straight along lines of
+  sight
   (:func:`ehpf_ros.learning.routes.shortcut`);
-- where the hard margin closes every way (a gap wider than the disk but narrower than the
-  margins on both sides allow), the path is planned without it, keeping only the map's
-  rounding beyond the radius, and planned again on every scan until the margin is back;
+- where the tracking allowance closes every way (a gap wider than the hard margin on both
+  sides allows, but narrower than with the allowance), the path is planned at the hard margin
+  alone, the narrowest EHPF's narrow ways take too, so that both keep the same clearance floor,
+  and planned again on every scan until the allowance is back;
 - it is tracked by the navigator's pure pursuit with the look-ahead it uses along routes,
   turning on the spot first where a new path starts far off the heading, as the navigator
   does.
@@ -46,6 +48,7 @@ from dataclasses import dataclass, field as dataclass_field, replace
 import numpy as np
 
 from ehpf_ros.learning.clearance import CHECK_MARGIN_M, Clearance, HARD_MARGIN_M, ROUTE_MARGIN_M
+from ehpf_ros.learning.known_way import tracking_allowance_m
 from ehpf_ros.learning.routes import EvolutionSettings, grid_route, Mode, RouteCostModel, shortcut
 from ehpf_ros.learning.sensed_map import SensedMap
 from ehpf_ros.planning.control import ControllerConfig, lookahead_point, track
@@ -60,7 +63,6 @@ from ehpf_ros.world.model import path_length, wrap_angle
 from ehpf_ros.world.scan import check_scan, clean_ranges, hit_points, ScanError
 
 PRICE_SLACK = 1e-9  # relative rise of the remaining path's price that is only float rounding
-TIGHT_MARGIN_M = 0.0  # [m] beyond the radius, where the hard margin closes every way
 
 
 def route_controller() -> ControllerConfig:
@@ -81,16 +83,16 @@ class BaselineConfig:
     controller: ControllerConfig = dataclass_field(default_factory=route_controller)
 
 
-def optimistic_model(sensed: SensedMap, clearance: Clearance, start_xy,
-                     goal_xy) -> RouteCostModel:
+def optimistic_model(sensed: SensedMap, clearance: Clearance, start_xy, goal_xy,
+                     tracking: bool = True) -> RouteCostModel:
     """
     Return the navigator's route cost model with unknown cells priced as free ones.
 
-    The margins are those of :func:`ehpf_ros.learning.known_way.route_model`: half a cell diagonal
-    beyond the hard margin is forbidden, since an obstacle on the map is its cell's centre and
-    the return that marked it may lie that much nearer.
+    The margins are those of :func:`ehpf_ros.learning.known_way.route_model`, the tracking
+    allowance beyond the hard margin included unless ``tracking`` is False (a tight plan,
+    through a gap that leaves no room for it).
     """
-    hard = clearance.hard_margin_m + sensed.grid.resolution * math.sqrt(0.5)
+    hard = clearance.hard_margin_m + (tracking_allowance_m(sensed) if tracking else 0.0)
     settings = EvolutionSettings(margin_m=max(clearance.route_margin_m, hard),
                                  hard_margin_m=hard, unknown_cost_per_m=0.0)
     return RouteCostModel(sensed, clearance.radius_m, hard, Mode.EXPLORE, settings,
@@ -98,17 +100,12 @@ def optimistic_model(sensed: SensedMap, clearance: Clearance, start_xy,
                           margin_m=settings.margin_m)
 
 
-def optimistic_path(sensed: SensedMap, clearance: Clearance, start_xy,
-                    goal_xy) -> tuple[np.ndarray | None, RouteCostModel]:
+def optimistic_path(sensed: SensedMap, clearance: Clearance, start_xy, goal_xy,
+                    tracking: bool = True) -> tuple[np.ndarray | None, RouteCostModel]:
     """Return the cheapest path with unknown cells taken as free (None: none), and its model."""
-    model = optimistic_model(sensed, clearance, start_xy, goal_xy)
+    model = optimistic_model(sensed, clearance, start_xy, goal_xy, tracking)
     cells = grid_route(model, np.asarray(start_xy, float), np.asarray(goal_xy, float))
     return (None if cells is None else shortcut(cells, model)), model
-
-
-def tight(clearance: Clearance) -> Clearance:
-    """Return the clearance with no margin beyond the radius but the map's own rounding."""
-    return replace(clearance, hard_margin_m=TIGHT_MARGIN_M, check_margin_m=TIGHT_MARGIN_M)
 
 
 class OptimisticReplanner:
@@ -135,12 +132,12 @@ class OptimisticReplanner:
         self.path = DrivenPath()  # positions at the accepted scans
         self.plan: np.ndarray | None = None  # (M, 2) the path being driven
         self.plans = 0  # paths planned in this attempt (the first one included)
-        self.tight_plans = 0  # of those, planned without the hard margin
+        self.tight_plans = 0  # of those, planned without the tracking allowance
         self.progress = 0  # index of the plan's vertex the robot has passed
         self.turn_to: float | None = None  # [rad] heading to turn to before driving on
         self.last_stamp_s: float | None = None
         self._model: RouteCostModel | None = None  # the prices the plan was made with
-        self._planned_with = self.clearance  # and its clearance (the hard margin, or none)
+        self._tracking = True  # whether it keeps the tracking allowance beyond the hard margin
         self._occupied = 0  # occupied cells of the map when the plan was last judged
 
     # --- what the attempt did -----------------------------------------------------------
@@ -195,7 +192,7 @@ class OptimisticReplanner:
             step.segment = self.plan
             step.logs.append(('debug', f'{why}: path {self.plans}, '
                               f'{path_length(self.plan):.2f} m'
-                              + (', without the margin' if self.tight else '')))
+                              + (', at the hard margin alone' if self.tight else '')))
             self._set_turn(pose)
         if self.turn_to is not None:
             error = wrap_angle(self.turn_to - pose[2])
@@ -219,21 +216,21 @@ class OptimisticReplanner:
 
     @property
     def tight(self) -> bool:
-        """Whether the path being driven was planned without the hard margin."""
-        return self._planned_with is not self.clearance
+        """Whether the path being driven was planned without the tracking allowance."""
+        return not self._tracking
 
     def _plan(self, xy: np.ndarray) -> bool:
         """
-        Plan the path from ``xy``: with the hard margin, else without it; False if neither.
+        Plan the path from ``xy``: with the tracking allowance, else without; False if neither.
 
-        A gap narrower than the hard margin allows on both sides is closed to the first plan;
-        the goal is unreachable only when it is closed to the disk itself (less the map's
-        rounding), even through unknown space.
+        A gap narrower than the allowance and the hard margin on both sides is closed to the
+        first plan; the goal is unreachable only when the hard margin alone closes it, even
+        through unknown space.
         """
-        for clearance in (self.clearance, tight(self.clearance)):
-            plan, model = optimistic_path(self.sensed, clearance, xy, self.goal)
+        for tracking in (True, False):
+            plan, model = optimistic_path(self.sensed, self.clearance, xy, self.goal, tracking)
             if plan is not None:
-                self.plan, self._model, self._planned_with = plan, model, clearance
+                self.plan, self._model, self._tracking = plan, model, tracking
                 self.progress = 0
                 self.plans += 1
                 self.tight_plans += self.tight
@@ -246,13 +243,13 @@ class OptimisticReplanner:
         if self.plan is None:
             return 'first scan'
         if self.tight:
-            return 'the path keeps no margin: trying with it again'
+            return 'the path keeps no tracking allowance: trying with it again'
         occupied = int(np.count_nonzero(self.sensed.occupied))
         if occupied == self._occupied:
             return None
         self._occupied = occupied
         rest = np.vstack([xy, self.plan[self.progress + 1:]])
-        model = optimistic_model(self.sensed, self._planned_with, xy, self.goal)
+        model = optimistic_model(self.sensed, self.clearance, xy, self.goal, self._tracking)
         price, feasible = model.segment_cost(rest[:-1], rest[1:])
         if not feasible.all():
             return 'a newly seen obstacle blocks the path'
