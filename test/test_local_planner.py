@@ -38,6 +38,26 @@ def ranges_among(walls, pose):
     return cast_rays(np.asarray(pose[:2], float), FULL_CIRCLE + pose[2], geometry, SENSOR.range_m)
 
 
+@pytest.mark.parametrize('seed', range(4))
+def test_a_scan_posed_at_two_margins_gives_the_problems_built_at_each(seed):
+    """What the margins share is read once; each margin's problem is the one built alone."""
+    rng = np.random.default_rng(seed)
+    walls, pose = random_walls(rng, 5), (0.0, 0.0, rng.uniform(-np.pi, np.pi))
+    ranges = ranges_among(walls, pose)
+    view = ScanView(pose, FULL_CIRCLE, ranges, clean_ranges(ranges, 0.0, SENSOR.range_m), 0.0,
+                    ROBOT, PlannerConfig())
+    for margin in (0.1, 0.06, 0.0, 0.1):
+        shared = view.problem_with_margin(margin)
+        alone = build_local_problem(pose, FULL_CIRCLE, ranges, SENSOR.range_m, SENSOR.fov_rad,
+                                    RADIUS, PlannerConfig().resolution_m, margin)
+        for name in ('sensed', 'obstacles', 'reachable'):
+            assert np.array_equal(getattr(shared, name), getattr(alone, name)), name
+        assert np.array_equal(shared.grid.free, alone.grid.free)
+        assert len(shared.arcs) == len(alone.arcs)
+        for a, b in zip(shared.arcs, alone.arcs):
+            assert np.array_equal(a.points, b.points) and a.kind is b.kind
+
+
 def random_walls(rng, count):
     """Return ``count`` random walls 0.5-2.5 m long that keep 0.45 m from the origin."""
     walls = []

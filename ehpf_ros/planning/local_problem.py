@@ -239,6 +239,31 @@ def free_channel(free: np.ndarray, sensed: np.ndarray, robot_cell) -> np.ndarray
     return free
 
 
+@dataclass(frozen=True)
+class SensedScan:
+    """
+    What one scan shows, before any clearance is applied.
+
+    The part of the local problem that does not depend on the wall margin, so that the same
+    scan is posed at two margins for the cost of one sweep (:func:`sense_scan`, then
+    :func:`pose_local_problem` at each margin).
+    """
+
+    pose: tuple[float, float, float]  # x [m], y [m], yaw [rad]
+    angles_world: np.ndarray  # (N,) [rad]
+    ranges: np.ndarray  # (N,) [m], cleaned
+    sensor_range_m: float
+    fov_rad: float
+    robot_radius_m: float
+    grid: Grid
+    hits: np.ndarray  # (H, 2) [m] this scan's returns
+    sensed: np.ndarray  # bool (rows, cols): swept, the robot's disk, recalled free
+    near_walls: NearPoints  # this scan's returns and the recalled occupied cells
+    wall: np.ndarray  # bool (rows, cols): unswept cells within WALL_CELLS of a wall
+    in_view: np.ndarray  # bool (rows, cols): inside the field of view
+    from_robot: np.ndarray  # (rows, cols) [m] each cell centre's distance to the robot
+
+
 def build_local_problem(pose, angles_body: np.ndarray, ranges: np.ndarray,
                         sensor_range_m: float, fov_rad: float, robot_radius_m: float,
                         resolution: float = 0.05, wall_margin_m: float = WALL_MARGIN_M,
@@ -268,6 +293,15 @@ def build_local_problem(pose, angles_body: np.ndarray, ranges: np.ndarray,
     count as sensed and the cells they saw occupied as returns: a 180 degree sensor that has
     turned away from a door still knows the door. Where this scan did look, it alone counts.
     """
+    scan = sense_scan(pose, angles_body, ranges, sensor_range_m, fov_rad, robot_radius_m,
+                      resolution, range_min_m, recall)
+    return pose_local_problem(scan, wall_margin_m, shadow_frontiers, shadow_clearance_m)
+
+
+def sense_scan(pose, angles_body: np.ndarray, ranges: np.ndarray, sensor_range_m: float,
+               fov_rad: float, robot_radius_m: float, resolution: float = 0.05,
+               range_min_m: float = 0.0, recall: Recall | None = None) -> SensedScan:
+    """Return what a scan shows (:class:`SensedScan`; :func:`build_local_problem` for the rest)."""
     angles_body, raw = check_scan(angles_body, ranges)
     ranges = clean_ranges(raw, range_min_m, sensor_range_m)
     if np.isnan(ranges).all():
@@ -278,7 +312,6 @@ def build_local_problem(pose, angles_body: np.ndarray, ranges: np.ndarray,
     angles_world = angles_body + yaw
     grid = local_grid((x, y), sensor_range_m, resolution)
     swept = sweep(grid, (x, y), angles_world, ranges, sensor_range_m)
-    clearance = robot_radius_m + wall_margin_m
     # The robot's own disk is free space: it stands there. Unknown space right next to it
     # (behind a 180 degree sensor) does not shrink the free space either, or the robot could
     # never leave the diameter edge it stands on; farther out, unknown space counts as walls.
@@ -299,34 +332,49 @@ def build_local_problem(pose, angles_body: np.ndarray, ranges: np.ndarray,
         sensed = sensed | recalled
         walls = np.vstack([walls, centres[unseen][seen_occupied]])
     near_walls = NearPoints(grid, walls)
-    obstacles = near_walls.within(clearance, among=sensed)
-    # Unswept cells right at a hit are the wall itself, which the exact hit distance above
-    # already keeps the robot clear of; only the rest of the unknown shrinks the free space
-    # (else the half cell the grid loses there closes gaps that the disk fits through).
+    # Unswept cells right at a hit are the wall itself, which the exact hit distance already
+    # keeps the robot clear of; only the rest of the unknown shrinks the free space (else the
+    # half cell the grid loses there closes gaps that the disk fits through).
     wall = near_walls.within(WALL_CELLS * resolution, among=~sensed)
-    unknown = ~sensed & ~wall & (from_robot > robot_radius_m + clearance)
-    shadow = unknown & (from_robot < sensor_range_m - resolution) & in_view
+    return SensedScan(pose=(x, y, yaw), angles_world=angles_world, ranges=ranges,
+                      sensor_range_m=float(sensor_range_m), fov_rad=float(fov_rad),
+                      robot_radius_m=float(robot_radius_m), grid=grid, hits=swept.hits,
+                      sensed=sensed, near_walls=near_walls, wall=wall, in_view=in_view,
+                      from_robot=from_robot)
+
+
+def pose_local_problem(scan: SensedScan, wall_margin_m: float = WALL_MARGIN_M,
+                       shadow_frontiers: bool = True,
+                       shadow_clearance_m: float | None = None) -> LocalProblem:
+    """Return the local problem of a sensed scan at a wall margin (:func:`build_local_problem`)."""
+    grid, sensed, from_robot = scan.grid, scan.sensed, scan.from_robot
+    resolution, robot_radius_m, sensor_range_m = grid.resolution, scan.robot_radius_m, \
+        scan.sensor_range_m
+    clearance = robot_radius_m + wall_margin_m
+    obstacles = scan.near_walls.within(clearance, among=sensed)
+    unknown = ~sensed & ~scan.wall & (from_robot > robot_radius_m + clearance)
+    shadow = unknown & (from_robot < sensor_range_m - resolution) & scan.in_view
     beyond_distance, _ = distance_to_unswept(grid, ~(unknown & ~shadow))
     shadow_distance, nearest_shadow = distance_to_unswept(grid, ~shadow)
     if shadow_clearance_m is None:
         shadow_clearance_m = SHADOW_CLEARANCE * robot_radius_m
     free = (sensed & ~obstacles & (beyond_distance >= clearance)
             & (shadow_distance >= shadow_clearance_m))
+    x, y, yaw = scan.pose
     robot_cell = tuple(int(v) for v in grid.cell_of(np.array([x, y])))
     robot_freed = not free[robot_cell]
     if robot_freed:
         free = free_channel(free, sensed, robot_cell)
     labels, _ = ndimage.label(free)
     reachable = labels == labels[robot_cell]
-    grid = grid.with_free(free)
     usable_radius = sensor_range_m - clearance - USABLE_INSET_CELLS * resolution
     problem = LocalProblem(
-        pose=(x, y, yaw), grid=grid, sensed=sensed, obstacles=obstacles,
-        reachable=reachable, hits=swept.hits, arcs=(), robot_cell=robot_cell,
-        sensor_range_m=float(sensor_range_m), robot_radius_m=float(robot_radius_m),
-        clearance_m=clearance,
+        pose=(x, y, yaw), grid=grid.with_free(free), sensed=sensed, obstacles=obstacles,
+        reachable=reachable, hits=scan.hits, arcs=(), robot_cell=robot_cell,
+        sensor_range_m=sensor_range_m, robot_radius_m=robot_radius_m, clearance_m=clearance,
         usable_radius_m=usable_radius, robot_freed=robot_freed)
-    arcs = frontier_arcs(problem, angles_world, ranges, full_circle=fov_rad >= FULL_CIRCLE_RAD)
+    arcs = frontier_arcs(problem, scan.angles_world, scan.ranges,
+                         full_circle=scan.fov_rad >= FULL_CIRCLE_RAD)
     if shadow_frontiers:
         arcs += shadow_arcs(problem, shadow_distance, nearest_shadow, shadow_clearance_m)
     return replace(problem, arcs=tuple(arcs))

@@ -9,8 +9,8 @@ import numpy as np
 from scipy.spatial import cKDTree
 
 from ehpf_ros.planning.local_planner import PlannerConfig
-from ehpf_ros.planning.local_problem import (build_local_problem, line_samples, LocalProblem,
-                                             Recall)
+from ehpf_ros.planning.local_problem import (line_samples, LocalProblem, pose_local_problem,
+                                             Recall, sense_scan, SensedScan)
 from ehpf_ros.planning.robot_model import RobotModel
 from ehpf_ros.world.model import wrap_angle
 from ehpf_ros.world.scan import hit_points, MAX_WEDGE_INCREMENTS
@@ -54,6 +54,7 @@ class ScanView:
         self._standing_tree = self._tree
         self._build = (pose, angles_body, ranges, range_min_m)
         self._problem: LocalProblem | None = None
+        self._sensed: SensedScan | None = None
         self.build_ms = 0.0
 
     @property
@@ -71,12 +72,19 @@ class ScanView:
         return self._problem
 
     def problem_with_margin(self, wall_margin_m: float) -> LocalProblem:
-        """Return the scan's local problem with another wall margin [m] (built on each call)."""
-        pose, angles_body, ranges, range_min_m = self._build
-        return build_local_problem(
-            pose, angles_body, ranges, self.robot.sensor.range_m, self.robot.sensor.fov_rad,
-            self.robot.radius_m, self.config.resolution_m, wall_margin_m, range_min_m,
-            self.config.shadow_frontiers, self.config.shadow_clearance_m, self.recall)
+        """
+        Return the scan's local problem with another wall margin [m] (posed on each call).
+
+        What the scan shows apart from the margin (:class:`SensedScan`: the sweep, the recalled
+        cells, the walls' distances) is read once and shared by every margin.
+        """
+        if self._sensed is None:
+            pose, angles_body, ranges, range_min_m = self._build
+            self._sensed = sense_scan(pose, angles_body, ranges, self.robot.sensor.range_m,
+                                      self.robot.sensor.fov_rad, self.robot.radius_m,
+                                      self.config.resolution_m, range_min_m, self.recall)
+        return pose_local_problem(self._sensed, wall_margin_m, self.config.shadow_frontiers,
+                                  self.config.shadow_clearance_m)
 
     def set_moving(self, moving_beams: np.ndarray):
         """Say which beams hit what moves (:mod:`ehpf_ros.learning.moving_returns`)."""
