@@ -1,13 +1,10 @@
-"""Tests of projection.py: the fitness functions, the DEAP GA and the choice of q_p."""
+"""Tests of projection.py: the fitness functions, the GA and the choice of q_p."""
 
 import random
-import runpy
-import warnings
 
 import numpy as np
 import pytest
 
-from ehpf_ros.planning import projection
 from ehpf_ros.planning.known_geometry import (KnownGeometry, KnownGeometryCache, known_grid,
                                               wall_continuations)
 from ehpf_ros.planning.local_problem import build_local_problem
@@ -212,16 +209,6 @@ def test_no_free_arc_left_gives_none():
     everything = range(len(open_problem.arcs))
     assert choose_projected_point(open_problem, (5.0, 0.0), NO_VISITS, GAConfig(),
                                   excluded_arcs=everything) is None
-
-
-def test_creator_classes_are_created_once():
-    """Running the module's code again does not create the DEAP classes again."""
-    via_point = projection.creator.EhpfViaPoint
-    with warnings.catch_warnings(record=True) as caught:
-        warnings.simplefilter('always')
-        runpy.run_path(projection.__file__)  # a second import, leaving sys.modules alone
-    assert not [w for w in caught if 'already been created' in str(w.message)]
-    assert projection.creator.EhpfViaPoint is via_point
 
 
 def test_the_cost_to_go_is_straight_where_clear_and_round_a_known_wall_else():

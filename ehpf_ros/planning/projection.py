@@ -16,9 +16,9 @@ only at them (:class:`FrontierLine`). The beams' own positions, which a scan can
 are the exhaustive baseline (``GAConfig.exhaustive``). Fitness at a position between two beams
 takes the way on to the goal interpolated between theirs (it changes by at most the distance
 moved) and the distance from the robot, the visited penalty and eq. 6's safety term exactly.
-DEAP's operators do the selection, crossover and mutation, as
-:mod:`ehpf_ros.learning.genetic` has them: each GA draws from a generator of its own seeded from
-:attr:`GAConfig.seed`, never from the module-level ``random`` that other threads share.
+DEAP's selection, crossover and mutation breed them, over the population as one array
+(:mod:`ehpf_ros.learning.genetic`): each GA draws from a generator of its own seeded from
+:attr:`GAConfig.seed`, never from a stream that other threads share.
 
 Points already visited count against a candidate (:func:`visited_penalty`), added to both
 fitness functions, so that the robot does not oscillate between two frontiers.
@@ -35,15 +35,12 @@ passage beside a wall's end), q_p gets closer to it instead (:func:`approach_poi
 from __future__ import annotations
 
 import math
-from operator import attrgetter
-import random
 from dataclasses import dataclass
 from enum import Enum
 
-from deap import base, creator
 import numpy as np
 
-from ehpf_ros.learning.genetic import cross_one_point, mutate_flip_bit, select_tournament
+from ehpf_ros.learning.genetic import cross_one_point_rows, flip_bits_rows, select_tournament_rows
 from ehpf_ros.planning.known_geometry import (KnownGeometry, KnownGeometryCache, SEALED_COST_M,
                                               wall_continuations)
 from ehpf_ros.planning.local_problem import LocalProblem
@@ -70,11 +67,6 @@ UNREACHABLE_COST_M = 1e6  # [m] the fitness added where a position between beams
 # mean 1.235 / 1.190 / 1.236 -> 1.225 / 1.184 / 1.232, worst 2.65 / 2.05 / 2.07 -> 2.46 / 1.94 /
 # 1.88. A plain max (no count) left posts_r26_fov180_37 cycling in place to the time limit.
 SAME_PLACE = 0.25
-
-if not hasattr(creator, 'EhpfFitnessMin'):
-    creator.create('EhpfFitnessMin', base.Fitness, weights=(-1.0,))
-if not hasattr(creator, 'EhpfViaPoint'):
-    creator.create('EhpfViaPoint', list, fitness=creator.EhpfFitnessMin)
 
 
 class ProjectionMethod(Enum):
@@ -231,75 +223,54 @@ class FrontierLine:
 
 def ga_minimise(fitness, seeds_u: np.ndarray, config: GAConfig, stream: int) -> float:
     """
-    Return the position u in [0, 1] that a DEAP GA finds best for ``fitness``.
+    Return the position u in [0, 1] that a GA finds best for ``fitness``.
 
     ``fitness`` maps an array of u (N,) to values (N,) in one call. Individuals are bit strings
-    of :data:`GENE_BITS` bits, a position u = code / (2^bits - 1); DEAP's tournament selection,
-    one-point crossover and bit-flip mutation (:mod:`ehpf_ros.learning.genetic`) breed them,
-    the best so far kept (elitism). The population starts on ``seeds_u`` (the beam positions,
-    as the paper's population), spread evenly when there are more than ``config.population``,
-    random genes for the rest. Made cheap for several GAs per scan: the population is evaluated
-    in one call (its bits decoded by one matrix product), and no individual is created or cloned
-    after the first generation (offspring are plain lists that the operators accept and that
-    replace the population's bits in place). It stops after ``config.generations``, or once
-    the best has not improved for ``config.stall_generations``. ``stream`` separates the random
-    streams of the GAs of one planning step: each draws from
-    ``random.Random(seed * 1_000_003 + stream)``, so that it is reproducible whatever other
-    threads draw.
+    of :data:`GENE_BITS` bits, a position u = code / (2^bits - 1), held as the rows of one array
+    so that a generation is bred in a few array operations: binary tournament selection,
+    one-point crossover of consecutive pairs, bit-flip mutation (DEAP's operators over rows,
+    :mod:`ehpf_ros.learning.genetic`), the best so far kept (elitism). The
+    population starts on ``seeds_u`` (the beam positions, as the paper's population), spread
+    evenly when there are more than ``config.population``, random genes for the rest. It stops
+    after ``config.generations``, or once the best has not improved for
+    ``config.stall_generations``. ``stream`` separates the random streams of the GAs of one
+    planning step: each draws from a numpy generator seeded with ``(config.seed, stream)``, so
+    that it is reproducible whatever else draws.
     """
     bits = GENE_BITS
     place_values = 2 ** np.arange(bits - 1, -1, -1)
     top = float(2 ** bits - 1)
+    size = config.population
+    rng = np.random.default_rng((config.seed, stream))
 
-    def decode(individuals) -> np.ndarray:
-        return (np.asarray(individuals, dtype=np.int64).reshape(-1, bits) @ place_values) / top
+    def decode(genes) -> np.ndarray:
+        return (genes.astype(np.int64) @ place_values) / top
 
-    def evaluate(individuals):
-        for individual, value in zip(individuals, np.asarray(
-                fitness(decode(individuals)), dtype=float).tolist()):
-            individual.fitness.values = (value,)
-
-    def fittest(individuals):  # tools.selBest(individuals, 1)[0] without the sort
-        return max(individuals, key=attrgetter('fitness'))
-
-    # A generator of its own: the module-level one is shared with every thread.
-    rng = random.Random(config.seed * 1_000_003 + stream)
     seeds_u = np.asarray(seeds_u, dtype=float).reshape(-1)
-    if len(seeds_u) > config.population:
-        seeds_u = seeds_u[np.rint(np.linspace(0, len(seeds_u) - 1,
-                                              config.population)).astype(int)]
-    codes = np.rint(seeds_u * top).astype(np.int64).tolist()
-    population = [creator.EhpfViaPoint((code >> shift) & 1
-                                       for shift in range(bits - 1, -1, -1))
-                  for code in codes]
-    population += [creator.EhpfViaPoint(rng.getrandbits(1) for _ in range(bits))
-                   for _ in range(config.population - len(population))]
-    evaluate(population)
-    champion = fittest(population)
-    best, best_fitness = champion[:], champion.fitness.values[0]
+    if len(seeds_u) > size:
+        seeds_u = seeds_u[np.rint(np.linspace(0, len(seeds_u) - 1, size)).astype(int)]
+    codes = np.rint(seeds_u * top).astype(np.int64)
+    genes = rng.integers(0, 2, size=(size, bits), dtype=np.uint8)
+    genes[:len(codes)] = (codes[:, None] >> np.arange(bits - 1, -1, -1)) & 1
+    values = np.asarray(fitness(decode(genes)), dtype=float)
+    champion = int(np.argmin(values))
+    best, best_fitness = genes[champion].copy(), float(values[champion])
     stall = 0
     for _ in range(config.generations):
-        offspring = [individual[:] for individual in
-                     select_tournament(population, len(population), TOURNAMENT_SIZE,
-                                       rng=rng)]
-        for k in range(0, len(offspring) - 1, 2):
-            if rng.random() < config.crossover:
-                cross_one_point(offspring[k], offspring[k + 1], rng=rng)
-        for child in offspring:
-            mutate_flip_bit(child, config.mutation, rng=rng)
-        offspring[0] = best[:]  # elitism: the best so far survives
-        for individual, child in zip(population, offspring):
-            individual[:] = child
-        evaluate(population)
-        champion = fittest(population)
-        if champion.fitness.values[0] < best_fitness:
-            best, best_fitness = champion[:], champion.fitness.values[0]
+        genes = genes[select_tournament_rows(values, size, TOURNAMENT_SIZE, rng=rng)]
+        genes = flip_bits_rows(cross_one_point_rows(genes, config.crossover, rng=rng),
+                               config.mutation, rng=rng)
+        genes[0] = best  # elitism: the best so far survives
+        values = np.asarray(fitness(decode(genes)), dtype=float)
+        champion = int(np.argmin(values))
+        if values[champion] < best_fitness:
+            best, best_fitness = genes[champion].copy(), float(values[champion])
             stall = 0
         else:
             stall += 1
             if stall >= config.stall_generations:
                 break
-    return float(decode([best])[0])
+    return float(decode(best[None, :])[0])
 
 
 def search_line(line: FrontierLine, exact_terms, problem: LocalProblem, config: GAConfig,
