@@ -12,6 +12,7 @@ choice (:mod:`ehpf_ros.planning.projection`) prices its candidates with it.
 
 from __future__ import annotations
 
+from functools import cached_property
 import math
 
 import numpy as np
@@ -97,12 +98,17 @@ class KnownGeometry:
         longest = float(np.linalg.norm(self.goal - points, axis=1).max())
         t = np.linspace(0.0, 1.0, max(2, int(np.ceil(2.0 * longest / self.grid.resolution)) + 1))
         samples = points[:, None, :] + t[None, :, None] * (self.goal - points)[:, None, :]
-        cells = self.grid.cell_of(samples)
-        inside = self.grid.contains(cells)
+        cells = self.grid.cell_of(samples) + 1  # into the ring round the grid
+        clear = self._clear_ringed
+        rows = np.clip(cells[..., 0], 0, clear.shape[0] - 1)
+        cols = np.clip(cells[..., 1], 0, clear.shape[1] - 1)
+        return clear[rows, cols].all(axis=1)
+
+    @cached_property
+    def _clear_ringed(self) -> np.ndarray:
+        """Return the clear cells (free, no likely wall), in a ring of what lies off the grid."""
         # Off the grid lies nothing known, or, with bounds, the outside of the outer walls.
-        clear = np.full(inside.shape, not self.bounded)
-        clear[inside] = (self.grid.free & ~self.likely)[cells[inside][:, 0], cells[inside][:, 1]]
-        return clear.all(axis=1)
+        return np.pad(self.grid.free & ~self.likely, 1, constant_values=not self.bounded)
 
     def goal_distance(self) -> np.ndarray:
         """
