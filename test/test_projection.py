@@ -231,6 +231,27 @@ def test_the_cost_to_go_is_straight_where_clear_and_round_a_known_wall_else():
     assert boxed.cost_to_goal([[-1.0, 0.0], [1.0, 0.5]]) == pytest.approx([np.inf, 0.5])
 
 
+def test_a_line_to_the_goal_is_clear_past_nothing_known_and_off_the_grid_only_unbounded():
+    """
+    KnownGeometry.clear_to_goal: blocked through a known wall or a likely one, clear round it.
+
+    Far off the grid lies nothing known (clear), unless the outer walls bound the world: then
+    what lies outside them is not a way to the goal.
+    """
+    wall = np.stack([np.zeros(81), np.linspace(-1.0, 1.0, 81)], axis=1)  # x = 0, |y| <= 1
+    known = KnownGeometry(wall, (1.0, 0.0), np.array([[-1.0, 0.0]]), RADIUS)
+    far = [-40.0, 80.0]  # far off the grid, the line to the goal passing 1 m above the wall
+    assert known.clear_to_goal([[-1.0, 0.0], [-1.0, 4.0], [1.0, 3.0], far]).tolist() == \
+        [False, True, True, True]
+    likely = np.stack([np.zeros(41), np.linspace(1.0, 3.0, 41)], axis=1)  # the wall run on
+    guessed = KnownGeometry(wall, (1.0, 0.0), np.array([[-1.0, 0.0]]), RADIUS,
+                            likely_hits=likely)
+    assert guessed.clear_to_goal([[-1.0, 4.0], [1.0, 3.0]]).tolist() == [False, True]
+    boxed = KnownGeometry(wall, (1.0, 0.0), np.array([[-1.0, 0.0]]), RADIUS,
+                          bounds=(-2.0, -5.0, 2.0, 5.0))
+    assert boxed.clear_to_goal([[1.0, 1.5], [3.0, 0.5], far]).tolist() == [True, False, False]
+
+
 def test_the_known_geometry_is_shared_where_the_places_leave_its_grid_the_same():
     """KnownGeometryCache: places inside the outer walls share one; any other input does not."""
     wall = np.stack([np.zeros(81), np.linspace(-1.0, 1.0, 81)], axis=1)
