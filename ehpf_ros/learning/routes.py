@@ -23,7 +23,7 @@ from scipy.sparse import csr_matrix
 from scipy.sparse.csgraph import dijkstra
 
 from ehpf_ros.learning.clearance import CHECK_MARGIN_M, HARD_MARGIN_M, ROUTE_MARGIN_M
-from ehpf_ros.learning.sensed_map import ROUNDING_M, SensedMap
+from ehpf_ros.learning.sensed_map import ROUNDING_M, SensedMap, within_limit
 from ehpf_ros.world.grid import EIGHT_CONNECTED, grid_moves
 
 INFEASIBLE_COST = 1.0e3  # added to the cost of a route that crosses a forbidden cell
@@ -263,11 +263,8 @@ class RouteCostModel:
         # returns by at most the way to the cell's centre and the way from a return to its
         # cell's centre (half a diagonal each): only samples that bound leaves undecided are
         # measured.
-        limit = self._limit[rows, cols]
-        centre = self._centre_distance[rows, cols]
-        close = centre + self._diagonal < limit
-        unsure = ~close & (centre - self._diagonal <= limit)
-        close[unsure] = self._distance(points[unsure]) <= limit[unsure]
+        close = within_limit(self._centre_distance[rows, cols], self._limit[rows, cols],
+                             self._diagonal, lambda unsure: self._distance(points[unsure]))
         return (close | self._unknown_forbidden[rows, cols] | ~inside,
                 self.unknown[rows, cols] & inside, self.price[rows, cols])
 

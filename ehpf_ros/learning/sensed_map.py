@@ -544,16 +544,10 @@ class SensedMap:
         Measured as :meth:`distance_at` does (the grid's edge included); :meth:`obstacle_distance`
         decides all cells but those within half a cell diagonal of the limit, which are measured.
         """
-        limit = robot_radius + margin
-        centre = self.obstacle_distance()
-        slack = self.grid.resolution * math.sqrt(0.5) + ROUNDING_M
-        blocked = centre + slack <= limit
-        unsure = ~blocked & (centre - slack <= limit)
-        cells = np.argwhere(unsure)
-        if len(cells):
-            blocked[cells[:, 0], cells[:, 1]] = (
-                self.distance_function()(self.grid.centre_of(cells)) <= limit)
-        return blocked
+        return within_limit(
+            self.obstacle_distance(), robot_radius + margin,
+            self.grid.resolution * math.sqrt(0.5) + ROUNDING_M,
+            lambda unsure: self.distance_function()(self.grid.centre_of(np.argwhere(unsure))))
 
     def passable(self, robot_radius: float, margin: float, allow_unknown: bool) -> np.ndarray:
         """Return the cells a route may cross: not blocked, and FREE unless unknown is allowed."""
@@ -656,6 +650,24 @@ class SensedMap:
         if returns is not None:
             sensed.returns.add(returns[:, :2], returns[:, 2:])
         return sensed
+
+
+def within_limit(bound: np.ndarray, limit, slack_m: float,
+                 measure: Callable[[np.ndarray], np.ndarray]) -> np.ndarray:
+    """
+    Return where a distance [m] is at most ``limit`` [m], measured where a bound leaves it open.
+
+    ``bound`` is a cheap distance known to lie within ``slack_m`` of the true one (a cell
+    centre's to the occupied cells' centres, :meth:`SensedMap.obstacle_distance`); ``measure``
+    maps the bool mask of the places it leaves undecided to their true distances, in the mask's
+    order.
+    """
+    limit = np.broadcast_to(limit, bound.shape)
+    within = bound + slack_m <= limit
+    unsure = ~within & (bound - slack_m <= limit)
+    if unsure.any():
+        within[unsure] = measure(unsure) <= limit[unsure]
+    return within
 
 
 def _pack(array: np.ndarray) -> str:
