@@ -2,12 +2,15 @@
 # sets `world` and `use_sim_time` itself). Every node's full table, with units and limits, is in
 # README.md; test/test_params_file.py checks that each key here is a parameter of its node.
 
-# The clearance model, shared by the planner and the optimiser (they must agree: a route the
-# optimiser publishes is checked by the planner with the same margins).
+# Shared by the planner and the optimiser: the clearance model (they must agree: a route the
+# optimiser publishes is checked by the planner with the same margins) and how both take scans.
 /**:
   ros__parameters:
     hard_margin_m: 0.06           # [m] beyond the robot radius: no route comes closer
     check_margin_m: 0.05          # [m] every route published or followed is checked at it
+    # [m] range noise of the scans, smoothed before planner and map use them (the simulator's
+    # own range_noise_std_m adds noise); negative: read from each scan, 0: none
+    scan_noise_std_m: -1.0
 simulator:
   ros__parameters:
     physics_rate_hz: 100.0        # [Hz]

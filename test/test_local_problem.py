@@ -158,10 +158,10 @@ def test_usable_ranges_cut_at_the_shorter_range_clean_and_fill():
     dropped = ranges.copy()
     dropped[[3, 4]] = np.nan
     dropped[5] = -np.inf  # REP 117: too close to measure, so invalid like NaN
-    used, cut = usable_ranges(FULL_CIRCLE, dropped, (0.02, 10.0), RANGE, 2 * RADIUS)
+    used, cut, _ = usable_ranges(FULL_CIRCLE, dropped, (0.02, 10.0), RANGE, 2 * RADIUS)
     assert cut == RANGE
     assert used[[3, 4, 5]] == pytest.approx(ranges[[3, 4, 5]], abs=1e-9)
-    used, cut = usable_ranges(FULL_CIRCLE, ranges, (0.02, 1.01), RANGE, 2 * RADIUS)
+    used, cut, _ = usable_ranges(FULL_CIRCLE, ranges, (0.02, 1.01), RANGE, 2 * RADIUS)
     assert cut == 1.01
     assert np.isposinf(used[ranges > 1.01]).all() and (used[ranges <= 1.01] <= 1.01).all()
 

@@ -1,11 +1,13 @@
 """Returns of what moves are told apart by scan-to-scan motion and left out of the map."""
 
 import numpy as np
+import pytest
 
 from ehpf_ros.learning.moving_returns import MAX_AGE_S, MIN_AGE_S, MovingReturns, THROUGH_M
 from ehpf_ros.learning.sensed_map import SensedMap
 from ehpf_ros.sim.physics import beam_angles, cast_rays, WallGeometry
 from ehpf_ros.world.model import parse_world
+from ehpf_ros.world.scan import usable_ranges
 
 SCAN_PERIOD_S = 0.1  # [s]
 DISC_RADIUS_M = 0.2  # [m]
@@ -121,3 +123,53 @@ def test_a_jump_of_the_sensor_drops_the_references():
     _, elsewhere = ranges_from(world, (1.0, 3.0), extra_walls=door)
     assert not motion.classify((1.0, 3.0), angles, elsewhere, world.sensor.range_m,
                                1.1).any()
+
+
+def noisy_scan(world, xy, yaw, std, rng):
+    """Return a scan with ``std`` [m] of range noise as planners take it, and the noise read."""
+    angles, ranges = ranges_from(world, xy, yaw=yaw)
+    ranges = np.where(np.isfinite(ranges), ranges + rng.normal(0.0, std, len(ranges)), ranges)
+    used, _, noise = usable_ranges(angles - yaw, ranges, (0.0, world.sensor.range_m),
+                                   world.sensor.range_m, 0.4)
+    return angles, used, noise
+
+
+@pytest.mark.parametrize('std', [0.02, 0.05])
+def test_noisy_ranges_past_standing_walls_move_nothing_once_the_noise_is_allowed_for(std):
+    """Noise moves a return across the beams of a wall's end and off a wall seen at a graze."""
+    posts = [(3.0, y, 3.0, y + 0.002) for y in (1.5, 2.2, 3.6)]
+    world = make_world([(1.0, 4.0, 4.0, 4.6), (4.5, 0.5, 4.5, 3.0)] + posts)
+    moved = {}
+    for allowed in (False, True):
+        sensed, rng = SensedMap.for_world(world), np.random.default_rng(4)
+        for k in range(60):  # as in the test above, while 0.3 m or more from every wall
+            t = k * SCAN_PERIOD_S
+            xy, yaw = (0.5 + 0.04 * k, 2.9 - 0.01 * k), 0.02 * k
+            angles, ranges, noise = noisy_scan(world, xy, yaw, std, rng)
+            assert noise > 0.5 * std  # read from the scan (the posts read as a little more)
+            sensed.add_scan(xy, angles, ranges, world.sensor.range_m, t,
+                            noise if allowed else 0.0)
+        moved[allowed] = sensed.motion.moved
+    # Some 17 000 returns in all: without the allowance hundreds move, with it a few at most.
+    assert moved[False] > 100
+    assert moved[True] <= 10
+
+
+def test_a_disc_crossing_is_told_moving_through_noise():
+    world = make_world([(4.5, 1.0, 4.5, 5.0)])
+    motion, robot, rng = MovingReturns(), np.array([2.0, 3.0]), np.random.default_rng(2)
+    share_moving = []
+    for k in range(200):
+        t = k * SCAN_PERIOD_S
+        disc = np.array([3.5, -0.5 + 0.3 * t])
+        angles, ranges = ranges_from(world, robot, disc)
+        seen = on_disc(robot, angles, ranges, disc) & (ranges < world.sensor.range_m - 0.3)
+        ranges = np.where(np.isfinite(ranges), ranges + rng.normal(0.0, 0.03, len(ranges)),
+                          ranges)
+        used, _, noise = usable_ranges(angles, ranges, (0.0, world.sensor.range_m),
+                                       world.sensor.range_m, 0.4)
+        moving = motion.classify(robot, angles, used, world.sensor.range_m, t, noise)
+        if seen.sum() >= 5 and t > MAX_AGE_S:
+            share_moving.append(np.mean(moving[seen]))
+    # The disc, 0.3 m/s across the beams 1.5 m ahead, is told moving all the way.
+    assert len(share_moving) > 100 and np.median(share_moving) > 0.9

@@ -149,9 +149,12 @@ class OptimisticReplanner:
 
     # --- one scan -----------------------------------------------------------------------
 
-    def step(self, stamp_s: float, pose, angles_body, ranges, range_min_m: float = 0.0) -> Step:
+    def step(self, stamp_s: float, pose, angles_body, ranges, range_min_m: float = 0.0,
+             noise_std_m: float = 0.0) -> Step:
         """
         Answer one scan taken at ``pose`` at simulated time ``stamp_s`` with one command.
+
+        ``noise_std_m`` [m] is the scan's range noise, as the navigator's.
 
         A scan not newer than the last one, a non-finite pose, a malformed scan or one without
         a valid beam is refused with INVALID_INPUT and a zero command, never raising.
@@ -175,7 +178,8 @@ class OptimisticReplanner:
         self.last_stamp_s = stamp_s
         angles_world = angles_body + pose[2]
         xy = np.array(pose[:2])
-        self.sensed.add_scan(xy, angles_world, cleaned, self.robot.sensor.range_m, stamp_s)
+        self.sensed.add_scan(xy, angles_world, cleaned, self.robot.sensor.range_m, stamp_s,
+                             noise_std_m)
         step = Step(accepted=True)
         if self.ended:
             return step

@@ -15,6 +15,7 @@ from typing import Callable
 
 from ehpf_ros.sim.physics import Lidar, PhysicsWorld
 from ehpf_ros.world.model import World
+from ehpf_ros.world.scan import usable_ranges
 
 PHYSICS_DT_S = 0.01  # [s] the simulator's default physics step
 STEPS_PER_SCAN = 10  # physics steps between scans: 10 Hz, as the simulator
@@ -46,24 +47,32 @@ def world_physics(world: World, dt_s: float = PHYSICS_DT_S) -> tuple[PhysicsWorl
 
 
 def drive_attempt(planner, physics: PhysicsWorld, lidar: Lidar, max_s: float,
-                  on_scan: Callable | None = None) -> OfflineAttempt:
+                  on_scan: Callable | None = None,
+                  scan_noise_std_m: float = -1.0) -> OfflineAttempt:
     """
     Drive one attempt of ``planner`` for at most ``max_s`` simulated seconds.
 
-    ``planner.step(stamp_s, pose, angles_body, ranges, range_min_m)`` answers each scan with a
-    step whose ``command`` (v [m/s], w [rad/s]) the robot then drives;
-    ``on_scan(pose, ranges, stamp_s)`` sees every scan first (a map built beside the planner,
-    say).
+    ``planner.step(stamp_s, pose, angles_body, ranges, range_min_m, noise_std_m=)`` answers
+    each scan with a step whose ``command`` (v [m/s], w [rad/s]) the robot then drives;
+    ``on_scan(pose, ranges, stamp_s)`` sees every scan first, as the lidar gave it (a map built
+    beside the planner, say). The planner gets each scan as the planner node passes it on
+    (:func:`ehpf_ros.world.scan.usable_ranges`, smoothed for ``scan_noise_std_m`` [m] of
+    range noise: negative reads it from each scan, as the node's parameter of that name).
     """
     attempt = OfflineAttempt()
     began, contacts = physics.time_s, physics.contacts
+    sensor, radius = physics.world.sensor, physics.world.robot_radius_m
     while physics.time_s - began < max_s:
         pose = physics.pose
         ranges = lidar.scan(pose, physics.changing_geometry())
         if on_scan is not None:
             on_scan(pose, ranges, physics.time_s)
+        ranges, _, noise = usable_ranges(lidar.angles, ranges,
+                                         (lidar.range_min_m, lidar.range_max_m),
+                                         sensor.range_m, 2.0 * radius, scan_noise_std_m)
         started = time.perf_counter()
-        step = planner.step(physics.time_s, pose, lidar.angles, ranges, lidar.range_min_m)
+        step = planner.step(physics.time_s, pose, lidar.angles, ranges, lidar.range_min_m,
+                            noise_std_m=noise)
         attempt.step_ms.append((time.perf_counter() - started) * 1e3)
         attempt.steps.append(step)
         if step.attempt_ended:

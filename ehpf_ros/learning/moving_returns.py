@@ -65,6 +65,11 @@ SILHOUETTE_M = 0.25  # [m]
 SILHOUETTE_RETURNS = 2
 CONFIRM_M = 0.03  # [m] a standing return this near one mapped lately confirms it
 MAX_JUMP_M = 0.5  # [m] the sensor moved farther between two scans: the references go
+GAP_INCREMENTS = 1.5  # beams farther apart than this many increments bracket nothing
+# With range noise a point is seen through (seen_through) by this many noises more, along and
+# across the beams: a noisy return of a wall's end lies off it, in the free wedge beside it.
+NOISE_SIGMAS = 1.0
+MAX_ACROSS_BEAMS = 10
 
 
 @dataclass(frozen=True)
@@ -77,6 +82,7 @@ class _Reference:
     reach: np.ndarray  # (N,) [m] free along each beam up to here (-inf: invalid beam)
     gap_rad: float  # [rad] beams farther apart than this do not bracket a bearing
     hits: np.ndarray  # (H, 2) [m] its returns
+    noise_m: float = 0.0  # [m] standard deviation of its range noise
 
 
 class MovingReturns:
@@ -100,12 +106,13 @@ class MovingReturns:
         return copy
 
     def classify(self, origin_xy, angles_world: np.ndarray, ranges: np.ndarray,
-                 range_max: float, stamp_s: float) -> np.ndarray:
+                 range_max: float, stamp_s: float, noise_std_m: float = 0.0) -> np.ndarray:
         """
         Return which beams of a scan hit a body that moved, and keep the scan as a reference.
 
         ``ranges`` are cleaned REP 117 ranges (NaN invalid, ``inf`` or ``>= range_max`` no
-        return), ``angles_world`` [rad] include the sensor's yaw. The bool mask is over the
+        return), ``angles_world`` [rad] include the sensor's yaw, ``noise_std_m`` [m] the
+        standard deviation of their noise (:func:`seen_through`). The bool mask is over the
         beams; a beam without a return is never moving.
         """
         origin = np.asarray(origin_xy, dtype=float).reshape(2)
@@ -115,13 +122,14 @@ class MovingReturns:
         self._drop_stale(origin, float(stamp_s))
         references = [s for s in self._scans if stamp_s - s.stamp_s >= MIN_AGE_S]
         moving = np.zeros(len(r), dtype=bool)
-        now = _reference(float(stamp_s), origin, angles, r, range_max)
+        now = _reference(float(stamp_s), origin, angles, r, range_max, noise_std_m)
         if references and hit.any():
             beams = np.flatnonzero(hit)
             new = np.zeros(len(beams), dtype=bool)
             for scan in references:
-                new |= seen_through(scan, now.hits)
-                vacated = scan.hits[seen_through(now, scan.hits)]
+                noise = math.hypot(scan.noise_m, now.noise_m)
+                new |= seen_through(scan, now.hits, noise)
+                vacated = scan.hits[seen_through(now, scan.hits, noise)]
                 if len(vacated):  # a body that drew back along the beams
                     new |= cKDTree(vacated).query(now.hits, distance_upper_bound=AWAY_M)[0] \
                         <= AWAY_M
@@ -169,7 +177,7 @@ class MovingReturns:
 
 
 def _reference(stamp_s: float, origin: np.ndarray, angles: np.ndarray, ranges: np.ndarray,
-               range_max: float) -> _Reference:
+               range_max: float, noise_m: float = 0.0) -> _Reference:
     two_pi = 2.0 * np.pi
     order = np.argsort(np.mod(angles, two_pi), kind='stable')
     bearings = np.mod(angles[order], two_pi)
@@ -179,11 +187,18 @@ def _reference(stamp_s: float, origin: np.ndarray, angles: np.ndarray, ranges: n
     hit = np.isfinite(ranges) & (ranges < range_max)
     hits = origin + ranges[hit, None] * np.stack([np.cos(angles[hit]), np.sin(angles[hit])],
                                                  axis=-1)
-    return _Reference(stamp_s, origin, bearings, reach, 1.5 * increment, hits)
+    return _Reference(stamp_s, origin, bearings, reach, GAP_INCREMENTS * increment, hits,
+                      noise_m)
 
 
-def seen_through(reference: _Reference, points: np.ndarray) -> np.ndarray:
-    """Return which points (K, 2) [m] both reference beams bracketing them saw past."""
+def seen_through(reference: _Reference, points: np.ndarray, noise_m: float = 0.0) -> np.ndarray:
+    """
+    Return which points (K, 2) [m] both reference beams bracketing them saw past.
+
+    Past by :data:`THROUGH_M`; with range noise (``noise_m`` [m], of the two scans compared)
+    by :data:`NOISE_SIGMAS` noises more, and so did the beams as far to either side (up to
+    :data:`MAX_ACROSS_BEAMS`) as that much noise moves a return across them.
+    """
     offset = points - reference.origin
     rho = np.hypot(*offset.T)
     phi = np.mod(np.arctan2(offset[:, 1], offset[:, 0]), 2.0 * np.pi)
@@ -193,7 +208,19 @@ def seen_through(reference: _Reference, points: np.ndarray) -> np.ndarray:
     spacing = np.mod(reference.bearings[after] - reference.bearings[before], 2.0 * np.pi)
     bracketed = (spacing <= reference.gap_rad) & (n > 1)
     beyond = rho + THROUGH_M
-    return bracketed & (reference.reach[before] >= beyond) & (reference.reach[after] >= beyond)
+    reach = np.minimum(reference.reach[before], reference.reach[after])
+    if noise_m > 0.0:
+        beyond = beyond + NOISE_SIGMAS * noise_m
+        # Noise moves a return across the beams too, off the end of a wall into the free wedge
+        # beside it: the beams as far to either side must have seen past it as well.
+        with np.errstate(invalid='ignore', divide='ignore'):
+            across = np.ceil(NOISE_SIGMAS * noise_m * GAP_INCREMENTS / (rho * reference.gap_rad))
+        across = np.where(np.isfinite(across), np.minimum(across, MAX_ACROSS_BEAMS), 0)
+        for k in range(1, int(across.max(initial=0)) + 1):
+            wide = across >= k
+            reach[wide] = np.minimum(reach[wide], np.minimum(
+                reference.reach[(before[wide] - k) % n], reference.reach[(after[wide] + k) % n]))
+    return bracketed & (reach >= beyond)
 
 
 def _moving_segments(points: np.ndarray, beams: np.ndarray, new: np.ndarray) -> np.ndarray:

@@ -323,13 +323,15 @@ class SensedMap:
         return float(seen.max()) if seen.size else -math.inf
 
     def add_scan(self, pose_xy, angles_world: np.ndarray, ranges: np.ndarray,
-                 range_max: float, stamp_s: float | None = None) -> int:
+                 range_max: float, stamp_s: float | None = None,
+                 noise_std_m: float = 0.0) -> int:
         """
         Integrate one scan taken at ``pose_xy``; return how many cells changed state.
 
         ``angles_world`` [rad] already include the robot's yaw; ``ranges`` [m] follow REP 117
         (NaN invalid, ``+inf`` or ``>= range_max`` no return); ``stamp_s`` is when it was taken
-        (None: one second after the latest scan added, 0 for the first). The swept cells come
+        (None: one second after the latest scan added, 0 for the first), ``noise_std_m`` [m]
+        the standard deviation of the ranges' noise, as read. The swept cells come
         from :func:`ehpf_ros.world.scan.sweep`; every return of what stands (not of what moves,
         :class:`ehpf_ros.learning.moving_returns.MovingReturns`) marks its cell OCCUPIED, and an
         occupied cell whose returns this scan contradicts (:func:`contradicted`) becomes FREE.
@@ -338,7 +340,8 @@ class SensedMap:
             stamp_s = max(self.latest_s + 1.0, 0.0)
         ranges = clean_ranges(ranges, 0.0, range_max)
         swept = sweep(self.grid, pose_xy, angles_world, ranges, range_max)
-        moving = self.motion.classify(pose_xy, angles_world, ranges, range_max, stamp_s)
+        moving = self.motion.classify(pose_xy, angles_world, ranges, range_max, stamp_s,
+                                      noise_std_m)
         moving_hits = moving[np.isfinite(ranges) & (ranges < range_max)]
         standing = swept.hits[~moving_hits]
         update = np.where(swept.free, np.uint8(CellState.FREE), np.uint8(CellState.UNKNOWN))

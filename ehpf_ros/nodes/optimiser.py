@@ -115,7 +115,8 @@ class Optimiser(Node):
         self.mapper = ScanMapper(self, self.memory.sensed_map, self.odom_frame,
                                  (value['laser_x_m'], value['laser_y_m'], value['laser_yaw_rad']),
                                  value['max_pose_extrapolation_s'], self.world.sensor,
-                                 self.robot_radius_m, self._on_integrated)
+                                 self.robot_radius_m, self._on_integrated,
+                                 value['scan_noise_std_m'])
         self._pending_timer = None  # bounds the wait of the pending attempt end
         self._resume_timer = None  # evolves a route that a stop of the node interrupted
         # Steady: the wait it times (the planner's last messages of an attempt in transit) is

@@ -7,7 +7,7 @@ from pathlib import Path as FilePath
 
 from ehpf_ros.learning.clearance import CHECK_MARGIN_M
 from ehpf_ros.learning.routes import EvolutionSettings, Mode
-from ehpf_ros.nodes.parameters import MOUNT_SETTINGS, Setting
+from ehpf_ros.nodes.parameters import SCAN_SETTINGS, Setting
 from ehpf_ros.nodes.pose_buffer import MAX_EXTRAPOLATION_S
 
 DEFAULT_MEMORY_FILE = '~/.ros/ehpf_ros/optimiser_{world}_{mode}.json'
@@ -21,7 +21,7 @@ SETTINGS = {
     'max_pose_extrapolation_s': Setting(MAX_EXTRAPOLATION_S, "how far beyond the odometry "
                                         "received a scan's pose may be extrapolated when no "
                                         'later odometry comes [s]', 0.0, 1.0),
-    **MOUNT_SETTINGS,
+    **SCAN_SETTINGS,
     'lockstep': Setting(False, 'the simulator runs lockstep: take the scans and the odometry '
                         'reliably, so that the map holds every scan published (one lost would '
                         'change the routes evolved)'),

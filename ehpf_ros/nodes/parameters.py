@@ -65,3 +65,12 @@ MOUNT_SETTINGS = {
     'laser_yaw_rad': Setting(0.0, "yaw of the scan's frame in the base frame, used where TF "
                              'has no such transform [rad]', -3.2, 3.2),
 }
+
+# How the nodes that read scans take them: the sensor's pose, and its range noise.
+SCAN_SETTINGS = {
+    **MOUNT_SETTINGS,
+    'scan_noise_std_m': Setting(-1.0, "standard deviation of the scans' range noise, for which "
+                                'the ranges are smoothed before planner and map use them; '
+                                'negative: read from each scan (ehpf_ros.world.scan.'
+                                'range_noise_std), 0: the ranges as they are [m]', -1.0, 0.5),
+}

@@ -109,6 +109,7 @@ class Planner(Node):
                                    ODOM_WAIT_S)
         self.mount = SensorMount(self, (value['laser_x_m'], value['laser_y_m'],
                                         value['laser_yaw_rad']))
+        self.scan_noise_std_m = value['scan_noise_std_m']  # [m] negative: read per scan
         self.navigator = Navigator(RobotModel.of(self.world), navigator_config(value))
         # Numbering only: the attempt it takes over starts as any attempt without a route does.
         self.navigator.attempt = value['first_attempt']
@@ -252,7 +253,7 @@ class Planner(Node):
                          f'{msg.angle_increment:g} rad declare no beams for its '
                          f'{len(msg.ranges)} ranges; stopping')
             return
-        angles, ranges, sensor = self._scan_at_base(msg)
+        angles, ranges, sensor, noise = self._scan_at_base(msg)
         swept = None if sensor is None else sensor.swept(self.world.robot_radius_m)
         if swept is not None and swept != self.navigator.robot.sensor:
             self.get_logger().info(f'the scans show a sensor of {sensor.range_m:.3f} m, field of '
@@ -262,7 +263,8 @@ class Planner(Node):
                                    f'{math.degrees(self.world.sensor.fov_rad):g} deg)'
                                    + sparse_note(sensor, swept))
             self.navigator.robot = dataclasses.replace(self.navigator.robot, sensor=swept)
-        step = self.navigator.step(stamp, pose, angles, ranges, now_pose=self._newest_pose(stamp))
+        step = self.navigator.step(stamp, pose, angles, ranges, now_pose=self._newest_pose(stamp),
+                                   noise_std_m=noise)
         if (step.attempt_ended and self.navigator.state is PlannerState.GOAL_REACHED
                 and self.navigator.more_attempts):
             self.outputs.publish(step, stamp)
@@ -288,17 +290,17 @@ class Planner(Node):
         return poses.lookup(poses.newest_s).pose
 
     def _scan_at_base(self, msg: LaserScan):
-        """Return a scan's angles and ranges seen from the base and its sensor (None: refused)."""
+        """Return a scan's angles, ranges seen from the base, sensor (None: refused), noise [m]."""
         # A scan whose ranges disagree with its declared angles goes to the navigator as it is,
         # which refuses it and says why.
         angles = conversions.scan_angles(msg)
         ranges = conversions.ranges_from_scan(msg)
         if len(angles) != len(ranges) or len(ranges) == 0:
-            return angles, ranges, None
+            return angles, ranges, None, 0.0
         mount = self.mount.of(self.matcher.base_frame, conversions.frame_of(msg))
         return scan_at_base(angles, ranges, conversions.scan_range_limits(msg),
                             conversions.scan_increment(msg), mount, self.world.sensor,
-                            self.world.robot_radius_m)
+                            self.world.robot_radius_m, self.scan_noise_std_m)
 
     def _publish_command(self, command, arrival: float):
         self.cmd_pub.publish(conversions.twist_message(*command))

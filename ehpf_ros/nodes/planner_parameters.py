@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from ehpf_ros.learning.clearance import CHECK_MARGIN_M, HARD_MARGIN_M, WALL_MARGIN_M
 from ehpf_ros.learning.routes import Mode
-from ehpf_ros.nodes.parameters import MOUNT_SETTINGS, Setting
+from ehpf_ros.nodes.parameters import SCAN_SETTINGS, Setting
 from ehpf_ros.nodes.pose_buffer import MAX_EXTRAPOLATION_S
 from ehpf_ros.planning.control import ControllerConfig
 from ehpf_ros.planning.exploring import BACK_MARGIN_M, DEARER_M, HORIZON, SWITCH_MARGIN_M
@@ -29,7 +29,7 @@ SETTINGS = {
     'odom_timeout_s': Setting(ODOM_TIMEOUT_S, 'a scan stamped this much later than the newest '
                               'odometry stops the robot: the odometry is stale [s]', 0.01,
                               3600.0),
-    **MOUNT_SETTINGS,
+    **SCAN_SETTINGS,
     'attempts': Setting(3, 'attempts in all; after reaching the goal the world is reset and the '
                         'next attempt follows the evolved route', 1, 1000),
     'first_attempt': Setting(1, 'number of the first attempt this planner runs (at most '

@@ -35,13 +35,15 @@ class ScanMapper:
     def __init__(self, node, sensed_map: SensedMap, odom_frame: str,
                  mount: tuple[float, float, float], max_extrapolation_s: float,
                  world_sensor: Sensor, robot_radius_m: float,
-                 on_integrated: Callable[[], None]):
+                 on_integrated: Callable[[], None], scan_noise_std_m: float = -1.0):
         self.sensed_map = sensed_map
         self.odom_frame = odom_frame
         self.world_sensor = world_sensor  # the world file's: its range caps a scan's range_max
         self.robot_radius_m = robot_radius_m
         self.gap_m = 2.0 * robot_radius_m  # [m] invalid returns between returns this close fill
         self.on_integrated = on_integrated
+        # [m] the scans' range noise (usable_ranges); negative: read from each scan
+        self.scan_noise_std_m = scan_noise_std_m
         self.poses = PoseBuffer(max_extrapolation_s)
         self.queue = ScanQueue(self.poses, SCANS_WAITING)
         self.mount = SensorMount(node, mount)
@@ -94,10 +96,11 @@ class ScanMapper:
         sensor = compose(pose, self.mount.of(self.base_frame, conversions.frame_of(msg)))
         # Mapped only as far as its beams sweep densely, as the planner plans it.
         shown = sensor_of_scan(self.world_sensor, msg.angle_increment, len(angles), math.inf)
-        ranges, range_max = usable_ranges(angles, conversions.ranges_from_scan(msg),
-                                          conversions.scan_range_limits(msg),
-                                          shown.swept_range_m(self.robot_radius_m), self.gap_m)
+        ranges, range_max, noise = usable_ranges(angles, conversions.ranges_from_scan(msg),
+                                                 conversions.scan_range_limits(msg),
+                                                 shown.swept_range_m(self.robot_radius_m),
+                                                 self.gap_m, self.scan_noise_std_m)
         self.sensed_map.add_scan(sensor[:2], sensor[2] + angles, ranges, range_max,
-                                 conversions.seconds_from_stamp(msg.header.stamp))
+                                 conversions.seconds_from_stamp(msg.header.stamp), noise)
         self.scans_integrated += 1
         self.on_integrated()

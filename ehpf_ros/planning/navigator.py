@@ -394,7 +394,7 @@ class Navigator:
         return step
 
     def step(self, stamp_s: float, pose, angles_body, ranges, range_min_m: float = 0.0,
-             now_pose=None) -> Step:
+             now_pose=None, noise_std_m: float = 0.0) -> Step:
         """
         Answer one scan taken at ``pose`` at simulated time ``stamp_s`` with one command.
 
@@ -403,7 +403,9 @@ class Navigator:
         the scan shows is placed, and where to go decided, at ``pose``; the command is
         computed for the robot at ``now_pose`` (:meth:`Driver.drive`), and checked against the
         scan's returns from there, so that a scan that came late does not steer the robot as
-        if it still stood where the scan was taken.
+        if it still stood where the scan was taken. ``noise_std_m`` [m] is the range noise of
+        the scan as the sensor gave it (:func:`ehpf_ros.world.scan.usable_ranges` smoothed it):
+        the map's telling of what moves allows for it.
 
         A scan :func:`ehpf_ros.planning.checks.read_scan` refuses is answered with
         INVALID_INPUT, a log line and a zero command, never by raising.
@@ -418,7 +420,7 @@ class Navigator:
         stamp_s, pose = float(stamp_s), view.pose
         self.last_stamp_s = stamp_s
         self.sensed.add_scan(pose[:2], view.angles_world, view.cleaned, self.robot.sensor.range_m,
-                             stamp_s)
+                             stamp_s, noise_std_m)
         view.set_moving(self.sensed.motion.latest)
         step = Step(accepted=True)
         if self.state in (PlannerState.GOAL_REACHED, PlannerState.UNREACHABLE,

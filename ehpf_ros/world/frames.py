@@ -85,18 +85,22 @@ def sensor_of_scan(world_sensor: Sensor, increment_rad: float, beams: int, range
 
 def scan_at_base(angles: np.ndarray, ranges: np.ndarray, range_limits: tuple[float, float],
                  increment_rad: float, mount, world_sensor: Sensor,
-                 robot_radius_m: float) -> tuple[np.ndarray, np.ndarray, Sensor]:
+                 robot_radius_m: float, noise_std_m: float = -1.0
+                 ) -> tuple[np.ndarray, np.ndarray, Sensor, float]:
     """
-    Return a scan's beam angles and ranges as seen from the base, and the sensor they show.
+    Return a scan's beam angles and ranges as seen from the base, the sensor, the range noise.
 
     The scan's own geometry (``angles`` [rad] in its frame, ``range_limits`` (min, max) [m]),
-    cleaned (REP 117) within the smaller of its range and the world file's, short runs of
+    cleaned (REP 117) within the smaller of its range and the world file's, smoothed for
+    ``noise_std_m`` [m] of range noise (negative: the noise read from the scan), short runs of
     invalid beams between close returns filled in (:func:`usable_ranges`, gaps up to the
     robot's diameter), then moved to the base frame by the sensor's ``mount``
-    (:func:`scan_in_base_frame`); the sensor is :func:`sensor_of_scan`'s.
+    (:func:`scan_in_base_frame`); the sensor is :func:`sensor_of_scan`'s, the noise [m] that
+    of the ranges as the scan gave them.
     """
-    ranges, sensor_range = usable_ranges(angles, ranges, range_limits, world_sensor.range_m,
-                                         2.0 * robot_radius_m)
+    ranges, sensor_range, noise = usable_ranges(angles, ranges, range_limits,
+                                                world_sensor.range_m, 2.0 * robot_radius_m,
+                                                noise_std_m)
     angles, ranges, _ = scan_in_base_frame(angles, ranges, mount, sensor_range)
     sensor = sensor_of_scan(world_sensor, increment_rad, len(ranges), range_limits[1], mount)
-    return angles, ranges, sensor
+    return angles, ranges, sensor, noise

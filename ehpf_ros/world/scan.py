@@ -25,6 +25,7 @@ without holes that the robot could not pass through anyway.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -38,6 +39,27 @@ MAX_WEDGE_INCREMENTS = 1.5
 # such a run could hide is narrower than its wedge (7 increments of 1 degree: 18 cm at 1.5 m),
 # and a random dropout of 30 % leaves a longer run among 360 beams in about one scan in 18.
 MAX_BRIDGED_INVALID = 6
+
+
+# Range noise (:func:`range_noise_std`, :func:`denoise_ranges`). The noise is read from how far
+# each return lies off the line through the returns of its two neighbouring beams, where those
+# lie at most NOISE_SPACING_M apart across the beams; a scan with fewer such triples than
+# MIN_NOISE_TRIPLES tells nothing of its noise (0). A median of n neighbouring ranges keeps
+# about 1.25 / sqrt(n) of the noise: the median takes as many as leave RESIDUAL_NOISE_M, from
+# beams within MAX_SMOOTHING_M across the beams on either side and within JUMP_SIGMAS noises
+# (of a difference of two ranges) of the beam's own range, so that the edges of what was seen
+# stay where they are. The planner keeps its margins from returns scattered by up to about
+# 2 cm (a return 3 sigmas in front of a wall lies within the hard margin); 5 cm, the noise of
+# a cheap lidar at 1 m (5 % of the range), closes the ways round walls.
+NOISE_SPACING_M = 0.1  # [m]
+MIN_NOISE_TRIPLES = 20
+# [m] the shape of clean surfaces (corners, round posts, walls seen at a graze) reads as up to
+# 5 mm of noise: less than this reads as none
+NOISE_FLOOR_M = 0.006
+RESIDUAL_NOISE_M = 0.01  # [m]
+MAX_SMOOTHING_M = 0.15  # [m]
+JUMP_SIGMAS = 3.0
+MEDIAN_EFFICIENCY = 1.2533  # sqrt(pi / 2): noise of a median of n over noise / sqrt(n)
 
 
 class ScanError(ValueError):
@@ -183,20 +205,122 @@ def fill_invalid_returns(angles: np.ndarray, ranges: np.ndarray, max_gap_m: floa
     return filled
 
 
-def usable_ranges(angles: np.ndarray, ranges: np.ndarray, range_limits: tuple[float, float],
-                  sensor_range_m: float, max_gap_m: float) -> tuple[np.ndarray, float]:
+def _sorted_neighbours(angles: np.ndarray, reach: int):
     """
-    Return a scan's ranges as planner and map use them, and the range [m] they are cut at.
+    Return the beams in angular order and, per beam, its neighbours up to ``reach`` beams off.
+
+    ``(order, neighbour, linked)``: ``neighbour[k, j]`` is the index into ``order`` of the beam
+    ``j - reach`` places from sorted beam ``k``, and ``linked[k, j]`` whether every gap on the
+    way is one of the field of view (at most :data:`MAX_WEDGE_INCREMENTS` typical increments;
+    a full circle wraps, the back of a narrower field of view does not).
+    """
+    order = np.argsort(np.mod(angles, 2.0 * np.pi), kind='stable')
+    width, increment = typical_increment(np.mod(angles[order], 2.0 * np.pi))
+    gap = ~(width <= MAX_WEDGE_INCREMENTS * increment)  # sorted beam k and k + 1 not adjacent
+    n = len(angles)
+    offsets = np.arange(-reach, reach + 1)
+    neighbour = np.mod(np.arange(n)[:, None] + offsets[None, :], n)
+    # Gaps crossed on the way from beam k to its neighbour: a cumulative count, unwrapped.
+    crossed = np.concatenate([[0], np.cumsum(np.tile(gap, 3))])
+    start = np.arange(n)[:, None] + n
+    lo, hi = np.minimum(start, start + offsets), np.maximum(start, start + offsets)
+    linked = (crossed[hi] - crossed[lo] == 0) & (np.abs(offsets) < n)[None, :]
+    return order, neighbour, linked
+
+
+def range_noise_std(angles: np.ndarray, ranges: np.ndarray) -> float:
+    """
+    Return the standard deviation [m] of a scan's range noise, read from the scan alone.
+
+    ``ranges`` are cleaned (:func:`clean_ranges`), ``angles`` [rad] in the sensor's frame. Each
+    return between two neighbouring returns at most :data:`NOISE_SPACING_M` apart across the
+    beams is compared with where its beam meets the line through them: the difference is 0 on
+    a straight wall seen at any angle, and has 1.5 sigma^2 of variance for independent noise
+    on the three ranges. The median absolute difference is robust to the few triples that
+    straddle a corner or an edge. 0 where fewer than :data:`MIN_NOISE_TRIPLES` triples tell,
+    or for less than :data:`NOISE_FLOOR_M`.
+    """
+    a, r = check_scan(angles, ranges)
+    if len(r) < 3:
+        return 0.0
+    order, neighbour, linked = _sorted_neighbours(a, 1)
+    a, r = a[order], r[order]
+    before, after = neighbour[:, 0], neighbour[:, 2]
+    with np.errstate(invalid='ignore'):
+        tell = linked[:, 0] & linked[:, 2] & np.isfinite(r[before]) & np.isfinite(r) \
+            & np.isfinite(r[after])
+        spacing = np.abs(np.mod(a[after] - a[before] + np.pi, 2.0 * np.pi) - np.pi) * r
+        tell &= spacing <= 2.0 * NOISE_SPACING_M
+    if np.count_nonzero(tell) < MIN_NOISE_TRIPLES:
+        return 0.0
+    k = np.flatnonzero(tell)
+    p = r[before[k], None] * np.stack([np.cos(a[before[k]]), np.sin(a[before[k]])], axis=-1)
+    q = r[after[k], None] * np.stack([np.cos(a[after[k]]), np.sin(a[after[k]])], axis=-1)
+    d = q - p
+    u = np.stack([np.cos(a[k]), np.sin(a[k])], axis=-1)
+    with np.errstate(divide='ignore', invalid='ignore'):  # where beam k meets the line p-q
+        met = (p[:, 0] * d[:, 1] - p[:, 1] * d[:, 0]) / (u[:, 0] * d[:, 1] - u[:, 1] * d[:, 0])
+    off = (r[k] - met)[np.isfinite(met)]
+    if len(off) < MIN_NOISE_TRIPLES:
+        return 0.0
+    mad = float(np.median(np.abs(off - np.median(off))))
+    noise = 1.4826 * mad / math.sqrt(1.5)
+    return noise if noise >= NOISE_FLOOR_M else 0.0
+
+
+def denoise_ranges(angles: np.ndarray, ranges: np.ndarray, noise_std_m: float) -> np.ndarray:
+    """
+    Return the ranges of a scan with ``noise_std_m`` [m] of range noise, smoothed to about 1 cm.
+
+    ``ranges`` are cleaned (:func:`clean_ranges`), ``angles`` [rad] in the sensor's frame. Each
+    return takes the median of its own and its neighbours' ranges: as many beams on either side
+    as bring the noise down to :data:`RESIDUAL_NOISE_M` (none for less noise than that), of
+    those within :data:`MAX_SMOOTHING_M` across the beams and within :data:`JUMP_SIGMAS` noises
+    of a difference of two ranges of its own (the same surface, so that an edge, a post or a
+    door's jamb stays where it was seen). A median keeps straight walls at any angle where they
+    are. Beams without a return and invalid beams stay as they are, and lend no range.
+    """
+    a, r = check_scan(angles, ranges)
+    wanted = (MEDIAN_EFFICIENCY * noise_std_m / RESIDUAL_NOISE_M) ** 2  # beams in the median
+    reach = min(int(math.ceil((wanted - 1.0) / 2.0)), (len(r) - 1) // 2) if wanted > 1.0 else 0
+    if reach < 1:
+        return r.copy()
+    order, neighbour, linked = _sorted_neighbours(a, reach)
+    a, r_sorted = a[order], r[order]
+    values = r_sorted[neighbour]
+    across = np.abs(np.mod(a[neighbour] - a[:, None] + np.pi, 2.0 * np.pi) - np.pi)
+    with np.errstate(invalid='ignore'):
+        same = linked & np.isfinite(values) & (across * r_sorted[:, None] <= MAX_SMOOTHING_M)
+        same &= np.abs(values - r_sorted[:, None]) <= JUMP_SIGMAS * math.sqrt(2.0) * noise_std_m
+    values = np.where(same, values, np.nan)
+    hit = np.isfinite(r_sorted)
+    smoothed = r_sorted.copy()
+    smoothed[hit] = np.nanmedian(values[hit], axis=1)  # each holds its own range at least
+    result = np.empty_like(r)
+    result[order] = smoothed
+    return result
+
+
+def usable_ranges(angles: np.ndarray, ranges: np.ndarray, range_limits: tuple[float, float],
+                  sensor_range_m: float, max_gap_m: float,
+                  noise_std_m: float = -1.0) -> tuple[np.ndarray, float, float]:
+    """
+    Return a scan's ranges as planner and map use them, the range [m] they are cut at, the noise.
 
     The range is the smaller of the scan's ``range_limits`` (min, max) [m] maximum and
-    ``sensor_range_m``; the ranges are cleaned within it (:func:`clean_ranges`, REP 117) and
-    short runs of invalid beams between returns closer than ``max_gap_m`` filled in
-    (:func:`fill_invalid_returns`).
+    ``sensor_range_m``; the ranges are cleaned within it (:func:`clean_ranges`, REP 117),
+    smoothed for ``noise_std_m`` [m] of range noise (:func:`denoise_ranges`; negative: the
+    noise :func:`range_noise_std` reads from the scan itself, 0: as they are) and short runs
+    of invalid beams between returns closer than ``max_gap_m`` filled in
+    (:func:`fill_invalid_returns`). The noise is ``noise_std_m`` or the one read [m], that of
+    the ranges as the scan gave them.
     """
     range_min, range_max = range_limits
     range_max = min(range_max, sensor_range_m)
     cleaned = clean_ranges(ranges, range_min, range_max)
-    return fill_invalid_returns(angles, cleaned, max_gap_m), range_max
+    noise = range_noise_std(angles, cleaned) if noise_std_m < 0.0 else noise_std_m
+    smoothed = denoise_ranges(angles, cleaned, noise)
+    return fill_invalid_returns(angles, smoothed, max_gap_m), range_max, noise
 
 
 def wedge_bounds(angles_world: np.ndarray, ranges: np.ndarray, range_max: float):
