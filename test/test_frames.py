@@ -5,7 +5,8 @@ import math
 import numpy as np
 import pytest
 
-from ehpf_ros.world.frames import compose, inverse, scan_in_base_frame, sensor_of_scan
+from ehpf_ros.world.frames import (compose, inverse, scan_at_base, scan_in_base_frame,
+                                   sensor_of_scan)
 from ehpf_ros.world.model import Sensor
 
 
@@ -56,3 +57,23 @@ def test_the_sensor_assumed_follows_the_scan():
     assert sensor_of_scan(half, float(np.float32(math.pi / 180)), 181, 3.0) == half
     narrow = sensor_of_scan(half, math.radians(0.5), 241, 3.0)  # a 120 degree laser
     assert narrow.fov_rad == pytest.approx(math.radians(120.0)) and not narrow.full_circle
+
+
+def test_a_noisy_scan_at_the_base_is_smoothed_for_the_noise_read_or_given():
+    """What the planner node passes on: scan_noise_std_m -1 reads the noise, 0 keeps it."""
+    sensor = Sensor(range_m=3.0, fov_rad=2.0 * math.pi, beams=360)
+    angles = np.arange(360) * sensor.increment_rad - math.pi
+    with np.errstate(divide='ignore'):
+        wall = np.where(np.cos(angles) > 0.2, 1.0 / np.cos(angles), np.inf)  # x = 1 m ahead
+    wall[wall > 3.0] = np.inf
+    rng = np.random.default_rng(0)
+    noisy = np.where(np.isfinite(wall), wall + rng.normal(0.0, 0.04, 360), wall)
+    errors = {}
+    for setting in (-1.0, 0.0, 0.04):
+        _, ranges, _, noise = scan_at_base(angles, noisy, (0.0, 3.0), sensor.increment_rad,
+                                           (0.0, 0.0, 0.0), sensor, 0.2, setting)
+        assert noise == (pytest.approx(0.04, rel=0.3) if setting < 0.0 else setting)
+        near = wall < 1.5  # 11 beams or more within the smoothing's reach across the beams
+        errors[setting] = np.median(np.abs(ranges[near] - wall[near]))
+    assert errors[0.0] == np.median(np.abs(noisy - wall)[wall < 1.5])
+    assert errors[-1.0] < 0.5 * errors[0.0] and errors[0.04] < 0.5 * errors[0.0]
