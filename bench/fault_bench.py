@@ -11,6 +11,7 @@ an attempt ended are the ground truth's. The faults and their levels (``--levels
 
 * ``range_noise``: Gaussian noise on every return, sigma [m];
 * ``dropout``: share of the beams that read NaN;
+* ``spurious``: share of the beams that read a spurious return short of what they would see;
 * ``scans_lost``: share of the scans lost on the way to planner and optimiser;
 * ``odom_noise``: white noise on the odometry's x, y [m] and yaw [rad], the same sigma;
 * ``odom_drift``: scale error of the distance counted [fraction] with a heading drift of half
@@ -74,6 +75,7 @@ def _odom_drift(scale):
 FAULTS = {
     'range_noise': (lambda v: {'range_noise_std_m': v}, (0.01, 0.02, 0.05), 'm'),
     'dropout': (lambda v: {'dropout_probability': v}, (0.1, 0.3, 0.5), ''),
+    'spurious': (lambda v: {'spurious_probability': v}, (0.002, 0.01, 0.03), ''),
     'scans_lost': (lambda v: {'scan_loss_probability': v}, (0.1, 0.2, 0.3), ''),
     'odom_noise': (_odom_noise, (0.01, 0.03), 'm, rad'),
     'odom_drift': (_odom_drift, (0.01, 0.03), ''),

@@ -136,6 +136,22 @@ def test_house_first_attempt_with_a_half_circle_sensor():
     assert min_clearance(world, navigator.path.points) > 0.05
 
 
+@pytest.mark.parametrize('fault', [{'noise_std_m': 0.05}, {'spurious_probability': 0.01}],
+                         ids=['range noise 5 cm', 'spurious returns on 1 % of the beams'])
+def test_house_first_attempt_with_a_faulty_lidar_reaches_the_goal_clear_of_the_walls(fault):
+    """A cheap lidar's noise, and dust: the scans are smoothed and the lone returns checked."""
+    world = load_world('house')
+    physics, _ = world_physics(world)
+    lidar = Lidar(world.sensor, physics.wall_geometry(), seed=3, **fault)
+    navigator = Navigator(RobotModel.of(world), NavigatorConfig(attempts=1))
+    attempt = drive_attempt(navigator, physics, lidar, 150.0)
+    assert navigator.state is PlannerState.FINISHED and attempt.contacts == 0
+    # Within 1.5 x the shortest path (fault-free it drives 1.11 x); before, both ran out of time
+    # or gave up as unreachable.
+    assert navigator.path.length_m <= 1.5 * SHORTEST_M['house']
+    assert min_clearance(world, navigator.path.points) > 0.0
+
+
 def test_a_narrow_sensor_set_down_facing_away_turns_to_the_way_on_before_its_first_plan():
     """
     two_walls with a 180 degree sensor: the robot starts facing away from the goal.

@@ -225,6 +225,24 @@ def test_noise_and_dropout_are_seeded_and_have_the_asked_statistics():
     assert not np.array_equal(noisy.scan(pose), first)  # the stream moves on
 
 
+def test_spurious_returns_fall_short_of_what_the_beam_sees_on_a_stream_of_their_own():
+    """Dust and glints: the asked share of beams, anywhere short; noise and dropout unchanged."""
+    world = box_world(width=20.0, height=20.0, start=(10.0, 10.0, 0.0), sensor_range=15.0,
+                      beams=3600)
+    pose = np.array([10.0, 10.0, 0.0])
+    clean = lidar_of(world).scan(pose)
+    plain = lidar_of(world, noise_std_m=0.02, dropout_probability=0.1, seed=7).scan(pose)
+    dusty = lidar_of(world, noise_std_m=0.02, dropout_probability=0.1, seed=7,
+                     spurious_probability=0.05).scan(pose)
+    changed = ~np.isnan(plain) & (dusty != plain)
+    assert changed.mean() == pytest.approx(0.05 * 0.9, abs=0.015)  # dropout wins where both
+    assert np.all(dusty[changed] < clean[changed]) and np.all(dusty[changed] >= 0.0)
+    # Spread all along the beam, not near its end.
+    assert np.median(dusty[changed] / clean[changed]) == pytest.approx(0.5, abs=0.1)
+    assert np.array_equal(np.isnan(dusty), np.isnan(plain))
+    np.testing.assert_array_equal(dusty[~changed], plain[~changed])
+
+
 def test_noise_keeps_inf_and_reports_readings_past_the_limits_by_rep_117():
     """Noise never turns a no-return into a return; past the limits it reads -inf or +inf."""
     world = box_world(width=20.0, height=20.0, start=(10.0, 1.0, 0.0), sensor_range=1.5,

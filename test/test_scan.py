@@ -1,11 +1,13 @@
-"""A scan's range noise read from the scan itself, and smoothed away where it is large."""
+"""A scan's range noise read from the scan itself and smoothed away; spurious returns left out."""
 
 import numpy as np
 import pytest
+from scipy.spatial import cKDTree
 
 from ehpf_ros.sim.physics import beam_angles, cast_rays, WallGeometry
 from ehpf_ros.world.model import parse_world
-from ehpf_ros.world.scan import (clean_ranges, denoise_ranges, NOISE_FLOOR_M, range_noise_std,
+from ehpf_ros.world.scan import (clean_ranges, denoise_ranges, hit_points, LONE_MAX_GAP_S,
+                                 LONE_MAX_JUMP_M, LoneReturns, NOISE_FLOOR_M, range_noise_std,
                                  RESIDUAL_NOISE_M, usable_ranges)
 
 RANGE_M = 3.0  # [m]
@@ -112,3 +114,61 @@ def test_usable_ranges_reads_or_takes_the_noise():
     assert given == 0.0 and np.array_equal(used, measured)
     used, _, given = usable_ranges(angles, measured, (0.0, RANGE_M), RANGE_M, 0.4, 0.04)
     assert given == 0.04 and np.array_equal(used, denoise_ranges(angles, measured, 0.04))
+
+
+def spurious(ranges, share, rng):
+    """Return the ranges with a share of the beams given a return short of their own."""
+    out = ranges.copy()
+    hit = rng.random(len(ranges)) < share
+    seen = np.where(np.isfinite(ranges), ranges, RANGE_M)
+    out[hit] = rng.uniform(0.05, 1.0, hit.sum()) * seen[hit]
+    return out, hit
+
+
+def test_lone_returns_not_seen_by_the_scan_before_are_left_out():
+    """Dust and glints: 2 % of the beams, driving through the room; the thin post stays."""
+    lone, rng = LoneReturns(), np.random.default_rng(11)
+    made = left_out = kept = lost = 0
+    mapped = np.zeros((0, 2))  # what the filter let through so far, as a map would keep it
+
+    def known_distance(points):
+        return cKDTree(mapped).query(points)[0] if len(mapped) else np.full(len(points), np.inf)
+
+    for k in range(40):  # 0.04 m a scan, turning a little
+        xy, yaw = (0.8 + 0.04 * k, 3.2), 0.03 * k
+        angles, exact = true_ranges(ROOM, xy, yaw)
+        measured, fake = spurious(exact, 0.02, rng)
+        fake &= np.abs(measured - exact) > 0.1  # short of the wall by more than a bit
+        used = lone.confirmed(0.1 * k, xy, angles + yaw, measured, 0.0, known_distance)
+        mapped = np.vstack([mapped, hit_points(xy, angles + yaw, used)])
+        if k == 0:  # nothing to check the first scan against: as it is
+            assert np.array_equal(used, measured, equal_nan=True)
+            continue
+        made += fake.sum()
+        left_out += np.isnan(used[fake]).sum()
+        real = np.isfinite(exact) & ~fake
+        kept += np.isfinite(used[real]).sum()
+        lost += np.isnan(used[real]).sum()
+        points = exact[:, None] * np.column_stack([np.cos(angles + yaw), np.sin(angles + yaw)])
+        post = np.isfinite(exact) & (np.abs(np.hypot(*(points + xy - POST[:2]).T)
+                                            - POST[2]) < 1e-6) & ~fake
+        assert np.isfinite(used[post]).all()  # seen again, scan after scan
+    # Nine in ten; the rest lie near an earlier spurious return that was let through (on the
+    # first scan, or near another one close to the sensor, where all beams' returns lie close).
+    assert made > 100 and left_out >= 0.9 * made
+    assert lost <= 0.001 * kept
+    assert lone.left_out == left_out + lost
+
+
+def test_a_scan_long_after_or_far_from_the_one_before_is_taken_as_it_is():
+    lone, rng = LoneReturns(), np.random.default_rng(12)
+    angles, exact = true_ranges(ROOM, (1.0, 3.0))
+    lone.confirmed(0.0, (1.0, 3.0), angles, exact)
+    measured, _ = spurious(exact, 0.05, rng)
+    assert np.isnan(lone.confirmed(0.1, (1.0, 3.0), angles, measured)).any()
+    later = 0.1 + LONE_MAX_GAP_S + 0.1
+    assert np.array_equal(lone.confirmed(later, (1.0, 3.0), angles, measured), measured)
+    elsewhere = (1.0 + LONE_MAX_JUMP_M + 0.1, 3.0)
+    angles, exact = true_ranges(ROOM, elsewhere)
+    measured, _ = spurious(exact, 0.05, rng)
+    assert np.array_equal(lone.confirmed(later + 0.1, elsewhere, angles, measured), measured)

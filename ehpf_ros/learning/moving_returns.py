@@ -83,6 +83,8 @@ class _Reference:
     gap_rad: float  # [rad] beams farther apart than this do not bracket a bearing
     hits: np.ndarray  # (H, 2) [m] its returns
     noise_m: float = 0.0  # [m] standard deviation of its range noise
+    # (H,) bool: returns with a return of a neighbouring beam within SEGMENT_M (not lone)
+    joined: np.ndarray | None = None
 
 
 class MovingReturns:
@@ -129,7 +131,9 @@ class MovingReturns:
             for scan in references:
                 noise = math.hypot(scan.noise_m, now.noise_m)
                 new |= seen_through(scan, now.hits, noise)
-                vacated = scan.hits[seen_through(now, scan.hits, noise)]
+                # A lone return the scan now sees through was a spurious one (dust, a glint)
+                # as often as a body: only a body seen by two beams or more drew back.
+                vacated = scan.hits[seen_through(now, scan.hits, noise) & scan.joined]
                 if len(vacated):  # a body that drew back along the beams
                     new |= cKDTree(vacated).query(now.hits, distance_upper_bound=AWAY_M)[0] \
                         <= AWAY_M
@@ -187,8 +191,13 @@ def _reference(stamp_s: float, origin: np.ndarray, angles: np.ndarray, ranges: n
     hit = np.isfinite(ranges) & (ranges < range_max)
     hits = origin + ranges[hit, None] * np.stack([np.cos(angles[hit]), np.sin(angles[hit])],
                                                  axis=-1)
+    beams = np.flatnonzero(hit)
+    close = (np.diff(beams) == 1) & (np.hypot(*np.diff(hits, axis=0).T) <= SEGMENT_M)
+    joined = np.zeros(len(hits), dtype=bool)
+    joined[1:] |= close
+    joined[:-1] |= close
     return _Reference(stamp_s, origin, bearings, reach, GAP_INCREMENTS * increment, hits,
-                      noise_m)
+                      noise_m, joined)
 
 
 def seen_through(reference: _Reference, points: np.ndarray, noise_m: float = 0.0) -> np.ndarray:

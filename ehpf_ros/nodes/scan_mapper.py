@@ -23,7 +23,7 @@ from ehpf_ros.nodes.scan_queue import ScanQueue
 from ehpf_ros.nodes.transforms import SensorMount
 from ehpf_ros.world.frames import compose, sensor_of_scan
 from ehpf_ros.world.model import Sensor
-from ehpf_ros.world.scan import usable_ranges
+from ehpf_ros.world.scan import LoneReturns, usable_ranges
 
 SCANS_WAITING = 50  # scans kept while no odometry at or after their stamp has arrived
 WARN_EVERY_S = 5.0  # [s] throttle of repeated warnings
@@ -44,6 +44,7 @@ class ScanMapper:
         self.on_integrated = on_integrated
         # [m] the scans' range noise (usable_ranges); negative: read from each scan
         self.scan_noise_std_m = scan_noise_std_m
+        self.lone = LoneReturns()  # spurious returns, left out as the planner leaves them out
         self.poses = PoseBuffer(max_extrapolation_s)
         self.queue = ScanQueue(self.poses, SCANS_WAITING)
         self.mount = SensorMount(node, mount)
@@ -100,7 +101,10 @@ class ScanMapper:
                                                  conversions.scan_range_limits(msg),
                                                  shown.swept_range_m(self.robot_radius_m),
                                                  self.gap_m, self.scan_noise_std_m)
-        self.sensed_map.add_scan(sensor[:2], sensor[2] + angles, ranges, range_max,
-                                 conversions.seconds_from_stamp(msg.header.stamp), noise)
+        stamp = conversions.seconds_from_stamp(msg.header.stamp)
+        ranges = self.lone.confirmed(stamp, sensor[:2], sensor[2] + angles, ranges, noise,
+                                     self.sensed_map.distance_at)
+        self.sensed_map.add_scan(sensor[:2], sensor[2] + angles, ranges, range_max, stamp,
+                                 noise)
         self.scans_integrated += 1
         self.on_integrated()

@@ -34,16 +34,15 @@ gets every scan: the DDS layer sends a lost one again, and lockstep never waits 
 never came.
 
 Faults, each seeded from ``seed`` (a stream of its own, so that one fault's setting never changes
-another's draws) and settable while running: range noise and beam dropout in the lidar; odometry
-noise (white, per message) and drift (a scale error of the distance counted and a heading drift
-per metre), which ``odom``, ``estimated/odom`` and TF carry and the ground truth does not; a
-scan lost on the way to every consumer (not published; in lockstep nothing waits for its
+another's draws) and settable while running: range noise, beam dropout and spurious returns in the
+lidar; odometry noise (white, per message) and drift (a scale error of the distance counted and a
+heading drift per metre), which ``odom``, ``estimated/odom`` and TF carry and the ground truth does
+not; a scan lost on the way to every consumer (not published; in lockstep nothing waits for its
 answer); a ``cmd_vel`` lost on the way (not obeyed: the robot goes on with the command before,
-until ``cmd_timeout_s``; in lockstep it still releases the scan it answers, as the lockstep's
-own handshake would); a scan late by ``scan_latency_s`` (in lockstep time stops when it
-arrives, not when it was taken). ``~/reset`` relocalises the odometry at the start: the jump of
-``map_frame`` -> ``odom_frame`` then also takes away the drift, as a localisation at a known
-start would.
+until ``cmd_timeout_s``; in lockstep it still releases the scan it answers, as the lockstep's own
+handshake would); a scan late by ``scan_latency_s`` (in lockstep time stops when it arrives, not
+when it was taken). ``~/reset`` relocalises the odometry at the start: the jump of ``map_frame`` ->
+``odom_frame`` then also takes away the drift, as a localisation at a known start would.
 """
 
 from __future__ import annotations
@@ -95,7 +94,8 @@ class Simulator(Node):
                                     self.start_time_s, start_pose)
         self.lidar = Lidar(self.world.sensor, self.physics.wall_geometry(),
                            noise_std_m=self.range_noise_std_m,
-                           dropout_probability=self.dropout_probability, seed=self.seed)
+                           dropout_probability=self.dropout_probability, seed=self.seed,
+                           spurious_probability=self.spurious_probability)
         # Streams of their own: the lidar's draws stay those of seed alone.
         self.odometer = Odometer((self.seed, ODOMETRY_STREAM))
         self.scan_loss = MessageLoss((self.seed, SCAN_LOSS_STREAM))
@@ -155,6 +155,7 @@ class Simulator(Node):
         self.real_time_factor = value['real_time_factor']
         self.range_noise_std_m = value['range_noise_std_m']
         self.dropout_probability = value['dropout_probability']
+        self.spurious_probability = value['spurious_probability']
         self.max_linear_speed_mps = value['max_linear_speed_mps']
         self.max_angular_speed_radps = value['max_angular_speed_radps']
         self.max_linear_accel_mps2 = value['max_linear_accel_mps2']
@@ -180,6 +181,7 @@ class Simulator(Node):
         self.physics.limits = self._drive_limits()
         self.lidar.noise_std_m = self.range_noise_std_m
         self.lidar.dropout_probability = self.dropout_probability
+        self.lidar.spurious_probability = self.spurious_probability
         self._apply_faults()
         if self.real_time_factor != factor:
             self._timer.cancel()

@@ -24,6 +24,9 @@ SETTINGS = {
                                  0.0, 1.0, live=True),
     'dropout_probability': Setting(0.0, 'probability that a beam reads NaN', 0.0, 1.0,
                                    live=True),
+    'spurious_probability': Setting(0.0, 'probability that a beam reads a spurious return, '
+                                    'anywhere short of what it would have seen (dust, a glint)',
+                                    0.0, 1.0, live=True),
     'max_linear_speed_mps': Setting(0.5, 'largest linear speed of the robot [m/s]', 0.0, 2.0,
                                     live=True),
     'max_angular_speed_radps': Setting(2.0, 'largest turn rate of the robot [rad/s]', 0.0, 10.0,

@@ -19,7 +19,7 @@ from ehpf_ros.planning.robot_model import RobotModel
 from ehpf_ros.planning.scan_view import ScanView
 from ehpf_ros.sim.physics import cast_rays, WallGeometry
 from ehpf_ros.world.model import bound_segments, wrap_angle
-from ehpf_ros.world.scan import check_scan, clean_ranges, ScanError
+from ehpf_ros.world.scan import check_scan, clean_ranges, LoneReturns, ScanError
 
 EXPECTED_RETURN_SLACK_M = 0.1  # [m] a known wall this far inside the range must give a return
 # Occupied cells in view within the range that call for a return: one or two may be a noisy
@@ -66,7 +66,8 @@ def goal_problem(robot: RobotModel, sensed: SensedMap, goal: np.ndarray) -> str:
 
 def read_scan(robot: RobotModel, config: PlannerConfig, sensed: SensedMap, stamp_s: float,
               last_stamp_s: float | None, pose, angles_body, ranges,
-              range_min_m: float, attempt_began_s: float | None = None) -> ScanView | Refusal:
+              range_min_m: float, attempt_began_s: float | None = None,
+              lone: LoneReturns | None = None, noise_std_m: float = 0.0) -> ScanView | Refusal:
     """
     Return the scan as a :class:`ScanView`, or the :class:`Refusal` that says why it is unusable.
 
@@ -75,7 +76,8 @@ def read_scan(robot: RobotModel, config: PlannerConfig, sensed: SensedMap, stamp
     beams, lengths that disagree, beams in fewer than two directions, no valid beam), and a scan
     without a single return where a known wall lies in view within the range: one seen in this
     attempt (which began at ``attempt_began_s``; None: every known wall counts) or within
-    :data:`EXPECTED_RECENT_S`.
+    :data:`EXPECTED_RECENT_S`. Lone returns that ``lone`` does not confirm read as invalid
+    beams (:class:`ehpf_ros.world.scan.LoneReturns`, with ``noise_std_m`` [m] of range noise).
     """
     stamp_s = float(stamp_s)
     if not math.isfinite(stamp_s):
@@ -105,10 +107,13 @@ def read_scan(robot: RobotModel, config: PlannerConfig, sensed: SensedMap, stamp
         return Refusal(stamp_s, f'scan at {stamp_s:.3f} s refused: its beams span no field of '
                        'view (fewer than two directions); stopping')
     cleaned = clean_ranges(ranges, range_min_m, robot.sensor.range_m)
+    if lone is not None:
+        cleaned = lone.confirmed(stamp_s, pose[:2], angles_body + pose[2], cleaned, noise_std_m,
+                                 sensed.distance_at)
     if np.isnan(cleaned).all():
         return Refusal(stamp_s, f'scan at {stamp_s:.3f} s refused: no valid beam among the '
                        f'{len(cleaned)} of the scan (all NaN); stopping')
-    view = ScanView(pose, angles_body, ranges, cleaned, range_min_m, robot, config,
+    view = ScanView(pose, angles_body, cleaned, cleaned, range_min_m, robot, config,
                     recall=sensed.recall, known_hits=sensed.returns.points)
     if len(view.hits) == 0:
         since = -math.inf if attempt_began_s is None else min(attempt_began_s,

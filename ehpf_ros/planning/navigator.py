@@ -57,6 +57,7 @@ from ehpf_ros.planning.route_following import polyline_or_none, RouteFollower
 from ehpf_ros.planning.safety import back_up_command, guard, keeping_off
 from ehpf_ros.planning.status import PlannerState, PlannerStatus, StatusThrottle
 from ehpf_ros.world.model import path_length
+from ehpf_ros.world.scan import LoneReturns
 
 GOAL_TOLERANCE_M = 0.10  # [m] the goal counts as reached this close
 WAYPOINT_TOLERANCE_M = 0.20  # [m] q_p (or a via point) counts as reached this close
@@ -169,6 +170,7 @@ class Navigator:
         # command that check slowed or stopped (ehpf_ros.planning.safety).
         self.waits: list[tuple[float, float]] = []
         self.held_scans = 0
+        self.lone = LoneReturns()  # spurious returns, left out of every scan (read_scan)
         self._stopped_since_s: float | None = None  # [s] held at a stop since, by the check
         self._backing = False  # backing away now
         self._back_up_at: tuple[float, float] | None = None  # where the last back-ups began
@@ -413,7 +415,7 @@ class Navigator:
         started = time.perf_counter()
         view = read_scan(self.robot, self.config.planner, self.sensed, stamp_s,
                          self.last_stamp_s, pose, angles_body, ranges, range_min_m,
-                         self.attempt_began_s)
+                         self.attempt_began_s, self.lone, noise_std_m)
         if isinstance(view, Refusal):
             return self.refuse(view.stamp_s, view.reason)
         scan_ms = (time.perf_counter() - started) * 1e3

@@ -462,6 +462,9 @@ def cast_rays_pymunk(space: pymunk.Space, origin: np.ndarray, angles: np.ndarray
     return ranges
 
 
+SPURIOUS_STREAM = 4  # the lidar's spurious returns draw from (seed, this)
+
+
 class Lidar:
     """
     A planar lidar at the robot's centre: the world's range, field of view and beam count.
@@ -469,20 +472,24 @@ class Lidar:
     Readings follow REP 117 (:func:`reported_ranges`): ``-inf`` nearer than ``range_min_m``,
     ``+inf`` no return up to the range. ``noise_std_m`` adds seeded Gaussian noise to every
     return, which may push it out of those limits; ``dropout_probability`` turns a beam into NaN
-    (an invalid reading). Both may be changed between scans; the random stream depends only on
-    ``seed`` and the scan count.
+    (an invalid reading); ``spurious_probability`` gives a beam a spurious return (dust, a
+    glint, a reflection), anywhere between ``range_min_m`` and what it would have seen (its
+    range where it saw nothing). All may be changed between scans; the random streams depend
+    only on ``seed`` and the scan count, the spurious returns' on a stream of their own.
     """
 
     def __init__(self, sensor: Sensor, walls: WallGeometry, noise_std_m: float = 0.0,
                  dropout_probability: float = 0.0, seed: int = 0,
-                 range_min_m: float = RANGE_MIN_M):
+                 range_min_m: float = RANGE_MIN_M, spurious_probability: float = 0.0):
         self.sensor = sensor
         self.walls = walls
         self.noise_std_m = noise_std_m
         self.dropout_probability = dropout_probability
+        self.spurious_probability = spurious_probability
         self.range_min_m = range_min_m
         self.angles = beam_angles(sensor)  # relative to the heading [rad]
         self._rng = np.random.default_rng(seed)
+        self._spurious_rng = np.random.default_rng((seed, SPURIOUS_STREAM))
 
     @property
     def range_max_m(self) -> float:
@@ -507,6 +514,12 @@ class Lidar:
         if self.noise_std_m > 0.0:
             hit = np.isfinite(ranges)
             ranges[hit] += self.noise_std_m * noise[hit]
+        spurious = self._spurious_rng.random(ranges.shape) < self.spurious_probability
+        where = self._spurious_rng.random(ranges.shape)
+        if spurious.any():
+            seen = np.minimum(ranges[spurious], self.sensor.range_m)
+            ranges[spurious] = self.range_min_m + where[spurious] * np.maximum(
+                seen - self.range_min_m, 0.0)
         ranges = reported_ranges(ranges, self.range_min_m, self.sensor.range_m)
         ranges[dropped] = np.nan
         return ranges

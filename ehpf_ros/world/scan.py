@@ -27,8 +27,10 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import Callable
 
 import numpy as np
+from scipy.spatial import cKDTree
 
 from ehpf_ros.world.grid import Grid
 
@@ -60,6 +62,11 @@ RESIDUAL_NOISE_M = 0.01  # [m]
 MAX_SMOOTHING_M = 0.15  # [m]
 JUMP_SIGMAS = 3.0
 MEDIAN_EFFICIENCY = 1.2533  # sqrt(pi / 2): noise of a median of n over noise / sqrt(n)
+# Lone returns (:class:`LoneReturns`)
+LONE_JOIN_M = 0.1  # [m] a return of a neighbouring beam this near: not lone
+LONE_CONFIRM_M = 0.05  # [m] a return of the scan before this near (and a beam spacing): seen
+LONE_MAX_GAP_S = 1.0  # [s]
+LONE_MAX_JUMP_M = 0.5  # [m]
 
 
 class ScanError(ValueError):
@@ -312,6 +319,76 @@ def denoise_ranges(angles: np.ndarray, ranges: np.ndarray, noise_std_m: float) -
     result = np.empty_like(smoothed)
     result[order] = smoothed
     return result
+
+
+class LoneReturns:
+    """
+    A speckle filter over time: lone returns that the scan before did not show are left out.
+
+    Dust, a glint or a lidar's own fault puts a return where nothing stands, now and then on
+    a beam of its own. A return is *lone* where neither neighbouring beam returned within
+    :data:`LONE_JOIN_M` (and three noises of a difference of two ranges) of it, nor lies that
+    near the line through two neighbours' returns: a wall or a post seen by two beams or more,
+    a wall seen at a graze, is never lone. A lone return stands only where a return of the
+    scan before, or something already known (``known_distance``: the map's distance [m] to its
+    obstacles), lies within :data:`LONE_CONFIRM_M`, the spacing of the beams there and three
+    noises of it: a thin post is seen again from 5 cm further on, or was mapped, a spurious
+    return almost never. Left out, its beam reads NaN (REP 117: invalid), as a lost beam does.
+    A scan more than :data:`LONE_MAX_GAP_S` after the one before, or from more than
+    :data:`LONE_MAX_JUMP_M` away, has nothing to be checked against and is taken as it is.
+    """
+
+    def __init__(self):
+        self._previous: tuple[float, np.ndarray, np.ndarray] | None = None  # stamp, origin, hits
+        self.left_out = 0  # lone returns left out, over the filter's life
+
+    def confirmed(self, stamp_s: float, origin_xy, angles_world: np.ndarray,
+                  ranges: np.ndarray, noise_std_m: float = 0.0,
+                  known_distance: Callable[[np.ndarray], np.ndarray] | None = None
+                  ) -> np.ndarray:
+        """Return the cleaned ranges with the unconfirmed lone returns NaN; keep the scan."""
+        a, r = check_scan(angles_world, ranges)
+        origin = np.asarray(origin_xy, dtype=float).reshape(2)
+        hit = np.isfinite(r)
+        points = origin + np.where(hit, r, 0.0)[:, None] * np.stack([np.cos(a), np.sin(a)], -1)
+        previous, self._previous = self._previous, (float(stamp_s), origin, points[hit])
+        if (previous is None or not 0.0 < stamp_s - previous[0] <= LONE_MAX_GAP_S
+                or math.dist(origin, previous[1]) > LONE_MAX_JUMP_M or len(r) < 3):
+            return r.copy()
+        order, neighbour, linked = _sorted_neighbours(a, 2)
+        join = LONE_JOIN_M + JUMP_SIGMAS * math.sqrt(2.0) * noise_std_m
+        p, a_sorted, r_sorted, h = points[order] - origin, a[order], r[order], hit[order]
+        alone = h.copy()
+        for side in (1, 3):
+            other = neighbour[:, side]
+            near = np.hypot(*(p[other] - p).T) <= join
+            alone &= ~(linked[:, side] & h[other] & near)
+        # A wall seen at a graze spreads its returns far apart along the beams, in a line: a
+        # return on the line through two neighbours' returns (one on either side, or the next
+        # two on one side, where it is the last the wall gave) is of that wall.
+        for first, second in ((1, 3), (0, 1), (3, 4)):
+            one, two = neighbour[:, first], neighbour[:, second]
+            both = linked[:, first] & linked[:, second] & h[one] & h[two]
+            with np.errstate(invalid='ignore'):
+                on_line = np.abs(_range_on_line(a_sorted, p[one], p[two]) - r_sorted) <= join
+            alone &= ~(both & on_line)
+        lone = order[alone]
+        if not len(lone):
+            return r.copy()
+        width, increment = typical_increment(np.mod(a[order], 2.0 * np.pi))
+        radius = LONE_CONFIRM_M + r[lone] * increment + JUMP_SIGMAS * noise_std_m
+        if len(previous[2]):
+            seen = cKDTree(previous[2]).query(points[lone], distance_upper_bound=radius.max())[0]
+        else:
+            seen = np.full(len(lone), np.inf)
+        seen = seen <= radius
+        if known_distance is not None and not seen.all():
+            seen[~seen] = known_distance(points[lone[~seen]]) <= radius[~seen]
+        result = r.copy()
+        out = lone[~seen]
+        result[out] = np.nan
+        self.left_out += len(out)
+        return result
 
 
 def usable_ranges(angles: np.ndarray, ranges: np.ndarray, range_limits: tuple[float, float],
