@@ -527,6 +527,10 @@ def test_goal_enclosed_closes_gaps_narrower_than_the_robot_only():
         world, sensed = sensed_box(gap)
         assert goal_enclosed(sensed, world.start[:2], world.goal, world.robot_radius_m,
                              world.wall_thickness_m) is closed, gap
+        # Scans with 5 cm of range noise put returns up to that much nearer: the half-width gap
+        # may be wider than it looks, the closed box is closed still.
+        assert goal_enclosed(sensed, world.start[:2], world.goal, world.robot_radius_m,
+                             world.wall_thickness_m, 0.05) is (gap is None), gap
     # On an empty map nothing is enclosed, and the outer walls' thickness alone closes nothing.
     empty = SensedMap.covering(world.bounds)
     assert not goal_enclosed(empty, (1.0, 1.0), (4.6, 4.6), 0.2, 0.1)

@@ -127,23 +127,26 @@ def read_scan(robot: RobotModel, config: PlannerConfig, sensed: SensedMap, stamp
 
 
 def goal_enclosed(sensed: SensedMap, start_xy, goal_xy, robot_radius_m: float,
-                  outer_wall_thickness_m: float = 0.0) -> bool:
+                  outer_wall_thickness_m: float = 0.0, noise_std_m: float = 0.0) -> bool:
     """
     Return whether the sensed walls alone leave the disk robot no way from start to goal.
 
     True only when no world that agrees with the map lets the robot through: unknown cells
     count as passable, and a cell is closed only when its centre lies nearer than the robot
-    radius (without any wall margin) less a cell diagonal and :data:`ENCLOSURE_NOISE_M` to an
-    occupied cell or to the outer walls (on the grid's edge, ``outer_wall_thickness_m`` thick,
-    known before they are seen). A return lies within half
-    a cell diagonal of its cell's centre, and so does every point of a path of the centre of
-    the cell it crosses, so a gap the disk fits through is never closed; gaps narrower than the
-    robot by more than that slack are. Connectivity is 8-neighbour (again on the open side).
-    The robot's (goal's) side is every passable cell within :data:`ENCLOSURE_SEED_CELLS` of
-    it; with none on either side there is no verdict (False): the other checks decide.
+    radius (without any wall margin) less a cell diagonal, :data:`ENCLOSURE_NOISE_M` and the
+    range noise of the scans (``noise_std_m`` [m]: the map keeps returns it threw towards the
+    robot, smoothed; :func:`ehpf_ros.world.scan.denoise_ranges`) to an occupied cell or to
+    the outer walls (on the grid's edge, ``outer_wall_thickness_m`` thick, known before they
+    are seen). A return lies within half a cell diagonal of its cell's centre, and so does
+    every point of a path of the centre of the cell it crosses, so a gap the disk fits through
+    is never closed; gaps narrower than the robot by more than that slack are. Connectivity
+    is 8-neighbour (again on the open side). The robot's (goal's) side is every passable cell
+    within :data:`ENCLOSURE_SEED_CELLS` of it; with none on either side there is no verdict
+    (False): the other checks decide.
     """
     resolution = sensed.grid.resolution
-    closed_within = robot_radius_m - resolution * math.sqrt(2.0) - ENCLOSURE_NOISE_M
+    closed_within = (robot_radius_m - resolution * math.sqrt(2.0) - ENCLOSURE_NOISE_M
+                     - noise_std_m)
 
     def clear_of_the_edges(n: int) -> np.ndarray:  # of the rows (cols): far enough from both
         index = np.arange(n)

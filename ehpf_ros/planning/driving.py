@@ -33,6 +33,9 @@ ROUTE_LOOKAHEAD_M = 0.15  # [m] pure pursuit look-ahead along a route (at most t
 # [rad] a way on within this of the edge of a narrow field of view counts as unseen: the beams
 # there show its first metres only, not the walls beside it (20 degrees)
 LOOK_INSET_RAD = math.radians(20.0)
+# Returns of a scan within the robot radius of the goal that make it unreachable: a wall or a
+# body there gives several, a spurious return (dust, a glint) one
+GOAL_BLOCKED_RETURNS = 2
 
 
 def motion_pose(pose, now_pose=None) -> np.ndarray:
@@ -90,7 +93,8 @@ class Driver:
             return
         if distance <= nav.robot.sensor.range_m and len(view.hits):
             to_wall = float(view.hit_distance(goal)[0])
-            if to_wall < nav.robot.radius_m:
+            inside = np.count_nonzero(np.hypot(*(view.hits - goal).T) < nav.robot.radius_m)
+            if inside >= GOAL_BLOCKED_RETURNS:
                 self._end(step, stamp_s, PlannerState.UNREACHABLE,
                           f'goal ({goal[0]:.2f}, {goal[1]:.2f}) lies {to_wall:.2f} m '
                           'from a sensed wall, inside the robot radius: unreachable, stopped')
@@ -116,7 +120,7 @@ class Driver:
             return
         if why is not None:
             if goal_enclosed(nav.sensed, xy, goal, nav.robot.radius_m,
-                             nav.robot.wall_thickness_m):
+                             nav.robot.wall_thickness_m, nav.noise_m):
                 self._unreachable(step, stamp_s, xy,
                                   f'goal ({goal[0]:.2f}, {goal[1]:.2f}) is enclosed by sensed '
                                   'walls: no way through known or unknown space from '

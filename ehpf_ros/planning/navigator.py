@@ -171,6 +171,7 @@ class Navigator:
         self.waits: list[tuple[float, float]] = []
         self.held_scans = 0
         self.lone = LoneReturns()  # spurious returns, left out of every scan (read_scan)
+        self.noise_m = 0.0  # [m] the largest range noise of a scan so far (usable_ranges)
         self._stopped_since_s: float | None = None  # [s] held at a stop since, by the check
         self._backing = False  # backing away now
         self._back_up_at: tuple[float, float] | None = None  # where the last back-ups began
@@ -423,6 +424,7 @@ class Navigator:
         self.last_stamp_s = stamp_s
         self.sensed.add_scan(pose[:2], view.angles_world, view.cleaned, self.robot.sensor.range_m,
                              stamp_s, noise_std_m)
+        self.noise_m = max(self.noise_m, float(noise_std_m))
         view.set_moving(self.sensed.motion.latest)
         step = Step(accepted=True)
         if self.state in (PlannerState.GOAL_REACHED, PlannerState.UNREACHABLE,

@@ -351,7 +351,8 @@ class LoneReturns:
         origin = np.asarray(origin_xy, dtype=float).reshape(2)
         hit = np.isfinite(r)
         points = origin + np.where(hit, r, 0.0)[:, None] * np.stack([np.cos(a), np.sin(a)], -1)
-        previous, self._previous = self._previous, (float(stamp_s), origin, points[hit])
+        previous = self._previous
+        self._previous = (float(stamp_s), origin, points[hit])  # as it is, if nothing to check
         if (previous is None or not 0.0 < stamp_s - previous[0] <= LONE_MAX_GAP_S
                 or math.dist(origin, previous[1]) > LONE_MAX_JUMP_M or len(r) < 3):
             return r.copy()
@@ -374,7 +375,7 @@ class LoneReturns:
             alone &= ~(both & on_line)
         lone = order[alone]
         if not len(lone):
-            return r.copy()
+            return r.copy()  # every return kept: the scan's as the next one's reference
         width, increment = typical_increment(np.mod(a[order], 2.0 * np.pi))
         radius = LONE_CONFIRM_M + r[lone] * increment + JUMP_SIGMAS * noise_std_m
         if len(previous[2]):
@@ -388,6 +389,8 @@ class LoneReturns:
         out = lone[~seen]
         result[out] = np.nan
         self.left_out += len(out)
+        kept = np.isfinite(result)  # what is left out confirms nothing of the next scan
+        self._previous = (float(stamp_s), origin, points[kept])
         return result
 
 
