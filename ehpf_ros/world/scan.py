@@ -332,14 +332,18 @@ class LoneReturns:
     a wall seen at a graze, is never lone. A lone return stands only where a return of the
     scan before, or something already known (``known_distance``: the map's distance [m] to its
     obstacles), lies within :data:`LONE_CONFIRM_M`, the spacing of the beams there and three
-    noises of it: a thin post is seen again from 5 cm further on, or was mapped, a spurious
-    return almost never. Left out, its beam reads NaN (REP 117: invalid), as a lost beam does.
+    noises of it, or a return the scan before left out lies within :data:`LONE_CONFIRM_M` and
+    three noises: a thin post is seen again from 5 cm further on, or was mapped, a spurious
+    return almost never (those left out would confirm each other where they crowd, near the
+    sensor, at the spacing of the beams). Left out, its beam reads NaN (REP 117: invalid), as a
+    lost beam does.
     A scan more than :data:`LONE_MAX_GAP_S` after the one before, or from more than
     :data:`LONE_MAX_JUMP_M` away, has nothing to be checked against and is taken as it is.
     """
 
     def __init__(self):
-        self._previous: tuple[float, np.ndarray, np.ndarray] | None = None  # stamp, origin, hits
+        # The scan before: stamp [s], origin (2,) [m], its returns kept and left out (K, 2) [m]
+        self._previous: tuple[float, np.ndarray, np.ndarray, np.ndarray] | None = None
         self.left_out = 0  # lone returns left out, over the filter's life
 
     def confirmed(self, stamp_s: float, origin_xy, angles_world: np.ndarray,
@@ -352,7 +356,7 @@ class LoneReturns:
         hit = np.isfinite(r)
         points = origin + np.where(hit, r, 0.0)[:, None] * np.stack([np.cos(a), np.sin(a)], -1)
         previous = self._previous
-        self._previous = (float(stamp_s), origin, points[hit])  # as it is, if nothing to check
+        self._previous = (float(stamp_s), origin, points[hit], np.zeros((0, 2)))  # as it is
         if (previous is None or not 0.0 < stamp_s - previous[0] <= LONE_MAX_GAP_S
                 or math.dist(origin, previous[1]) > LONE_MAX_JUMP_M or len(r) < 3):
             return r.copy()
@@ -377,20 +381,20 @@ class LoneReturns:
         if not len(lone):
             return r.copy()  # every return kept: the scan's as the next one's reference
         width, increment = typical_increment(np.mod(a[order], 2.0 * np.pi))
-        radius = LONE_CONFIRM_M + r[lone] * increment + JUMP_SIGMAS * noise_std_m
-        if len(previous[2]):
-            seen = cKDTree(previous[2]).query(points[lone], distance_upper_bound=radius.max())[0]
-        else:
-            seen = np.full(len(lone), np.inf)
-        seen = seen <= radius
+        tight = LONE_CONFIRM_M + JUMP_SIGMAS * noise_std_m
+        radius = tight + r[lone] * increment
+        seen = np.zeros(len(lone), dtype=bool)
+        for earlier, within in ((previous[2], radius), (previous[3], np.full(len(lone), tight))):
+            if len(earlier):
+                seen |= cKDTree(earlier).query(points[lone],
+                                               distance_upper_bound=within.max())[0] <= within
         if known_distance is not None and not seen.all():
             seen[~seen] = known_distance(points[lone[~seen]]) <= radius[~seen]
         result = r.copy()
         out = lone[~seen]
         result[out] = np.nan
         self.left_out += len(out)
-        kept = np.isfinite(result)  # what is left out confirms nothing of the next scan
-        self._previous = (float(stamp_s), origin, points[kept])
+        self._previous = (float(stamp_s), origin, points[np.isfinite(result)], points[out])
         return result
 
 
