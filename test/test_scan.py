@@ -172,3 +172,19 @@ def test_a_scan_long_after_or_far_from_the_one_before_is_taken_as_it_is():
     angles, exact = true_ranges(ROOM, elsewhere)
     measured, _ = spurious(exact, 0.05, rng)
     assert np.array_equal(lone.confirmed(later + 0.1, elsewhere, angles, measured), measured)
+
+
+def test_a_post_new_to_a_sparse_ring_is_kept_from_its_second_sighting_on():
+    """24 beams, 15 degrees apart: a post is one lone return until 0.6 m off."""
+    world = make_world([], beams=24)
+    lone, post = LoneReturns(), (POST[0], POST[1], 0.075)  # a 15 cm post
+    geometry = WallGeometry.of(np.array([[post[0], post[1], post[0], post[1]]]), post[2])
+    angles = beam_angles(world.sensor)
+    sightings = []
+    for k in range(40):  # towards the post along y = 3.4 from 4 m off, 5 cm a scan
+        xy = np.array([post[0] - 4.0 + 0.05 * k, post[1]])
+        ranges = clean_ranges(cast_rays(xy, angles, geometry, RANGE_M), 0.0, RANGE_M)
+        used = lone.confirmed(0.1 * k, xy, angles, ranges)
+        if np.isfinite(ranges).any():
+            sightings.append(np.isfinite(used).any())
+    assert len(sightings) > 10 and not sightings[0] and all(sightings[1:])
