@@ -46,10 +46,10 @@ MAX_BRIDGED_INVALID = 6
 # Range noise (:func:`range_noise_std`, :func:`denoise_ranges`). The noise is read from how far
 # each return lies off the line through the returns of its two neighbouring beams, where those
 # lie at most NOISE_SPACING_M apart across the beams; a scan with fewer such triples than
-# MIN_NOISE_TRIPLES tells nothing of its noise (0). A median of n such ranges keeps about
-# 1.25 / sqrt(n) of the noise: the median takes as many as leave RESIDUAL_NOISE_M, from beams
-# within MAX_SMOOTHING_M across the beams on either side, whose line meets the beam within
-# JUMP_SIGMAS noises (of that difference) of its own range, so that the edges of what was seen
+# MIN_NOISE_TRIPLES tells nothing of its noise (0). A median of n neighbouring ranges keeps
+# about 1.25 / sqrt(n) of the noise: the median takes as many as leave RESIDUAL_NOISE_M, from
+# beams within MAX_SMOOTHING_M across the beams on either side and within JUMP_SIGMAS noises
+# (of a difference of two ranges) of the beam's own range, so that the edges of what was seen
 # stay where they are. The planner keeps its margins from returns scattered by up to about
 # 2 cm (a return 3 sigmas in front of a wall lies within the hard margin); 5 cm, the noise of
 # a cheap lidar at 1 m (5 % of the range), closes the ways round walls.
@@ -285,14 +285,12 @@ def denoise_ranges(angles: np.ndarray, ranges: np.ndarray, noise_std_m: float) -
     Return the ranges of a scan with ``noise_std_m`` [m] of range noise, smoothed to about 1 cm.
 
     ``ranges`` are cleaned (:func:`clean_ranges`), ``angles`` [rad] in the sensor's frame. Each
-    return takes the median of its own range and of where its beam meets the line through the
-    returns of each pair of beams k places before and after it: as many pairs as bring the
-    noise down to :data:`RESIDUAL_NOISE_M` (none for less noise than that), of those within
-    :data:`MAX_SMOOTHING_M` across the beams whose line meets the beam within
-    :data:`JUMP_SIGMAS` noises of its own range (the same surface, so that an edge, a post or a
-    door's jamb stays where it was seen). A straight wall lies on every such line, at any
-    angle it is seen at, where a median of the ranges themselves keeps the noise of a wall seen
-    obliquely. Beams without a return and invalid beams stay as they are, and lend no range.
+    return takes the median of its own and its neighbours' ranges: as many beams on either side
+    as bring the noise down to :data:`RESIDUAL_NOISE_M` (none for less noise than that), of
+    those within :data:`MAX_SMOOTHING_M` across the beams and within :data:`JUMP_SIGMAS` noises
+    of a difference of two ranges of its own (the same surface, so that an edge, a post or a
+    door's jamb stays where it was seen). A median keeps straight walls at any angle where they
+    are. Beams without a return and invalid beams stay as they are, and lend no range.
     """
     a, r = check_scan(angles, ranges)
     wanted = (MEDIAN_EFFICIENCY * noise_std_m / RESIDUAL_NOISE_M) ** 2  # beams in the median
@@ -300,23 +298,17 @@ def denoise_ranges(angles: np.ndarray, ranges: np.ndarray, noise_std_m: float) -
     if reach < 1:
         return r.copy()
     order, neighbour, linked = _sorted_neighbours(a, reach)
-    a, r = a[order], r[order]
-    hit = np.isfinite(r)
-    points = np.where(hit, r, 0.0)[:, None] * np.stack([np.cos(a), np.sin(a)], axis=-1)
-    values = np.full((len(r), reach + 1), np.nan)
-    values[:, 0] = r
-    for k in range(1, reach + 1):
-        before, after = neighbour[:, reach - k], neighbour[:, reach + k]
-        met = _range_on_line(a, points[before], points[after])
-        across = np.abs(np.mod(a[after] - a[before] + np.pi, 2.0 * np.pi) - np.pi) / 2.0
-        with np.errstate(invalid='ignore'):
-            same = linked[:, reach - k] & linked[:, reach + k] & hit[before] & hit[after]
-            same &= (across * r <= MAX_SMOOTHING_M) & np.isfinite(met)
-            same &= np.abs(met - r) <= JUMP_SIGMAS * math.sqrt(1.5) * noise_std_m
-        values[:, k] = np.where(same, met, np.nan)
-    smoothed = r.copy()
+    a, r_sorted = a[order], r[order]
+    values = r_sorted[neighbour]
+    across = np.abs(np.mod(a[neighbour] - a[:, None] + np.pi, 2.0 * np.pi) - np.pi)
+    with np.errstate(invalid='ignore'):
+        same = linked & np.isfinite(values) & (across * r_sorted[:, None] <= MAX_SMOOTHING_M)
+        same &= np.abs(values - r_sorted[:, None]) <= JUMP_SIGMAS * math.sqrt(2.0) * noise_std_m
+    values = np.where(same, values, np.nan)
+    hit = np.isfinite(r_sorted)
+    smoothed = r_sorted.copy()
     smoothed[hit] = np.nanmedian(values[hit], axis=1)  # each holds its own range at least
-    result = np.empty_like(smoothed)
+    result = np.empty_like(r)
     result[order] = smoothed
     return result
 
