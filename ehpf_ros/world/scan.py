@@ -202,12 +202,7 @@ def fill_invalid_returns(angles: np.ndarray, ranges: np.ndarray, max_gap_m: floa
         if np.linalg.norm(q - p) >= max_gap_m:
             continue
         run = order[(first + np.arange(length)) % n]
-        # Where each beam meets the line p-q: t (cos, sin) = p + s (q - p), solved for t.
-        d = q - p
-        direction = np.stack([np.cos(a[run]), np.sin(a[run])], axis=-1)
-        denominator = direction[:, 0] * d[1] - direction[:, 1] * d[0]
-        with np.errstate(divide='ignore', invalid='ignore'):
-            t = (p[0] * d[1] - p[1] * d[0]) / denominator
+        t = _range_on_line(a[run], p, q)
         filled[run] = np.where(np.isfinite(t) & (t > 0.0), t, np.nan)
     return filled
 
@@ -216,10 +211,11 @@ def _sorted_neighbours(angles: np.ndarray, reach: int):
     """
     Return the beams in angular order and, per beam, its neighbours up to ``reach`` beams off.
 
-    ``(order, neighbour, linked)``: ``neighbour[k, j]`` is the index into ``order`` of the beam
-    ``j - reach`` places from sorted beam ``k``, and ``linked[k, j]`` whether every gap on the
-    way is one of the field of view (at most :data:`MAX_WEDGE_INCREMENTS` typical increments;
-    a full circle wraps, the back of a narrower field of view does not).
+    ``(order, neighbour, linked, increment)``: ``neighbour[k, j]`` is the index into ``order``
+    of the beam ``j - reach`` places from sorted beam ``k``, and ``linked[k, j]`` whether every
+    gap on the way is one of the field of view (at most :data:`MAX_WEDGE_INCREMENTS` typical
+    increments; a full circle wraps, the back of a narrower field of view does not);
+    ``increment`` [rad] the typical one (:func:`typical_increment`).
     """
     order = np.argsort(np.mod(angles, 2.0 * np.pi), kind='stable')
     width, increment = typical_increment(np.mod(angles[order], 2.0 * np.pi))
@@ -232,7 +228,7 @@ def _sorted_neighbours(angles: np.ndarray, reach: int):
     start = np.arange(n)[:, None] + n
     lo, hi = np.minimum(start, start + offsets), np.maximum(start, start + offsets)
     linked = (crossed[hi] - crossed[lo] == 0) & (np.abs(offsets) < n)[None, :]
-    return order, neighbour, linked
+    return order, neighbour, linked, increment
 
 
 def range_noise_std(angles: np.ndarray, ranges: np.ndarray) -> float:
@@ -250,7 +246,7 @@ def range_noise_std(angles: np.ndarray, ranges: np.ndarray) -> float:
     a, r = check_scan(angles, ranges)
     if len(r) < 3:
         return 0.0
-    order, neighbour, linked = _sorted_neighbours(a, 1)
+    order, neighbour, linked, _ = _sorted_neighbours(a, 1)
     a, r = a[order], r[order]
     before, after = neighbour[:, 0], neighbour[:, 2]
     with np.errstate(invalid='ignore'):
@@ -297,7 +293,7 @@ def denoise_ranges(angles: np.ndarray, ranges: np.ndarray, noise_std_m: float) -
     reach = min(int(math.ceil((wanted - 1.0) / 2.0)), (len(r) - 1) // 2) if wanted > 1.0 else 0
     if reach < 1:
         return r.copy()
-    order, neighbour, linked = _sorted_neighbours(a, reach)
+    order, neighbour, linked, _ = _sorted_neighbours(a, reach)
     a, r_sorted = a[order], r[order]
     values = r_sorted[neighbour]
     across = np.abs(np.mod(a[neighbour] - a[:, None] + np.pi, 2.0 * np.pi) - np.pi)
@@ -352,7 +348,7 @@ class LoneReturns:
         if (previous is None or not 0.0 < stamp_s - previous[0] <= LONE_MAX_GAP_S
                 or math.dist(origin, previous[1]) > LONE_MAX_JUMP_M or len(r) < 3):
             return r.copy()
-        order, neighbour, linked = _sorted_neighbours(a, 2)
+        order, neighbour, linked, increment = _sorted_neighbours(a, 2)
         join = LONE_JOIN_M + JUMP_SIGMAS * math.sqrt(2.0) * noise_std_m
         p, a_sorted, r_sorted, h = points[order] - origin, a[order], r[order], hit[order]
         alone = h.copy()
@@ -372,7 +368,6 @@ class LoneReturns:
         lone = order[alone]
         if not len(lone):
             return r.copy()  # every return kept: the scan's as the next one's reference
-        width, increment = typical_increment(np.mod(a[order], 2.0 * np.pi))
         tight = LONE_CONFIRM_M + JUMP_SIGMAS * noise_std_m
         radius = tight + r[lone] * increment
         seen = np.zeros(len(lone), dtype=bool)
