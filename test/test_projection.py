@@ -288,6 +288,33 @@ def test_a_wall_running_out_of_the_range_is_continued_and_a_seen_end_is_not():
     assert len(wall_continuations(problem_among([[0.9, -1.0, 0.9, 1.0]]))) == 0  # both seen
 
 
+def test_a_wall_going_behind_a_nearer_one_is_continued_through_its_shadow_only():
+    """
+    wall_continuations: a wall whose returns stop where a nearer wall hides it goes on unseen.
+
+    The far wall (y = 1.2) is seen from x = -0.9 to where the near wall (y = 0.5, x 0.2 to 0.6)
+    begins to hide it, about x = 0.5; it is continued along itself, towards +x, in cells no beam
+    swept. Where the far wall ends in plain view, or what goes behind is a stub too short to be
+    a wall, nothing is continued there.
+    """
+    near = [0.2, 0.5, 0.6, 0.5]
+    problem = problem_among([[-1.0, 1.2, 0.9, 1.2], near])
+    points = wall_continuations(problem, length_m=1.0)
+    behind = points[points[:, 0] > 0.4]
+    assert len(behind) >= 20
+    assert behind[:, 1] == pytest.approx(1.175, abs=0.03)  # on the wall's face, straight on
+    assert behind[:, 0].min() < 0.6 and behind[:, 0].max() > 1.3
+    cells = problem.grid.cell_of(behind)
+    inside = problem.grid.contains(cells)
+    assert not problem.sensed[cells[inside][:, 0], cells[inside][:, 1]].any()
+    # The far wall ends at x = 0, the beams beside its end see past it: nothing goes on there.
+    ended = wall_continuations(problem_among([[-1.0, 1.2, 0.0, 1.2], near]), length_m=1.0)
+    assert not (ended[:, 0] > -0.1).any()
+    # A 0.12 m stub half behind the near wall: too short to tell a wall's direction.
+    stub = wall_continuations(problem_among([[0.4, 1.2, 0.52, 1.2], near]), length_m=1.0)
+    assert len(stub) == 0
+
+
 @pytest.mark.parametrize('exhaustive', [False, True])
 def test_the_known_geometry_picks_the_wall_end_in_view_over_the_one_out_of_range(exhaustive):
     """

@@ -3,7 +3,7 @@ What the scans have shown, as a way round it: the returns so far and the cost to
 
 :class:`KnownGeometry` turns the returns of the scans so far (and the outer walls) into a
 coarse grid of blocked cells and the length of the way round them to the goal from any point
-(unknown space counted free; walls seen running out of the range continued,
+(unknown space counted free; walls seen going on out of sight continued,
 :func:`wall_continuations`), with scipy's Dijkstra on 16-connected moves
 (:func:`ehpf_ros.world.grid.grid_moves`: within 2.7 % of the straight length in any direction,
 where 8-connected moves are up to 8 % long and bias the choice by direction). The projected point's
@@ -37,6 +37,13 @@ LIKELY_WALL_FACTOR = 5.0
 WALL_RUN_SPACING_M = 0.025  # [m] between the points that stand for that continuation
 OPEN_END_PROBE_M = 0.1  # [m] a wall gone on this far past its last return would have been seen
 WALL_DIRECTION_M = 0.3  # [m] the returns this close to a wall's last one give its direction
+# [m] neighbouring returns this far apart in range are two surfaces, the farther going behind
+# the nearer: more than a robot fits between, so that a wall seen at a slant is one surface
+OCCLUSION_JUMP_M = 0.5
+# [m] a wall going behind another is taken to go on where its returns near the end are this long
+# and straight (wall_direction): not a post, nor a corner
+OCCLUDED_WALL_M = 0.2
+OCCLUSION_BEAMS = 1.5  # of the typical beam spacing: neighbouring beams, not a field-of-view gap
 SEALED_COST_M = 1e6  # [m] the cost to go of a candidate that known obstacles seal off
 IMPASSABLE_M = 1e9  # [m] the length given to a move through a blocked cell: never taken
 NEIGHBOURHOOD = np.array([(dr, dc) for dr in (-1, 0, 1) for dc in (-1, 0, 1)])
@@ -278,33 +285,95 @@ class KnownGeometryCache:
 
 def wall_continuations(problem: LocalProblem, length_m: float = WALL_RUN_M) -> np.ndarray:
     """
-    Return points (K, 2) [m] that continue the walls this scan saw running out of its range.
+    Return points (K, 2) [m] that continue the walls this scan saw end out of its sight.
 
-    A rim arc's obstacle end is where the returns of a wall stop and the beams beside them see
-    nothing. If the wall, gone straight on by :data:`OPEN_END_PROBE_M` in the direction of its
-    returns near that end (:data:`WALL_DIRECTION_M`), would lie beyond the range, the beams
-    could not have seen it go on: it left the sensed disc there and its true end is out of
-    sight. Taken as ending right there (unknown counted free), a long wall seen across the view
-    would look shortest to pass on its unseen side, while an end the beams saw past is known to
-    be an end. So such a wall is continued straight on, ``length_m`` beyond its last return;
-    :class:`KnownGeometry` prices crossing the continuation rather than sealing it.
+    Where the returns of a wall stop, the wall ends there only if the beams saw past that end.
+    It may go on unseen in two ways:
+
+    * out of the range: a rim arc's obstacle end (the beams beside it see nothing) whose wall,
+      gone straight on by :data:`OPEN_END_PROBE_M` in the direction of its returns near that
+      end (:data:`WALL_DIRECTION_M`), would lie beyond the range;
+    * behind a nearer obstacle (:func:`occluded_ends`): the beam beside the wall's last return
+      stops on something nearer, and the wall gone on lies in the shadow that casts (cells no
+      beam swept, nor an earlier scan, as the problem's ``sensed``).
+
+    Taken as ending right there (unknown counted free), a long wall seen across the view would
+    look shortest to pass on its unseen side, while an end the beams saw past is known to be an
+    end. So such a wall is continued straight on, ``length_m`` beyond its last return, as far as
+    it stays unseen; :class:`KnownGeometry` prices crossing the continuation rather than
+    sealing it.
     """
-    ends = [arc.obstacle_ends for arc in problem.arcs if arc.kind is FrontierKind.RIM]
-    if not ends or not len(problem.hits):
+    rim = [arc.obstacle_ends for arc in problem.arcs if arc.kind is FrontierKind.RIM]
+    if not len(problem.hits):
         return np.zeros((0, 2))
-    ends = np.vstack(ends)
     steps = np.arange(1, int(length_m / WALL_RUN_SPACING_M) + 1) * WALL_RUN_SPACING_M
     points = []
-    for end in ends:
-        near = problem.hits[np.linalg.norm(problem.hits - end, axis=1) <= WALL_DIRECTION_M]
-        if len(near) < 3:
+    for end in (np.vstack(rim) if rim else np.zeros((0, 2))):
+        direction = wall_direction(problem.hits, end)
+        if direction is None:
             continue
-        centred = near - near.mean(axis=0)
-        direction = np.linalg.svd(centred, full_matrices=False)[2][0]
-        if np.dot(direction, end - near.mean(axis=0)) < 0.0:
-            direction = -direction
         probe = end + OPEN_END_PROBE_M * direction
         if np.linalg.norm(probe - problem.robot_xy) < problem.sensor_range_m:
             continue  # the beams would have seen the wall go on: it ends here
         points.append(end + steps[:, None] * direction)
+    for end, nearer in occluded_ends(problem):
+        direction = wall_direction(problem.hits[nearer], end, OCCLUDED_WALL_M)
+        if direction is None:
+            continue
+        run = end + steps[:, None] * direction
+        cells = problem.grid.cell_of(run)
+        inside = problem.grid.contains(cells)
+        seen = np.zeros(len(run), dtype=bool)
+        seen[inside] = problem.sensed[cells[inside][:, 0], cells[inside][:, 1]]
+        # The cell of the last return may be swept in front of the wall: judged from the probe.
+        seen &= steps >= OPEN_END_PROBE_M
+        points.append(run[:int(np.argmax(seen)) if seen.any() else len(run)])
     return np.vstack(points) if points else np.zeros((0, 2))
+
+
+def wall_direction(hits: np.ndarray, end: np.ndarray,
+                   straight_m: float | None = None) -> np.ndarray | None:
+    """
+    Return the unit direction (2,) a wall runs on in past its last return ``end``, or None.
+
+    The principal axis of the ``hits`` within :data:`WALL_DIRECTION_M` of the end, pointing
+    away from their mean; None with fewer than three of them. With ``straight_m`` [m], also
+    None unless they span that much along the axis and lie within a tenth of it of the axis
+    (rms), as a wall's do and a post's or a corner's do not.
+    """
+    near = hits[np.linalg.norm(hits - end, axis=1) <= WALL_DIRECTION_M]
+    if len(near) < 3:
+        return None
+    centred = near - near.mean(axis=0)
+    _, spread, axes = np.linalg.svd(centred, full_matrices=False)
+    direction = axes[0]
+    if straight_m is not None:
+        along = centred @ direction
+        if np.ptp(along) < straight_m or spread[1] / math.sqrt(len(near)) > straight_m / 10.0:
+            return None
+    return -direction if np.dot(direction, end - near.mean(axis=0)) < 0.0 else direction
+
+
+def occluded_ends(problem: LocalProblem) -> list[tuple[np.ndarray, np.ndarray]]:
+    """
+    Return the last returns of walls that go behind a nearer obstacle, each with its wall's hits.
+
+    Neighbouring beams (at most :data:`OCCLUSION_BEAMS` typical beam spacings apart) whose
+    returns lie more than :data:`OCCLUSION_JUMP_M` apart in range see two surfaces: the nearer
+    one's edge, and the farther one going behind it. Each end comes with a mask of the hits not
+    nearer to the robot than it by more than half that jump, its own wall's candidates (not the
+    occluder's) for :func:`wall_direction`.
+    """
+    relative = problem.hits - problem.robot_xy
+    distance = np.hypot(relative[:, 0], relative[:, 1])
+    if len(distance) < 2:
+        return []
+    bearing = np.arctan2(relative[:, 1], relative[:, 0])
+    order = np.argsort(bearing)
+    apart = np.mod(np.diff(bearing[order], append=bearing[order[0]]), 2.0 * np.pi)
+    spacing = float(np.median(apart))
+    following = np.roll(order, -1)
+    jump = distance[following] - distance[order]
+    beside = (apart <= OCCLUSION_BEAMS * spacing) & (np.abs(jump) > OCCLUSION_JUMP_M)
+    far = np.where(jump > 0.0, following, order)[beside]
+    return [(problem.hits[i], distance >= distance[i] - OCCLUSION_JUMP_M / 2.0) for i in far]
