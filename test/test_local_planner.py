@@ -6,7 +6,8 @@ import pytest
 from scipy import ndimage
 
 from ehpf_ros.learning.routes import smooth_corners
-from ehpf_ros.planning.local_planner import (plan_on_problem, PlannerConfig, PlanStatus,
+from ehpf_ros.planning.local_planner import (centred_in_gaps, plan_on_problem, PlannerConfig,
+                                             PlanStatus,
                                              straighten, TAUT_CUT_M, TAUT_PASSES)
 from ehpf_ros.planning.local_problem import build_local_problem, line_samples
 from ehpf_ros.planning.projection import ProjectionMethod
@@ -244,3 +245,28 @@ def test_an_enclosed_robot_has_no_frontier():
     plan = plan_scan((0, 0, 0), FULL_CIRCLE, ranges_among(box, (0, 0, 0)), (5.0, 0.0))
     assert plan.status is PlanStatus.NO_FRONTIER
     assert plan.projected is None and plan.field is None and plan.segment.shape == (0, 2)
+
+
+def test_a_segment_through_a_gap_is_pushed_into_its_band_of_clearance():
+    """
+    centred_in_gaps: a segment 3 cm off the middle of a gap leaves it clear by the clearance.
+
+    The gap between two rows of returns (y = -0.29 and 0.29) leaves a band of clearance 0.26 m
+    2 cm wide; the segment crosses it along y = 0.03. Pushed off the nearer row, every inner
+    point ends at least the clearance (less a millimetre) from both, and the ends stay. In a gap
+    too narrow for the clearance (rows at +-0.24) the points settle in its middle.
+    """
+    xs = np.arange(-0.5, 0.5, 0.005)
+    segment = np.array([[-1.0, 0.03], [1.0, 0.03]])
+
+    def rows(half_gap_m):
+        return np.vstack([np.column_stack([xs, np.full_like(xs, side * half_gap_m)])
+                          for side in (-1, 1)])
+
+    for half_gap, least in ((0.29, 0.259), (0.24, 0.239)):
+        hits = rows(half_gap)
+        centred = centred_in_gaps(segment, hits, 0.26, 0.025)
+        assert centred[[0, -1]] == pytest.approx(segment)
+        distance = np.min(np.linalg.norm(centred[1:-1, None] - hits[None], axis=2), axis=1)
+        assert distance.min() >= least
+    assert np.abs(centred[np.abs(centred[:, 0]) < 0.4, 1]).max() < 0.001  # the middle

@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 
 from ehpf_ros.learning.clearance import WALL_MARGIN_M
-from ehpf_ros.planning.local_problem import build_local_problem, FrontierKind
+from ehpf_ros.planning.local_problem import build_local_problem, FrontierKind, NearPoints
 from ehpf_ros.sim.physics import cast_rays, WallGeometry
 from ehpf_ros.world.grid import Grid
 from ehpf_ros.world.scan import (bridge_invalid, clean_ranges, fill_invalid_returns,
@@ -376,3 +376,36 @@ def test_earlier_scans_fill_in_beside_a_long_run_of_invalid_beams():
     seen = build_local_problem((0.0, 0.0, 0.0), FULL_CIRCLE, ranges, RANGE, 2 * np.pi, RADIUS,
                                recall=recall_of(lambda p: np.zeros(len(p), dtype=bool)))
     assert seen.is_reachable(north).all()
+
+
+def test_a_band_of_clearance_narrower_than_a_cell_shows_across_the_cells():
+    """
+    NearPoints.covering keeps a gap open wherever it leaves clearance, if not at a cell centre.
+
+    Two walls of points 2 (c + 1 cm) apart, the 2 cm band of clearance c between them centred on
+    a cell boundary: no cell centre lies in the band, so every row is shut judged at the
+    centres (within), while covering leaves a cell open in every row. With the walls 2 (c -
+    0.5 cm) apart there is no band, and covering shuts every row too. It never blocks a cell
+    that within does not.
+    """
+    grid = square_grid(1.0)  # cell boundaries at multiples of 5 cm, x = 0 among them
+    ys = np.arange(-1.0, 1.0, 0.005)
+    clearance = 0.26
+    among = np.ones(grid.shape, dtype=bool)
+    inner = np.abs(grid.centres()[..., 1]) < 0.8  # rows away from the walls' ends
+
+    def walls(half_gap_m):
+        return NearPoints(grid, np.vstack([np.column_stack([np.full_like(ys, side * half_gap_m),
+                                                            ys]) for side in (-1, 1)]))
+
+    def open_rows(blocked, half_gap_m):
+        between = np.abs(grid.centres()[..., 0]) < half_gap_m
+        return (between & ~blocked).any(axis=1)[inner[:, 0]]
+
+    gap = walls(clearance + 0.01)
+    shut, partly = gap.within(clearance, among), gap.covering(clearance, among)
+    assert not open_rows(shut, clearance + 0.01).any()
+    assert open_rows(partly, clearance + 0.01).all()
+    assert not (partly & ~shut).any()
+    assert not open_rows(walls(clearance - 0.005).covering(clearance, among),
+                         clearance - 0.005).any()

@@ -414,22 +414,22 @@ def test_a_boxed_goal_is_found_unreachable_and_the_robot_stops():
     assert navigator.state is PlannerState.UNREACHABLE
 
 
-def test_a_way_narrower_than_the_wall_margin_is_taken_at_the_hard_margin():
+@pytest.mark.parametrize('door', [0.58, 0.54])
+def test_a_way_narrower_than_the_wall_margin_is_taken_at_the_hard_margin(door):
     """
-    The boxed goal's only door, 0.58 m, is under 2 (r + wall margin) and over 2 (r + hard).
+    The boxed goal's only door is under 2 (r + wall margin) and over 2 (r + hard).
 
     2 (r + wall margin) = 0.60 m; 2 (r + hard margin) = 0.52 m, exceeded by a cell of the 5 cm
-    grid (a narrower excess is below the grid's resolution, and whether a channel of free
-    cells opens depends on where it falls).
+    grid (0.58 m) or by 2 cm, less than half a cell (0.54 m): that band of clearance may hold no
+    cell centre, and shows only as cells judged across (NearPoints.covering).
 
     The margin is a cost: the robot goes in at the hard margin, without a contact, and says so.
     With the hard margin raised to the wall margin the door stays shut to it.
     """
-    door = 0.58
     world = boxed_goal(door)
     config = NavigatorConfig(attempts=1)
     radius = world.robot_radius_m
-    assert 2 * (radius + config.hard_margin_m) + 0.05 < door < 2 * (radius + WALL_MARGIN_M)
+    assert 2 * (radius + config.hard_margin_m) + 0.015 < door < 2 * (radius + WALL_MARGIN_M)
     navigator = Navigator(RobotModel.of(world), config)
     physics, steps = drive(world, navigator, max_s=120.0)
     assert navigator.state is PlannerState.FINISHED, navigator.message

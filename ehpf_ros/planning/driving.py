@@ -130,7 +130,9 @@ class Driver:
                 return
             if self._align_with_segment(step, command_pose):
                 return
-        self._track(step, command_pose, view, nav.config.controller)
+        # A narrow way leaves the robot a few centimetres: tracked as tightly as a route.
+        self._track(step, command_pose, view, self._route_controller if self.tracker.narrow
+                    else nav.config.controller)
 
     def _track(self, step: Step, pose, view: ScanView, controller: ControllerConfig):
         """Command pure pursuit along the segment; say DRIVING."""
@@ -274,7 +276,10 @@ class Driver:
         if decision.outcome is Outcome.UNREACHABLE:
             self._unreachable(step, stamp_s, xy, decision.message)
             return False
-        self.tracker.start(decision.plan.segment, stamp_s, to_goal=decision.to_goal)
+        narrow = decision.plan.problem.clearance_m < nav.clearance.radius_m + \
+            nav.config.planner.wall_margin_m - 1e-9
+        self.tracker.start(decision.plan.segment, stamp_s, to_goal=decision.to_goal,
+                           narrow=narrow)
         step.segment = decision.plan.segment
         nav.set_state(PlannerState.DRIVING, self.driving_text())
         return True

@@ -40,7 +40,7 @@ from dataclasses import dataclass, replace
 import numpy as np
 
 from ehpf_ros.planning.known_geometry import KnownGeometryCache
-from ehpf_ros.planning.local_planner import (LocalPlan, plan_on_problem, plan_to,
+from ehpf_ros.planning.local_planner import (centred_in_gaps, LocalPlan, plan_on_problem, plan_to,
                                              PlannerConfig, PlanStatus, project_on_problem,
                                              way_on_yaw)
 from ehpf_ros.planning.progress import SegmentTracker
@@ -405,7 +405,7 @@ class Explorer:
         where the GAs take ten or more); the GAs run, and the field is solved, only where that
         q_p would replace the plan's.
         """
-        wide_open = view.problem_with_margin(self.hard_margin_m)
+        wide_open = view.problem_with_margin(self.hard_margin_m, partial_cells=True)
         config = replace(self.planner, wall_margin_m=self.hard_margin_m)
         excluded = arcs_near(wide_open, np.array(self.dead_ends), STUCK_RADIUS_M)
 
@@ -423,7 +423,12 @@ class Explorer:
         chosen = beats(config)
         if chosen is None:
             return None
-        return plan_to(wide_open, chosen[0], config, projection_ms=chosen[1])
+        plan = plan_to(wide_open, chosen[0], config, projection_ms=chosen[1])
+        if plan.status is not PlanStatus.SEGMENT:
+            return plan
+        # Its cells may be only partly clear: the segment is kept off the returns in them.
+        return replace(plan, segment=centred_in_gaps(
+            plan.segment, wide_open.hits, wide_open.clearance_m, self.planner.resolution_m / 2))
 
 
 def turn_between(xy, a, b) -> float:

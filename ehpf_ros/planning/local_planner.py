@@ -15,11 +15,12 @@ from functools import cached_property
 from enum import Enum
 
 import numpy as np
+from scipy.spatial import cKDTree
 
 from ehpf_ros.field import harmonic as field
 from ehpf_ros.field.descent import descend
 from ehpf_ros.learning.clearance import WALL_MARGIN_M
-from ehpf_ros.learning.routes import smooth_corners
+from ehpf_ros.learning.routes import resample, smooth_corners
 from ehpf_ros.planning.known_geometry import KnownGeometry, KnownGeometryCache
 from ehpf_ros.planning.local_problem import LocalProblem
 from ehpf_ros.planning.projection import (choose_projected_point, GAConfig, ProjectedPoint,
@@ -33,6 +34,7 @@ RESOLUTION_M = 0.05  # [m/cell] of the local grids
 # Measured on the backslide suite (attempt 1, mean ratio to the shortest path): see the README.
 TAUT_CUT_M = 0.5  # [m]
 TAUT_PASSES = 6
+CENTRING_ROUNDS = 12  # of centred_in_gaps' moves: a point's shortfall halves, or its move
 
 
 class PlanStatus(Enum):
@@ -208,6 +210,44 @@ def solve_segment(problem: LocalProblem, target_xy, config: PlannerConfig):
         if config.straighten:
             segment = pull_taut(segment, problem)
     return harmonic, segment, field_ms, (time.perf_counter() - started) * 1e3
+
+
+def centred_in_gaps(segment: np.ndarray, hits: np.ndarray, clearance_m: float,
+                    spacing_m: float) -> np.ndarray:
+    """
+    Return the segment resampled every ``spacing_m`` [m], pushed off returns too near it.
+
+    Each inner point nearer than ``clearance_m`` [m] to a return is moved away from its nearest
+    one by half the shortfall, :data:`CENTRING_ROUNDS` times over, where that takes it further
+    from every return (else by half as much the next time): in a gap with a band of that
+    clearance it settles in the band, in a narrower one between its sides. A path through cells
+    only partly clear (:meth:`ehpf_ros.planning.local_problem.NearPoints.covering`) may run
+    along their far edge, where the walls are nearer than the clearance; the robot and q_p stay
+    where they are.
+    """
+    points = resample(np.asarray(segment, dtype=float), spacing_m)
+    hits = np.asarray(hits, dtype=float).reshape(-1, 2)
+    if len(points) < 3 or not len(hits):
+        return points
+    tree = cKDTree(hits)
+    inner = points[1:-1].copy()
+    share = np.full(len(inner), 0.5)  # of the shortfall a point is moved by
+    distance, nearest = tree.query(inner)
+    for _ in range(CENTRING_ROUNDS):
+        push = np.flatnonzero((distance < clearance_m) & (distance > 0.0))
+        if not len(push):
+            break
+        away = (inner[push] - hits[nearest[push]]) / distance[push, None]
+        moved = inner[push] + (share[push] * (clearance_m - distance[push]))[:, None] * away
+        moved_distance, moved_nearest = tree.query(moved)
+        # A move towards the other side of a gap narrower than the clearance is taken only
+        # while it gains: the point settles between the sides, the move halved each miss.
+        better = moved_distance > distance[push]
+        taken = push[better]
+        inner[taken], distance[taken] = moved[better], moved_distance[better]
+        nearest[taken] = moved_nearest[better]
+        share[push[~better]] *= 0.5
+    return np.vstack([points[:1], inner, points[-1:]])
 
 
 def plan_on_problem(problem: LocalProblem, goal_xy, visited_xy=(),

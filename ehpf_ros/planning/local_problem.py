@@ -150,6 +150,9 @@ def local_grid(centre_xy, radius_m: float, resolution: float) -> Grid:
     return grid.with_free(np.zeros(grid.shape, dtype=bool))
 
 
+CELL_SAMPLES = 3  # points across a cell, each way, that NearPoints.covering judges it at
+
+
 class NearPoints:
     """
     Which cells of a grid lie (centre) within some radius of a set of points.
@@ -197,6 +200,30 @@ class NearPoints:
                                            distance_upper_bound=radius_m)
             close = candidates[distance <= radius_m]
             near[close[:, 0], close[:, 1]] = True
+        return near
+
+    def covering(self, radius_m: float, among: np.ndarray) -> np.ndarray:
+        """
+        Return which cells of ``among`` lie wholly within ``radius_m`` [m] of a point.
+
+        Judged at :data:`CELL_SAMPLES` x CELL_SAMPLES points across each cell: a cell any of
+        them lies ``radius_m`` or more from every point is left out. Of :meth:`within`'s cells,
+        only those whose centre is within half a cell diagonal of the radius can be.
+        """
+        near = self.within(radius_m, among)
+        edge = near & ~self.within(radius_m - self.grid.resolution * np.sqrt(0.5), among)
+        cells = np.argwhere(edge)
+        if not len(cells):
+            return near
+        offsets = (np.arange(CELL_SAMPLES) + 0.5) / CELL_SAMPLES - 0.5
+        offsets = np.stack(np.meshgrid(offsets, offsets), axis=-1).reshape(-1, 2)
+        samples = (self.grid.centre_of(cells)[:, None, :]
+                   + offsets[None, :, :] * self.grid.resolution)
+        if self._tree is None:
+            self._tree = cKDTree(self.points)
+        distance, _ = self._tree.query(samples.reshape(-1, 2), distance_upper_bound=radius_m)
+        partly_clear = (distance.reshape(len(cells), -1) >= radius_m).any(axis=1)
+        near[cells[partly_clear, 0], cells[partly_clear, 1]] = False
         return near
 
 
@@ -345,13 +372,30 @@ def sense_scan(pose, angles_body: np.ndarray, ranges: np.ndarray, sensor_range_m
 
 def pose_local_problem(scan: SensedScan, wall_margin_m: float = WALL_MARGIN_M,
                        shadow_frontiers: bool = True,
-                       shadow_clearance_m: float | None = None) -> LocalProblem:
-    """Return the local problem of a sensed scan at a wall margin (:func:`build_local_problem`)."""
+                       shadow_clearance_m: float | None = None,
+                       partial_cells: bool = False) -> LocalProblem:
+    """
+    Return the local problem of a sensed scan at a wall margin (:func:`build_local_problem`).
+
+    ``partial_cells``: a cell is kept from the walls only where all of it lies within the
+    clearance (:meth:`NearPoints.covering`), not where its centre does, wherever the beams lie
+    closer together than a third of a cell. A gap that leaves a band of clearance narrower than
+    a cell may hold no cell centre and look shut; judged across the cells, it shows wherever the
+    band is wider than a third of a cell, and a gap without such a band never does. For the
+    narrow ways at the hard margin, the least clearance there is.
+    """
     grid, sensed, from_robot = scan.grid, scan.sensed, scan.from_robot
     resolution, robot_radius_m, sensor_range_m = grid.resolution, scan.robot_radius_m, \
         scan.sensor_range_m
     clearance = robot_radius_m + wall_margin_m
     obstacles = scan.near_walls.within(clearance, among=sensed)
+    if partial_cells:
+        # Only where the beams lie closer together than the points a cell is judged at: farther
+        # off, a wall's edge may lie up to a beam's spacing beyond its last return, and a gap
+        # judged across cells would look wider than it is.
+        spacing = np.median(np.diff(np.sort(scan.angles_world)))
+        dense = from_robot <= resolution / (CELL_SAMPLES * max(spacing, 1e-9))
+        obstacles &= ~dense | scan.near_walls.covering(clearance, among=sensed)
     unknown = ~sensed & ~scan.wall & (from_robot > robot_radius_m + clearance)
     shadow = unknown & (from_robot < sensor_range_m - resolution) & scan.in_view
     beyond_distance, _ = distance_to_unswept(grid, ~(unknown & ~shadow))

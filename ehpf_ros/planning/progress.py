@@ -61,11 +61,13 @@ class SegmentTracker:
         self.best_remaining_m = math.inf
         self.progress_stamp_s: float | None = None
         self.horizon_left_m = math.inf  # [m] of the segment left when it was last planned on
+        self.narrow = False  # the segment takes a narrow way, below the wall margin
 
-    def start(self, segment: np.ndarray, stamp_s: float, to_goal: bool):
-        """Drive a new segment from ``stamp_s`` [s] on."""
+    def start(self, segment: np.ndarray, stamp_s: float, to_goal: bool, narrow: bool = False):
+        """Drive a new segment from ``stamp_s`` [s] on (``narrow``: below the wall margin)."""
         self.segment = segment
         self.to_goal = to_goal
+        self.narrow = narrow
         self.progress = 0
         self.best_remaining_m = path_length(segment)
         self.progress_stamp_s = stamp_s

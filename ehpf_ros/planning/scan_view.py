@@ -71,7 +71,8 @@ class ScanView:
             self.build_ms = (time.perf_counter() - started) * 1e3
         return self._problem
 
-    def problem_with_margin(self, wall_margin_m: float) -> LocalProblem:
+    def problem_with_margin(self, wall_margin_m: float,
+                            partial_cells: bool = False) -> LocalProblem:
         """
         Return the scan's local problem with another wall margin [m] (posed on each call).
 
@@ -84,7 +85,7 @@ class ScanView:
                                       self.robot.sensor.fov_rad, self.robot.radius_m,
                                       self.config.resolution_m, range_min_m, self.recall)
         return pose_local_problem(self._sensed, wall_margin_m, self.config.shadow_frontiers,
-                                  self.config.shadow_clearance_m)
+                                  self.config.shadow_clearance_m, partial_cells)
 
     def set_moving(self, moving_beams: np.ndarray):
         """Say which beams hit what moves (:mod:`ehpf_ros.learning.moving_returns`)."""
