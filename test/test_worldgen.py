@@ -10,8 +10,8 @@ import numpy as np
 import pytest
 
 from ehpf_ros.evaluation.shortest_path import segment_segment_distance, shortest_path
-from ehpf_ros.evaluation.world_layouts import (DOOR_WIDTH_M, min_gap_m, POSE_MARGIN_M,
-                                               POST_DIAMETER_M)
+from ehpf_ros.evaluation.world_layouts import (DOOR_WIDTH_M, MAZE_CELLS, MAZE_LOOPS, min_gap_m,
+                                               POSE_MARGIN_M, POST_DIAMETER_M)
 from ehpf_ros.evaluation.worldgen import (BACKSLIDE_FAMILIES, backslide_suite, evaluation_suite,
                                           FOVS_DEG, kind_of, KINDS, MIN_GAP_M, RADIUS_RANGE_M,
                                           random_world, sensor_for, SENSOR_RANGE_M, world_to_dict,
@@ -151,7 +151,7 @@ def test_sensor_is_configurable_and_unknown_kind_is_refused():
     assert world.sensor.range_m == 3.0 and world.sensor.beams == 181
     assert world.sensor.fov_rad == pytest.approx(math.pi)
     with pytest.raises(ValueError, match='unknown world kind'):
-        random_world(0, 'maze')
+        random_world(0, 'castle')
 
 
 # --- the backslide suite: new families, robot radii and sensors ------------------------------
@@ -324,6 +324,35 @@ def test_far_door_is_single_wide_enough_and_far_off_the_line_of_sight():
         t = (line - start[1 - axis]) / (goal[1 - axis] - start[1 - axis])
         crossing = start[axis] + t * (goal[axis] - start[axis])
         assert abs(door - crossing) >= 3.0, world.name
+
+
+def test_mazes_are_perfect_mazes_with_a_few_loops_from_corner_to_corner():
+    """
+    Cells n x n (4 to 6) on the grid lines; the walls leave n^2 - 1 openings plus 0 to 3 loops.
+
+    A perfect maze of n x n cells opens exactly n^2 - 1 of its 2 n (n - 1) inner walls (a tree
+    of the cells); MAZE_LOOPS more are opened at most. Start and goal lie at the centres of two
+    opposite corner cells.
+    """
+    for seed in range(10):
+        world = random_world(seed, 'maze', sensor_for(270, 2.5), 0.25)
+        walls = np.array(world.walls)
+        lengths = np.hypot(walls[:, 2] - walls[:, 0], walls[:, 3] - walls[:, 1])
+        fits = [n for n in range(MAZE_CELLS[0], MAZE_CELLS[1] + 1)
+                if np.allclose(np.round(walls * n / 10.0), walls * n / 10.0, atol=0.001)]
+        assert fits, world.name
+        n = fits[-1]
+        cell = 10.0 / n
+        assert np.all((walls[:, 0] == walls[:, 2]) | (walls[:, 1] == walls[:, 3]))  # on lines
+        standing = int(round(lengths.sum() / cell))
+        loops = 2 * n * (n - 1) - (n * n - 1) - standing
+        assert 0 <= loops <= MAZE_LOOPS, world.name
+        corners = (cell / 2, 10.0 - cell / 2)
+        for xy in (world.start[:2], world.goal):
+            off = [min(abs(v - c) for c in corners) for v in xy]
+            assert off == pytest.approx([0.0, 0.0], abs=0.001)
+        assert math.dist(world.start[:2], world.goal) == pytest.approx(
+            math.sqrt(2) * (10.0 - cell), abs=0.01)
 
 
 def test_doors_widen_with_the_radius():

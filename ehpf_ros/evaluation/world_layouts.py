@@ -414,6 +414,60 @@ def _draw_far_door(rng: np.random.Generator, radius_m: float) -> dict:
     return {'walls': [list(map(float, w)) for w in walls], **_pose_entries(rng, start, goal)}
 
 
+MAZE_CELLS = (4, 6)  # least and most cells along a side of a maze
+MAZE_LOOPS = 3  # at most this many inner walls of a maze are taken out, to make loops
+
+
+def _draw_maze(rng: np.random.Generator, radius_m: float) -> dict:
+    """
+    Draw a maze of n x n square cells (n in MAZE_CELLS) from one corner cell to the opposite.
+
+    A perfect maze (a depth-first walk that knocks down the wall to each new cell), then up to
+    MAZE_LOOPS more inner walls taken out, so that some mazes have two ways round a block;
+    the standing walls of each grid line are drawn as runs. Every cell is wider than any robot
+    the suites draw.
+    """
+    n = int(rng.integers(MAZE_CELLS[0], MAZE_CELLS[1] + 1))
+    cell = SIZE_M / n
+    east = np.ones((n, n), dtype=bool)  # the wall east of cell (i, j), i along x
+    north = np.ones((n, n), dtype=bool)  # the wall north of cell (i, j)
+    seen = np.zeros((n, n), dtype=bool)
+    seen[0, 0] = True
+    walk = [(0, 0)]
+    while walk:
+        i, j = walk[-1]
+        unseen = [(i + di, j + dj) for di, dj in ((1, 0), (-1, 0), (0, 1), (0, -1))
+                  if 0 <= i + di < n and 0 <= j + dj < n and not seen[i + di, j + dj]]
+        if not unseen:
+            walk.pop()
+            continue
+        a, b = unseen[int(rng.integers(len(unseen)))]
+        if a != i:
+            east[min(a, i), j] = False
+        else:
+            north[i, min(b, j)] = False
+        seen[a, b] = True
+        walk.append((a, b))
+    for _ in range(int(rng.integers(0, MAZE_LOOPS + 1))):
+        inner = east[:-1, :] if rng.integers(2) else north[:, :-1]
+        standing = np.argwhere(inner)
+        if len(standing):
+            inner[tuple(standing[int(rng.integers(len(standing)))])] = False
+    walls = []
+    for line in range(n - 1):
+        for along, standing in ((0, east[line, :]), (1, north[:, line])):
+            runs = np.diff(np.concatenate([[0], standing.astype(int), [0]]))
+            for first, last in zip(np.flatnonzero(runs == 1), np.flatnonzero(runs == -1)):
+                at, lo, hi = (line + 1) * cell, first * cell, last * cell
+                walls.append([at, lo, at, hi] if along == 0 else [lo, at, hi, at])
+    start, goal = np.array([cell / 2, cell / 2]), np.array([SIZE_M - cell / 2] * 2)
+    move = _symmetry(rng)
+    start, goal = move(start)[0], move(goal)[0]
+    walls = [move(np.reshape(w, (2, 2))).ravel() for w in walls]
+    return {'walls': [list(map(float, w)) for w in walls],
+            **_pose_entries(rng, start, goal, heading_noise_deg=180.0)}
+
+
 DRAWERS = {'clutter': _draw_clutter, 'trap': _draw_trap, 'gaps': _draw_gaps,
            'rooms': _draw_rooms, 'crossing': _draw_crossing, 'posts': _draw_posts,
-           'zigzag': _draw_zigzag, 'far_door': _draw_far_door}
+           'zigzag': _draw_zigzag, 'far_door': _draw_far_door, 'maze': _draw_maze}

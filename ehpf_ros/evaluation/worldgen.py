@@ -63,7 +63,7 @@ from ehpf_ros.world.changes import changes_to_dict
 from ehpf_ros.world.model import parse_world, World, WorldError
 
 KINDS = ('clutter', 'trap', 'gaps', 'rooms')  # the classic kinds, evaluation_suite's mix
-NEW_KINDS = ('crossing', 'posts', 'zigzag', 'far_door')
+NEW_KINDS = ('crossing', 'posts', 'zigzag', 'far_door', 'maze')
 ALL_KINDS = KINDS + NEW_KINDS  # the order fixes each kind's random stream: only append
 BACKSLIDE_FAMILIES = ('crossing', 'posts', 'rooms', 'trap', 'zigzag', 'far_door')
 DEFAULT_SENSOR = {'range': 1.5, 'fov_deg': 360, 'beams': 360}  # like two_walls
