@@ -4,7 +4,8 @@ import numpy as np
 import pytest
 
 from ehpf_ros.learning.clearance import WALL_MARGIN_M
-from ehpf_ros.planning.local_problem import build_local_problem, FrontierKind, NearPoints
+from ehpf_ros.planning.local_problem import (build_local_problem, FrontierKind, NearPoints,
+                                             pose_local_problem, sense_scan)
 from ehpf_ros.sim.physics import cast_rays, WallGeometry
 from ehpf_ros.world.grid import Grid
 from ehpf_ros.world.scan import (bridge_invalid, clean_ranges, fill_invalid_returns,
@@ -409,3 +410,28 @@ def test_a_band_of_clearance_narrower_than_a_cell_shows_across_the_cells():
     assert not (partly & ~shut).any()
     assert not open_rows(walls(clearance - 0.005).covering(clearance, among),
                          clearance - 0.005).any()
+
+
+@pytest.mark.parametrize('beams', [360, 1440])
+def test_partial_cells_open_a_narrow_corridor_only_where_the_beams_are_dense(beams):
+    """
+    pose_local_problem(partial_cells=True): cells judged across only within the dense range.
+
+    A corridor 2 (c + 1 cm) wide (c = r + 6 cm), its band of clearance on a cell boundary, runs
+    from 0.5 to 1.6 m ahead of the robot. Judged at cell centres it is shut. Judged across cells
+    it opens as far as the beams lie closer together than a third of a cell: 0.95 m ahead with
+    360 beams (a degree apart), all of it with 1440.
+    """
+    margin = 0.06
+    half = RADIUS + margin + 0.01 + THICKNESS / 2  # the walls' centre lines
+    walls = [[-half, -0.5, -half, 0.6], [half, -0.5, half, 0.6]]
+    angles = np.arange(beams) * (2 * np.pi / beams)
+    pose = (0.0, -1.0, 0.0)
+    sensed = sense_scan(pose, angles, scan(walls, pose[:2], angles, range_m=2.0), 2.0,
+                        2 * np.pi, RADIUS)
+    inside = np.column_stack([np.zeros(4), [-0.4, -0.2, 0.2, 0.4]])  # 0.6 to 1.4 m ahead
+    assert not pose_local_problem(sensed, margin).is_reachable(inside).any()
+    opened = pose_local_problem(sensed, margin, partial_cells=True).is_reachable(inside)
+    dense_m = 0.05 / (3 * 2 * np.pi / beams)
+    assert list(opened) == list(inside[:, 1] + 1.0 <= dense_m)
+    assert opened.all() == (beams == 1440)
