@@ -321,12 +321,8 @@ def wall_continuations(problem: LocalProblem, length_m: float = WALL_RUN_M) -> n
         if direction is None:
             continue
         run = end + steps[:, None] * direction
-        cells = problem.grid.cell_of(run)
-        inside = problem.grid.contains(cells)
-        seen = np.zeros(len(run), dtype=bool)
-        seen[inside] = problem.sensed[cells[inside][:, 0], cells[inside][:, 1]]
         # The cell of the last return may be swept in front of the wall: judged from the probe.
-        seen &= steps >= OPEN_END_PROBE_M
+        seen = problem.grid.with_free(problem.sensed).is_free(run) & (steps >= OPEN_END_PROBE_M)
         points.append(run[:int(np.argmax(seen)) if seen.any() else len(run)])
     return np.vstack(points) if points else np.zeros((0, 2))
 

@@ -18,7 +18,7 @@ from scipy.spatial import cKDTree
 from ehpf_ros.learning.clearance import WALL_MARGIN_M
 from ehpf_ros.world.grid import Grid
 from ehpf_ros.world.scan import (beam_runs, bridge_invalid, check_scan, clean_ranges, ScanError,
-                                 sweep)
+                                 sweep, typical_increment)
 
 # What earlier scans showed at some points (P, 2) [m]: (seen free, seen occupied), bool (P,) each.
 Recall = Callable[[np.ndarray], tuple[np.ndarray, np.ndarray]]
@@ -388,14 +388,16 @@ def pose_local_problem(scan: SensedScan, wall_margin_m: float = WALL_MARGIN_M,
     resolution, robot_radius_m, sensor_range_m = grid.resolution, scan.robot_radius_m, \
         scan.sensor_range_m
     clearance = robot_radius_m + wall_margin_m
-    obstacles = scan.near_walls.within(clearance, among=sensed)
     if partial_cells:
         # Only where the beams lie closer together than the points a cell is judged at: farther
         # off, a wall's edge may lie up to a beam's spacing beyond its last return, and a gap
         # judged across cells would look wider than it is.
-        spacing = np.median(np.diff(np.sort(scan.angles_world)))
+        _, spacing = typical_increment(np.sort(np.mod(scan.angles_world, 2.0 * np.pi)))
         dense = from_robot <= resolution / (CELL_SAMPLES * max(spacing, 1e-9))
-        obstacles &= ~dense | scan.near_walls.covering(clearance, among=sensed)
+        obstacles = (scan.near_walls.within(clearance, among=sensed & ~dense)
+                     | scan.near_walls.covering(clearance, among=sensed & dense))
+    else:
+        obstacles = scan.near_walls.within(clearance, among=sensed)
     unknown = ~sensed & ~scan.wall & (from_robot > robot_radius_m + clearance)
     shadow = unknown & (from_robot < sensor_range_m - resolution) & scan.in_view
     beyond_distance, _ = distance_to_unswept(grid, ~(unknown & ~shadow))
